@@ -1,0 +1,213 @@
+"""The ``exohil`` command line: the composition root that builds objects from the config.
+
+Sub-commands: ``sim`` (offline run), ``paper`` (reproduce section 5), ``check`` (validate a
+config). Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad input (config/usage).
+"""
+
+import argparse
+import dataclasses
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from exohil import __version__
+from exohil.config import ExohilConfig, load_config
+from exohil.controllers.factory import CONTROLLER_NAMES
+from exohil.errors import ConfigError, ExohilError
+from exohil.metrics import RunMetrics, compute_metrics
+from exohil.paper import TableRow, relative_distance, table2_rows, verdicts
+from exohil.sim import SimTrace, simulate
+
+log = logging.getLogger("exohil")
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def default_config_dir() -> Path:
+    """The repository's ``config/`` folder (next to the package), else ``./config``."""
+    beside = Path(__file__).resolve().parent.parent / "config"
+    return beside if beside.is_dir() else Path("config")
+
+
+def _out(text: str = "") -> None:
+    sys.stdout.write(text + "\n")
+
+
+def format_metrics(m: RunMetrics, threshold_rad: float) -> str:
+    """The metrics table printed by ``exohil sim``."""
+    lines = [
+        f"controller {m.controller}, {m.duration_s:g} s",
+        f"{'joint':<6}{'IAE (rad·s)':>13}{'ISE (rad²·s)':>14}"
+        f"{f't(|e|<{threshold_rad:g}) (s)':>20}{'peak |τ| (N·m)':>16}{'chatter (N·m/s)':>17}",
+    ]
+    for i, j in enumerate(m.joints):
+        tc = "never" if j.t_converge_s is None else f"{j.t_converge_s:.3f}"
+        lines.append(
+            f"{i + 1:<6}{j.iae:>13.4f}{j.ise:>14.4f}{tc:>20}"
+            f"{j.peak_torque_nm:>16.2f}{j.chatter_nm_per_s:>17.1f}"
+        )
+    if m.d_hat_final is not None:
+        lines.append("final d̂ (or fixed d): " + ", ".join(f"{d:.4g}" for d in m.d_hat_final))
+    return "\n".join(lines)
+
+
+def format_table2(rows: Sequence[TableRow]) -> str:
+    """Table 2 with the paper's values and ours / paper's under each of our rows."""
+    head = f"{'':<16}{'IAE j1':>10}{'IAE j2':>10}{'ISE j1':>10}{'ISE j2':>10}"
+    lines = [head]
+    for row in rows:
+        lines.append(f"{row.controller:<16}" + "".join(f"{v:>10.4f}" for v in row.ours))
+        ratio = row.ratio
+        if row.paper is not None and ratio is not None:
+            lines.append(f"{'  paper':<16}" + "".join(f"{v:>10.4f}" for v in row.paper))
+            lines.append(f"{'  ours/paper':<16}" + "".join(f"{v:>9.2f}x" for v in ratio))
+    return "\n".join(lines)
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config)
+    _out(f"{args.config}: OK")
+    _out(json.dumps(dataclasses.asdict(cfg), indent=2))
+    return EXIT_OK
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config)
+    trace = simulate(cfg, args.controller, args.duration)
+    metrics = compute_metrics(trace, cfg.metrics)
+    _out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(metrics.to_json(), indent=2) + "\n", encoding="utf-8")
+        _out(f"metrics written to {args.json}")
+    if args.plot is not None:
+        from exohil.figures import write_figures  # noqa: PLC0415 - needs the 'paper' extra
+
+        for path in write_figures([trace], args.plot):
+            _out(f"figure written to {path}")
+    return EXIT_OK
+
+
+def _run_paper_set(
+    label: str, path: Path, out_dir: Path, figures: bool
+) -> tuple[dict[str, RunMetrics], list[str]]:
+    cfg: ExohilConfig = load_config(path)
+    traces: list[SimTrace] = []
+    runs: dict[str, RunMetrics] = {}
+    for name in ("rntsmc", "antsmc", "mobayen"):
+        trace = simulate(cfg, name)
+        traces.append(trace)
+        runs[name] = compute_metrics(trace, cfg.metrics)
+    report = [f"== {label}: {path} ==", cfg.description.strip(), ""]
+    rows = table2_rows(runs)
+    report.append(format_table2(rows))
+    for row in rows:
+        distance = relative_distance(row)
+        if distance is not None:
+            report.append(f"{row.controller}: mean |ours/paper - 1| over Table 2 = {distance:.1%}")
+    report.append("")
+    threshold = cfg.metrics.converge_threshold_rad
+    for m in runs.values():
+        report.append(format_metrics(m, threshold))
+    report.append("")
+    report.append("Claims of the paper:")
+    for v in verdicts(runs, threshold):
+        report.append(
+            f"  [{'REPRODUCED' if v.reproduced else 'NOT REPRODUCED'}] {v.claim}: {v.evidence}"
+        )
+    if figures:
+        from exohil.figures import write_figures  # noqa: PLC0415 - needs the 'paper' extra
+
+        sub = out_dir / label
+        paths = write_figures(traces, sub, f" — {label}")
+        report.append("")
+        report.append(f"figures: {', '.join(str(p) for p in paths)}")
+    return runs, report
+
+
+def _cmd_paper(args: argparse.Namespace) -> int:
+    out_dir: Path = args.out
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sets = [("printed", args.config), ("calibrated", args.calibrated)]
+    summary: dict[str, object] = {}
+    lines: list[str] = []
+    for label, path in sets:
+        runs, report = _run_paper_set(label, path, out_dir, not args.no_figures)
+        summary[label] = {name: m.to_json() for name, m in runs.items()}
+        lines += [*report, ""]
+    lines.append(_conclusion(summary))
+    text = "\n".join(lines)
+    _out(text)
+    (out_dir / "report.txt").write_text(text + "\n", encoding="utf-8")
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    _out(f"\nreport written to {out_dir / 'report.txt'}, metrics to {out_dir / 'summary.json'}")
+    return EXIT_OK
+
+
+def _conclusion(summary: dict[str, object]) -> str:
+    printed = summary["printed"]
+    if not isinstance(printed, dict):
+        return ""
+    antsmc = printed["antsmc"]
+    iae = [j["iae"] for j in antsmc["joints"]]
+    return (
+        "In plain words: with the parameters as printed, ANTSMC's adaptive bounds start at 0 and "
+        f"grow slowly (σ = 0.1), so the error is not driven to zero within the run (IAE "
+        f"{iae[0]:.2f} / {iae[1]:.2f} against the paper's 0.53 / 0.52): the printed parameters do "
+        "not reproduce Table 2. The calibrated configuration (config/paper_calibrated.yaml, "
+        "docs/paper.md) changes controller gains only; its distance to Table 2 is printed above. "
+        "With β = 2 and a/b = 7/5 no controller that approaches S = 0 from above can get IAE "
+        "below ≈0.66 / 0.59 (joint 1 / 2), under the paper's values (docs/paper.md)."
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``exohil`` command."""
+    configs = default_config_dir()
+    parser = argparse.ArgumentParser(prog="exohil", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"exohil {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    check = sub.add_parser("check", help="validate a config file and print it resolved")
+    check.add_argument("config", type=Path)
+    check.set_defaults(func=_cmd_check)
+
+    sim = sub.add_parser("sim", help="run a controller against the simulated plant, no bus")
+    sim.add_argument("--config", type=Path, default=configs / "paper.yaml")
+    sim.add_argument("--controller", choices=CONTROLLER_NAMES, default=None)
+    sim.add_argument("--duration", type=float, default=None, metavar="S")
+    sim.add_argument("--json", type=Path, default=None, metavar="PATH")
+    sim.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write figures")
+    sim.set_defaults(func=_cmd_sim)
+
+    paper = sub.add_parser("paper", help="reproduce the paper's section 5 (Table 2, figures)")
+    paper.add_argument("--out", type=Path, required=True, metavar="DIR")
+    paper.add_argument("--config", type=Path, default=configs / "paper.yaml")
+    paper.add_argument("--calibrated", type=Path, default=configs / "paper_calibrated.yaml")
+    paper.add_argument("--no-figures", action="store_true")
+    paper.set_defaults(func=_cmd_paper)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``exohil`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+    if getattr(args, "duration", None) is not None and not args.duration > 0:
+        parser.error("--duration must be > 0")
+    try:
+        code: int = args.func(args)
+    except ConfigError as exc:
+        sys.stderr.write(f"exohil: config error: {exc}\n")
+        return EXIT_BAD_INPUT
+    except ExohilError as exc:
+        sys.stderr.write(f"exohil: {exc}\n")
+        return EXIT_FAILED
+    return code

@@ -1,0 +1,124 @@
+"""The exohil configuration file: YAML read with ``yaml.safe_load`` into frozen dataclasses.
+
+Every section validates its own values; an unknown or mistyped key, a wrong type, NaN or a
+negative gain raises :class:`~exohil.errors.ConfigError` naming the dotted key. The config is
+loaded once by the CLI (the composition root) and passed down.
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import yaml
+
+from exohil.arm_model import ArmParams
+from exohil.config_loader import build, check_positive
+from exohil.controllers.params import ControllersParams
+from exohil.errors import ConfigError
+from exohil.plant import PlantParams, true_arm
+from exohil.references import ReferenceParams
+
+Pair = tuple[float, float]
+ControllerName = Literal["antsmc", "rntsmc", "mobayen", "ctc", "gravity"]
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioParams:
+    """What to run: timing, initial state and the default controller.
+
+    Attributes:
+        duration_s: Length of an offline run.
+        control_rate_hz: Controller rate; torque is held between ticks (zero-order hold).
+        rk4_substeps: RK4 steps per control period in the simulated plant.
+        initial_position_rad: q(0).
+        initial_velocity_rad_s: q̇(0).
+        controller: Controller used when none is named on the command line.
+    """
+
+    duration_s: float = 10.0
+    control_rate_hz: float = 1000.0
+    rk4_substeps: int = 2
+    initial_position_rad: Pair = (0.8, 0.9)
+    initial_velocity_rad_s: Pair = (0.0, 0.0)
+    controller: ControllerName = "antsmc"
+
+    def __post_init__(self) -> None:
+        check_positive("duration_s", self.duration_s)
+        if not 100.0 <= self.control_rate_hz <= 20000.0:
+            raise ConfigError(
+                "control_rate_hz", f"must be in [100, 20000], got {self.control_rate_hz}"
+            )
+        if not 1 <= self.rk4_substeps <= 1000:
+            raise ConfigError("rk4_substeps", f"must be in [1, 1000], got {self.rk4_substeps}")
+
+
+@dataclass(frozen=True, slots=True)
+class MetricsParams:
+    """How tracking metrics are computed (see ``exohil.metrics``).
+
+    Attributes:
+        converge_threshold_rad: |e| bound for the convergence time.
+        horizon_s: Integrate IAE/ISE over [0, horizon_s]; None: the whole run (the paper
+            never states its horizon, misprint 6).
+    """
+
+    converge_threshold_rad: float = 0.01
+    horizon_s: float | None = None
+
+    def __post_init__(self) -> None:
+        check_positive("converge_threshold_rad", self.converge_threshold_rad)
+        if self.horizon_s is not None:
+            check_positive("horizon_s", self.horizon_s)
+
+
+@dataclass(frozen=True, slots=True)
+class ExohilConfig:
+    """A whole configuration file.
+
+    Attributes:
+        description: Free text shown by ``exohil check``.
+        scenario: Timing, initial state, default controller.
+        arm: The controller's *nominal* arm model (M0, C0, G0).
+        plant: How the simulated/emulated plant differs from the nominal arm.
+        reference: The desired trajectory.
+        controllers: Parameters of every controller.
+        metrics: Metric settings.
+    """
+
+    description: str = ""
+    scenario: ScenarioParams = field(default_factory=ScenarioParams)
+    arm: ArmParams = field(default_factory=ArmParams)
+    plant: PlantParams = field(default_factory=PlantParams)
+    reference: ReferenceParams = field(default_factory=ReferenceParams)
+    controllers: ControllersParams = field(default_factory=ControllersParams)
+    metrics: MetricsParams = field(default_factory=MetricsParams)
+
+    def __post_init__(self) -> None:
+        try:
+            true_arm(self.arm, self.plant)
+        except ConfigError as exc:
+            raise exc.under("plant") from None
+
+
+def parse_config(data: object, source: str = "<config>") -> ExohilConfig:
+    """Build an :class:`ExohilConfig` from already-parsed YAML data."""
+    if data is None:
+        raise ConfigError("", f"{source}: the file is empty")
+    return build(ExohilConfig, data)
+
+
+def load_config(path: Path) -> ExohilConfig:
+    """Read and validate a YAML config file.
+
+    Raises:
+        ConfigError: unreadable file, YAML syntax error, or any invalid key (dotted path).
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError("", f"cannot read {path}: {exc.strerror}") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError("", f"{path}: invalid YAML: {exc}") from exc
+    return parse_config(data, str(path))

@@ -1,0 +1,1 @@
+"""The paper's controllers and the usual baselines, behind one interface (see ``base``)."""

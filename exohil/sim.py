@@ -1,0 +1,135 @@
+"""Offline simulator: a controller and the simulated plant, no bus, no clock.
+
+Each control tick k at t_k = k/rate: sample the reference, evaluate the controller on the
+plant state at t_k, then integrate the plant over [t_k, t_k+1) with the torque held (ZOH).
+The trace records the state at t_k next to the torque applied from t_k on.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from exohil.arm_model import compile_arm
+from exohil.config import ExohilConfig
+from exohil.controllers.base import Controller
+from exohil.controllers.factory import build_controller
+from exohil.errors import SimulationError
+from exohil.plant import PlantState, compile_plant, is_finite, rk4_advance
+from exohil.references import build_reference
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SimTrace:
+    """Everything a run produced, one row per control tick.
+
+    Attributes:
+        controller: Controller name.
+        dt_s: Control period.
+        t_s: Tick times, shape (n,).
+        q_rad, q_ref_rad: Measured and desired positions, (n, 2).
+        qdot_rad_s, qdot_ref_rad_s: Measured and desired velocities, (n, 2).
+        torque_nm: Commanded torque, (n, 2).
+        surface: Sliding surface S, (n, 2).
+        equivalent_nm, switching_nm: The two parts of the torque, (n, 2).
+        d_hat: d̂ (or fixed d) per tick, (n, 3), or None.
+    """
+
+    controller: str
+    dt_s: float
+    t_s: FloatArray
+    q_rad: FloatArray
+    q_ref_rad: FloatArray
+    qdot_rad_s: FloatArray
+    qdot_ref_rad_s: FloatArray
+    torque_nm: FloatArray
+    surface: FloatArray
+    equivalent_nm: FloatArray
+    switching_nm: FloatArray
+    d_hat: FloatArray | None
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the run, s."""
+        return len(self.t_s) * self.dt_s
+
+
+def simulate(
+    cfg: ExohilConfig,
+    controller_name: str | None = None,
+    duration_s: float | None = None,
+    controller: Controller | None = None,
+) -> SimTrace:
+    """Run the configured scenario offline.
+
+    Args:
+        cfg: The configuration.
+        controller_name: Controller to build from ``cfg.controllers`` (default: the scenario's).
+        duration_s: Run length (default: the scenario's).
+        controller: A ready-made controller instead of one built by name.
+
+    Raises:
+        SimulationError: the plant state became non-finite (the run diverged).
+    """
+    sc = cfg.scenario
+    if controller is None:
+        controller = build_controller(
+            controller_name or sc.controller, compile_arm(cfg.arm), cfg.controllers
+        )
+    plant = compile_plant(cfg.arm, cfg.plant)
+    reference = build_reference(cfg.reference, sc.initial_position_rad)
+    dt = 1.0 / sc.control_rate_hz
+    n = round((duration_s if duration_s is not None else sc.duration_s) / dt)
+    substeps = sc.rk4_substeps
+
+    x = PlantState(*sc.initial_position_rad, *sc.initial_velocity_rad_s)
+    state = controller.initial_state()
+    rows: list[tuple[float, ...]] = []
+    d_hats: list[tuple[float, float, float]] = []
+    step = controller.step
+    for k in range(n):
+        t = k * dt
+        ref = reference.sample(t)
+        q = (x[0], x[1])
+        w = (x[2], x[3])
+        out, state = step(t, dt, q, w, ref, state)
+        tau = out.torque_nm
+        rows.append(
+            (
+                t,
+                *q,
+                ref.q1_rad,
+                ref.q2_rad,
+                *w,
+                ref.v1_rad_s,
+                ref.v2_rad_s,
+                *tau,
+                *out.surface,
+                *out.equivalent_nm,
+                *out.switching_nm,
+            )
+        )
+        if out.d_hat is not None:
+            d_hats.append(out.d_hat)
+        x = rk4_advance(plant, t, x, tau, dt, substeps)
+        if not is_finite(x):
+            raise SimulationError(
+                f"{controller.name}: plant state became non-finite at t = {t + dt:.4f} s"
+            )
+    data = np.asarray(rows, dtype=np.float64).reshape(n, 17)
+    return SimTrace(
+        controller=controller.name,
+        dt_s=dt,
+        t_s=data[:, 0].copy(),
+        q_rad=data[:, 1:3].copy(),
+        q_ref_rad=data[:, 3:5].copy(),
+        qdot_rad_s=data[:, 5:7].copy(),
+        qdot_ref_rad_s=data[:, 7:9].copy(),
+        torque_nm=data[:, 9:11].copy(),
+        surface=data[:, 11:13].copy(),
+        equivalent_nm=data[:, 13:15].copy(),
+        switching_nm=data[:, 15:17].copy(),
+        d_hat=np.asarray(d_hats, dtype=np.float64) if len(d_hats) == n else None,
+    )

@@ -111,7 +111,7 @@ class MobayenParams:
     ``τ = τ0 + τ1``, ``τ0`` = eq. 21's equivalent control, ``τ1 = −M0 (K1 s̃ + K2 sig(s̃)^p)``
     with ``s̃ = e1 + β sig(e2)^(a/b)`` (the same surface as eq. 15; misprint 6: the first e is
     the position error, the e under sig the velocity error). The paper gives no K1, K2, p; the
-    defaults are justified in ``docs/controllers.md``.
+    shipped values are justified in ``docs/paper.md``.
     """
 
     a: int = 7

@@ -1,0 +1,248 @@
+"""CAN transport: the only daemon-side module that imports python-can.
+
+Opens any python-can bus from config (``ignore_config=True``: no ``~/.canrc`` influence),
+installs driver/kernel filters for the configured ids, sends one tick's frames as a batch and
+drains replies until a deadline. Frames cross this boundary as :class:`drives.frame.CanFrame`.
+
+Nothing here raises into the control loop on a bus problem: a full transmit queue
+(``ENOBUFS`` / :class:`can.CanOperationError`), an error frame, an unknown id or a malformed
+frame is counted in :class:`TransportStats` and reported as a :class:`TransportEvent`.
+With filters installed, frames outside them are dropped by the driver/kernel and not counted;
+``install_filters: false`` counts every foreign frame (to diagnose a babbling node).
+"""
+
+import logging
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import can
+
+from drives.errors import FrameError
+from drives.frame import CanFrame
+from exohil.config_loader import check_positive
+from exohil.errors import ConfigError, ExohilError
+
+log = logging.getLogger(__name__)
+
+EventKind = Literal["send_error", "error_frame", "receive_error", "malformed", "unknown_id"]
+
+
+class TransportError(ExohilError):
+    """The bus could not be opened."""
+
+
+@dataclass(frozen=True, slots=True)
+class BusParams:
+    """The ``bus:`` section: which python-can bus to open.
+
+    Attributes:
+        interface: python-can interface name (``socketcan``, ``virtual``, ``pcan``, ...).
+        channel: Channel (``can0``, ``vcan0``, a virtual bus name, ...).
+        bitrate_bps: Nominal bitrate (ignored by ``socketcan``/``virtual``: set it with ip link).
+        fd: Open the bus in CAN FD mode.
+        install_filters: Install driver/kernel filters for the configured ids.
+        receive_own_messages: Deliver our own frames back (for loopback tests only).
+    """
+
+    interface: str = "virtual"
+    channel: str = "exohil"
+    bitrate_bps: int = 1_000_000
+    fd: bool = False
+    install_filters: bool = True
+    receive_own_messages: bool = False
+
+    def __post_init__(self) -> None:
+        if self.interface not in can.VALID_INTERFACES:
+            known = ", ".join(sorted(can.VALID_INTERFACES))
+            raise ConfigError(
+                "interface", f"unknown python-can interface {self.interface!r} (known: {known})"
+            )
+        check_positive("bitrate_bps", self.bitrate_bps)
+
+
+@dataclass(slots=True)
+class TransportStats:
+    """Running counters of one transport (mutable: owned by the imperative shell)."""
+
+    tx: int = 0
+    rx: int = 0
+    unknown_id: int = 0
+    malformed: int = 0
+    send_errors: int = 0
+    error_frames: int = 0
+    receive_errors: int = 0
+    events_dropped: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class TransportEvent:
+    """Something went wrong on the bus; ``t_s`` is the transport clock's time."""
+
+    kind: EventKind
+    detail: str
+    t_s: float
+
+
+def to_message(frame: CanFrame) -> can.Message:
+    """Convert our frame to a python-can message."""
+    return can.Message(
+        arbitration_id=frame.arbitration_id,
+        data=frame.data,
+        is_extended_id=frame.is_extended_id,
+        is_fd=frame.is_fd,
+    )
+
+
+def from_message(msg: can.Message) -> CanFrame:
+    """Convert a received python-can data frame to ours.
+
+    Raises:
+        FrameError: the message is a remote frame or not a valid data frame.
+    """
+    if msg.is_remote_frame:
+        raise FrameError("is_remote_frame", True, "remote frames carry no data")
+    return CanFrame(msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_fd)
+
+
+@dataclass
+class Transport:
+    """A python-can bus seen as batches of :class:`CanFrame`.
+
+    Args:
+        bus: An open python-can bus (the transport owns it and shuts it down).
+        accepted_ids: Arbitration ids we expect to receive; others are counted as unknown.
+        clock: Monotonic clock in s (injected for tests).
+        max_events: Events kept until :meth:`take_events` (older ones are dropped, counted).
+    """
+
+    bus: can.BusABC
+    accepted_ids: frozenset[int]
+    clock: Callable[[], float] = time.monotonic
+    max_events: int = 256
+    stats: TransportStats = field(default_factory=TransportStats)
+    _events: deque[TransportEvent] = field(init=False)
+    _closed: bool = field(default=False, init=False)
+
+    def __post_init__(self) -> None:
+        self._events = deque(maxlen=self.max_events)
+
+    @classmethod
+    def open(
+        cls,
+        params: BusParams,
+        accepted_ids: Iterable[int],
+        clock: Callable[[], float] = time.monotonic,
+    ) -> "Transport":
+        """Open the configured bus with filters for ``accepted_ids``.
+
+        Raises:
+            TransportError: python-can could not open the bus (names interface and channel).
+        """
+        ids = frozenset(accepted_ids)
+        filters: list[can.typechecking.CanFilter] | None = None
+        if params.install_filters and ids:
+            filters = [
+                {"can_id": i, "can_mask": 0x1FFFFFFF if i > 0x7FF else 0x7FF, "extended": i > 0x7FF}
+                for i in sorted(ids)
+            ]
+        try:
+            bus = can.Bus(
+                interface=params.interface,
+                channel=params.channel,
+                bitrate=params.bitrate_bps,
+                fd=params.fd,
+                receive_own_messages=params.receive_own_messages,
+                can_filters=filters,
+                ignore_config=True,
+            )
+        except (can.CanError, OSError, ValueError, ImportError) as exc:
+            raise TransportError(
+                f"cannot open CAN bus interface={params.interface!r} "
+                f"channel={params.channel!r}: {exc}"
+            ) from exc
+        log.info(
+            "opened CAN bus %s:%s (%d ids filtered)", params.interface, params.channel, len(ids)
+        )
+        return cls(bus, ids, clock)
+
+    def _event(self, kind: EventKind, detail: str) -> None:
+        if len(self._events) == self.max_events:
+            self.stats.events_dropped += 1
+        self._events.append(TransportEvent(kind, detail, self.clock()))
+
+    def send_batch(self, frames: Sequence[CanFrame]) -> int:
+        """Send ``frames`` in order; return how many went out.
+
+        A failed send (full queue, bus-off, driver error) is counted and reported as an event;
+        the remaining frames are still attempted, so one joint's failure does not silence the
+        other's command.
+        """
+        sent = 0
+        for frame in frames:
+            try:
+                self.bus.send(to_message(frame), timeout=0.0)
+            except (can.CanError, OSError) as exc:
+                self.stats.send_errors += 1
+                self._event("send_error", f"id 0x{frame.arbitration_id:X}: {exc}")
+            else:
+                sent += 1
+        self.stats.tx += sent
+        return sent
+
+    def drain(self, deadline_s: float, expected: int | None = None) -> list[CanFrame]:
+        """Receive frames until ``deadline_s`` (transport clock) or ``expected`` accepted ones.
+
+        Frames are returned in arrival order. Error frames, malformed frames and unknown ids
+        are counted, reported as events, and not returned. ``deadline_s`` in the past still
+        takes every frame already queued.
+        """
+        frames: list[CanFrame] = []
+        while expected is None or len(frames) < expected:
+            remaining = deadline_s - self.clock()
+            try:
+                msg = self.bus.recv(timeout=max(remaining, 0.0))
+            except (can.CanError, OSError) as exc:
+                self.stats.receive_errors += 1
+                self._event("receive_error", str(exc))
+                break
+            if msg is None:
+                break
+            self._accept(msg, frames)
+        return frames
+
+    def _accept(self, msg: can.Message, frames: list[CanFrame]) -> None:
+        if msg.is_error_frame:
+            self.stats.error_frames += 1
+            self._event(
+                "error_frame",
+                f"error frame id 0x{msg.arbitration_id:X} data {bytes(msg.data).hex()}",
+            )
+            return
+        try:
+            frame = from_message(msg)
+        except FrameError as exc:
+            self.stats.malformed += 1
+            self._event("malformed", str(exc))
+            return
+        if frame.arbitration_id not in self.accepted_ids:
+            self.stats.unknown_id += 1
+            self._event("unknown_id", f"id 0x{frame.arbitration_id:X}")
+            return
+        self.stats.rx += 1
+        frames.append(frame)
+
+    def take_events(self) -> list[TransportEvent]:
+        """Return and clear the events since the last call."""
+        events = list(self._events)
+        self._events.clear()
+        return events
+
+    def shutdown(self) -> None:
+        """Shut the bus down; safe to call more than once."""
+        if self._closed:
+            return
+        self._closed = True
+        self.bus.shutdown()

@@ -1,0 +1,150 @@
+"""Transport over python-can's in-process virtual bus: batches, drains, counters, events."""
+
+import itertools
+import uuid
+from collections.abc import Iterator
+
+import can
+import pytest
+
+from drives.frame import CanFrame
+from exohil.errors import ConfigError
+from exohil.transport import BusParams, Transport, TransportError
+
+_counter = itertools.count()
+
+
+@pytest.fixture
+def channel() -> str:
+    """A virtual channel name no other test uses."""
+    return f"transport-{uuid.uuid4().hex[:8]}-{next(_counter)}"
+
+
+@pytest.fixture
+def peer(channel: str) -> Iterator[can.BusABC]:
+    """The other end of the virtual bus (stands in for a drive)."""
+    bus = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+    yield bus
+    bus.shutdown()
+
+
+@pytest.fixture
+def transport(channel: str) -> Iterator[Transport]:
+    """A transport accepting ids 0x001 and 0x002."""
+    t = Transport.open(BusParams(interface="virtual", channel=channel), {0x001, 0x002})
+    yield t
+    t.shutdown()
+
+
+def test_send_batch_puts_every_frame_on_the_bus_in_order(
+    transport: Transport, peer: can.BusABC
+) -> None:
+    """Both joints' frames arrive at the peer, in send order, with their bytes intact."""
+    frames = [CanFrame(0x001, bytes(range(8))), CanFrame(0x002, b"\xff" * 8)]
+    assert transport.send_batch(frames) == 2
+    got = [peer.recv(timeout=1.0) for _ in frames]
+    assert [(m.arbitration_id, bytes(m.data)) for m in got if m] == [
+        (0x001, bytes(range(8))),
+        (0x002, b"\xff" * 8),
+    ]
+    assert transport.stats.tx == 2
+
+
+def test_drain_returns_accepted_frames_and_counts_unknown_ids(
+    transport: Transport, peer: can.BusABC
+) -> None:
+    """Only accepted ids come back; a foreign id is counted and reported, not returned."""
+    unfiltered = Transport(transport.bus, frozenset({0x001}))
+    peer.send(can.Message(arbitration_id=0x001, data=b"\x01", is_extended_id=False))
+    peer.send(can.Message(arbitration_id=0x002, data=b"\x02", is_extended_id=False))
+    frames = unfiltered.drain(unfiltered.clock() + 0.5, expected=1)
+    assert frames == [CanFrame(0x001, b"\x01")]
+    rest = unfiltered.drain(unfiltered.clock() + 0.05)
+    assert rest == []
+    assert unfiltered.stats.unknown_id == 1
+    assert [e.kind for e in unfiltered.take_events()] == ["unknown_id"]
+    assert unfiltered.take_events() == []
+
+
+def test_kernel_filters_keep_foreign_ids_out(transport: Transport, peer: can.BusABC) -> None:
+    """With filters installed, a frame outside them never reaches the transport."""
+    peer.send(can.Message(arbitration_id=0x123, data=b"", is_extended_id=False))
+    peer.send(can.Message(arbitration_id=0x002, data=b"\x07", is_extended_id=False))
+    assert transport.drain(transport.clock() + 0.5, expected=1) == [CanFrame(0x002, b"\x07")]
+    assert transport.stats.unknown_id == 0
+
+
+def test_drain_stops_at_the_deadline(transport: Transport) -> None:
+    """No traffic: drain returns empty, no earlier than the deadline and not much later."""
+    start = transport.clock()
+    assert transport.drain(start + 0.02) == []
+    elapsed = transport.clock() - start
+    assert 0.019 <= elapsed < 1.0
+
+
+def test_error_and_remote_frames_are_counted_not_returned(
+    transport: Transport, peer: can.BusABC
+) -> None:
+    """Error frames and remote frames become events and counters."""
+    peer.send(can.Message(arbitration_id=0x001, is_error_frame=True, is_extended_id=False))
+    peer.send(can.Message(arbitration_id=0x001, is_remote_frame=True, is_extended_id=False))
+    assert transport.drain(transport.clock() + 0.1) == []
+    assert transport.stats.error_frames == 1
+    assert transport.stats.malformed == 1
+    assert sorted(e.kind for e in transport.take_events()) == ["error_frame", "malformed"]
+
+
+class _FullQueueBus(can.BusABC):
+    """A bus whose transmit queue is always full (like ENOBUFS on SocketCAN)."""
+
+    def __init__(self) -> None:
+        super().__init__(channel="full")
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        raise can.CanOperationError("Transmit buffer full", error_code=105)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return None, False
+
+
+def test_a_full_transmit_queue_is_an_event_not_an_exception() -> None:
+    """Every frame is still attempted; each failure is counted."""
+    t = Transport(_FullQueueBus(), frozenset())
+    frames = [CanFrame(0x001, b""), CanFrame(0x002, b"")]
+    assert t.send_batch(frames) == 0
+    assert t.stats.send_errors == 2
+    assert t.stats.tx == 0
+    assert [e.kind for e in t.take_events()] == ["send_error", "send_error"]
+    t.shutdown()
+
+
+def test_event_overflow_is_counted(transport: Transport, peer: can.BusABC) -> None:
+    """More events than the buffer holds: the oldest go, and the loss is counted."""
+    small = Transport(transport.bus, frozenset(), max_events=2)
+    for _ in range(5):
+        peer.send(can.Message(arbitration_id=0x001, data=b"", is_extended_id=False))
+    small.drain(small.clock() + 0.1, expected=None)
+    assert len(small.take_events()) == 2
+    assert small.stats.events_dropped == 3
+
+
+def test_shutdown_is_safe_twice(channel: str) -> None:
+    """Calling shutdown twice does not raise."""
+    t = Transport.open(BusParams(interface="virtual", channel=channel), {0x001})
+    t.shutdown()
+    t.shutdown()
+
+
+def test_unknown_interface_is_a_config_error_naming_the_key() -> None:
+    """A typo in the interface name is caught at load time."""
+    with pytest.raises(ConfigError) as info:
+        BusParams(interface="sockettcan")
+    assert info.value.key == "interface"
+
+
+def test_an_unopenable_bus_names_interface_and_channel() -> None:
+    """No such CAN device (and here no AF_CAN at all): a TransportError naming both."""
+    with pytest.raises(TransportError) as info:
+        Transport.open(BusParams(interface="socketcan", channel="nonexistent-can9"), {1})
+    assert "socketcan" in str(info.value)
+    assert "nonexistent-can9" in str(info.value)

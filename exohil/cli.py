@@ -90,6 +90,44 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_emulate(args: argparse.Namespace) -> int:
+    from exohil.drive_setup import build_codec  # noqa: PLC0415 - keeps `exohil sim` light
+    from sim_bus.service import run_emulator  # noqa: PLC0415
+
+    cfg = load_config(args.config)
+    codec = build_codec(cfg.drives, args.config.parent)
+    run_emulator(cfg, codec, _out, args.control_socket, args.duration)
+    return EXIT_OK
+
+
+def _cmd_fault(args: argparse.Namespace) -> int:
+    from sim_bus.control_server import send_command  # noqa: PLC0415
+
+    command: dict[str, object] = {"fault": args.fault}
+    if args.joint is not None:
+        command["joint"] = args.joint
+    if args.kind is not None:
+        command["kind"] = args.kind
+    if args.off:
+        command["on"] = False
+    for item in args.set or []:
+        key, _, value = item.partition("=")
+        try:
+            command[key] = float(value)
+        except ValueError:
+            sys.stderr.write(f"exohil: --set {item!r}: expected KEY=NUMBER\n")
+            return EXIT_BAD_INPUT
+    try:
+        reply = send_command(args.socket, command)
+    except OSError as exc:
+        sys.stderr.write(
+            f"exohil: cannot reach the emulator's control socket {args.socket}: {exc}\n"
+        )
+        return EXIT_FAILED
+    _out(json.dumps(reply, indent=2))
+    return EXIT_OK if reply.get("ok") else EXIT_BAD_INPUT
+
+
 def _run_paper_set(
     label: str, path: Path, out_dir: Path, figures: bool
 ) -> tuple[dict[str, RunMetrics], list[str]]:
@@ -182,6 +220,27 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", type=Path, default=None, metavar="PATH")
     sim.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write figures")
     sim.set_defaults(func=_cmd_sim)
+
+    emulate = sub.add_parser("emulate", help="run the plant emulator on a CAN bus in real time")
+    emulate.add_argument("--config", type=Path, default=configs / "vcan.yaml")
+    emulate.add_argument("--control-socket", type=Path, default=None, metavar="PATH")
+    emulate.add_argument("--duration", type=float, default=None, metavar="S")
+    emulate.set_defaults(func=_cmd_emulate)
+
+    fault = sub.add_parser("fault", help="inject a fault into a running `exohil emulate`")
+    fault.add_argument("--socket", type=Path, required=True, metavar="PATH")
+    fault.add_argument(
+        "fault",
+        choices=(
+            "stuck_encoder", "encoder_jump", "drive_fault", "silent", "reboot", "link",
+            "babble", "error_frames", "clear", "status",
+        ),
+    )  # fmt: skip
+    fault.add_argument("--joint", type=int, choices=(1, 2), default=None)
+    fault.add_argument("--kind", default=None, help="drive_fault kind (over_current, ...)")
+    fault.add_argument("--off", action="store_true", help="release stuck_encoder / silent")
+    fault.add_argument("--set", action="append", metavar="KEY=NUMBER", help="numeric argument")
+    fault.set_defaults(func=_cmd_fault)
 
     paper = sub.add_parser("paper", help="reproduce the paper's section 5 (Table 2, figures)")
     paper.add_argument("--out", type=Path, required=True, metavar="DIR")

@@ -12,11 +12,14 @@ from typing import Literal
 import yaml
 
 from exohil.arm_model import ArmParams
+from exohil.bus_params import BusParams
 from exohil.config_loader import build, check_positive
 from exohil.controllers.params import ControllersParams
+from exohil.drive_setup import DrivesParams
 from exohil.errors import ConfigError
 from exohil.plant import PlantParams, true_arm
 from exohil.references import ReferenceParams
+from sim_bus.config import EmulatorParams
 
 Pair = tuple[float, float]
 ControllerName = Literal["antsmc", "rntsmc", "mobayen", "ctc", "gravity"]
@@ -83,6 +86,9 @@ class ExohilConfig:
         reference: The desired trajectory.
         controllers: Parameters of every controller.
         metrics: Metric settings.
+        bus: The CAN bus the daemon (or the emulator) opens.
+        drives: The drives' protocol and ids.
+        emulator: The plant emulator (``exohil emulate`` and the in-process emulator).
     """
 
     description: str = ""
@@ -92,6 +98,9 @@ class ExohilConfig:
     reference: ReferenceParams = field(default_factory=ReferenceParams)
     controllers: ControllersParams = field(default_factory=ControllersParams)
     metrics: MetricsParams = field(default_factory=MetricsParams)
+    bus: BusParams = field(default_factory=BusParams)
+    drives: DrivesParams = field(default_factory=DrivesParams)
+    emulator: EmulatorParams = field(default_factory=EmulatorParams)
 
     def __post_init__(self) -> None:
         try:
@@ -107,18 +116,50 @@ def parse_config(data: object, source: str = "<config>") -> ExohilConfig:
     return build(ExohilConfig, data)
 
 
-def load_config(path: Path) -> ExohilConfig:
-    """Read and validate a YAML config file.
-
-    Raises:
-        ConfigError: unreadable file, YAML syntax error, or any invalid key (dotted path).
-    """
+def _read_yaml(path: Path) -> object:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError("", f"cannot read {path}: {exc.strerror}") from exc
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError("", f"{path}: invalid YAML: {exc}") from exc
-    return parse_config(data, str(path))
+
+
+def _merge(base: object, override: object) -> object:
+    """Deep-merge mappings (``override`` wins); anything else is replaced whole."""
+    if isinstance(base, dict) and isinstance(override, dict):
+        merged = dict(base)
+        for key, value in override.items():
+            merged[key] = _merge(base.get(key), value) if key in base else value
+        return merged
+    return override
+
+
+def _resolve(path: Path, seen: tuple[Path, ...]) -> object:
+    data = _read_yaml(path)
+    if data is None:
+        raise ConfigError("", f"{path}: the file is empty")
+    if not isinstance(data, dict) or "extends" not in data:
+        return data
+    base_name = data.pop("extends")
+    if not isinstance(base_name, str):
+        raise ConfigError("extends", f"{path}: must be a file name, got {base_name!r}")
+    base_path = (path.parent / base_name).resolve()
+    if base_path in seen:
+        raise ConfigError("extends", f"{path}: circular extends through {base_path}")
+    return _merge(_resolve(base_path, (*seen, base_path)), data)
+
+
+def load_config(path: Path) -> ExohilConfig:
+    """Read and validate a YAML config file.
+
+    A file may start from another with ``extends: other.yaml`` (relative to its folder): the
+    two are deep-merged, this file's values winning, lists replaced whole.
+
+    Raises:
+        ConfigError: unreadable file, YAML syntax error, circular ``extends``, or any invalid
+            key (dotted path).
+    """
+    return parse_config(_resolve(path.resolve(), (path.resolve(),)), str(path))

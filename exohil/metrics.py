@@ -12,11 +12,14 @@ With e = q − q_d sampled at the control ticks (period Δt) and held over each 
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from exohil.config import MetricsParams
 from exohil.sim import FloatArray, SimTrace
+
+if TYPE_CHECKING:
+    from exohil.config import MetricsParams
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,7 +72,7 @@ def convergence_time(t_s: FloatArray, abs_error: FloatArray, threshold: float) -
     return float(t_s[last + 1])
 
 
-def compute_metrics(trace: SimTrace, params: MetricsParams) -> RunMetrics:
+def compute_metrics(trace: SimTrace, params: "MetricsParams") -> RunMetrics:
     """Compute :class:`RunMetrics` for ``trace``."""
     dt = trace.dt_s
     n = len(trace.t_s)

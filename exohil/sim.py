@@ -6,12 +6,12 @@ The trace records the state at t_k next to the torque applied from t_k on.
 """
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
 from exohil.arm_model import compile_arm
-from exohil.config import ExohilConfig
 from exohil.controllers.base import Controller
 from exohil.controllers.factory import build_controller
 from exohil.errors import SimulationError
@@ -19,6 +19,9 @@ from exohil.plant import PlantState, compile_plant, is_finite, rk4_advance
 from exohil.references import build_reference
 
 FloatArray = npt.NDArray[np.float64]
+
+if TYPE_CHECKING:
+    from exohil.config import ExohilConfig
 
 
 @dataclass(frozen=True)
@@ -57,7 +60,7 @@ class SimTrace:
 
 
 def simulate(
-    cfg: ExohilConfig,
+    cfg: "ExohilConfig",
     controller_name: str | None = None,
     duration_s: float | None = None,
     controller: Controller | None = None,

@@ -22,8 +22,8 @@ import can
 
 from drives.errors import FrameError
 from drives.frame import CanFrame
-from exohil.config_loader import check_positive
-from exohil.errors import ConfigError, ExohilError
+from exohil.bus_params import BusParams
+from exohil.errors import ExohilError
 
 log = logging.getLogger(__name__)
 
@@ -32,35 +32,6 @@ EventKind = Literal["send_error", "error_frame", "receive_error", "malformed", "
 
 class TransportError(ExohilError):
     """The bus could not be opened."""
-
-
-@dataclass(frozen=True, slots=True)
-class BusParams:
-    """The ``bus:`` section: which python-can bus to open.
-
-    Attributes:
-        interface: python-can interface name (``socketcan``, ``virtual``, ``pcan``, ...).
-        channel: Channel (``can0``, ``vcan0``, a virtual bus name, ...).
-        bitrate_bps: Nominal bitrate (ignored by ``socketcan``/``virtual``: set it with ip link).
-        fd: Open the bus in CAN FD mode.
-        install_filters: Install driver/kernel filters for the configured ids.
-        receive_own_messages: Deliver our own frames back (for loopback tests only).
-    """
-
-    interface: str = "virtual"
-    channel: str = "exohil"
-    bitrate_bps: int = 1_000_000
-    fd: bool = False
-    install_filters: bool = True
-    receive_own_messages: bool = False
-
-    def __post_init__(self) -> None:
-        if self.interface not in can.VALID_INTERFACES:
-            known = ", ".join(sorted(can.VALID_INTERFACES))
-            raise ConfigError(
-                "interface", f"unknown python-can interface {self.interface!r} (known: {known})"
-            )
-        check_positive("bitrate_bps", self.bitrate_bps)
 
 
 @dataclass(slots=True)
@@ -107,6 +78,39 @@ def from_message(msg: can.Message) -> CanFrame:
     return CanFrame(msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_fd)
 
 
+def open_bus(params: BusParams, ids: Iterable[int]) -> can.BusABC:
+    """Open the python-can bus ``params`` describes, filtered to ``ids`` (if configured).
+
+    Raises:
+        TransportError: python-can could not open the bus (names interface and channel).
+    """
+    wanted = sorted(set(ids))
+    filters: list[can.typechecking.CanFilter] | None = None
+    if params.install_filters and wanted:
+        filters = [
+            {"can_id": i, "can_mask": 0x1FFFFFFF if i > 0x7FF else 0x7FF, "extended": i > 0x7FF}
+            for i in wanted
+        ]
+    try:
+        bus = can.Bus(
+            interface=params.interface,
+            channel=params.channel,
+            bitrate=params.bitrate_bps,
+            fd=params.fd,
+            receive_own_messages=params.receive_own_messages,
+            can_filters=filters,
+            ignore_config=True,
+        )
+    except (can.CanError, OSError, ValueError, ImportError) as exc:
+        raise TransportError(
+            f"cannot open CAN bus interface={params.interface!r} channel={params.channel!r}: {exc}"
+        ) from exc
+    log.info(
+        "opened CAN bus %s:%s (%d ids filtered)", params.interface, params.channel, len(wanted)
+    )
+    return bus
+
+
 @dataclass
 class Transport:
     """A python-can bus seen as batches of :class:`CanFrame`.
@@ -142,31 +146,7 @@ class Transport:
             TransportError: python-can could not open the bus (names interface and channel).
         """
         ids = frozenset(accepted_ids)
-        filters: list[can.typechecking.CanFilter] | None = None
-        if params.install_filters and ids:
-            filters = [
-                {"can_id": i, "can_mask": 0x1FFFFFFF if i > 0x7FF else 0x7FF, "extended": i > 0x7FF}
-                for i in sorted(ids)
-            ]
-        try:
-            bus = can.Bus(
-                interface=params.interface,
-                channel=params.channel,
-                bitrate=params.bitrate_bps,
-                fd=params.fd,
-                receive_own_messages=params.receive_own_messages,
-                can_filters=filters,
-                ignore_config=True,
-            )
-        except (can.CanError, OSError, ValueError, ImportError) as exc:
-            raise TransportError(
-                f"cannot open CAN bus interface={params.interface!r} "
-                f"channel={params.channel!r}: {exc}"
-            ) from exc
-        log.info(
-            "opened CAN bus %s:%s (%d ids filtered)", params.interface, params.channel, len(ids)
-        )
-        return cls(bus, ids, clock)
+        return cls(open_bus(params, ids), ids, clock)
 
     def _event(self, kind: EventKind, detail: str) -> None:
         if len(self._events) == self.max_events:

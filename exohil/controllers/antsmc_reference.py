@@ -49,7 +49,9 @@ def antsmc_step_numpy(
         cqd = np.array([-h * (2 * w1 * w2 + w2 * w2), h * w1 * w1])
     else:
         cqd = np.array([-h * (w1 * w1 + 2 * w1 * w2), h * w2 * w2])
-    g = np.array([arm.g1 * np.cos(q[0]) + arm.g2 * np.cos(q[0] + q[1]), arm.g2 * np.cos(q[0] + q[1])])
+    g = np.array(
+        [arm.g1 * np.cos(q[0]) + arm.g2 * np.cos(q[0] + q[1]), arm.g2 * np.cos(q[0] + q[1])]
+    )
     e1 = q - np.array([ref.q1_rad, ref.q2_rad])
     e2 = qdot - np.array([ref.v1_rad_s, ref.v2_rad_s])
     qdd_d = np.array([ref.a1_rad_s2, ref.a2_rad_s2])

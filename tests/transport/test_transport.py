@@ -8,8 +8,9 @@ import can
 import pytest
 
 from drives.frame import CanFrame
+from exohil.bus_params import BusParams
 from exohil.errors import ConfigError
-from exohil.transport import BusParams, Transport, TransportError
+from exohil.transport import Transport, TransportError
 
 _counter = itertools.count()
 

@@ -1,0 +1,26 @@
+# The paper's arm on a real SocketCAN bus: `exohil emulate --config config/vcan.yaml` in one
+# process, the daemon in another. Bring vcan0 up first:
+#   sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set up vcan0
+extends: paper_calibrated.yaml
+description: >-
+  Paper scenario (calibrated ANTSMC) against the plant emulator on vcan0: two MIT-protocol
+  drives (AK10-9 ranges: the paper's arm needs up to ~55 N·m at the shoulder).
+bus:
+  interface: socketcan
+  channel: vcan0
+drives:
+  protocol: mit
+  mit:
+    joints:
+      - {driver_id: 1, model: AK10-9-v1.1}
+      - {driver_id: 2, model: AK10-9-v1.1}
+    reply_id: 0
+emulator:
+  physics_rate_hz: 2000
+  seed: 1
+  drive:
+    encoder_counts_per_rev: 147456   # 14-bit encoder behind a 9:1 gearbox
+    velocity_filter_hz: 300
+    torque_limit_nm: 65
+    current_loop_time_constant_s: 0.0003
+    command_timeout_s: 0.02          # drive-side watchdog: zero torque 20 ms after the last command

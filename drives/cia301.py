@@ -1,0 +1,335 @@
+"""CANopen CiA 301 services the per-tick path needs: NMT, SYNC, heartbeat, EMCY.
+
+Hand-written, pure, stdlib only, allocation-light (precompiled :mod:`struct` layouts), because
+python-canopen runs these services on its own threads (research/peers.md §3.4; CANopenNode
+``CO_NMT_Heartbeat.h``, ``CO_Emergency.h``; python-canopen ``nmt.py``, ``emcy.py``).
+
+* NMT: COB-ID 0x000, ``[command, node_id]``, node 0 = all nodes.
+* SYNC: COB-ID 0x080, empty or one counter byte 1–240.
+* Heartbeat: COB-ID 0x700 + node, one state byte (0x00 is the boot-up message).
+* EMCY: COB-ID 0x080 + node, ``<HB5s``: error code, error register (0x1001), 5 bytes.
+"""
+
+from __future__ import annotations
+
+import enum
+import struct
+from dataclasses import dataclass
+from typing import Final
+
+from drives.canopen_ids import (
+    MAX_NODE_ID,
+    NMT_ID,
+    SYNC_ID,
+    CobFunction,
+    cob_id,
+    require_function,
+    require_length,
+)
+from drives.errors import DecodeError, EncodeError
+from drives.frame import CanFrame
+
+__all__ = [
+    "SYNC_COUNTER_MAX",
+    "SYNC_FRAME",
+    "Emcy",
+    "EmcyClass",
+    "EmcyCode",
+    "ErrorRegister",
+    "Heartbeat",
+    "NmtCommand",
+    "NmtFrame",
+    "NmtState",
+    "decode_emcy",
+    "decode_heartbeat",
+    "decode_nmt",
+    "decode_sync",
+    "emcy_class",
+    "encode_emcy",
+    "encode_heartbeat",
+    "encode_nmt",
+    "encode_sync",
+]
+
+SYNC_COUNTER_MAX: Final = 240
+"""Largest SYNC counter value (CiA 301 synchronous counter overflow value)."""
+_U16_MAX: Final = 0xFFFF
+_U8_MAX: Final = 0xFF
+_EMCY: Final = struct.Struct("<HB5s")
+"""EMCY payload: error code, error register (0x1001), 5 manufacturer-specific bytes."""
+_NMT: Final = struct.Struct("<BB")
+
+
+class NmtCommand(enum.IntEnum):
+    """NMT command specifiers (CiA 301)."""
+
+    START_REMOTE_NODE = 0x01
+    STOP_REMOTE_NODE = 0x02
+    ENTER_PRE_OPERATIONAL = 0x80
+    RESET_NODE = 0x81
+    RESET_COMMUNICATION = 0x82
+
+
+class NmtState(enum.IntEnum):
+    """NMT states as a heartbeat reports them (CiA 301)."""
+
+    BOOT_UP = 0x00
+    STOPPED = 0x04
+    OPERATIONAL = 0x05
+    PRE_OPERATIONAL = 0x7F
+
+
+@dataclass(frozen=True, slots=True)
+class NmtFrame:
+    """An NMT command.
+
+    Attributes:
+        command: The command.
+        node_id: Addressed node, 1–127, or 0 for all nodes.
+    """
+
+    command: NmtCommand
+    node_id: int
+
+
+@dataclass(frozen=True, slots=True)
+class Heartbeat:
+    """A heartbeat (or boot-up) message.
+
+    Attributes:
+        node_id: Producing node.
+        state: Its NMT state.
+    """
+
+    node_id: int
+    state: NmtState
+
+
+def encode_nmt(command: NmtCommand, node_id: int = 0) -> CanFrame:
+    """Return the NMT frame ``[command, node_id]`` (COB-ID 0x000; node 0 = all nodes).
+
+    Raises:
+        EncodeError: ``node_id`` not in 0–127.
+    """
+    if not 0 <= node_id <= MAX_NODE_ID:
+        raise EncodeError("node_id", node_id, f"must be in [0, {MAX_NODE_ID}]")
+    return CanFrame(NMT_ID, _NMT.pack(NmtCommand(command), node_id))
+
+
+def decode_nmt(frame: CanFrame) -> NmtFrame:
+    """Decode an NMT frame.
+
+    Raises:
+        DecodeError: Not COB-ID 0x000, not 2 bytes, unknown command (``"nmt_command"``), node
+            id above 127.
+    """
+    require_function(frame, CobFunction.NMT)
+    require_length(frame, _NMT.size, "NMT")
+    command, node_id = _NMT.unpack(frame.data)
+    if node_id > MAX_NODE_ID:
+        raise DecodeError("node_id", node_id, f"must be in [0, {MAX_NODE_ID}]")
+    try:
+        return NmtFrame(NmtCommand(command), node_id)
+    except ValueError:
+        raise DecodeError("nmt_command", command, "unknown NMT command") from None
+
+
+SYNC_FRAME: Final = CanFrame(SYNC_ID, b"")
+"""The empty SYNC frame (shared, immutable)."""
+
+
+def encode_sync(counter: int | None = None) -> CanFrame:
+    """Return a SYNC frame: empty, or carrying the counter 1–240.
+
+    Raises:
+        EncodeError: ``counter`` not in 1–240.
+    """
+    if counter is None:
+        return SYNC_FRAME
+    if not 1 <= counter <= SYNC_COUNTER_MAX:
+        raise EncodeError("sync_counter", counter, f"must be in [1, {SYNC_COUNTER_MAX}]")
+    return CanFrame(SYNC_ID, bytes((counter,)))
+
+
+def decode_sync(frame: CanFrame) -> int | None:
+    """Decode a SYNC frame; returns its counter, or None for an empty SYNC.
+
+    Raises:
+        DecodeError: Not COB-ID 0x080, longer than 1 byte, counter not in 1–240.
+    """
+    require_function(frame, CobFunction.SYNC)
+    if len(frame.data) > 1:
+        raise DecodeError("length", len(frame.data), "SYNC is 0 or 1 bytes")
+    if not frame.data:
+        return None
+    counter = frame.data[0]
+    if not 1 <= counter <= SYNC_COUNTER_MAX:
+        raise DecodeError("sync_counter", counter, f"must be in [1, {SYNC_COUNTER_MAX}]")
+    return counter
+
+
+def encode_heartbeat(node_id: int, state: NmtState) -> CanFrame:
+    """Return the heartbeat of ``node_id`` (state BOOT_UP is the boot-up message).
+
+    Raises:
+        EncodeError: ``node_id`` not in 1–127.
+    """
+    return CanFrame(cob_id(CobFunction.HEARTBEAT, node_id), bytes((NmtState(state),)))
+
+
+def decode_heartbeat(frame: CanFrame) -> Heartbeat:
+    """Decode a heartbeat or boot-up frame.
+
+    Raises:
+        DecodeError: Not 0x701–0x77F, not 1 byte, unknown state (``"nmt_state"``, including a
+            set node-guarding toggle bit: node guarding is not supported).
+    """
+    node_id = require_function(frame, CobFunction.HEARTBEAT)
+    require_length(frame, 1, "a heartbeat")
+    try:
+        return Heartbeat(node_id, NmtState(frame.data[0]))
+    except ValueError:
+        raise DecodeError("nmt_state", frame.data[0], "unknown NMT state") from None
+
+
+class EmcyCode(enum.IntEnum):
+    """EMCY error codes (CiA 301; CANopenNode ``CO_Emergency.h``).
+
+    Drives send more specific codes within these classes (e.g. 0x2310); classify any code with
+    :func:`emcy_class`.
+    """
+
+    NO_ERROR = 0x0000
+    """Error reset or no error: all errors of the node are gone."""
+    GENERIC = 0x1000
+    CURRENT = 0x2000
+    CURRENT_DEVICE_INPUT = 0x2100
+    CURRENT_INSIDE_DEVICE = 0x2200
+    CURRENT_DEVICE_OUTPUT = 0x2300
+    VOLTAGE = 0x3000
+    MAINS_VOLTAGE = 0x3100
+    VOLTAGE_INSIDE_DEVICE = 0x3200
+    OUTPUT_VOLTAGE = 0x3300
+    TEMPERATURE = 0x4000
+    AMBIENT_TEMPERATURE = 0x4100
+    DEVICE_TEMPERATURE = 0x4200
+    DEVICE_HARDWARE = 0x5000
+    DEVICE_SOFTWARE = 0x6000
+    ADDITIONAL_MODULES = 0x7000
+    MONITORING = 0x8000
+    COMMUNICATION = 0x8100
+    CAN_OVERRUN = 0x8110
+    CAN_ERROR_PASSIVE = 0x8120
+    HEARTBEAT_ERROR = 0x8130
+    """Life guard or heartbeat consumer timeout: the drive lost the master."""
+    RECOVERED_FROM_BUS_OFF = 0x8140
+    CAN_ID_COLLISION = 0x8150
+    PROTOCOL_ERROR = 0x8200
+    PDO_LENGTH_ERROR = 0x8210
+    PDO_LENGTH_EXCEEDED = 0x8220
+    UNEXPECTED_SYNC_LENGTH = 0x8240
+    RPDO_TIMEOUT = 0x8250
+    EXTERNAL = 0x9000
+    ADDITIONAL_FUNCTIONS = 0xF000
+    DEVICE_SPECIFIC = 0xFF00
+
+
+class EmcyClass(enum.Enum):
+    """Error code classes of CiA 301 (by the code's top bits)."""
+
+    NO_ERROR = "no_error"
+    GENERIC = "generic"
+    CURRENT = "current"
+    VOLTAGE = "voltage"
+    TEMPERATURE = "temperature"
+    DEVICE_HARDWARE = "device_hardware"
+    DEVICE_SOFTWARE = "device_software"
+    ADDITIONAL_MODULES = "additional_modules"
+    MONITORING = "monitoring"
+    EXTERNAL = "external"
+    ADDITIONAL_FUNCTIONS = "additional_functions"
+    DEVICE_SPECIFIC = "device_specific"
+    RESERVED = "reserved"
+
+
+_EMCY_CLASS_BY_NIBBLE: Final = (
+    EmcyClass.NO_ERROR, EmcyClass.GENERIC, EmcyClass.CURRENT, EmcyClass.VOLTAGE,
+    EmcyClass.TEMPERATURE, EmcyClass.DEVICE_HARDWARE, EmcyClass.DEVICE_SOFTWARE,
+    EmcyClass.ADDITIONAL_MODULES, EmcyClass.MONITORING, EmcyClass.EXTERNAL,
+)  # fmt: skip
+
+
+def emcy_class(error_code: int) -> EmcyClass:
+    """Return the CiA 301 class of an EMCY error code (0x00xx, 0x10xx, 0x2xxx … 0xFFxx)."""
+    high_byte = (error_code >> 8) & 0xFF
+    nibble = high_byte >> 4
+    if nibble == 0:
+        return EmcyClass.NO_ERROR if high_byte == 0 else EmcyClass.RESERVED
+    if nibble == 1:
+        return EmcyClass.GENERIC if high_byte == 0x10 else EmcyClass.RESERVED
+    if nibble < len(_EMCY_CLASS_BY_NIBBLE):
+        return _EMCY_CLASS_BY_NIBBLE[nibble]
+    if high_byte == 0xF0:
+        return EmcyClass.ADDITIONAL_FUNCTIONS
+    if high_byte == 0xFF:
+        return EmcyClass.DEVICE_SPECIFIC
+    return EmcyClass.RESERVED
+
+
+class ErrorRegister(enum.IntFlag):
+    """Error register, 0x1001 (CiA 301); sent in every EMCY."""
+
+    GENERIC = 0x01
+    CURRENT = 0x02
+    VOLTAGE = 0x04
+    TEMPERATURE = 0x08
+    COMMUNICATION = 0x10
+    DEVICE_PROFILE = 0x20
+    RESERVED = 0x40
+    MANUFACTURER = 0x80
+
+
+@dataclass(frozen=True, slots=True)
+class Emcy:
+    """An emergency message.
+
+    Attributes:
+        node_id: Producing node, 1–127.
+        error_code: CiA 301 error code (:class:`EmcyCode` or drive specific), 0 = error reset.
+        error_register: Value of 0x1001 (:class:`ErrorRegister` bits).
+        manufacturer_data: The 5 manufacturer-specific bytes.
+    """
+
+    node_id: int
+    error_code: int
+    error_register: int = 0
+    manufacturer_data: bytes = bytes(5)
+
+
+def encode_emcy(emcy: Emcy) -> CanFrame:
+    """Return the EMCY frame (COB-ID 0x080 + node, ``<HB5s``).
+
+    Raises:
+        EncodeError: Node id, error code (u16), error register (u8) out of range, or
+            manufacturer data not 5 bytes.
+    """
+    if not 0 <= emcy.error_code <= _U16_MAX:
+        raise EncodeError("error_code", emcy.error_code, "must be an unsigned 16-bit code")
+    if not 0 <= emcy.error_register <= _U8_MAX:
+        raise EncodeError("error_register", emcy.error_register, "must be an unsigned byte")
+    if len(emcy.manufacturer_data) != 5:
+        raise EncodeError("manufacturer_data", emcy.manufacturer_data, "must be 5 bytes")
+    data = _EMCY.pack(emcy.error_code, emcy.error_register, emcy.manufacturer_data)
+    return CanFrame(cob_id(CobFunction.EMCY, emcy.node_id), data)
+
+
+def decode_emcy(frame: CanFrame) -> Emcy:
+    """Decode an EMCY frame.
+
+    Raises:
+        DecodeError: Not 0x081–0x0FF, or not 8 bytes.
+    """
+    node_id = require_function(frame, CobFunction.EMCY)
+    require_length(frame, _EMCY.size, "EMCY")
+    code, register, manufacturer = _EMCY.unpack(frame.data)
+    return Emcy(node_id, code, register, manufacturer)

@@ -1,0 +1,106 @@
+"""The ``drives:`` config section and the codec it builds (composition-root helper).
+
+MIT motor presets (field ranges per motor model and firmware) live in
+``config/motors/mit.yaml``; a joint names its model and the codec gets that model's ranges.
+Errors from the ``drives`` package's own validation are re-raised as
+:class:`~exohil.errors.ConfigError` with the dotted key.
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import yaml
+
+from drives.codec import DriveCodec, OutOfRange
+from drives.errors import DriveConfigError
+from drives.mit import MitCodec, MitDrive, mit_presets_from_dict
+from exohil.errors import ConfigError
+
+
+@dataclass(frozen=True, slots=True)
+class MitJoint:
+    """One joint's MIT drive: its CAN id and its motor model (a preset name)."""
+
+    driver_id: int
+    model: str
+
+
+@dataclass(frozen=True, slots=True)
+class MitBusParams:
+    """The ``drives.mit`` section.
+
+    Attributes:
+        joints: Shoulder and elbow drives.
+        reply_id: Arbitration id the drives reply on (the "master" id; None: their own id).
+        on_out_of_range: ``clamp`` (counted) or ``raise`` for finite out-of-range commands.
+        presets_file: Motor presets: an absolute path, or relative to the config file's
+            folder, or else to the shipped ``config/`` folder.
+    """
+
+    joints: tuple[MitJoint, MitJoint] = (MitJoint(1, "AK10-9-v1.1"), MitJoint(2, "AK10-9-v1.1"))
+    reply_id: int | None = 0
+    on_out_of_range: Literal["clamp", "raise"] = "clamp"
+    presets_file: str = "motors/mit.yaml"
+
+
+@dataclass(frozen=True, slots=True)
+class DrivesParams:
+    """The ``drives:`` section: which protocol the two drives speak, and its settings."""
+
+    protocol: Literal["mit"] = "mit"
+    mit: MitBusParams = field(default_factory=MitBusParams)
+
+
+def _load_yaml(path: Path, key: str) -> object:
+    try:
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(key, f"cannot read {path}: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(key, f"{path}: invalid YAML: {exc}") from exc
+
+
+def _presets_path(name: str, config_dir: Path) -> Path:
+    """``name`` if absolute, else beside the config file, else in the shipped ``config/``."""
+    candidate = config_dir / name
+    if candidate.is_file() or Path(name).is_absolute():
+        return candidate
+    shipped = Path(__file__).resolve().parent.parent / "config" / name
+    return shipped if shipped.is_file() else candidate
+
+
+def build_mit_codec(params: MitBusParams, config_dir: Path) -> MitCodec:
+    """Resolve the presets and build the MIT codec.
+
+    Raises:
+        ConfigError: unknown model, unreadable presets file, or an invalid id/range, with the
+            dotted key (``drives.mit.joints[1].model``, ...).
+    """
+    path = _presets_path(params.presets_file, config_dir)
+    try:
+        presets = mit_presets_from_dict(_load_yaml(path, "drives.mit.presets_file"))
+    except DriveConfigError as exc:
+        raise ConfigError("drives.mit.presets_file", f"{path}: {exc}") from exc
+    drives = []
+    for i, joint in enumerate(params.joints):
+        preset = presets.get(joint.model)
+        if preset is None:
+            known = ", ".join(sorted(presets))
+            raise ConfigError(
+                f"drives.mit.joints[{i}].model",
+                f"unknown motor model {joint.model!r} (presets in {path}: {known})",
+            )
+        drives.append(MitDrive(joint.driver_id, preset.ranges, preset.reply_bytes))
+    try:
+        return MitCodec(
+            drives, reply_id=params.reply_id, out_of_range=OutOfRange(params.on_out_of_range)
+        )
+    except DriveConfigError as exc:
+        key = exc.field.replace("drives[", "joints[")
+        raise ConfigError(f"drives.mit.{key}", exc.reason) from exc
+
+
+def build_codec(params: DrivesParams, config_dir: Path) -> DriveCodec:
+    """Build the codec of the configured protocol."""
+    return build_mit_codec(params.mit, config_dir)

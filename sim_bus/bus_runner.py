@@ -1,0 +1,108 @@
+"""The emulator's imperative shell: connects a :class:`PlantEmulator` to a python-can bus.
+
+* **Lockstep** (:meth:`BusRunner.service`): the caller advances the emulation one control
+  period at a time; deterministic on python-can's ``virtual`` bus (tests, faster than real
+  time).
+* **Real time** (:meth:`BusRunner.run_realtime`): its own loop on the monotonic clock with
+  absolute deadlines at the physics rate, until a stop event is set (``exohil emulate``
+  runs this in its own process; tests run it in a thread).
+"""
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+
+import can
+
+from drives.errors import FrameError
+from exohil.transport import from_message, to_message
+from sim_bus.emulator import ErrorFrame, PlantEmulator
+
+log = logging.getLogger(__name__)
+
+
+class BusRunner:
+    """Moves frames between a python-can bus and the emulator.
+
+    Args:
+        emulator: The emulator (owned by the caller).
+        bus: An open bus (owned by the caller; not shut down here).
+        lock: Held while the emulator is touched, so fault injection from another thread
+            (the bench control path) is safe during a real-time run.
+    """
+
+    def __init__(
+        self, emulator: PlantEmulator, bus: can.BusABC, lock: "threading.Lock | None" = None
+    ) -> None:
+        self.emulator = emulator
+        self.bus = bus
+        self.lock = lock or threading.Lock()
+        self.malformed_rx = 0
+        self.send_errors = 0
+
+    def poll(self) -> int:
+        """Hand every frame waiting on the bus to the emulator; return how many."""
+        count = 0
+        while True:
+            msg = self.bus.recv(timeout=0.0)
+            if msg is None:
+                return count
+            if msg.is_error_frame:
+                continue
+            try:
+                frame = from_message(msg)
+            except FrameError:
+                self.malformed_rx += 1
+                continue
+            self.emulator.receive(frame)
+            count += 1
+
+    def flush(self) -> int:
+        """Send every frame the emulator has due; return how many were sent."""
+        sent = 0
+        for frame in self.emulator.take_outbound():
+            if isinstance(frame, ErrorFrame):
+                msg = can.Message(is_error_frame=True, arbitration_id=0x004, data=b"\x00" * 8)
+            else:
+                msg = to_message(frame)
+            try:
+                self.bus.send(msg, timeout=0.0)
+            except (can.CanError, OSError) as exc:
+                self.send_errors += 1
+                log.warning("emulator: send failed: %s", exc)
+            else:
+                sent += 1
+        return sent
+
+    def service(self, dt_s: float) -> None:
+        """Lockstep: take the daemon's frames, advance ``dt_s``, send what is due."""
+        with self.lock:
+            self.poll()
+            self.emulator.advance(dt_s)
+            self.flush()
+
+    def run_realtime(
+        self,
+        stop: threading.Event,
+        period_s: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> int:
+        """Run on the wall clock until ``stop`` is set; return the number of late periods.
+
+        Each period: sleep to the next absolute deadline, take frames, advance, send due
+        frames. The plant keeps physical time: after a late wake-up it is advanced by every
+        period that elapsed (in physics steps), and the lateness is counted.
+        """
+        period = period_s if period_s is not None else self.emulator.physics_period_s
+        late = 0
+        due = clock() + period
+        while not stop.is_set():
+            remaining = due - clock()
+            if remaining > 0.0:
+                stop.wait(remaining)
+            elapsed_periods = 1 + max(0, int((clock() - due) / period))
+            late += elapsed_periods - 1
+            self.service(elapsed_periods * period)
+            due += elapsed_periods * period
+        return late

@@ -1,0 +1,49 @@
+"""The ``emulator:`` config section."""
+
+from dataclasses import dataclass, field
+
+from exohil.config_loader import check_non_negative, check_positive
+from exohil.errors import ConfigError
+from sim_bus.drive_physics import DrivePhysicsParams
+from sim_bus.faults import FaultParams
+
+
+@dataclass(frozen=True, slots=True)
+class MitEmulationParams:
+    """MIT firmware behaviour.
+
+    Attributes:
+        zero_silence_s: After "set zero" the drive does not communicate for this long (~1 s).
+        boot_time_s: A rebooting drive is silent for this long.
+    """
+
+    zero_silence_s: float = 1.0
+    boot_time_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        check_non_negative("zero_silence_s", self.zero_silence_s)
+        check_non_negative("boot_time_s", self.boot_time_s)
+
+
+@dataclass(frozen=True, slots=True)
+class EmulatorParams:
+    """How the plant emulator behaves.
+
+    Attributes:
+        physics_rate_hz: Rate of the emulated drives' loops and of the RK4 physics step.
+        seed: Seed of the emulator's random generator (noise, drops, jitter, babble).
+        drive: Realism of each drive (encoder, velocity estimate, noise, torque loop, watchdog).
+        faults: Faults present from the start.
+        mit: MIT firmware behaviour.
+    """
+
+    physics_rate_hz: float = 2000.0
+    seed: int = 1
+    drive: DrivePhysicsParams = field(default_factory=DrivePhysicsParams)
+    faults: FaultParams = field(default_factory=FaultParams)
+    mit: MitEmulationParams = field(default_factory=MitEmulationParams)
+
+    def __post_init__(self) -> None:
+        check_positive("physics_rate_hz", self.physics_rate_hz)
+        if self.physics_rate_hz > 50_000:
+            raise ConfigError("physics_rate_hz", "must be <= 50000")

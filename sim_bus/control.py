@@ -1,0 +1,160 @@
+"""Fault-injection commands for a running emulator (the bench control path).
+
+A command is a JSON object; :func:`apply_command` validates it and applies it to the
+emulator, returning a JSON-able reply. Joints are numbered 1 (shoulder) and 2 (elbow) here,
+as a person at the bench names them. Commands:
+
+================  ==========================================  ================================
+``fault``         other keys                                  effect
+================  ==========================================  ================================
+stuck_encoder     joint, on (default true)                    freeze the reported position
+encoder_jump      joint, delta_rad                            encoder jumps by delta_rad
+drive_fault       joint, kind (over_temperature |             the drive faults (``none`` clears)
+                  over_current | under_voltage | none)
+silent            joint, on (default true)                    drive stops receiving and sending
+reboot            joint                                       drive power-cycles
+link              drop_rate_to_drive, drop_rate_to_daemon,    replaces the link faults
+                  latency_s, jitter_s, duplicate_rate
+babble            rate_hz                                     garbage frames on the drives' ids
+error_frames      rate_hz                                     error frames (virtual bus only)
+clear             (none)                                      every fault above cleared
+status            (none)                                      counters and active faults
+================  ==========================================  ================================
+"""
+
+import math
+from collections.abc import Mapping
+
+from exohil.errors import ConfigError, ExohilError
+from sim_bus.emulator import PlantEmulator
+from sim_bus.faults import DriveFault, LinkFaults
+
+
+class ControlError(ExohilError):
+    """A fault-injection command is malformed; the message names the offending key."""
+
+
+def _joint(cmd: Mapping[str, object], n_joints: int) -> int:
+    joint = cmd.get("joint")
+    if isinstance(joint, bool) or not isinstance(joint, int) or not 1 <= joint <= n_joints:
+        raise ControlError(f"joint: must be an integer in 1..{n_joints}, got {joint!r}")
+    return joint - 1
+
+
+def _number(cmd: Mapping[str, object], key: str, default: float | None = None) -> float:
+    value = cmd.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ControlError(f"{key}: must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _flag(cmd: Mapping[str, object]) -> bool:
+    value = cmd.get("on", True)
+    if not isinstance(value, bool):
+        raise ControlError(f"on: must be true or false, got {value!r}")
+    return value
+
+
+def status(emulator: PlantEmulator) -> dict[str, object]:
+    """Counters and active faults of ``emulator``."""
+    s = emulator.stats
+    return {
+        "t_s": emulator.now_s,
+        "frames": {
+            "rx": s.rx,
+            "tx": s.tx,
+            "dropped_to_drive": s.dropped_to_drive,
+            "dropped_to_daemon": s.dropped_to_daemon,
+            "duplicated": s.duplicated,
+            "babble": s.babble,
+            "error_frames": s.error_frames,
+        },
+        "joints": [
+            {
+                "joint": d.hw.joint + 1,
+                "fault": d.hw.fault.value,
+                "stuck_encoder": d.hw.stuck_encoder,
+                "silent": d.hw.silent,
+                "applied_torque_nm": d.hw.actuator.applied_nm,
+                "watchdog_trips": d.hw.watchdog_trips,
+                "malformed_rx": d.hw.malformed_rx,
+            }
+            for d in emulator.drives
+        ],
+        "link": {
+            "drop_rate_to_drive": emulator.link.drop_rate_to_drive,
+            "drop_rate_to_daemon": emulator.link.drop_rate_to_daemon,
+            "latency_s": emulator.link.latency_s,
+            "jitter_s": emulator.link.jitter_s,
+            "duplicate_rate": emulator.link.duplicate_rate,
+        },
+        "babble_rate_hz": emulator.babble_rate_hz,
+        "error_frame_rate_hz": emulator.error_frame_rate_hz,
+    }
+
+
+def apply_command(emulator: PlantEmulator, cmd: object) -> dict[str, object]:
+    """Validate and apply one command; return ``{"ok": true, ...}``.
+
+    Raises:
+        ControlError: unknown command or a bad key; nothing was changed.
+    """
+    if not isinstance(cmd, Mapping):
+        raise ControlError(f"a command is a JSON object, got {type(cmd).__name__}")
+    kind = cmd.get("fault")
+    n = len(emulator.drives)
+    if kind == "status":
+        return {"ok": True, "status": status(emulator)}
+    if kind == "stuck_encoder":
+        emulator.set_stuck_encoder(_joint(cmd, n), _flag(cmd))
+    elif kind == "encoder_jump":
+        emulator.encoder_jump(_joint(cmd, n), _number(cmd, "delta_rad"))
+    elif kind == "drive_fault":
+        joint = _joint(cmd, n)
+        try:
+            fault = DriveFault(cmd.get("kind"))
+        except ValueError:
+            names = ", ".join(f.value for f in DriveFault)
+            raise ControlError(f"kind: must be one of {names}, got {cmd.get('kind')!r}") from None
+        emulator.set_drive_fault(joint, fault)
+    elif kind == "silent":
+        emulator.set_silent(_joint(cmd, n), _flag(cmd))
+    elif kind == "reboot":
+        emulator.reboot(_joint(cmd, n))
+    elif kind == "link":
+        keys = (
+            "drop_rate_to_drive",
+            "drop_rate_to_daemon",
+            "latency_s",
+            "jitter_s",
+            "duplicate_rate",
+        )
+        unknown = sorted(set(cmd) - {"fault", *keys})
+        if unknown:
+            raise ControlError(f"{unknown[0]}: unknown key (known: {', '.join(keys)})")
+        try:
+            link = LinkFaults(**{k: _number(cmd, k, 0.0) for k in keys})
+        except ConfigError as exc:
+            raise ControlError(str(exc)) from exc
+        emulator.set_link_faults(link)
+    elif kind == "babble":
+        emulator.set_babble(max(0.0, _number(cmd, "rate_hz")))
+    elif kind == "error_frames":
+        emulator.set_error_frames(max(0.0, _number(cmd, "rate_hz")))
+    elif kind == "clear":
+        clear_faults(emulator)
+    else:
+        raise ControlError(f"fault: unknown command {kind!r}")
+    return {"ok": True, "applied": kind}
+
+
+def clear_faults(emulator: PlantEmulator) -> None:
+    """Clear every injected fault (a rebooted drive stays in its initial state)."""
+    emulator.set_link_faults(LinkFaults())
+    emulator.set_babble(0.0)
+    emulator.set_error_frames(0.0)
+    for joint in range(len(emulator.drives)):
+        emulator.set_stuck_encoder(joint, False)
+        emulator.set_silent(joint, False)
+        if emulator.drives[joint].hw.fault is not DriveFault.NONE:
+            emulator.set_drive_fault(joint, DriveFault.NONE)

@@ -1,0 +1,126 @@
+"""What a real drive adds between the command and the joint, and between the joint and the reply.
+
+Pure and deterministic (time steps and the random generator are passed in):
+
+* encoder quantisation to ``encoder_counts_per_rev`` and the drive's own velocity estimate
+  (counts differentiated over a physics step, first-order low-pass at ``velocity_filter_hz``);
+* optional Gaussian sensor noise on the reported position and velocity;
+* a first-order current (torque) loop lag with time constant ``current_loop_time_constant_s``
+  and saturation at ``torque_limit_nm`` (saturations are counted);
+* the drive-side command watchdog real firmware has: no command for ``command_timeout_s`` →
+  torque to zero until the next command (default on).
+"""
+
+import math
+import random
+from dataclasses import dataclass
+
+from exohil.config_loader import check_non_negative, check_positive
+from exohil.errors import ConfigError
+
+
+@dataclass(frozen=True, slots=True)
+class DrivePhysicsParams:
+    """Realism of one emulated drive (the ``emulator.drive`` config section).
+
+    Attributes:
+        encoder_counts_per_rev: Encoder resolution at the joint (e.g. 14-bit × 9:1 = 147456).
+        velocity_filter_hz: Cut-off of the drive's velocity estimate low-pass.
+        position_noise_rad: Standard deviation of reported-position noise (0: none).
+        velocity_noise_rad_s: Standard deviation of reported-velocity noise (0: none).
+        torque_limit_nm: The drive saturates applied torque at ± this.
+        current_loop_time_constant_s: First-order lag of the torque loop (0: instantaneous).
+        command_timeout_s: Drive-side watchdog: torque → 0 when no command arrived within this
+            time; None disables it (not recommended).
+    """
+
+    encoder_counts_per_rev: int = 147456
+    velocity_filter_hz: float = 300.0
+    position_noise_rad: float = 0.0
+    velocity_noise_rad_s: float = 0.0
+    torque_limit_nm: float = 50.0
+    current_loop_time_constant_s: float = 0.0003
+    command_timeout_s: float | None = 0.02
+
+    def __post_init__(self) -> None:
+        if self.encoder_counts_per_rev < 4:
+            raise ConfigError("encoder_counts_per_rev", "must be >= 4")
+        check_positive("velocity_filter_hz", self.velocity_filter_hz)
+        check_non_negative("position_noise_rad", self.position_noise_rad)
+        check_non_negative("velocity_noise_rad_s", self.velocity_noise_rad_s)
+        check_positive("torque_limit_nm", self.torque_limit_nm)
+        check_non_negative("current_loop_time_constant_s", self.current_loop_time_constant_s)
+        if self.command_timeout_s is not None:
+            check_positive("command_timeout_s", self.command_timeout_s)
+
+
+class JointSensor:
+    """Encoder counts and the drive's velocity estimate for one joint."""
+
+    __slots__ = ("_alpha_per_s", "_counts", "_rad_per_count", "_velocity_rad_s")
+
+    def __init__(self, p: DrivePhysicsParams, position_rad: float) -> None:
+        self._rad_per_count = 2.0 * math.pi / p.encoder_counts_per_rev
+        self._alpha_per_s = 2.0 * math.pi * p.velocity_filter_hz
+        self._counts = round(position_rad / self._rad_per_count)
+        self._velocity_rad_s = 0.0
+
+    def update(self, position_rad: float, dt_s: float) -> None:
+        """Sample the true joint angle after a physics step of ``dt_s``."""
+        counts = round(position_rad / self._rad_per_count)
+        raw = (counts - self._counts) * self._rad_per_count / dt_s
+        blend = 1.0 - math.exp(-self._alpha_per_s * dt_s)
+        self._velocity_rad_s += blend * (raw - self._velocity_rad_s)
+        self._counts = counts
+
+    @property
+    def counts(self) -> int:
+        """Encoder count (at the joint)."""
+        return self._counts
+
+    @property
+    def position_rad(self) -> float:
+        """Quantised position."""
+        return self._counts * self._rad_per_count
+
+    @property
+    def velocity_rad_s(self) -> float:
+        """The drive's velocity estimate."""
+        return self._velocity_rad_s
+
+    def jump(self, delta_rad: float) -> None:
+        """Shift the encoder by ``delta_rad`` (fault injection: encoder jump)."""
+        self._counts += round(delta_rad / self._rad_per_count)
+
+
+class TorqueActuator:
+    """First-order torque loop with saturation for one joint."""
+
+    __slots__ = ("_limit_nm", "_tau_s", "applied_nm", "saturations")
+
+    def __init__(self, p: DrivePhysicsParams) -> None:
+        self._limit_nm = p.torque_limit_nm
+        self._tau_s = p.current_loop_time_constant_s
+        self.applied_nm = 0.0
+        self.saturations = 0
+
+    def step(self, demand_nm: float, dt_s: float) -> float:
+        """Advance the torque loop by ``dt_s`` towards ``demand_nm``; return the applied torque."""
+        limit = self._limit_nm
+        if demand_nm > limit or demand_nm < -limit:
+            self.saturations += 1
+            demand_nm = math.copysign(limit, demand_nm)
+        if self._tau_s > 0.0:
+            self.applied_nm += (1.0 - math.exp(-dt_s / self._tau_s)) * (demand_nm - self.applied_nm)
+        else:
+            self.applied_nm = demand_nm
+        return self.applied_nm
+
+    def reset(self) -> None:
+        """Zero the torque at once (drive disabled, rebooted or faulted)."""
+        self.applied_nm = 0.0
+
+
+def noisy(value: float, sigma: float, rng: random.Random) -> float:
+    """``value`` plus Gaussian noise of standard deviation ``sigma`` (no draw when 0)."""
+    return value + rng.gauss(0.0, sigma) if sigma > 0.0 else value

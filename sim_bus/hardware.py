@@ -1,0 +1,94 @@
+"""The protocol-independent half of one emulated drive: sensor, torque loop, fault state."""
+
+import random
+
+from sim_bus.drive_physics import DrivePhysicsParams, JointSensor, TorqueActuator, noisy
+from sim_bus.faults import DriveFault
+
+#: Motor temperature the emulated drives report when healthy and when over-temperature, °C.
+NORMAL_TEMPERATURE_C = 35.0
+OVER_TEMPERATURE_C = 95.0
+
+
+class DriveHardware:
+    """Sensor, actuator and fault state of one joint's drive (mutable, no I/O).
+
+    Attributes:
+        joint: Joint index.
+        params: Physics parameters.
+        sensor: Encoder and velocity estimate.
+        actuator: Torque loop.
+        fault: Active drive fault.
+        stuck_encoder: Reported position frozen.
+        silent: Neither receives nor sends.
+        silent_until_s: Also silent until this time (zeroing, booting).
+        last_command_s: Time of the last torque command (for the watchdog), or None.
+        malformed_rx: Frames addressed to this drive that it could not decode.
+    """
+
+    def __init__(
+        self, joint: int, params: DrivePhysicsParams, position_rad: float, rng: random.Random
+    ) -> None:
+        self.joint = joint
+        self.params = params
+        self.rng = rng
+        self.sensor = JointSensor(params, position_rad)
+        self.actuator = TorqueActuator(params)
+        self.fault = DriveFault.NONE
+        self.stuck_encoder = False
+        self.silent = False
+        self.silent_until_s = 0.0
+        self.last_command_s: float | None = None
+        self.malformed_rx = 0
+        self.watchdog_trips = 0
+        self._stuck_position_rad = 0.0
+        self._watchdog_tripped = False
+
+    def is_silent(self, t_s: float) -> bool:
+        """True when the drive neither receives nor sends at ``t_s``."""
+        return self.silent or t_s < self.silent_until_s
+
+    def set_stuck(self, stuck: bool) -> None:
+        """Freeze (or release) the reported position."""
+        self.stuck_encoder = stuck
+        self._stuck_position_rad = self.sensor.position_rad
+
+    def measured(self) -> tuple[float, float]:
+        """Position and velocity as the drive reports them (quantised, noisy, maybe stuck)."""
+        p = self.params
+        if self.stuck_encoder:
+            return self._stuck_position_rad, 0.0
+        return (
+            noisy(self.sensor.position_rad, p.position_noise_rad, self.rng),
+            noisy(self.sensor.velocity_rad_s, p.velocity_noise_rad_s, self.rng),
+        )
+
+    def temperature_c(self) -> float:
+        """Reported motor temperature."""
+        return (
+            OVER_TEMPERATURE_C
+            if self.fault is DriveFault.OVER_TEMPERATURE
+            else NORMAL_TEMPERATURE_C
+        )
+
+    def watchdog_expired(self, t_s: float) -> bool:
+        """Drive-side command watchdog: no command within ``command_timeout_s``."""
+        timeout = self.params.command_timeout_s
+        if timeout is None or self.last_command_s is None:
+            return False
+        expired = t_s - self.last_command_s > timeout
+        if expired and not self._watchdog_tripped:
+            self.watchdog_trips += 1
+        self._watchdog_tripped = expired
+        return expired
+
+    def command_received(self, t_s: float) -> None:
+        """Note a torque command at ``t_s`` (feeds the watchdog)."""
+        self.last_command_s = t_s
+
+    def reset(self) -> None:
+        """Back to the power-on state (reboot): torque off, no command, no fault."""
+        self.actuator.reset()
+        self.fault = DriveFault.NONE
+        self.last_command_s = None
+        self._watchdog_tripped = False

@@ -1,0 +1,435 @@
+"""The safety supervisor: a pure function with the last word on torque, every tick.
+
+``supervise(params, state, tick) -> (decision, state)``. The checks are a table
+(:data:`CHECKS`): each names its fault kind, the function that detects it and the documented
+reaction. Every trip's reaction is the same — **safe stop**: zero torque (with drive damping
+where the protocol allows it), then disable, keep reading and reporting, latched until an
+explicit reset (the daemon's mode table carries that out). Besides the trips, the supervisor
+shapes torque every tick: soft position limits push torque back toward the safe side, torque
+is clamped per joint (counted) and slew-rate limited.
+
+Detection targets at 1 kHz are in ``docs/safety.md`` (the fault-injection tests read them from
+there).
+"""
+
+import enum
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+from exohil.config_loader import check_positive
+from exohil.errors import ConfigError
+
+Pair = tuple[float, float]
+
+
+class FaultKind(enum.Enum):
+    """Why the daemon is in safe stop."""
+
+    NON_FINITE = "non_finite"
+    POSITION_HARD_LIMIT = "position_hard_limit"
+    VELOCITY_LIMIT = "velocity_limit"
+    STALE_FEEDBACK = "stale_feedback"
+    DRIVE_FAULT = "drive_fault"
+    DRIVE_STATE = "drive_state"
+    STUCK_ENCODER = "stuck_encoder"
+    POSITION_JUMP = "position_jump"
+    LOOP_OVERRUN = "loop_overrun"
+    BUS_ERROR = "bus_error"
+    MALFORMED_FRAMES = "malformed_frames"
+    CONTROLLER_DIVERGENCE = "controller_divergence"
+    OPERATOR_ESTOP = "operator_estop"
+    DISCOVERY = "discovery"
+    EXCEPTION = "exception"
+
+
+@dataclass(frozen=True, slots=True)
+class JointLimits:
+    """Limits of one joint (rad, rad/s, N·m).
+
+    Attributes:
+        position_hard_rad: Leaving [min, max] is a fault.
+        position_soft_rad: Beyond [min, max] (inside the hard limits) torque pushing further out
+            is removed and a spring of ``soft_stiffness_nm_per_rad`` pulls back.
+        soft_stiffness_nm_per_rad: Virtual-wall stiffness beyond the soft limits.
+        velocity_max_rad_s: |q̇| above this is a fault.
+        torque_max_nm: Commanded |τ| is clamped here (counted).
+        torque_slew_nm_per_s: Commanded torque changes by at most this per second.
+    """
+
+    position_hard_rad: Pair = (-3.2, 3.2)
+    position_soft_rad: Pair = (-3.0, 3.0)
+    soft_stiffness_nm_per_rad: float = 50.0
+    velocity_max_rad_s: float = 6.0
+    torque_max_nm: float = 60.0
+    torque_slew_nm_per_s: float = 20000.0
+
+    def __post_init__(self) -> None:
+        hard, soft = self.position_hard_rad, self.position_soft_rad
+        if not hard[0] < hard[1]:
+            raise ConfigError("position_hard_rad", "min must be < max")
+        if not hard[0] <= soft[0] < soft[1] <= hard[1]:
+            raise ConfigError("position_soft_rad", "must lie inside position_hard_rad, min < max")
+        check_positive("soft_stiffness_nm_per_rad", self.soft_stiffness_nm_per_rad)
+        check_positive("velocity_max_rad_s", self.velocity_max_rad_s)
+        check_positive("torque_max_nm", self.torque_max_nm)
+        check_positive("torque_slew_nm_per_s", self.torque_slew_nm_per_s)
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyParams:
+    """The ``safety:`` config section.
+
+    Attributes:
+        joints: Limits of the shoulder and the elbow.
+        stale_ticks: No fresh feedback from a drive for more than this many ticks is a fault.
+        overrun_streak: This many consecutive late ticks is a fault.
+        malformed_per_window: More malformed/undecodable frames than this within
+            ``malformed_window_ticks`` is a fault.
+        malformed_window_ticks: Window of the malformed-frame count.
+        bus_errors_allowed: Error frames / send failures tolerated (cumulative) before a fault.
+        stuck_encoder_ticks: Reported position exactly unchanged for this many ticks while the
+            reference moves faster than ``stuck_min_reference_velocity_rad_s`` is a fault (an
+            arm holding still legitimately reports a constant position).
+        stuck_min_reference_velocity_rad_s: See ``stuck_encoder_ticks``.
+        jump_margin: A position change per tick above ``velocity_max · dt · jump_margin`` is an
+            implausible jump (fault).
+        d_hat_max: Any adaptive estimate above this is controller divergence.
+        surface_max: ‖S‖ above this is controller divergence.
+        fault_damping_nm_s_per_rad: Drive-side damping in safe stop (protocols that allow it).
+    """
+
+    joints: tuple[JointLimits, JointLimits] = (JointLimits(), JointLimits())
+    stale_ticks: int = 5
+    overrun_streak: int = 3
+    malformed_per_window: int = 5
+    malformed_window_ticks: int = 100
+    bus_errors_allowed: int = 0
+    stuck_encoder_ticks: int = 20
+    stuck_min_reference_velocity_rad_s: float = 0.05
+    jump_margin: float = 3.0
+    d_hat_max: float = 1000.0
+    surface_max: float = 10.0
+    fault_damping_nm_s_per_rad: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in (
+            "stale_ticks",
+            "overrun_streak",
+            "malformed_window_ticks",
+            "stuck_encoder_ticks",
+        ):
+            if getattr(self, name) < 1:
+                raise ConfigError(name, "must be >= 1")
+        if self.malformed_per_window < 0 or self.bus_errors_allowed < 0:
+            raise ConfigError("malformed_per_window", "counts must be >= 0")
+        check_positive("jump_margin", self.jump_margin)
+        check_positive("d_hat_max", self.d_hat_max)
+        check_positive("surface_max", self.surface_max)
+        if not self.fault_damping_nm_s_per_rad >= 0:
+            raise ConfigError("fault_damping_nm_s_per_rad", "must be >= 0")
+
+
+class TickInput(NamedTuple):
+    """Everything the supervisor looks at in one tick.
+
+    Attributes:
+        tick: Tick index.
+        dt_s: Control period.
+        position_rad, velocity_rad_s: Freshest feedback per joint.
+        feedback_age_ticks: Ticks since each drive's last fresh feedback (0: this tick).
+        drive_fault_codes: Protocol fault code per joint (0: none).
+        drive_enabled: Whether each drive reports it applies torque (None: cannot tell).
+        expect_enabled: Whether the mode expects the drives to apply torque.
+        reference_velocity_rad_s: q̇_d per joint (zeros when not armed).
+        torque_request_nm: The controller's torque (zero when not armed).
+        surface: Sliding surface S (zeros for controllers without one).
+        d_hat: Adaptive estimates, or None.
+        overrun_streak: Consecutive late ticks so far.
+        malformed_frames: Malformed/undecodable frames received this tick.
+        bus_errors: Error frames + send failures since start.
+    """
+
+    tick: int
+    dt_s: float
+    position_rad: Pair
+    velocity_rad_s: Pair
+    feedback_age_ticks: tuple[int, int]
+    drive_fault_codes: tuple[int, int]
+    drive_enabled: tuple[bool | None, bool | None]
+    expect_enabled: bool
+    reference_velocity_rad_s: Pair
+    torque_request_nm: Pair
+    surface: Pair
+    d_hat: tuple[float, float, float] | None
+    overrun_streak: int
+    malformed_frames: int
+    bus_errors: int
+
+
+@dataclass(frozen=True, slots=True)
+class Trip:
+    """One detected fault: kind, joint (1-based, None for the whole system) and evidence."""
+
+    kind: FaultKind
+    joint: int | None
+    detail: str
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorState:
+    """What the supervisor remembers between ticks."""
+
+    last_torque_nm: Pair = (0.0, 0.0)
+    last_position_rad: Pair | None = None
+    unchanged_ticks: tuple[int, int] = (0, 0)
+    malformed_window: tuple[int, ...] = ()
+    clamp_count: int = 0
+    soft_limit_count: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """The supervisor's verdict for one tick.
+
+    Attributes:
+        torque_nm: Torque to command (already shaped and clamped; zero if anything tripped).
+        trips: Faults detected this tick (empty: healthy).
+        clamped: Joints (1-based) whose torque was clamped or slew-limited this tick.
+        soft_limited: Joints whose torque was shaped by a soft position limit this tick.
+    """
+
+    torque_nm: Pair
+    trips: tuple[Trip, ...] = ()
+    clamped: tuple[int, ...] = ()
+    soft_limited: tuple[int, ...] = field(default=())
+
+
+Check = Callable[[SafetyParams, SupervisorState, TickInput], list[Trip]]
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def check_non_finite(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """NaN/Inf anywhere in feedback, controller output or controller state."""
+    trips = []
+    for j in range(2):
+        if not _finite(t.position_rad[j], t.velocity_rad_s[j]):
+            trips.append(Trip(FaultKind.NON_FINITE, j + 1, "non-finite feedback"))
+        if not _finite(t.torque_request_nm[j], t.surface[j]):
+            trips.append(Trip(FaultKind.NON_FINITE, j + 1, "non-finite controller output"))
+    if t.d_hat is not None and not _finite(*t.d_hat):
+        trips.append(Trip(FaultKind.NON_FINITE, None, f"non-finite adaptive state {t.d_hat}"))
+    return trips
+
+
+def check_position(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """Position outside the hard limits."""
+    trips = []
+    for j, lim in enumerate(p.joints):
+        q = t.position_rad[j]
+        lo, hi = lim.position_hard_rad
+        if math.isfinite(q) and not lo <= q <= hi:
+            trips.append(
+                Trip(FaultKind.POSITION_HARD_LIMIT, j + 1, f"q = {q:.4f} rad outside [{lo}, {hi}]")
+            )
+    return trips
+
+
+def check_velocity(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """|q̇| above the velocity limit."""
+    trips = []
+    for j, lim in enumerate(p.joints):
+        w = t.velocity_rad_s[j]
+        if math.isfinite(w) and abs(w) > lim.velocity_max_rad_s:
+            trips.append(
+                Trip(
+                    FaultKind.VELOCITY_LIMIT,
+                    j + 1,
+                    f"|q̇| = {abs(w):.3f} > {lim.velocity_max_rad_s} rad/s",
+                )
+            )
+    return trips
+
+
+def check_stale(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """No fresh feedback from a drive for more than ``stale_ticks``."""
+    return [
+        Trip(FaultKind.STALE_FEEDBACK, j + 1, f"no fresh feedback for {age} ticks")
+        for j, age in enumerate(t.feedback_age_ticks)
+        if age > p.stale_ticks
+    ]
+
+
+def check_drive(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """Drive-reported fault, or a drive not applying torque while it should."""
+    trips = []
+    for j in range(2):
+        if t.drive_fault_codes[j] != 0:
+            trips.append(
+                Trip(FaultKind.DRIVE_FAULT, j + 1, f"drive fault code {t.drive_fault_codes[j]}")
+            )
+        if t.expect_enabled and t.drive_enabled[j] is False:
+            trips.append(Trip(FaultKind.DRIVE_STATE, j + 1, "drive left its torque-enabled state"))
+    return trips
+
+
+def check_encoder(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """Implausible position jumps, and an encoder stuck while torque is applied."""
+    trips: list[Trip] = []
+    if s.last_position_rad is None:
+        return trips
+    for j, lim in enumerate(p.joints):
+        step = abs(t.position_rad[j] - s.last_position_rad[j])
+        allowed = (
+            lim.velocity_max_rad_s * t.dt_s * p.jump_margin * max(1, t.feedback_age_ticks[j] + 1)
+        )
+        if math.isfinite(step) and step > allowed:
+            trips.append(
+                Trip(FaultKind.POSITION_JUMP, j + 1, f"position jumped {step:.4f} rad in one tick")
+            )
+        if s.unchanged_ticks[j] >= p.stuck_encoder_ticks:
+            trips.append(
+                Trip(
+                    FaultKind.STUCK_ENCODER,
+                    j + 1,
+                    f"position frozen for {s.unchanged_ticks[j]} ticks while the reference moves",
+                )
+            )
+    return trips
+
+
+def check_loop(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """Overrun streak, bus errors, malformed-frame rate."""
+    trips = []
+    if t.overrun_streak >= p.overrun_streak:
+        trips.append(
+            Trip(FaultKind.LOOP_OVERRUN, None, f"{t.overrun_streak} consecutive late ticks")
+        )
+    if t.bus_errors > p.bus_errors_allowed:
+        trips.append(
+            Trip(
+                FaultKind.BUS_ERROR,
+                None,
+                f"{t.bus_errors} bus errors (error frames, send failures)",
+            )
+        )
+    recent = sum(s.malformed_window) + t.malformed_frames
+    if recent > p.malformed_per_window:
+        trips.append(
+            Trip(
+                FaultKind.MALFORMED_FRAMES,
+                None,
+                f"{recent} malformed frames in {p.malformed_window_ticks} ticks",
+            )
+        )
+    return trips
+
+
+def check_controller(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """Adaptive estimates above their bound, or a sliding surface exploding."""
+    trips = []
+    if t.d_hat is not None and max(t.d_hat) > p.d_hat_max:
+        trips.append(
+            Trip(FaultKind.CONTROLLER_DIVERGENCE, None, f"d̂ = {t.d_hat} above {p.d_hat_max}")
+        )
+    norm_s = math.hypot(*t.surface)
+    if math.isfinite(norm_s) and norm_s > p.surface_max:
+        trips.append(
+            Trip(FaultKind.CONTROLLER_DIVERGENCE, None, f"‖S‖ = {norm_s:.3g} above {p.surface_max}")
+        )
+    return trips
+
+
+#: The check table: (fault kinds it can raise, check, documented reaction).
+CHECKS: tuple[tuple[tuple[FaultKind, ...], Check, str], ...] = (
+    ((FaultKind.NON_FINITE,), check_non_finite, "safe stop, same tick"),
+    ((FaultKind.POSITION_HARD_LIMIT,), check_position, "safe stop, same tick"),
+    ((FaultKind.VELOCITY_LIMIT,), check_velocity, "safe stop, same tick"),
+    ((FaultKind.STALE_FEEDBACK,), check_stale, "safe stop after stale_ticks"),
+    ((FaultKind.DRIVE_FAULT, FaultKind.DRIVE_STATE), check_drive, "safe stop, same tick"),
+    ((FaultKind.POSITION_JUMP, FaultKind.STUCK_ENCODER), check_encoder, "safe stop"),
+    (
+        (FaultKind.LOOP_OVERRUN, FaultKind.BUS_ERROR, FaultKind.MALFORMED_FRAMES),
+        check_loop,
+        "safe stop",
+    ),
+    ((FaultKind.CONTROLLER_DIVERGENCE,), check_controller, "safe stop, same tick"),
+)
+
+
+def _shape(
+    lim: JointLimits, q: float, tau: float, last: float, dt_s: float
+) -> tuple[float, bool, bool]:
+    soft = False
+    lo, hi = lim.position_soft_rad
+    if q > hi:
+        tau = min(tau, 0.0) - lim.soft_stiffness_nm_per_rad * (q - hi)
+        soft = True
+    elif q < lo:
+        tau = max(tau, 0.0) + lim.soft_stiffness_nm_per_rad * (lo - q)
+        soft = True
+    clamped = False
+    top = lim.torque_max_nm
+    if tau > top or tau < -top:
+        tau = math.copysign(top, tau)
+        clamped = True
+    step = lim.torque_slew_nm_per_s * dt_s
+    if tau > last + step:
+        tau, clamped = last + step, True
+    elif tau < last - step:
+        tau, clamped = last - step, True
+    return tau, clamped, soft
+
+
+def supervise(
+    p: SafetyParams, s: SupervisorState, t: TickInput
+) -> tuple[Decision, SupervisorState]:
+    """Run every check, then shape the torque; any trip zeroes it.
+
+    Real-time: plain floats; a handful of small tuples per tick.
+    """
+    trips: list[Trip] = []
+    for _, check, _ in CHECKS:
+        trips.extend(check(p, s, t))
+
+    torque: list[float] = [0.0, 0.0]
+    clamped: list[int] = []
+    soft: list[int] = []
+    if not trips:
+        for j, lim in enumerate(p.joints):
+            tau, was_clamped, was_soft = _shape(
+                lim, t.position_rad[j], t.torque_request_nm[j], s.last_torque_nm[j], t.dt_s
+            )
+            torque[j] = tau
+            if was_clamped:
+                clamped.append(j + 1)
+            if was_soft:
+                soft.append(j + 1)
+
+    unchanged = tuple(
+        (s.unchanged_ticks[j] + 1)
+        if s.last_position_rad is not None
+        and t.position_rad[j] == s.last_position_rad[j]
+        and abs(t.reference_velocity_rad_s[j]) >= p.stuck_min_reference_velocity_rad_s
+        and t.feedback_age_ticks[j] == 0
+        else 0
+        for j in range(2)
+    )
+    window = (
+        (*s.malformed_window, t.malformed_frames)[-(p.malformed_window_ticks - 1) :]
+        if p.malformed_window_ticks > 1
+        else ()
+    )
+    new_state = SupervisorState(
+        last_torque_nm=(torque[0], torque[1]),
+        last_position_rad=t.position_rad if _finite(*t.position_rad) else s.last_position_rad,
+        unchanged_ticks=(unchanged[0], unchanged[1]),
+        malformed_window=window,
+        clamp_count=s.clamp_count + len(clamped),
+        soft_limit_count=s.soft_limit_count + len(soft),
+    )
+    return Decision((torque[0], torque[1]), tuple(trips), tuple(clamped), tuple(soft)), new_state

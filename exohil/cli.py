@@ -90,6 +90,26 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from exohil.daemon.runner import run_daemon  # noqa: PLC0415 - keeps `exohil sim` light
+
+    cfg = load_config(args.config)
+    return run_daemon(cfg, args.config, args.duration, args.out, _out)
+
+
+def _cmd_ctl(args: argparse.Namespace) -> int:
+    from exohil.jsonline import request  # noqa: PLC0415
+
+    message: dict[str, object] = {"cmd": args.cmd}
+    try:
+        reply = request(args.socket, message)
+    except OSError as exc:
+        sys.stderr.write(f"exohil: cannot reach the daemon's control socket {args.socket}: {exc}\n")
+        return EXIT_FAILED
+    _out(json.dumps(reply, indent=2))
+    return EXIT_OK if reply.get("ok") else EXIT_FAILED
+
+
 def _cmd_emulate(args: argparse.Namespace) -> int:
     from exohil.drive_setup import build_codec  # noqa: PLC0415 - keeps `exohil sim` light
     from sim_bus.service import run_emulator  # noqa: PLC0415
@@ -220,6 +240,19 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", type=Path, default=None, metavar="PATH")
     sim.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write figures")
     sim.set_defaults(func=_cmd_sim)
+
+    run = sub.add_parser(
+        "run", help="run the control daemon (default: against the built-in emulator)"
+    )
+    run.add_argument("--config", type=Path, default=configs / "emulated.yaml")
+    run.add_argument("--duration", type=float, default=None, metavar="S", help="armed run length")
+    run.add_argument("--out", type=Path, default=Path("runs"), metavar="DIR", help="runs folder")
+    run.set_defaults(func=_cmd_run)
+
+    ctl = sub.add_parser("ctl", help="talk to a running daemon: status, arm, stop, estop, reset")
+    ctl.add_argument("cmd", choices=("status", "arm", "stop", "estop", "reset"))
+    ctl.add_argument("--socket", type=Path, default=Path("runs/exohil.sock"), metavar="PATH")
+    ctl.set_defaults(func=_cmd_ctl)
 
     emulate = sub.add_parser("emulate", help="run the plant emulator on a CAN bus in real time")
     emulate.add_argument("--config", type=Path, default=configs / "vcan.yaml")

@@ -15,10 +15,12 @@ from exohil.arm_model import ArmParams
 from exohil.bus_params import BusParams
 from exohil.config_loader import build, check_positive
 from exohil.controllers.params import ControllersParams
+from exohil.daemon.params import DaemonParams
 from exohil.drive_setup import DrivesParams
 from exohil.errors import ConfigError
 from exohil.plant import PlantParams, true_arm
 from exohil.references import ReferenceParams
+from exohil.safety import SafetyParams
 from sim_bus.config import EmulatorParams
 
 Pair = tuple[float, float]
@@ -89,6 +91,8 @@ class ExohilConfig:
         bus: The CAN bus the daemon (or the emulator) opens.
         drives: The drives' protocol and ids.
         emulator: The plant emulator (``exohil emulate`` and the in-process emulator).
+        daemon: How ``exohil run`` runs.
+        safety: Limits and thresholds of the safety supervisor.
     """
 
     description: str = ""
@@ -101,6 +105,8 @@ class ExohilConfig:
     bus: BusParams = field(default_factory=BusParams)
     drives: DrivesParams = field(default_factory=DrivesParams)
     emulator: EmulatorParams = field(default_factory=EmulatorParams)
+    daemon: DaemonParams = field(default_factory=DaemonParams)
+    safety: SafetyParams = field(default_factory=SafetyParams)
 
     def __post_init__(self) -> None:
         try:

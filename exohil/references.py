@@ -192,3 +192,25 @@ def build_reference(params: ReferenceParams, start_rad: Pair) -> Reference:
     if params.kind == "min_jerk":
         return MinJerkReference(params.min_jerk, start_rad)
     return PeriodicReference(params.periodic)
+
+
+@dataclass(frozen=True, slots=True)
+class ApproachReference:
+    """Start from the measured pose: a minimum-jerk move to ``target``'s start, then ``target``.
+
+    Used when the daemon arms, so the reference never jumps away from where the arm is. The
+    target is shifted in time by ``approach_s``.
+    """
+
+    target: Reference
+    start_rad: Pair
+    approach_s: float
+
+    def sample(self, t_s: float) -> RefSample:
+        """Desired state at ``t_s`` since arming."""
+        if t_s >= self.approach_s:
+            return self.target.sample(t_s - self.approach_s)
+        goal = self.target.sample(0.0)
+        a = _min_jerk(self.start_rad[0], goal.q1_rad, t_s, self.approach_s)
+        b = _min_jerk(self.start_rad[1], goal.q2_rad, t_s, self.approach_s)
+        return RefSample(a[0], b[0], a[1], b[1], a[2], b[2])

@@ -89,10 +89,12 @@ class SafetyParams:
             ``malformed_window_ticks`` is a fault.
         malformed_window_ticks: Window of the malformed-frame count.
         bus_errors_allowed: Error frames / send failures tolerated (cumulative) before a fault.
-        stuck_encoder_ticks: Reported position exactly unchanged for this many ticks while the
-            reference moves faster than ``stuck_min_reference_velocity_rad_s`` is a fault (an
-            arm holding still legitimately reports a constant position).
-        stuck_min_reference_velocity_rad_s: See ``stuck_encoder_ticks``.
+        stuck_encoder_ticks: A reported position frozen (exactly unchanged) for at least this
+            many ticks while the tracking error |q − q_d| grew by more than
+            ``stuck_error_growth_rad`` is a stuck encoder. (An arm holding still, or waiting
+            for a reference that comes towards it, legitimately reports a constant position;
+            a frozen reading while the reference moves away cannot be a healthy tracking arm.)
+        stuck_error_growth_rad: See ``stuck_encoder_ticks``.
         jump_margin: A position change per tick above ``velocity_max · dt · jump_margin`` is an
             implausible jump (fault).
         d_hat_max: Any adaptive estimate above this is controller divergence.
@@ -106,8 +108,8 @@ class SafetyParams:
     malformed_per_window: int = 5
     malformed_window_ticks: int = 100
     bus_errors_allowed: int = 0
-    stuck_encoder_ticks: int = 20
-    stuck_min_reference_velocity_rad_s: float = 0.05
+    stuck_encoder_ticks: int = 10
+    stuck_error_growth_rad: float = 0.005
     jump_margin: float = 3.0
     d_hat_max: float = 1000.0
     surface_max: float = 10.0
@@ -142,7 +144,7 @@ class TickInput(NamedTuple):
         drive_fault_codes: Protocol fault code per joint (0: none).
         drive_enabled: Whether each drive reports it applies torque (None: cannot tell).
         expect_enabled: Whether the mode expects the drives to apply torque.
-        reference_velocity_rad_s: q̇_d per joint (zeros when not armed).
+        reference_position_rad: q_d per joint, or None when not armed.
         torque_request_nm: The controller's torque (zero when not armed).
         surface: Sliding surface S (zeros for controllers without one).
         d_hat: Adaptive estimates, or None.
@@ -159,7 +161,7 @@ class TickInput(NamedTuple):
     drive_fault_codes: tuple[int, int]
     drive_enabled: tuple[bool | None, bool | None]
     expect_enabled: bool
-    reference_velocity_rad_s: Pair
+    reference_position_rad: Pair | None
     torque_request_nm: Pair
     surface: Pair
     d_hat: tuple[float, float, float] | None
@@ -184,6 +186,7 @@ class SupervisorState:
     last_torque_nm: Pair = (0.0, 0.0)
     last_position_rad: Pair | None = None
     unchanged_ticks: tuple[int, int] = (0, 0)
+    frozen_error_rad: Pair = (0.0, 0.0)
     malformed_window: tuple[int, ...] = ()
     clamp_count: int = 0
     soft_limit_count: int = 0
@@ -291,12 +294,14 @@ def check_encoder(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Tri
             trips.append(
                 Trip(FaultKind.POSITION_JUMP, j + 1, f"position jumped {step:.4f} rad in one tick")
             )
-        if s.unchanged_ticks[j] >= p.stuck_encoder_ticks:
+        ref = t.reference_position_rad
+        growth = abs(t.position_rad[j] - ref[j]) - s.frozen_error_rad[j] if ref else 0.0
+        if s.unchanged_ticks[j] >= p.stuck_encoder_ticks and growth > p.stuck_error_growth_rad:
             trips.append(
                 Trip(
                     FaultKind.STUCK_ENCODER,
                     j + 1,
-                    f"position frozen for {s.unchanged_ticks[j]} ticks while the reference moves",
+                    f"position frozen {s.unchanged_ticks[j]} ticks while |e| grew {growth:.4f} rad",
                 )
             )
     return trips
@@ -410,15 +415,23 @@ def supervise(
             if was_soft:
                 soft.append(j + 1)
 
-    unchanged = tuple(
-        (s.unchanged_ticks[j] + 1)
-        if s.last_position_rad is not None
-        and t.position_rad[j] == s.last_position_rad[j]
-        and abs(t.reference_velocity_rad_s[j]) >= p.stuck_min_reference_velocity_rad_s
-        and t.feedback_age_ticks[j] == 0
-        else 0
-        for j in range(2)
-    )
+    unchanged = []
+    frozen_error = []
+    for j in range(2):
+        frozen = (
+            t.reference_position_rad is not None
+            and s.last_position_rad is not None
+            and t.position_rad[j] == s.last_position_rad[j]
+        )
+        if frozen and t.reference_position_rad is not None:
+            if s.unchanged_ticks[j] == 0:
+                frozen_error.append(abs(t.position_rad[j] - t.reference_position_rad[j]))
+            else:
+                frozen_error.append(s.frozen_error_rad[j])
+            unchanged.append(s.unchanged_ticks[j] + 1)
+        else:
+            unchanged.append(0)
+            frozen_error.append(0.0)
     window = (
         (*s.malformed_window, t.malformed_frames)[-(p.malformed_window_ticks - 1) :]
         if p.malformed_window_ticks > 1
@@ -428,6 +441,7 @@ def supervise(
         last_torque_nm=(torque[0], torque[1]),
         last_position_rad=t.position_rad if _finite(*t.position_rad) else s.last_position_rad,
         unchanged_ticks=(unchanged[0], unchanged[1]),
+        frozen_error_rad=(frozen_error[0], frozen_error[1]),
         malformed_window=window,
         clamp_count=s.clamp_count + len(clamped),
         soft_limit_count=s.soft_limit_count + len(soft),

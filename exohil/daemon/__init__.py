@@ -1,0 +1,1 @@
+"""The control daemon: its deterministic core, protocol sessions and real-time shell."""

@@ -1,0 +1,106 @@
+"""Builds a runnable daemon from the config (the composition root of ``exohil run``)."""
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from drives.mit import MitCodec
+from exohil.arm_model import compile_arm
+from exohil.config import ExohilConfig
+from exohil.controllers.factory import build_controller
+from exohil.daemon.core import DaemonCore
+from exohil.daemon.loop import ControlLoop, sleep_until
+from exohil.daemon.session import DriveSession, MitSession
+from exohil.drive_setup import build_codec
+from exohil.errors import ConfigError
+from exohil.references import build_reference
+from exohil.transport import Transport, open_bus
+from sim_bus.bus_runner import BusRunner
+from sim_bus.factory import build_emulator
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Daemon:
+    """Everything ``exohil run`` runs, wired together.
+
+    Attributes:
+        cfg: The configuration.
+        core: The deterministic core.
+        loop: The fixed-rate loop.
+        emulator_runner: The in-process emulator's bus runner (None against real drives).
+    """
+
+    cfg: ExohilConfig
+    core: DaemonCore
+    loop: ControlLoop
+    emulator_runner: BusRunner | None = None
+    _closers: list[Callable[[], None]] = field(default_factory=list)
+
+    def close(self) -> None:
+        """Close the loop (disable frames, bus) and the emulator's bus; safe twice."""
+        self.loop.close()
+        while self._closers:
+            self._closers.pop()()
+
+
+def build_session(cfg: ExohilConfig, config_dir: Path) -> DriveSession:
+    """The drive session of the configured protocol."""
+    codec = build_codec(cfg.drives, config_dir)
+    if isinstance(codec, MitCodec):
+        return MitSession(codec, cfg.safety.fault_damping_nm_s_per_rad)
+    raise ConfigError("drives.protocol", f"the daemon has no session for {codec.protocol!r}")
+
+
+def build_daemon(
+    cfg: ExohilConfig,
+    config_dir: Path,
+    run_duration_s: float | None,
+    clock: Callable[[], float] = time.monotonic,
+    wait: Callable[[float, Callable[[], float], threading.Event], None] = sleep_until,
+) -> Daemon:
+    """Wire the daemon for ``cfg`` (opens the bus; with ``in_process_emulator`` also the emulator).
+
+    Raises:
+        ConfigError: an inconsistent config (e.g. the in-process emulator on a real bus).
+        TransportError: the bus cannot be opened.
+    """
+    if cfg.daemon.in_process_emulator and cfg.bus.interface != "virtual":
+        raise ConfigError(
+            "daemon.in_process_emulator",
+            f"the in-process emulator needs bus.interface: virtual, not {cfg.bus.interface!r}"
+            " (run `exohil emulate` in another process for a real bus)",
+        )
+    if abs(cfg.daemon.rate_hz - cfg.scenario.control_rate_hz) > 1e-9:
+        log.info(
+            "daemon.rate_hz %g Hz overrides scenario.control_rate_hz %g Hz",
+            cfg.daemon.rate_hz,
+            cfg.scenario.control_rate_hz,
+        )
+    session = build_session(cfg, config_dir)
+    codec = session.codec
+    controller = build_controller(cfg.scenario.controller, compile_arm(cfg.arm), cfg.controllers)
+    reference = build_reference(cfg.reference, cfg.scenario.initial_position_rad)
+    core = DaemonCore(session, controller, reference, cfg.daemon, cfg.safety, run_duration_s)
+    closers: list[Callable[[], None]] = []
+    runner = None
+    if cfg.daemon.in_process_emulator:
+        sc = cfg.scenario
+        emulator = build_emulator(
+            codec,
+            cfg.emulator,
+            cfg.arm,
+            cfg.plant,
+            sc.initial_position_rad,
+            sc.initial_velocity_rad_s,
+        )
+        emulator_bus = open_bus(cfg.bus, codec.command_ids)
+        closers.append(emulator_bus.shutdown)
+        runner = BusRunner(emulator, emulator_bus)
+    transport = Transport.open(cfg.bus, codec.feedback_ids, clock)
+    loop = ControlLoop(core, transport, runner, clock, wait)
+    return Daemon(cfg, core, loop, runner, closers)

@@ -1,0 +1,86 @@
+"""``exohil ctl``: the operator's local control channel into a running daemon.
+
+Requests (JSON objects on the daemon's Unix socket, mode 0600):
+``{"cmd": "status"}``, ``{"cmd": "arm"}``, ``{"cmd": "stop"}``, ``{"cmd": "estop"}``,
+``{"cmd": "reset"}``, and ``{"cmd": "fault", ...}`` which forwards an emulator fault-injection
+command (see ``sim_bus.control``) to the in-process emulator.
+"""
+
+import dataclasses
+from concurrent.futures import TimeoutError as FutureTimeout
+
+from exohil.daemon.app import Daemon
+from exohil.errors import ExohilError
+from exohil.modes import Event
+from sim_bus.control import ControlError, apply_command
+
+_EVENTS = {"arm": Event.ARM, "stop": Event.STOP, "estop": Event.ESTOP, "reset": Event.RESET}
+
+
+def status(daemon: Daemon) -> dict[str, object]:
+    """Mode, latched faults, feedback, loop and bus statistics."""
+    core = daemon.core
+    last = core.changes[-1] if core.changes else None
+    return {
+        "mode": core.mode.value,
+        "faults": [
+            {
+                "kind": f.kind.value,
+                "joint": f.joint,
+                "detail": f.detail,
+                "t_s": f.t_s,
+                "tick": f.tick,
+            }
+            for f in list(core.faults)
+        ],
+        "last_transition": None
+        if last is None
+        else {"from": last.old.value, "to": last.new.value, "reason": last.reason, "t_s": last.t_s},
+        "joints": [
+            {
+                "joint": j + 1,
+                "position_rad": f.position_rad,
+                "velocity_rad_s": f.velocity_rad_s,
+                "torque_nm": f.torque_nm,
+                "fault_code": f.fault_code,
+                "feedback_age_ticks": core.feedback_age_ticks[j],
+            }
+            for j, f in enumerate(core.feedback)
+        ],
+        "loop": daemon.loop.stats.summary(),
+        "bus": dataclasses.asdict(daemon.loop.transport.stats),
+    }
+
+
+def handle(daemon: Daemon, message: object) -> dict[str, object]:
+    """Answer one control request."""
+    if not isinstance(message, dict):
+        return {"ok": False, "error": "a request is a JSON object with a 'cmd' key"}
+    cmd = message.get("cmd")
+    if cmd == "status":
+        return {"ok": True, "status": status(daemon)}
+    if cmd in _EVENTS:
+        future = daemon.core.request(_EVENTS[str(cmd)])
+        try:
+            return {"ok": True, "result": future.result(timeout=2.0)}
+        except FutureTimeout:
+            return {"ok": False, "error": "the control loop did not answer within 2 s"}
+        except ExohilError as exc:
+            return {"ok": False, "error": str(exc)}
+    if cmd == "fault":
+        runner = daemon.emulator_runner
+        if runner is None:
+            return {
+                "ok": False,
+                "error": "no in-process emulator: use `exohil fault` on `exohil emulate`",
+            }
+        command = {k: v for k, v in message.items() if k != "cmd"}
+        try:
+            with runner.lock:
+                return apply_command(runner.emulator, command)
+        except ControlError as exc:
+            return {"ok": False, "error": str(exc)}
+    return {
+        "ok": False,
+        "error": f"cmd: unknown command {cmd!r} (status, arm, stop, estop, reset, fault)",
+    }

@@ -1,0 +1,215 @@
+"""The fixed-rate loop: the daemon core on a clock, a transport and (optionally) an emulator.
+
+Deadlines are absolute (``t0 + k·period``). A tick that starts later than
+``late_fraction · period`` is an overrun (the streak goes to the supervisor); when whole
+periods were missed they are counted and skipped, never caught up. Each tick: send the frames
+the previous tick chose, let an in-process emulator advance one period, drain replies until
+``deadline + drain_fraction · period`` (or until every drive answered), run the core.
+
+Every way out ends in safe torque: a normal exit sends the session's disable frames, an
+exception sends safe-stop then disable frames before it propagates; the transport is shut
+down either way.
+"""
+
+import logging
+import statistics
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from drives.frame import CanFrame
+from exohil.daemon.core import DaemonCore
+from exohil.safety import FaultKind
+from exohil.transport import Transport
+
+log = logging.getLogger(__name__)
+
+
+class Servicable(Protocol):
+    """Anything advanced once per tick between send and drain (the in-process emulator)."""
+
+    def service(self, dt_s: float) -> None:
+        """Advance by one control period."""
+        ...
+
+
+@dataclass
+class LoopStats:
+    """Timing statistics of a run, µs per tick.
+
+    ``compute_us`` is the daemon's own work in a tick (transport, codecs, controller,
+    supervisor), without the sleep and without the in-process emulator, whose time is
+    ``emulator_us``.
+    """
+
+    lateness_us: list[float] = field(default_factory=list)
+    compute_us: list[float] = field(default_factory=list)
+    emulator_us: list[float] = field(default_factory=list)
+    overruns: int = 0
+    missed_ticks: int = 0
+    ticks: int = 0
+
+    def summary(self) -> dict[str, float | int]:
+        """Percentiles of lateness and compute time, and the counts."""
+
+        def pct(data: list[float], q: float) -> float:
+            if not data:
+                return 0.0
+            ordered = sorted(data)
+            return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+
+        out: dict[str, float | int] = {
+            "ticks": self.ticks,
+            "overruns": self.overruns,
+            "missed_ticks": self.missed_ticks,
+        }
+        series = (
+            ("lateness_us", self.lateness_us),
+            ("compute_us", self.compute_us),
+            ("emulator_us", self.emulator_us),
+        )
+        for name, data in series:
+            out[f"{name}_median"] = statistics.median(data) if data else 0.0
+            out[f"{name}_p99"] = pct(data, 0.99)
+            out[f"{name}_p999"] = pct(data, 0.999)
+            out[f"{name}_max"] = max(data) if data else 0.0
+        return out
+
+
+def sleep_until(deadline_s: float, clock: Callable[[], float], stop: threading.Event) -> None:
+    """Sleep until ``deadline_s`` on ``clock`` (woken early only by ``stop``)."""
+    remaining = deadline_s - clock()
+    if remaining > 0.0:
+        stop.wait(remaining)
+
+
+@dataclass
+class ControlLoop:
+    """Runs a :class:`DaemonCore` at its rate.
+
+    Args:
+        core: The daemon core.
+        transport: The CAN transport (shut down when the loop ends).
+        emulator: Advanced once per tick between send and drain (None: external drives).
+        clock: Monotonic clock, s.
+        wait: Sleeps until a deadline (tests pass a simulated clock and wait).
+        stop: Set to end the loop after the current tick.
+        on_tick: Called after every tick with the loop (telemetry, tests).
+    """
+
+    core: DaemonCore
+    transport: Transport
+    emulator: Servicable | None = None
+    clock: Callable[[], float] = time.monotonic
+    wait: Callable[[float, Callable[[], float], threading.Event], None] = sleep_until
+    stop: threading.Event = field(default_factory=threading.Event)
+    on_tick: Callable[["ControlLoop"], None] | None = None
+    stats: LoopStats = field(default_factory=LoopStats)
+    tick_index: int = 0
+    _frames: tuple[CanFrame, ...] = ()
+    _emulator_s: float = 0.0
+    _started: bool = False
+    _closed: bool = False
+    _t0: float = 0.0
+    _k: int = 0
+    _streak: int = 0
+
+    def run(self, max_ticks: int | None = None) -> LoopStats:
+        """Run until ``stop`` is set or the core has finished (then close), or for ``max_ticks``.
+
+        A run that ends on ``max_ticks`` can be resumed by calling :meth:`run` again (tests
+        step the loop this way); every other ending closes the loop: disable frames, bus
+        shut down.
+
+        Raises:
+            Whatever the core raises (after safe-stop frames went out and the bus was shut).
+        """
+        core = self.core
+        daemon = core.daemon
+        period = 1.0 / daemon.rate_hz
+        if not self._started:
+            self._started = True
+            self._t0 = self.clock() + period
+            self._frames = core.start(0, self._t0 - period)
+        ran = 0
+        try:
+            while not self.stop.is_set():
+                if max_ticks is not None and ran >= max_ticks:
+                    return self.stats
+                k = self._k
+                deadline = self._t0 + k * period
+                self.wait(deadline, self.clock, self.stop)
+                started = self.clock()
+                lateness = started - deadline
+                if lateness >= period:
+                    missed = int(lateness / period)
+                    self.stats.missed_ticks += missed
+                    k += missed
+                    deadline = self._t0 + k * period
+                    lateness = started - deadline
+                late = lateness > daemon.late_fraction * period
+                self._streak = self._streak + 1 if late else 0
+                self.stats.overruns += 1 if late else 0
+                self._frames = self._one_tick(k, deadline, period, self._streak)
+                self.stats.lateness_us.append(lateness * 1e6)
+                self.stats.compute_us.append((self.clock() - started - self._emulator_s) * 1e6)
+                if self.emulator is not None:
+                    self.stats.emulator_us.append(self._emulator_s * 1e6)
+                self.stats.ticks += 1
+                self.tick_index = k
+                self._k = k + 1
+                ran += 1
+                if self.on_tick is not None:
+                    self.on_tick(self)
+                if core.finished(deadline):
+                    break
+        except BaseException as exc:
+            self._safe_exit(self._k, f"{type(exc).__name__}: {exc}")
+            raise
+        self.close()
+        return self.stats
+
+    def close(self) -> None:
+        """Send the disable frames and shut the bus down; safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self._started:
+                self._send(self.core.shutdown(self._k, self.clock(), "loop ended"))
+        finally:
+            self.transport.shutdown()
+
+    def _one_tick(
+        self, k: int, deadline: float, period: float, streak: int
+    ) -> tuple[CanFrame, ...]:
+        transport = self.transport
+        stats_before = transport.stats.malformed + transport.stats.unknown_id
+        self._send(self._frames)
+        if self.emulator is not None:
+            before = self.clock()
+            self.emulator.service(period)
+            self._emulator_s = self.clock() - before
+        received = transport.drain(
+            deadline + self.core.daemon.drain_fraction * period, self.core.session.replies_per_tick
+        )
+        s = transport.stats
+        foreign = s.malformed + s.unknown_id - stats_before
+        return self.core.tick(
+            k, deadline, received, streak, s.error_frames + s.send_errors, foreign
+        )
+
+    def _send(self, frames: tuple[CanFrame, ...]) -> None:
+        if frames:
+            self.transport.send_batch(frames)
+
+    def _safe_exit(self, k: int, reason: str) -> None:
+        """Exception path: safe-stop frames, then disable, then shut the bus."""
+        log.error("control loop failed (%s): safe stop", reason)
+        try:
+            self.core.fault(FaultKind.EXCEPTION, reason, k, self.clock())
+            self._send(self.core.session.safe())
+        finally:
+            self.close()

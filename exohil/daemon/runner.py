@@ -1,0 +1,128 @@
+"""``exohil run``: the daemon process — signals, control socket, real-time settings, summary.
+
+SIGINT/SIGTERM ask for a controlled stop (ramp down, disable, exit); a second signal stops at
+once through the safe-exit path. Any unexpected exception ends in safe stop and a clean bus
+shutdown (the loop's own exception path), then exit code 1 with the reason. At the end the
+tracking metrics, loop statistics and faults are printed and written to a run folder
+(``<out>/<UTC time>/summary.json`` with the resolved config beside it).
+"""
+
+import dataclasses
+import json
+import logging
+import signal
+import time
+from collections.abc import Callable
+from pathlib import Path
+from types import FrameType
+
+from exohil.config import ExohilConfig
+from exohil.daemon.app import build_daemon
+from exohil.daemon.ctl import handle
+from exohil.daemon.realtime import apply_realtime
+from exohil.daemon.recorder import TraceRecorder
+from exohil.errors import ExohilError
+from exohil.jsonline import JsonLineServer
+from exohil.metrics import compute_metrics
+
+log = logging.getLogger(__name__)
+
+
+def _fmt_stats(s: dict[str, float | int]) -> str:
+    return (
+        f"{s['ticks']} ticks, {s['overruns']} overruns, {s['missed_ticks']} missed; lateness "
+        f"median {s['lateness_us_median']:.0f} µs, p99 {s['lateness_us_p99']:.0f} µs, max "
+        f"{s['lateness_us_max']:.0f} µs; compute median {s['compute_us_median']:.0f} µs, p99 "
+        f"{s['compute_us_p99']:.0f} µs"
+    )
+
+
+def run_daemon(
+    cfg: ExohilConfig,
+    config_path: Path,
+    duration_s: float | None,
+    out_dir: Path,
+    out: Callable[[str], None],
+) -> int:
+    """Run the daemon until it finishes or is signalled; return the process exit code."""
+    from exohil.cli import format_metrics  # noqa: PLC0415 - the CLI owns formatting
+
+    daemon = build_daemon(cfg, config_path.parent, duration_s)
+    for line in apply_realtime(cfg.daemon.realtime):
+        log.info("real-time: %s", line)
+    recorder = TraceRecorder()
+    daemon.loop.on_tick = lambda loop: recorder.record(loop.core)
+    server = None
+    if cfg.daemon.control_socket is not None:
+        server = JsonLineServer(
+            Path(cfg.daemon.control_socket), lambda m: handle(daemon, m), "exohil-ctl"
+        )
+    signals = {"count": 0}
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        signals["count"] += 1
+        if signals["count"] == 1:
+            log.info("signal %d: controlled stop", signum)
+            daemon.core.request_exit()
+        else:
+            log.warning("second signal %d: stopping now (safe stop)", signum)
+            daemon.loop.stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    where = "in-process emulator" if cfg.daemon.in_process_emulator else "external drives"
+    out(
+        f"exohil run: {cfg.scenario.controller} at {cfg.daemon.rate_hz:g} Hz on "
+        f"{cfg.bus.interface}:{cfg.bus.channel} ({cfg.drives.protocol} drives, {where}); "
+        f"control socket {cfg.daemon.control_socket or 'off'}"
+    )
+    error: str | None = None
+    try:
+        daemon.loop.run()
+    except ExohilError as exc:
+        error = str(exc)
+    except Exception as exc:  # any failure: reported after the safe exit
+        error = f"unexpected {type(exc).__name__}: {exc}"
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if server is not None:
+            server.close()
+        daemon.close()
+
+    core = daemon.core
+    summary: dict[str, object] = {"mode": core.mode.value, "error": error}
+    trace = recorder.trace(core.dt_s)
+    if trace is not None:
+        metrics = compute_metrics(trace, cfg.metrics)
+        out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
+        summary["metrics"] = metrics.to_json()
+    stats = daemon.loop.stats.summary()
+    out("loop: " + _fmt_stats(stats))
+    bus = dataclasses.asdict(daemon.loop.transport.stats)
+    c = core.counters
+    out(
+        f"frames: {bus}; codec clamps {c.codec_clamps}, supervisor clamps "
+        f"{c.supervisor_clamps}, decode errors {c.decode_errors}"
+    )
+    t0 = core.changes[0].t_s if core.changes else 0.0
+    for f in core.faults:
+        joint = f"joint {f.joint}" if f.joint else "system"
+        out(
+            f"FAULT at t = {f.t_s - t0:.3f} s (tick {f.tick}): {f.kind.value} ({joint}): {f.detail}"
+        )
+    summary.update(
+        loop=stats,
+        bus=bus,
+        faults=[dataclasses.asdict(f) | {"kind": f.kind.value} for f in core.faults],
+    )
+    folder = out_dir / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "config.json").write_text(
+        json.dumps(dataclasses.asdict(cfg), indent=2, default=str) + "\n"
+    )
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    out(f"run folder: {folder}")
+    if error is not None:
+        out(f"exohil run: stopped by an error after a safe stop: {error}")
+        return 1
+    return 1 if core.faults else 0

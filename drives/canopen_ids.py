@@ -67,23 +67,25 @@ class CobFunction(enum.Enum):
         return self in _BROADCAST
 
 
-_BASE_IDS: Final = MappingProxyType({
-    CobFunction.NMT: NMT_ID,
-    CobFunction.SYNC: SYNC_ID,
-    CobFunction.TIME: TIME_ID,
-    CobFunction.EMCY: 0x080,
-    CobFunction.TPDO1: 0x180,
-    CobFunction.RPDO1: 0x200,
-    CobFunction.TPDO2: 0x280,
-    CobFunction.RPDO2: 0x300,
-    CobFunction.TPDO3: 0x380,
-    CobFunction.RPDO3: 0x400,
-    CobFunction.TPDO4: 0x480,
-    CobFunction.RPDO4: 0x500,
-    CobFunction.SDO_TX: 0x580,
-    CobFunction.SDO_RX: 0x600,
-    CobFunction.HEARTBEAT: 0x700,
-})  # fmt: skip
+_BASE_IDS: Final = MappingProxyType(
+    {
+        CobFunction.NMT: NMT_ID,
+        CobFunction.SYNC: SYNC_ID,
+        CobFunction.TIME: TIME_ID,
+        CobFunction.EMCY: 0x080,
+        CobFunction.TPDO1: 0x180,
+        CobFunction.RPDO1: 0x200,
+        CobFunction.TPDO2: 0x280,
+        CobFunction.RPDO2: 0x300,
+        CobFunction.TPDO3: 0x380,
+        CobFunction.RPDO3: 0x400,
+        CobFunction.TPDO4: 0x480,
+        CobFunction.RPDO4: 0x500,
+        CobFunction.SDO_TX: 0x580,
+        CobFunction.SDO_RX: 0x600,
+        CobFunction.HEARTBEAT: 0x700,
+    }
+)
 _BROADCAST: Final = frozenset((CobFunction.NMT, CobFunction.SYNC, CobFunction.TIME))
 _NODE_FUNCTIONS: Final = MappingProxyType(
     {base >> 7: f for f, base in _BASE_IDS.items() if f not in _BROADCAST}

@@ -253,10 +253,17 @@ class EmcyClass(enum.Enum):
 
 
 _EMCY_CLASS_BY_NIBBLE: Final = (
-    EmcyClass.NO_ERROR, EmcyClass.GENERIC, EmcyClass.CURRENT, EmcyClass.VOLTAGE,
-    EmcyClass.TEMPERATURE, EmcyClass.DEVICE_HARDWARE, EmcyClass.DEVICE_SOFTWARE,
-    EmcyClass.ADDITIONAL_MODULES, EmcyClass.MONITORING, EmcyClass.EXTERNAL,
-)  # fmt: skip
+    EmcyClass.NO_ERROR,
+    EmcyClass.GENERIC,
+    EmcyClass.CURRENT,
+    EmcyClass.VOLTAGE,
+    EmcyClass.TEMPERATURE,
+    EmcyClass.DEVICE_HARDWARE,
+    EmcyClass.DEVICE_SOFTWARE,
+    EmcyClass.ADDITIONAL_MODULES,
+    EmcyClass.MONITORING,
+    EmcyClass.EXTERNAL,
+)
 
 
 def emcy_class(error_code: int) -> EmcyClass:

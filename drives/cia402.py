@@ -32,9 +32,11 @@ import math
 import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Final
 
 from drives import _config
+from drives._checks import check_int
 from drives.canopen_ids import (
     MAX_NODE_ID,
     NMT_ID,
@@ -209,19 +211,14 @@ class Tpdo2:
     velocity_counts_s: int
 
 
-def _check_int(field_name: str, value: int, bounds: tuple[int, int]) -> None:
-    if not bounds[0] <= value <= bounds[1]:
-        raise EncodeError(field_name, value, f"must be in [{bounds[0]}, {bounds[1]}]")
-
-
 def encode_rpdo1(node_id: int, controlword: int, target_torque_permille: int) -> CanFrame:
     """Return RPDO1 ``<Hh``: controlword, target torque (‰).
 
     Raises:
         EncodeError: Node id, controlword (u16) or torque (i16) out of range.
     """
-    _check_int("controlword", controlword, (0, _U16_MAX))
-    _check_int("target_torque_permille", target_torque_permille, _I16)
+    check_int("controlword", controlword, (0, _U16_MAX))
+    check_int("target_torque_permille", target_torque_permille, _I16)
     return CanFrame(
         cob_id(CobFunction.RPDO1, node_id), _WORD_I16.pack(controlword, target_torque_permille)
     )
@@ -245,8 +242,8 @@ def encode_tpdo1(node_id: int, statusword: int, torque_actual_permille: int) -> 
     Raises:
         EncodeError: Node id, statusword (u16) or torque (i16) out of range.
     """
-    _check_int("statusword", statusword, (0, _U16_MAX))
-    _check_int("torque_actual_permille", torque_actual_permille, _I16)
+    check_int("statusword", statusword, (0, _U16_MAX))
+    check_int("torque_actual_permille", torque_actual_permille, _I16)
     return CanFrame(
         cob_id(CobFunction.TPDO1, node_id), _WORD_I16.pack(statusword, torque_actual_permille)
     )
@@ -270,8 +267,8 @@ def encode_tpdo2(node_id: int, position_counts: int, velocity_counts_s: int) -> 
     Raises:
         EncodeError: Node id out of range, or a value beyond i32.
     """
-    _check_int("position_counts", position_counts, _I32)
-    _check_int("velocity_counts_s", velocity_counts_s, _I32)
+    check_int("position_counts", position_counts, _I32)
+    check_int("velocity_counts_s", velocity_counts_s, _I32)
     return CanFrame(
         cob_id(CobFunction.TPDO2, node_id), _TPDO2.pack(position_counts, velocity_counts_s)
     )
@@ -472,14 +469,69 @@ class Cia402Motion:
 
 _STATUS_FLAGS: Final = FeedbackFlag.FAULT | FeedbackFlag.NOT_ENABLED | FeedbackFlag.WARNING
 _FAULT_STATES: Final = frozenset((Cia402State.FAULT, Cia402State.FAULT_REACTION_ACTIVE))
+_FEEDBACK_FUNCTIONS: Final = (
+    CobFunction.TPDO1,
+    CobFunction.TPDO2,
+    CobFunction.EMCY,
+    CobFunction.HEARTBEAT,
+)
+
+
+def _status_feedback(state: Cia402State, warning: bool) -> FeedbackFlag:
+    """Feedback flags a TPDO1 reporting ``state`` (and the warning bit) stands for."""
+    flags = NO_FLAGS
+    if state in _FAULT_STATES:
+        flags |= FeedbackFlag.FAULT
+    if not state.applies_torque:
+        flags |= FeedbackFlag.NOT_ENABLED
+    if warning:
+        flags |= FeedbackFlag.WARNING
+    return flags
+
+
+_STATUS_FEEDBACK: Final = MappingProxyType(
+    {
+        (state, warning): _status_feedback(state, warning)
+        for state in Cia402State
+        for warning in (False, True)
+    }
+)
+"""Feedback flags of every (state, warning bit) a TPDO1 can report (IntFlag ops are slow)."""
+_WARNING_BIT: Final = int(StatusBits.WARNING)
+_STATUS_FLAG_BITS: Final = int(_STATUS_FLAGS)
+
+
+def _feedback_statusword(flags: FeedbackFlag) -> int:
+    """Statusword an emulated drive reports for the common feedback ``flags``."""
+    bits = StatusBits.REMOTE
+    if flags & FeedbackFlag.WARNING:
+        bits |= StatusBits.WARNING
+    if flags & FeedbackFlag.FAULT:
+        state = Cia402State.FAULT
+    elif flags & FeedbackFlag.NOT_ENABLED:
+        state = Cia402State.SWITCH_ON_DISABLED
+    else:
+        state = Cia402State.OPERATION_ENABLED
+        bits |= StatusBits.VOLTAGE_ENABLED
+    return _statusword_for(state, bits)
+
+
+_FEEDBACK_STATUSWORD: Final = MappingProxyType(
+    {
+        bits: _feedback_statusword(FeedbackFlag(bits))
+        for bits in range(_STATUS_FLAG_BITS + 1)
+        if not bits & ~_STATUS_FLAG_BITS
+    }
+)
+"""Statusword the emulator reports for each combination of FAULT, NOT_ENABLED, WARNING."""
 
 
 class Cia402Codec:
     """Both directions of the CST PDO set for a set of drives, one per joint.
 
-    Immutable after construction. Daemon: :meth:`encode_rpdo1` (+ :func:`encode_sync`),
-    :meth:`decode_tpdo1`, :meth:`decode_tpdo2`, :func:`decode_emcy`, :func:`decode_heartbeat`.
-    Emulator: :meth:`decode_rpdo1`, :meth:`encode_tpdo1`, :meth:`encode_tpdo2`. The
+    Immutable after construction. Daemon: :meth:`encode_rpdo1`, :meth:`decode_tpdo1`,
+    :meth:`decode_tpdo2`. Emulator: :meth:`decode_rpdo1`, :meth:`encode_tpdo1`,
+    :meth:`encode_tpdo2`. SYNC, NMT, heartbeat and EMCY are in :mod:`drives.cia301`. The
     :class:`~drives.codec.DriveCodec` methods wrap them.
 
     Out-of-range policy: a target torque beyond ±``max_torque_permille`` (at most the i16
@@ -504,6 +556,7 @@ class Cia402Codec:
         "_drives",
         "_feedback_ids",
         "_out_of_range",
+        "_routes",
         "_send_sync",
     )
 
@@ -530,18 +583,16 @@ class Cia402Codec:
         self._out_of_range = out_of_range
         self._send_sync = send_sync
         self._drive_ids = tuple(d.node_id for d in self._drives)
+        routes: dict[int, tuple[CobFunction, int]] = {}
+        for joint, node in enumerate(self._drive_ids):
+            for function in (*_FEEDBACK_FUNCTIONS, CobFunction.RPDO1):
+                routes[cob_id(function, node)] = (function, joint)
+        self._routes = routes
         self._feedback_ids = frozenset(
-            cob_id(function, node)
-            for node in self._drive_ids
-            for function in (
-                CobFunction.TPDO1,
-                CobFunction.TPDO2,
-                CobFunction.EMCY,
-                CobFunction.HEARTBEAT,
-            )
+            cob for cob, (function, _) in routes.items() if function in _FEEDBACK_FUNCTIONS
         )
         self._command_ids = frozenset(
-            (NMT_ID, SYNC_ID, *(cob_id(CobFunction.RPDO1, node) for node in self._drive_ids))
+            (NMT_ID, SYNC_ID, *(cob for cob, (f, _) in routes.items() if f is CobFunction.RPDO1))
         )
 
     # -- configuration ---------------------------------------------------------------------
@@ -587,6 +638,17 @@ class Cia402Codec:
             raise EncodeError("joint", joint, f"must be in [0, {len(self._drives) - 1}]")
         return self._drives[joint]
 
+    def _route(self, frame: CanFrame, function: CobFunction) -> int:
+        """Return the joint of ``frame`` if it is ``function`` of one of our nodes.
+
+        Real-time: one dictionary lookup on the expected path.
+        """
+        route = None if frame.is_extended_id else self._routes.get(frame.arbitration_id)
+        if route is not None and route[0] is function:
+            return route[1]
+        node_id = require_function(frame, function)  # raises for another object
+        raise DecodeError("node_id", node_id, f"not one of {sorted(self._by_node)}")
+
     # -- daemon side -----------------------------------------------------------------------
 
     def encode_rpdo1(self, joint: int, controlword: int, torque_nm: float) -> Encoded:
@@ -623,14 +685,15 @@ class Cia402Codec:
         Raises:
             DecodeError: Wrong id or length, unknown node, statusword matching no state.
         """
-        raw = decode_tpdo1(frame)
-        joint = self.joint_of(raw.node_id)
+        joint = self._route(frame, CobFunction.TPDO1)
+        require_length(frame, _WORD_I16.size, "TPDO1")
+        statusword, permille = _WORD_I16.unpack(frame.data)
         scaling = self._drives[joint].scaling
         return Cia402Status(
             joint,
-            raw.statusword,
-            decode_statusword(raw.statusword),
-            scaling.permille_to_torque_nm(raw.torque_actual_permille),
+            statusword,
+            decode_statusword(statusword),
+            scaling.permille_to_torque_nm(permille),
         )
 
     def decode_tpdo2(self, frame: CanFrame) -> Cia402Motion:
@@ -639,13 +702,12 @@ class Cia402Codec:
         Raises:
             DecodeError: Wrong id or length, unknown node.
         """
-        raw = decode_tpdo2(frame)
-        joint = self.joint_of(raw.node_id)
+        joint = self._route(frame, CobFunction.TPDO2)
+        require_length(frame, _TPDO2.size, "TPDO2")
+        counts, units = _TPDO2.unpack(frame.data)
         scaling = self._drives[joint].scaling
         return Cia402Motion(
-            joint,
-            scaling.counts_to_position_rad(raw.position_counts),
-            scaling.units_to_velocity_rad_s(raw.velocity_counts_s),
+            joint, scaling.counts_to_position_rad(counts), scaling.units_to_velocity_rad_s(units)
         )
 
     # -- emulator side ---------------------------------------------------------------------
@@ -656,12 +718,11 @@ class Cia402Codec:
         Raises:
             DecodeError: Wrong id or length, unknown node.
         """
-        raw = decode_rpdo1(frame)
-        joint = self.joint_of(raw.node_id)
+        joint = self._route(frame, CobFunction.RPDO1)
+        require_length(frame, _WORD_I16.size, "RPDO1")
+        controlword, permille = _WORD_I16.unpack(frame.data)
         scaling = self._drives[joint].scaling
-        return Cia402Setpoint(
-            joint, raw.controlword, scaling.permille_to_torque_nm(raw.target_torque_permille)
-        )
+        return Cia402Setpoint(joint, controlword, scaling.permille_to_torque_nm(permille))
 
     def encode_tpdo1(self, joint: int, statusword: int, torque_nm: float) -> Encoded:
         """Encode TPDO1 for ``joint``: statusword and actual joint torque, N·m.
@@ -746,47 +807,49 @@ class Cia402Codec:
         OPERATION_ENABLED) and WARNING (bit 7); EMCY reports EMERGENCY and the error code;
         a heartbeat reports NMT_NOT_OPERATIONAL.
 
+        Real-time: one dictionary lookup, one unpack, the result.
+
         Raises:
             DecodeError: Another COB-ID, unknown node, wrong length, invalid statusword or NMT
                 state.
         """
-        cob = classify(frame.arbitration_id, is_extended_id=frame.is_extended_id)
-        function = cob.function
+        route = None if frame.is_extended_id else self._routes.get(frame.arbitration_id)
+        if route is None or route[0] is CobFunction.RPDO1:
+            cob = classify(frame.arbitration_id, is_extended_id=frame.is_extended_id)
+            if cob.function in _FEEDBACK_FUNCTIONS:
+                raise DecodeError("node_id", cob.node_id, f"not one of {sorted(self._by_node)}")
+            raise DecodeError(
+                "arbitration_id", frame.arbitration_id, f"{cob.function.name} is not drive feedback"
+            )
+        function, joint = route
         if function is CobFunction.TPDO1:
             status = self.decode_tpdo1(frame)
-            flags = NO_FLAGS
-            if status.state in _FAULT_STATES:
-                flags |= FeedbackFlag.FAULT
-            if status.state is not Cia402State.OPERATION_ENABLED:
-                flags |= FeedbackFlag.NOT_ENABLED
-            if status.statusword & StatusBits.WARNING:
-                flags |= FeedbackFlag.WARNING
+            warning = bool(status.statusword & _WARNING_BIT)
             return FeedbackPart(
-                status.joint, torque_nm=status.torque_nm, flags=flags, flags_known=_STATUS_FLAGS
+                joint,
+                torque_nm=status.torque_nm,
+                flags=_STATUS_FEEDBACK[(status.state, warning)],
+                flags_known=_STATUS_FLAGS,
             )
         if function is CobFunction.TPDO2:
             motion = self.decode_tpdo2(frame)
             return FeedbackPart(
-                motion.joint, position_rad=motion.position_rad, velocity_rad_s=motion.velocity_rad_s
+                joint, position_rad=motion.position_rad, velocity_rad_s=motion.velocity_rad_s
             )
         if function is CobFunction.EMCY:
             emcy = decode_emcy(frame)
             return FeedbackPart(
-                self.joint_of(emcy.node_id),
+                joint,
                 fault_code=emcy.error_code,
                 flags=FeedbackFlag.EMERGENCY if emcy.error_code else NO_FLAGS,
                 flags_known=FeedbackFlag.EMERGENCY,
             )
-        if function is CobFunction.HEARTBEAT:
-            heartbeat = decode_heartbeat(frame)
-            operational = heartbeat.state is NmtState.OPERATIONAL
-            return FeedbackPart(
-                self.joint_of(heartbeat.node_id),
-                flags=NO_FLAGS if operational else FeedbackFlag.NMT_NOT_OPERATIONAL,
-                flags_known=FeedbackFlag.NMT_NOT_OPERATIONAL,
-            )
-        raise DecodeError(
-            "arbitration_id", frame.arbitration_id, f"{function.name} is not drive feedback"
+        heartbeat = decode_heartbeat(frame)
+        operational = heartbeat.state is NmtState.OPERATIONAL
+        return FeedbackPart(
+            joint,
+            flags=NO_FLAGS if operational else FeedbackFlag.NMT_NOT_OPERATIONAL,
+            flags_known=FeedbackFlag.NMT_NOT_OPERATIONAL,
         )
 
     def encode_feedback(self, joint: int, feedback: JointFeedback) -> EncodedBatch:
@@ -794,14 +857,15 @@ class Cia402Codec:
 
         The statusword reports FAULT if the FAULT flag is set, else SWITCH_ON_DISABLED if
         NOT_ENABLED is set, else OPERATION_ENABLED; WARNING sets bit 7. EMCY and heartbeat are
-        events, not per-tick feedback: send them with :func:`encode_emcy` and
-        :func:`encode_heartbeat`. ``temperature_c`` is not carried and is ignored.
+        events, not per-tick feedback: send them with :func:`drives.cia301.encode_emcy` and
+        :func:`drives.cia301.encode_heartbeat`. ``temperature_c`` is not carried and is ignored.
 
         Raises:
             EncodeError: As :meth:`encode_tpdo1` / :meth:`encode_tpdo2`; EMERGENCY or
                 NMT_NOT_OPERATIONAL flags, or a non-zero ``fault_code`` (field names them).
         """
-        if feedback.flags & ~_STATUS_FLAGS:
+        flags = int(feedback.flags)
+        if flags & ~_STATUS_FLAG_BITS:
             raise EncodeError(
                 "flags",
                 feedback.flags,
@@ -811,17 +875,7 @@ class Cia402Codec:
             raise EncodeError(
                 "fault_code", feedback.fault_code, "EMCY codes are events: use encode_emcy"
             )
-        bits = StatusBits.REMOTE
-        if feedback.flags & FeedbackFlag.WARNING:
-            bits |= StatusBits.WARNING
-        if feedback.flags & FeedbackFlag.FAULT:
-            state = Cia402State.FAULT
-        elif feedback.flags & FeedbackFlag.NOT_ENABLED:
-            state = Cia402State.SWITCH_ON_DISABLED
-        else:
-            state = Cia402State.OPERATION_ENABLED
-            bits |= StatusBits.VOLTAGE_ENABLED
-        status = self.encode_tpdo1(joint, _statusword_for(state, bits), feedback.torque_nm)
+        status = self.encode_tpdo1(joint, _FEEDBACK_STATUSWORD[flags], feedback.torque_nm)
         motion = self.encode_tpdo2(joint, feedback.position_rad, feedback.velocity_rad_s)
         clamps = frozenset((joint, name) for name in status.clamped | motion.clamped)
         return EncodedBatch((status.frame, motion.frame), clamps if clamps else NO_JOINT_CLAMPS)

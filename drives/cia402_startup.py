@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Final
 
+from drives._checks import check_int
 from drives.canopen_ids import MAX_NODE_ID, CobFunction, cob_id
 from drives.cia402 import AbortConnectionOption, ObjectIndex, OperationMode
 from drives.errors import DecodeError, EncodeError
@@ -32,14 +33,9 @@ _U16_MAX: Final = 0xFFFF
 _U32_MAX: Final = 0xFFFF_FFFF
 
 
-def _check_int(field_name: str, value: int, bounds: tuple[int, int]) -> None:
-    if not bounds[0] <= value <= bounds[1]:
-        raise EncodeError(field_name, value, f"must be in [{bounds[0]}, {bounds[1]}]")
-
-
 def _check_address(index: int, subindex: int, size: int) -> None:
-    _check_int("index", index, (0, _U16_MAX))
-    _check_int("subindex", subindex, (0, 0xFF))
+    check_int("index", index, (0, _U16_MAX))
+    check_int("subindex", subindex, (0, 0xFF))
     if size not in (1, 2, 4):
         raise EncodeError("size", size, "expedited SDO objects are 1, 2 or 4 bytes")
 
@@ -70,7 +66,7 @@ class SdoWrite:
         bounds = (
             (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if self.signed else (0, (1 << bits) - 1)
         )
-        _check_int("value", self.value, bounds)
+        check_int("value", self.value, bounds)
         for name in ("index", "subindex", "value"):
             object.__setattr__(self, name, int(getattr(self, name)))
 
@@ -212,9 +208,9 @@ def cst_startup_sequence(
         EncodeError: A value out of its object's range; ``field`` names the argument.
     """
     cob_id(CobFunction.RPDO1, node_id)
-    _check_int("heartbeat_producer_ms", heartbeat_producer_ms, (0, _U16_MAX))
-    _check_int("rpdo_timeout_ms", rpdo_timeout_ms, (0, _U16_MAX))
-    _check_int("sync_period_us", sync_period_us, (0, _U32_MAX))
+    check_int("heartbeat_producer_ms", heartbeat_producer_ms, (0, _U16_MAX))
+    check_int("rpdo_timeout_ms", rpdo_timeout_ms, (0, _U16_MAX))
+    check_int("sync_period_us", sync_period_us, (0, _U32_MAX))
     writes: list[SdoWrite | SdoRead] = []
     writes += _pdo_writes(
         "RPDO1",
@@ -261,7 +257,7 @@ def cst_startup_sequence(
         )
     )
     if max_torque_permille is not None:
-        _check_int("max_torque_permille", max_torque_permille, (1, _U16_MAX))
+        check_int("max_torque_permille", max_torque_permille, (1, _U16_MAX))
         writes.append(
             SdoWrite(
                 ObjectIndex.MAX_TORQUE,
@@ -282,8 +278,8 @@ def cst_startup_sequence(
             )
         )
     if master_node_id is not None:
-        _check_int("master_node_id", master_node_id, (1, MAX_NODE_ID))
-        _check_int("master_heartbeat_timeout_ms", master_heartbeat_timeout_ms, (1, _U16_MAX))
+        check_int("master_node_id", master_node_id, (1, MAX_NODE_ID))
+        check_int("master_heartbeat_timeout_ms", master_heartbeat_timeout_ms, (1, _U16_MAX))
         writes.append(
             SdoWrite(
                 ObjectIndex.CONSUMER_HEARTBEAT_TIME,

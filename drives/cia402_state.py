@@ -181,31 +181,35 @@ COMPOUND_TRANSITIONS: Final[tuple[Transition, ...]] = (
 )
 """Transitions a drive performs but the planner never uses."""
 
-AUTOMATIC_TRANSITIONS: Final[Mapping[Cia402State, Cia402State]] = MappingProxyType({
-    _S.NOT_READY_TO_SWITCH_ON: _S.SWITCH_ON_DISABLED,  # 1: after initialisation
-    _S.FAULT_REACTION_ACTIVE: _S.FAULT,  # 14: after the fault reaction
-})  # fmt: skip
+AUTOMATIC_TRANSITIONS: Final[Mapping[Cia402State, Cia402State]] = MappingProxyType(
+    {
+        _S.NOT_READY_TO_SWITCH_ON: _S.SWITCH_ON_DISABLED,  # 1: after initialisation
+        _S.FAULT_REACTION_ACTIVE: _S.FAULT,  # 14: after the fault reaction
+    }
+)
 """Drive-internal transitions (emulator side); no controlword causes them.
 
 QUICK_STOP_ACTIVE → SWITCH_ON_DISABLED after the ramp (0x605A option codes 0–4) is also
 drive-internal and depends on the option code; the emulator decides it."""
 
-HOLD_CONTROLWORD: Final[Mapping[Cia402State, int]] = MappingProxyType({
-    _S.NOT_READY_TO_SWITCH_ON: _C.DISABLE_VOLTAGE,
-    _S.SWITCH_ON_DISABLED: _C.DISABLE_VOLTAGE,
-    _S.READY_TO_SWITCH_ON: _C.SHUTDOWN,
-    _S.SWITCHED_ON: _C.SWITCH_ON,
-    _S.OPERATION_ENABLED: _C.ENABLE_OPERATION,
-    _S.QUICK_STOP_ACTIVE: _C.QUICK_STOP,
-    _S.FAULT_REACTION_ACTIVE: _C.DISABLE_VOLTAGE,
-    _S.FAULT: _C.DISABLE_VOLTAGE,
-})  # fmt: skip
+HOLD_CONTROLWORD: Final[Mapping[Cia402State, int]] = MappingProxyType(
+    {
+        _S.NOT_READY_TO_SWITCH_ON: _C.DISABLE_VOLTAGE,
+        _S.SWITCH_ON_DISABLED: _C.DISABLE_VOLTAGE,
+        _S.READY_TO_SWITCH_ON: _C.SHUTDOWN,
+        _S.SWITCHED_ON: _C.SWITCH_ON,
+        _S.OPERATION_ENABLED: _C.ENABLE_OPERATION,
+        _S.QUICK_STOP_ACTIVE: _C.QUICK_STOP,
+        _S.FAULT_REACTION_ACTIVE: _C.DISABLE_VOLTAGE,
+        _S.FAULT: _C.DISABLE_VOLTAGE,
+    }
+)
 """A controlword that leaves each state unchanged (sent once the target is reached, or while
 waiting for a drive-internal transition)."""
 
-_NEXT: Final = MappingProxyType({
-    (t.source, t.command): t.target for t in (*TRANSITIONS, *COMPOUND_TRANSITIONS)
-})  # fmt: skip
+_NEXT: Final = MappingProxyType(
+    {(t.source, t.command): t.target for t in (*TRANSITIONS, *COMPOUND_TRANSITIONS)}
+)
 
 
 def _plan() -> Mapping[tuple[Cia402State, Cia402State, bool], Cia402Command | None]:

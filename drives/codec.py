@@ -298,6 +298,8 @@ def merge_feedback(previous: JointFeedback, parts: Iterable[FeedbackPart]) -> Jo
 
     Later parts win; status bits are replaced only where a part reports them (``flags_known``).
 
+    Real-time: no allocation beyond the result.
+
     Args:
         previous: Feedback of the joint after the previous batch.
         parts: Parts decoded from frames of this batch, for this joint.
@@ -306,7 +308,8 @@ def merge_feedback(previous: JointFeedback, parts: Iterable[FeedbackPart]) -> Jo
         The new feedback; ``fresh`` is True iff position, velocity and torque were all updated.
     """
     position, velocity, torque = previous.position_rad, previous.velocity_rad_s, previous.torque_nm
-    flags, fault_code, temperature = previous.flags, previous.fault_code, previous.temperature_c
+    fault_code, temperature = previous.fault_code, previous.temperature_c
+    flags = int(previous.flags)  # plain int arithmetic: IntFlag operators are slow
     updated = 0
     for part in parts:
         if part.position_rad is not None:
@@ -323,12 +326,13 @@ def merge_feedback(previous: JointFeedback, parts: Iterable[FeedbackPart]) -> Jo
         if part.fault_code is not None:
             fault_code = part.fault_code
         if part.flags_known:
-            flags = (flags & ~part.flags_known) | (part.flags & part.flags_known)
+            known = int(part.flags_known)
+            flags = (flags & ~known) | (int(part.flags) & known)
     return JointFeedback(
         position_rad=position,
         velocity_rad_s=velocity,
         torque_nm=torque,
-        flags=flags,
+        flags=FeedbackFlag(flags),
         fault_code=fault_code,
         temperature_c=temperature,
         fresh=updated == _MOTION_COMPLETE,

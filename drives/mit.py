@@ -270,6 +270,7 @@ class MitRequest:
 
 
 _SPECIAL_VALUES: Final = frozenset(int(s) for s in MitSpecial)
+_FAULT_BIT: Final = int(FeedbackFlag.FAULT)
 _TEMPERATURE_RANGE: Final = ValueRange(0.0, float(_TEMPERATURE_BYTE_MAX))
 """Byte 6 read as whole °C with no offset (TMotorCANControl, opensourceleg; unverified)."""
 
@@ -352,6 +353,7 @@ def _quantise(
     policy: OutOfRange,
     clamped: list[str],
 ) -> int:
+    """:func:`float_to_uint` under ``policy``: a clamp raises or is appended to ``clamped``."""
     raw, was_clamped = float_to_uint(value, value_range, bits, field=field)
     if was_clamped:
         if policy is OutOfRange.RAISE:
@@ -736,9 +738,10 @@ class MitCodec:
             EncodeError: As :meth:`encode_reply`, or flags/fault code the reply cannot carry.
         """
         drive = self._drive(joint)
-        if feedback.flags & ~FeedbackFlag.FAULT:
+        flags = int(feedback.flags)  # plain int arithmetic: IntFlag operators are slow
+        if flags & ~_FAULT_BIT:
             raise EncodeError("flags", feedback.flags, "MIT replies carry only FAULT")
-        if bool(feedback.flags & FeedbackFlag.FAULT) != (feedback.fault_code != 0):
+        if bool(flags & _FAULT_BIT) != (feedback.fault_code != 0):
             raise EncodeError("flags", feedback.flags, "FAULT must be set iff fault_code != 0")
         try:
             error = MitError(feedback.fault_code)

@@ -112,6 +112,10 @@ class ExohilConfig:
         try:
             true_arm(self.arm, self.plant)
         except ConfigError as exc:
+            if exc.key.startswith("payload."):
+                raise ConfigError("payload_distance_from_elbow_m", exc.message).under(
+                    "plant"
+                ) from None
             raise exc.under("plant") from None
 
 

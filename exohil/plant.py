@@ -25,7 +25,7 @@ from exohil.arm_model import (
     compile_arm,
     forward_dynamics,
 )
-from exohil.config_loader import check_all_non_negative, check_positive
+from exohil.config_loader import check_all_non_negative, check_non_negative, check_positive
 from exohil.signals import CompiledSignal, JointSignals, compile_signal, evaluate
 
 Pair = tuple[float, float]
@@ -102,6 +102,10 @@ class PlantParams:
     amplifier_offset_nm: Pair = (0.0, 0.0)
     disturbance: JointSignals = field(default_factory=JointSignals)
     external_torque: JointSignals = field(default_factory=JointSignals)
+
+    def __post_init__(self) -> None:
+        check_non_negative("payload_kg", self.payload_kg)
+        check_non_negative("payload_distance_from_elbow_m", self.payload_distance_from_elbow_m)
 
 
 def true_arm(nominal: ArmParams, plant: PlantParams) -> ArmParams:

@@ -60,17 +60,19 @@ class Antsmc:
             denominator = max(norm_s, p.delta)
         else:
             denominator = norm_s if norm_s > 0.0 else math.inf
-        gain = p.alpha2 * uncertainty_bound(d0, d1, d2, q, qdot) / (p.alpha1 * denominator)
-        sw1, sw2 = -gain * s1, -gain * s2
+        # S / denominator first (each component ≤ 1 in magnitude), then the bound.
+        gain = p.alpha2 * uncertainty_bound(d0, d1, d2, q, qdot) / p.alpha1
+        sw1, sw2 = -gain * (s1 / denominator), -gain * (s2 / denominator)
         tau = (terms.eq1_nm + sw1, terms.eq2_nm + sw2)
         out = ControlOutput(tau, (s1, s2), (terms.eq1_nm, terms.eq2_nm), (sw1, sw2), (d0, d1, d2))
 
         rate = norm_s * inverse_mass_norm(terms.m11, terms.m12, terms.m22)
         sigma0, sigma1, sigma2 = p.sigma
-        leak = p.leakage_per_s
-        n0 = d0 + dt_s * (sigma0 * rate - leak * d0)
-        n1 = d1 + dt_s * (sigma1 * rate * math.hypot(q[0], q[1]) - leak * d1)
-        n2 = d2 + dt_s * (sigma2 * rate * (qdot[0] * qdot[0] + qdot[1] * qdot[1]) - leak * d2)
+        # Leakage is integrated exactly (d̂ e^(−λ dt)): it can never flip d̂'s sign.
+        decay = math.exp(-p.leakage_per_s * dt_s) if p.leakage_per_s > 0.0 else 1.0
+        n0 = d0 * decay + dt_s * sigma0 * rate
+        n1 = d1 * decay + dt_s * sigma1 * rate * math.hypot(q[0], q[1])
+        n2 = d2 * decay + dt_s * sigma2 * rate * (qdot[0] * qdot[0] + qdot[1] * qdot[1])
         if p.d_hat_max is not None:
             top = p.d_hat_max
             n0, n1, n2 = min(n0, top), min(n1, top), min(n2, top)

@@ -62,7 +62,8 @@ def antsmc_step_numpy(
     tau = tau_eq - s / (p.alpha1 * max(norm_s, p.delta)) * p.alpha2 * bound
     minv = float(np.linalg.norm(np.linalg.inv(m0), 2))
     phi = np.array([1.0, np.linalg.norm(q), np.linalg.norm(qdot) ** 2])
-    d_next = d_hat + dt_s * (np.asarray(p.sigma) * norm_s * minv * phi - p.leakage_per_s * d_hat)
+    decay = np.exp(-p.leakage_per_s * dt_s)
+    d_next = d_hat * decay + dt_s * np.asarray(p.sigma) * norm_s * minv * phi
     if p.d_hat_max is not None:
         d_next = np.minimum(d_next, p.d_hat_max)
     return tau, s, d_next

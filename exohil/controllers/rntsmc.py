@@ -47,7 +47,9 @@ class Rntsmc:
         s1, s2 = terms.s1, terms.s2
         norm_s = math.hypot(s1, s2)
         bound = uncertainty_bound(p.d[0], p.d[1], p.d[2], q, qdot)
-        gain = p.alpha2 * bound / (p.alpha1 * norm_s) if norm_s > 0.0 else 0.0
-        sw1, sw2 = -gain * s1, -gain * s2
+        # S/‖S‖ first (each component ≤ 1), then the bound: no overflow for tiny ‖S‖.
+        u1, u2 = (s1 / norm_s, s2 / norm_s) if norm_s > 0.0 else (0.0, 0.0)
+        gain = p.alpha2 * bound / p.alpha1
+        sw1, sw2 = -gain * u1, -gain * u2
         tau = (terms.eq1_nm + sw1, terms.eq2_nm + sw2)
         return ControlOutput(tau, (s1, s2), (terms.eq1_nm, terms.eq2_nm), (sw1, sw2), p.d), state

@@ -1,0 +1,373 @@
+"""Configuration loading: the shipped files, and every error naming its dotted key."""
+
+import copy
+import dataclasses
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from exohil.config import ExohilConfig, load_config, parse_config
+from exohil.controllers.params import AntsmcParams, MobayenParams, RntsmcParams
+from exohil.errors import ConfigError, ExohilError
+from exohil.signals import SineTerm
+
+Mutation = Callable[[dict[str, Any]], None]
+
+
+@pytest.fixture(scope="module")
+def paper_data(paper_config_path: Path) -> dict[str, Any]:
+    """config/paper.yaml as parsed YAML (a plain dict to mutate)."""
+    data: dict[str, Any] = yaml.safe_load(paper_config_path.read_text(encoding="utf-8"))
+    return data
+
+
+def _load_mutated(tmp_path: Path, data: dict[str, Any], mutate: Mutation) -> ExohilConfig:
+    changed = copy.deepcopy(data)
+    mutate(changed)
+    path = tmp_path / "broken.yaml"
+    path.write_text(yaml.safe_dump(changed), encoding="utf-8")
+    return load_config(path)
+
+
+def _set(dotted: str, value: object) -> Mutation:
+    def mutate(data: dict[str, Any]) -> None:
+        *parents, last = dotted.split(".")
+        node = data
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[last] = value
+
+    return mutate
+
+
+def _all(*mutations: Mutation) -> Mutation:
+    def mutate(data: dict[str, Any]) -> None:
+        for m in mutations:
+            m(data)
+
+    return mutate
+
+
+def _rename(dotted: str, new_name: str) -> Mutation:
+    def mutate(data: dict[str, Any]) -> None:
+        *parents, last = dotted.split(".")
+        node = data
+        for p in parents:
+            node = node[p]
+        node[new_name] = node.pop(last)
+
+    return mutate
+
+
+# ---------------------------------------------------------------- the shipped files
+
+
+def test_paper_yaml_is_section5_as_printed(paper_cfg: ExohilConfig) -> None:
+    """config/paper.yaml holds the paper's section 5 values (misprint 1 read as a/b = 7/5)."""
+    c = paper_cfg
+    assert (c.arm.link1.mass_kg, c.arm.link1.length_m, c.arm.link1.inertia_kg_m2) == (0.4, 1, 5)
+    assert (c.arm.link2.mass_kg, c.arm.link2.length_m, c.arm.link2.inertia_kg_m2) == (1.2, 0.8, 5)
+    assert c.arm.gravity_m_s2 == 9.8
+    assert c.plant.mismatch.mass_scale == pytest.approx(1.1)
+    assert c.scenario.initial_position_rad == (0.8, 0.9)
+    assert c.scenario.initial_velocity_rad_s == (0.0, 0.0)
+    assert c.reference.kind == "paper"
+    omegas = [t.omega_rad_s for t in c.plant.disturbance.joint1]
+    assert omegas == pytest.approx([3.0, 26 * math.pi])
+    assert [t.amplitude_nm for t in c.plant.disturbance.joint2] == [0.1, 0.01]
+    a = c.controllers.antsmc
+    assert (a.a, a.b, a.beta, a.alpha1, a.alpha2) == (7, 5, (2.0, 2.0), 1.0, 0.5)
+    assert (a.sigma, a.d_hat_initial, a.delta) == ((0.1, 0.1, 0.1), (0.0, 0.0, 0.0), 0.015)
+    assert c.controllers.rntsmc.d == (2.0, 5.0, 9.0)
+
+
+def test_calibrated_yaml_differs_only_in_three_antsmc_gains(
+    paper_cfg: ExohilConfig, calibrated_config_path: Path
+) -> None:
+    """paper_calibrated.yaml = paper.yaml except ANTSMC β, σ, d̂(0) (and the description)."""
+    cal = load_config(calibrated_config_path)
+    assert cal.controllers.antsmc.beta == (0.5, 0.5)
+    assert cal.controllers.antsmc.sigma == (100.0, 100.0, 100.0)
+    assert cal.controllers.antsmc.d_hat_initial == (2.0, 5.0, 9.0)
+    antsmc = dataclasses.replace(
+        cal.controllers.antsmc,
+        beta=paper_cfg.controllers.antsmc.beta,
+        sigma=paper_cfg.controllers.antsmc.sigma,
+        d_hat_initial=paper_cfg.controllers.antsmc.d_hat_initial,
+    )
+    undone = dataclasses.replace(
+        cal,
+        description=paper_cfg.description,
+        controllers=dataclasses.replace(cal.controllers, antsmc=antsmc),
+    )
+    assert undone == paper_cfg
+
+
+# ---------------------------------------------------------------- errors name the key
+
+ERROR_CASES: list[tuple[str, Mutation, str]] = [
+    ("unknown top-level key", _set("controler", "antsmc"), "controler"),
+    (
+        "unknown nested key",
+        _set("plant.friction.stiction_nm", [1.0, 1.0]),
+        "plant.friction.stiction_nm",
+    ),
+    ("mistyped key", _rename("controllers.antsmc.delta", "dleta"), "controllers.antsmc.dleta"),
+    ("wrong type", _set("controllers.antsmc.delta", "small"), "controllers.antsmc.delta"),
+    ("bool for a number", _set("controllers.antsmc.delta", True), "controllers.antsmc.delta"),
+    ("float for an int", _set("controllers.antsmc.a", 7.5), "controllers.antsmc.a"),
+    ("negative gain", _set("controllers.antsmc.delta", -0.015), "controllers.antsmc.delta"),
+    ("zero gain", _set("controllers.rntsmc.alpha1", 0.0), "controllers.rntsmc.alpha1"),
+    (
+        "negative list item",
+        _set("controllers.antsmc.sigma", [0.1, -0.1, 0.1]),
+        "controllers.antsmc.sigma[1]",
+    ),
+    ("negative bound", _set("controllers.rntsmc.d", [2.0, 5.0, -9.0]), "controllers.rntsmc.d[2]"),
+    ("list too long", _set("controllers.antsmc.beta", [2.0, 2.0, 2.0]), "controllers.antsmc.beta"),
+    ("list too short", _set("controllers.rntsmc.d", [2.0, 5.0]), "controllers.rntsmc.d"),
+    (
+        "scalar for a list",
+        _set("scenario.initial_position_rad", 0.8),
+        "scenario.initial_position_rad",
+    ),
+    ("wrong item type", _set("controllers.mobayen.k2", [4.0, "x"]), "controllers.mobayen.k2[1]"),
+    ("mapping expected", _set("controllers", [1, 2]), "controllers"),
+    ("unknown choice", _set("arm.dynamics_form", "lagrange"), "arm.dynamics_form"),
+    ("rate out of range", _set("scenario.control_rate_hz", 50.0), "scenario.control_rate_hz"),
+    ("mobayen p out of range", _set("controllers.mobayen.p", 1.5), "controllers.mobayen.p"),
+    (
+        "d_hat above its bound",
+        _all(
+            _set("controllers.antsmc.d_hat_initial", [2.0, 5.0, 9.0]),
+            _set("controllers.antsmc.d_hat_max", 8.0),
+        ),
+        "controllers.antsmc.d_hat_initial",
+    ),
+    (
+        "friction negative",
+        _set("plant.friction.coulomb_nm", [0.1, -0.1]),
+        "plant.friction.coulomb_nm[1]",
+    ),
+    ("mismatch zero", _set("plant.mismatch.mass_scale", 0.0), "plant.mismatch.mass_scale"),
+    (
+        "sine with two frequencies",
+        _set(
+            "plant.disturbance.joint1",
+            [{"amplitude_nm": 0.2, "angular_frequency_rad_s": 3.0, "frequency_hz": 1.0}],
+        ),
+        "plant.disturbance.joint1[0].angular_frequency_rad_s",
+    ),
+    (
+        "paper form of a real arm",
+        _all(
+            _set("arm.link1", {"mass_kg": 2.0, "length_m": 0.3, "inertia_kg_m2": 0.05}),
+            _set("arm.link2", {"mass_kg": 1.5, "length_m": 0.35, "inertia_kg_m2": 0.02}),
+        ),
+        "arm.dynamics_form",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("mutate", "key"), [(m, k) for _, m, k in ERROR_CASES], ids=[c[0] for c in ERROR_CASES]
+)
+def test_invalid_value_is_a_config_error_naming_the_dotted_key(
+    tmp_path: Path, paper_data: dict[str, Any], mutate: Mutation, key: str
+) -> None:
+    """Each broken file raises ConfigError (an ExohilError) whose key is the dotted path."""
+    with pytest.raises(ConfigError) as info:
+        _load_mutated(tmp_path, paper_data, mutate)
+    assert info.value.key == key
+    assert isinstance(info.value, ExohilError)
+    assert str(info.value).startswith(f"{key}: ")
+
+
+def test_mistyped_key_error_lists_the_known_keys(
+    tmp_path: Path, paper_data: dict[str, Any]
+) -> None:
+    """The error for a typo says which keys exist, so the fix is obvious."""
+    with pytest.raises(ConfigError) as info:
+        _load_mutated(tmp_path, paper_data, _rename("controllers.antsmc.delta", "dleta"))
+    assert "unknown key" in info.value.message
+    assert "delta" in info.value.message
+
+
+@pytest.mark.parametrize(
+    ("printed", "template", "key"),
+    [
+        ("delta: 0.015", "delta: {}", "controllers.antsmc.delta"),
+        ("beta: [2.0, 2.0]", "beta: [{}, 2.0]", "controllers.antsmc.beta[0]"),
+        (
+            "converge_threshold_rad: 0.01",
+            "converge_threshold_rad: {}",
+            "metrics.converge_threshold_rad",
+        ),
+    ],
+)
+@pytest.mark.parametrize("bad", [".nan", ".inf", "-.inf"])
+def test_nan_and_inf_in_yaml_are_rejected(
+    tmp_path: Path, paper_config_path: Path, printed: str, template: str, key: str, bad: str
+) -> None:
+    """``.nan`` / ``.inf`` written in the YAML are errors at their dotted key."""
+    text = paper_config_path.read_text(encoding="utf-8")
+    assert printed in text
+    path = tmp_path / "nan.yaml"
+    path.write_text(text.replace(printed, template.format(bad), 1), encoding="utf-8")
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    assert info.value.key == key
+    assert "finite" in info.value.message
+
+
+def test_empty_file_is_a_config_error(tmp_path: Path) -> None:
+    """An empty file is a whole-file error (empty key) that says so."""
+    path = tmp_path / "empty.yaml"
+    path.write_text("", encoding="utf-8")
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    assert info.value.key == ""
+    assert "empty" in info.value.message
+
+
+def test_yaml_syntax_error_is_a_config_error(tmp_path: Path) -> None:
+    """Malformed YAML is a ConfigError (not a yaml exception leaking out)."""
+    path = tmp_path / "syntax.yaml"
+    path.write_text("controllers:\n  antsmc: {delta: [0.015\n", encoding="utf-8")
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    assert info.value.key == ""
+    assert "invalid YAML" in info.value.message
+    assert isinstance(info.value.__cause__, yaml.YAMLError)
+
+
+def test_missing_file_is_a_config_error(tmp_path: Path) -> None:
+    """An unreadable path is a ConfigError naming the file."""
+    with pytest.raises(ConfigError) as info:
+        load_config(tmp_path / "nope.yaml")
+    assert "nope.yaml" in info.value.message
+
+
+def test_top_level_must_be_a_mapping() -> None:
+    """A YAML list at the top is refused."""
+    with pytest.raises(ConfigError, match="expected a mapping"):
+        parse_config([1, 2, 3])
+
+
+@pytest.mark.parametrize("section", ["antsmc", "rntsmc", "mobayen"])
+def test_misprint1_a5_b7_is_rejected_with_the_misprint_named(
+    tmp_path: Path, paper_data: dict[str, Any], section: str
+) -> None:
+    """Misprint 1: section 5 prints "b = 7, a = 5", which violates b < a < 2b; loading it
+    fails at ``controllers.<name>.a`` with a message that names the misprint and the fix."""
+
+    def swap(data: dict[str, Any]) -> None:
+        data["controllers"][section]["a"] = 5
+        data["controllers"][section]["b"] = 7
+
+    with pytest.raises(ConfigError) as info:
+        _load_mutated(tmp_path, paper_data, swap)
+    assert info.value.key == f"controllers.{section}.a"
+    assert info.value.key.endswith(".a")
+    assert "misprint" in info.value.message
+    assert "a: 7, b: 5" in info.value.message
+
+
+@pytest.mark.parametrize("cls", [AntsmcParams, RntsmcParams, MobayenParams])
+@pytest.mark.parametrize(("a", "b"), [(5, 5), (10, 5), (11, 5), (0, 5)])
+def test_surface_exponent_must_satisfy_b_lt_a_lt_2b(cls: type, a: int, b: int) -> None:
+    """Eq. 15 needs 1 < a/b < 2; a/b = 1 or ≥ 2 (or a ≤ 0) is refused at key ``a``."""
+    with pytest.raises(ConfigError) as info:
+        cls(a=a, b=b)
+    assert info.value.key == "a"
+
+
+# ---------------------------------------------------------------- plant payload keys
+
+
+@pytest.mark.parametrize(
+    ("plant", "key"),
+    [
+        ({"payload_kg": -1.0}, "plant.payload_kg"),
+        (
+            {"payload_kg": 1.0, "payload_distance_from_elbow_m": -0.1},
+            "plant.payload_distance_from_elbow_m",
+        ),
+        (
+            {"payload_kg": 0.2, "payload_distance_from_elbow_m": 1.3},
+            "plant.payload_distance_from_elbow_m",
+        ),
+    ],
+)
+def test_plant_payload_errors_name_the_key_in_the_file(plant: dict[str, float], key: str) -> None:
+    """A bad plant payload is reported at the key the user wrote (``plant.payload_kg`` /
+    ``plant.payload_distance_from_elbow_m``), not at a key that does not exist in the file."""
+    with pytest.raises(ConfigError) as info:
+        parse_config({"plant": plant})
+    assert info.value.key == key
+
+
+def test_an_empty_mapping_gives_the_documented_defaults() -> None:
+    """Every section is optional: ``{}`` is the paper's Table 1 arm and section 5 gains."""
+    cfg = parse_config({})
+    assert cfg.arm.dynamics_form == "paper"
+    assert cfg.controllers.antsmc.a == 7
+    assert cfg.controllers.antsmc.b == 5
+    assert cfg.scenario.control_rate_hz == 1000.0
+
+
+# ---------------------------------------------------------------- extends
+
+
+def test_extends_deep_merges_with_the_child_winning(
+    tmp_path: Path, paper_config_path: Path, paper_cfg: ExohilConfig
+) -> None:
+    """``extends: base.yaml`` starts from the base: mappings merge key by key, the child's
+    values win and lists are replaced whole."""
+    (tmp_path / "base.yaml").write_text(
+        paper_config_path.read_text(encoding="utf-8"), encoding="utf-8"
+    )
+    child = tmp_path / "child.yaml"
+    child.write_text(
+        "extends: base.yaml\n"
+        "controllers: {antsmc: {delta: 0.03, beta: [1.0, 1.5]}}\n"
+        "plant: {disturbance: {joint1: [{amplitude_nm: 0.5, angular_frequency_rad_s: 1.0}]}}\n",
+        encoding="utf-8",
+    )
+    cfg = load_config(child)
+    antsmc = dataclasses.replace(paper_cfg.controllers.antsmc, delta=0.03, beta=(1.0, 1.5))
+    disturbance = dataclasses.replace(
+        paper_cfg.plant.disturbance, joint1=(SineTerm(0.5, angular_frequency_rad_s=1.0),)
+    )
+    expected = dataclasses.replace(
+        paper_cfg,
+        controllers=dataclasses.replace(paper_cfg.controllers, antsmc=antsmc),
+        plant=dataclasses.replace(paper_cfg.plant, disturbance=disturbance),
+    )
+    assert cfg == expected
+
+
+def test_extends_errors_still_name_the_dotted_key(tmp_path: Path, paper_config_path: Path) -> None:
+    """A bad value in the child is reported at its dotted key after the merge."""
+    (tmp_path / "base.yaml").write_text(
+        paper_config_path.read_text(encoding="utf-8"), encoding="utf-8"
+    )
+    child = tmp_path / "child.yaml"
+    child.write_text("extends: base.yaml\ncontrollers: {rntsmc: {d: [1, 2]}}\n", encoding="utf-8")
+    with pytest.raises(ConfigError) as info:
+        load_config(child)
+    assert info.value.key == "controllers.rntsmc.d"
+
+
+def test_circular_extends_is_a_config_error(tmp_path: Path) -> None:
+    """a.yaml → b.yaml → a.yaml is refused at key ``extends`` instead of recursing forever."""
+    (tmp_path / "a.yaml").write_text("extends: b.yaml\n", encoding="utf-8")
+    (tmp_path / "b.yaml").write_text("extends: a.yaml\n", encoding="utf-8")
+    with pytest.raises(ConfigError) as info:
+        load_config(tmp_path / "a.yaml")
+    assert info.value.key == "extends"
+    assert "circular" in info.value.message

@@ -1,7 +1,8 @@
 """The ``drives:`` config section and the codec it builds (composition-root helper).
 
 MIT motor presets (field ranges per motor model and firmware) live in
-``config/motors/mit.yaml``; a joint names its model and the codec gets that model's ranges.
+``config/motors/mit.yaml``, CiA 402 scaling presets (rated torque, encoder, gear) in
+``config/motors/cia402.yaml``; a joint names its preset and the codec gets its values.
 Errors from the ``drives`` package's own validation are re-raised as
 :class:`~exohil.errors.ConfigError` with the dotted key.
 """
@@ -12,6 +13,7 @@ from typing import Literal
 
 import yaml
 
+from drives.cia402 import Cia402Codec, Cia402Drive, cia402_presets_from_dict
 from drives.codec import DriveCodec, OutOfRange
 from drives.errors import DriveConfigError
 from drives.mit import MitCodec, MitDrive, mit_presets_from_dict
@@ -45,11 +47,56 @@ class MitBusParams:
 
 
 @dataclass(frozen=True, slots=True)
+class Cia402Joint:
+    """One joint's CiA 402 drive: its node id and its scaling preset name."""
+
+    node_id: int
+    preset: str
+
+
+@dataclass(frozen=True, slots=True)
+class Cia402BusParams:
+    """The ``drives.cia402`` section.
+
+    Attributes:
+        joints: Shoulder and elbow drives.
+        on_out_of_range: ``clamp`` (counted) or ``raise`` for finite out-of-range torques.
+        presets_file: Scaling presets (as ``drives.mit.presets_file``).
+        heartbeat_producer_ms: Drive heartbeat period written at start-up (0x1017).
+        rpdo_timeout_ms: Drive-side command watchdog written at start-up: the RPDO1 event
+            timer (0x1400:05); no RPDO for this long → the drive faults (EMCY 0x8250) and
+            stops applying torque. Keep it ≤ 20 ms.
+        sdo_timeout_s: Timeout of each start-up SDO transfer.
+    """
+
+    joints: tuple[Cia402Joint, Cia402Joint] = (
+        Cia402Joint(1, "emulated-cst"),
+        Cia402Joint(2, "emulated-cst"),
+    )
+    on_out_of_range: Literal["clamp", "raise"] = "clamp"
+    presets_file: str = "motors/cia402.yaml"
+    heartbeat_producer_ms: int = 100
+    rpdo_timeout_ms: int = 20
+    sdo_timeout_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.heartbeat_producer_ms <= 0xFFFF:
+            raise ConfigError("heartbeat_producer_ms", "must be in 0..65535")
+        if not 1 <= self.rpdo_timeout_ms <= 0xFFFF:
+            raise ConfigError(
+                "rpdo_timeout_ms", "must be in 1..65535 (the drive watchdog stays on)"
+            )
+        if not self.sdo_timeout_s > 0:
+            raise ConfigError("sdo_timeout_s", "must be > 0")
+
+
+@dataclass(frozen=True, slots=True)
 class DrivesParams:
     """The ``drives:`` section: which protocol the two drives speak, and its settings."""
 
-    protocol: Literal["mit"] = "mit"
+    protocol: Literal["mit", "cia402"] = "mit"
     mit: MitBusParams = field(default_factory=MitBusParams)
+    cia402: Cia402BusParams = field(default_factory=Cia402BusParams)
 
 
 def _load_yaml(path: Path, key: str) -> object:
@@ -101,6 +148,36 @@ def build_mit_codec(params: MitBusParams, config_dir: Path) -> MitCodec:
         raise ConfigError(f"drives.mit.{key}", exc.reason) from exc
 
 
+def build_cia402_codec(params: Cia402BusParams, config_dir: Path) -> Cia402Codec:
+    """Resolve the scaling presets and build the CiA 402 codec.
+
+    Raises:
+        ConfigError: unknown preset, unreadable presets file, invalid node id, dotted key.
+    """
+    path = _presets_path(params.presets_file, config_dir)
+    try:
+        presets = cia402_presets_from_dict(_load_yaml(path, "drives.cia402.presets_file"))
+    except DriveConfigError as exc:
+        raise ConfigError("drives.cia402.presets_file", f"{path}: {exc}") from exc
+    drives = []
+    for i, joint in enumerate(params.joints):
+        scaling = presets.get(joint.preset)
+        if scaling is None:
+            known = ", ".join(sorted(presets))
+            raise ConfigError(
+                f"drives.cia402.joints[{i}].preset",
+                f"unknown scaling preset {joint.preset!r} (presets in {path}: {known})",
+            )
+        drives.append(Cia402Drive(joint.node_id, scaling))
+    try:
+        return Cia402Codec(drives, out_of_range=OutOfRange(params.on_out_of_range))
+    except DriveConfigError as exc:
+        key = exc.field.replace("drives[", "joints[")
+        raise ConfigError(f"drives.cia402.{key}", exc.reason) from exc
+
+
 def build_codec(params: DrivesParams, config_dir: Path) -> DriveCodec:
     """Build the codec of the configured protocol."""
+    if params.protocol == "cia402":
+        return build_cia402_codec(params.cia402, config_dir)
     return build_mit_codec(params.mit, config_dir)

@@ -173,17 +173,19 @@ class Transport:
         return sent
 
     def drain(self, deadline_s: float, expected: int | None = None) -> list[CanFrame]:
-        """Receive frames until ``deadline_s`` (transport clock) or ``expected`` accepted ones.
+        """Receive frames until ``deadline_s`` (transport clock), or until ``expected``
+        accepted frames arrived and nothing more is queued.
 
         Frames are returned in arrival order. Error frames, malformed frames and unknown ids
         are counted, reported as events, and not returned. ``deadline_s`` in the past still
         takes every frame already queued.
         """
         frames: list[CanFrame] = []
-        while expected is None or len(frames) < expected:
-            remaining = deadline_s - self.clock()
+        while True:
+            enough = expected is not None and len(frames) >= expected
+            timeout = 0.0 if enough else max(deadline_s - self.clock(), 0.0)
             try:
-                msg = self.bus.recv(timeout=max(remaining, 0.0))
+                msg = self.bus.recv(timeout=timeout)
             except (can.CanError, OSError) as exc:
                 self.stats.receive_errors += 1
                 self._event("receive_error", str(exc))

@@ -2,11 +2,13 @@
 
 import random
 
+from drives.cia402 import Cia402Codec
 from drives.codec import DriveCodec
 from drives.mit import MitCodec
 from exohil.arm_model import ArmParams
 from exohil.errors import ConfigError
 from exohil.plant import PlantParams, PlantState, compile_plant
+from sim_bus.cia402_drive import Cia402EmulatedDrive
 from sim_bus.config import EmulatorParams
 from sim_bus.emulator import EmulatedDrive, PlantEmulator
 from sim_bus.hardware import DriveHardware
@@ -36,6 +38,8 @@ def build_emulator(
             MitEmulatedDrive(hw, codec, params.mit.zero_silence_s, params.mit.boot_time_s)
             for hw in hardware
         ]
+    elif isinstance(codec, Cia402Codec):
+        drives = [Cia402EmulatedDrive(hw, codec, params.mit.boot_time_s) for hw in hardware]
     else:
         raise ConfigError("drives.protocol", f"no emulated drive for protocol {codec.protocol!r}")
     return PlantEmulator(

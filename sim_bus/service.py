@@ -13,8 +13,10 @@ from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 
+from drives.canopen_ids import CobFunction
 from drives.codec import DriveCodec
 from exohil.config import ExohilConfig
+from exohil.daemon.app import sdo_ids
 from exohil.transport import open_bus
 from sim_bus.bus_runner import BusRunner
 from sim_bus.control import status
@@ -36,7 +38,7 @@ def run_emulator(
     emulator = build_emulator(
         codec, cfg.emulator, cfg.arm, cfg.plant, sc.initial_position_rad, sc.initial_velocity_rad_s
     )
-    bus = open_bus(cfg.bus, codec.command_ids)
+    bus = open_bus(cfg.bus, codec.command_ids | sdo_ids(codec, CobFunction.SDO_RX))
     runner = BusRunner(emulator, bus)
     server = ControlServer(control_socket, runner) if control_socket is not None else None
     stop = threading.Event()

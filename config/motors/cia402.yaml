@@ -14,3 +14,12 @@ emulated-cst:
     counts_per_rev: 4096
     gear_ratio: 50.0
     max_torque_permille: 1000
+
+emulated-cst-65nm:
+  source: exohil emulator example sized for the paper's arm (up to ~55 N*m at the shoulder), not a real drive
+  notes: 1.3 N*m rated motor torque behind a 50:1 gear, 12-bit encoder; 1000 per mille = 65 N*m at the joint
+  scaling:
+    rated_torque_nm: 1.3
+    counts_per_rev: 4096
+    gear_ratio: 50.0
+    max_torque_permille: 1000

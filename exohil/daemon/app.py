@@ -7,13 +7,17 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from drives.canopen_ids import CobFunction, cob_id
+from drives.cia402 import Cia402Codec
+from drives.codec import DriveCodec
 from drives.mit import MitCodec
 from exohil.arm_model import compile_arm
 from exohil.config import ExohilConfig
 from exohil.controllers.factory import build_controller
 from exohil.daemon.core import DaemonCore
 from exohil.daemon.loop import ControlLoop, sleep_until
-from exohil.daemon.session import DriveSession, MitSession
+from exohil.daemon.session import Cia402Session, DriveSession, MitSession
+from exohil.daemon.startup import configure_cia402
 from exohil.drive_setup import build_codec
 from exohil.errors import ConfigError
 from exohil.references import build_reference
@@ -41,6 +45,23 @@ class Daemon:
     emulator_runner: BusRunner | None = None
     _closers: list[Callable[[], None]] = field(default_factory=list)
 
+    def start_drives(self) -> list[str]:
+        """Protocol start-up before the loop (CiA 402: SDO configuration); report lines.
+
+        Raises:
+            StartupError: a drive could not be configured (names the drive and object).
+        """
+        session = self.core.session
+        if not isinstance(session, Cia402Session):
+            return []
+        runner = self.emulator_runner
+        return configure_cia402(
+            self.loop.transport.bus,
+            session.cia,
+            self.cfg.drives.cia402,
+            runner.run_realtime if runner is not None else None,
+        )
+
     def close(self) -> None:
         """Close the loop (disable frames, bus) and the emulator's bus; safe twice."""
         self.loop.close()
@@ -53,7 +74,16 @@ def build_session(cfg: ExohilConfig, config_dir: Path) -> DriveSession:
     codec = build_codec(cfg.drives, config_dir)
     if isinstance(codec, MitCodec):
         return MitSession(codec, cfg.safety.fault_damping_nm_s_per_rad)
+    if isinstance(codec, Cia402Codec):
+        return Cia402Session(codec)
     raise ConfigError("drives.protocol", f"the daemon has no session for {codec.protocol!r}")
+
+
+def sdo_ids(codec: DriveCodec, function: CobFunction) -> frozenset[int]:
+    """SDO COB-IDs of a CiA 402 codec's nodes (empty for other protocols)."""
+    if not isinstance(codec, Cia402Codec):
+        return frozenset()
+    return frozenset(cob_id(function, node) for node in codec.drive_ids)
 
 
 def build_daemon(
@@ -98,9 +128,10 @@ def build_daemon(
             sc.initial_position_rad,
             sc.initial_velocity_rad_s,
         )
-        emulator_bus = open_bus(cfg.bus, codec.command_ids)
+        emulator_bus = open_bus(cfg.bus, codec.command_ids | sdo_ids(codec, CobFunction.SDO_RX))
         closers.append(emulator_bus.shutdown)
         runner = BusRunner(emulator, emulator_bus)
-    transport = Transport.open(cfg.bus, codec.feedback_ids, clock)
+    bus = open_bus(cfg.bus, codec.feedback_ids | sdo_ids(codec, CobFunction.SDO_TX))
+    transport = Transport(bus, codec.feedback_ids, clock)
     loop = ControlLoop(core, transport, runner, clock, wait)
     return Daemon(cfg, core, loop, runner, closers)

@@ -232,9 +232,13 @@ class DaemonCore:
         if event is Event.RESET:
             if self.mode is not Mode.FAULT:
                 raise _RefusedError(f"reset needs mode fault, the daemon is {self.mode.value}")
+            self.session.begin_fault_reset()
             problems = self._reset_problems()
             if problems:
-                raise _RefusedError("still unhealthy: " + "; ".join(problems))
+                raise _RefusedError(
+                    "still unhealthy (drive fault reset sent where the protocol has one; retry "
+                    "once the drives report healthy): " + "; ".join(problems)
+                )
             self._go(Event.RESET, tick, t_s, "operator reset")
             self.faults.clear()
             return "reset: ready (disarmed)", None
@@ -279,6 +283,7 @@ class DaemonCore:
             DiscoveryError: a drive did not answer within the discovery timeout.
         """
         self.counters.ticks += 1
+        self.session.observe(received)
         batch = collect_feedback(self.session.codec, received, self._feedback)
         fb = (batch.joints[0], batch.joints[1])
         self._feedback = fb
@@ -329,8 +334,8 @@ class DaemonCore:
                 feedback_age_ticks=self._age,
                 drive_fault_codes=(fb[0].fault_code, fb[1].fault_code),
                 drive_enabled=(
-                    self.session.drive_enabled(fb[0]),
-                    self.session.drive_enabled(fb[1]),
+                    self.session.drive_enabled(0, fb[0]),
+                    self.session.drive_enabled(1, fb[1]),
                 ),
                 expect_enabled=self.mode in ENABLED_MODES,
                 reference_position_rad=(ref.q1_rad, ref.q2_rad) if ref else None,

@@ -77,6 +77,8 @@ def run_daemon(
     )
     error: str | None = None
     try:
+        for line in daemon.start_drives():
+            out(f"start-up: {line}")
         daemon.loop.run()
     except ExohilError as exc:
         error = str(exc)

@@ -8,16 +8,9 @@ description: >-
 bus:
   interface: virtual
   channel: exohil-emulated
+emulator:
+  physics_rate_hz: 1000  # one physics step per tick: the emulator shares the loop's 1 ms
 daemon:
   rate_hz: 1000
   in_process_emulator: true
-  auto_arm: true
-  approach_s: 0.0        # the paper's scenario starts 0.6 / 0.55 rad off the reference on purpose
   control_socket: runs/exohil.sock
-safety:
-  # The paper's arm is not a human arm (J = 5 kg·m², L1 = 1 m): limits sized for its scenario.
-  joints:
-    - {position_hard_rad: [-0.5, 2.5], position_soft_rad: [-0.3, 2.3], velocity_max_rad_s: 4.0,
-       torque_max_nm: 60.0, torque_slew_nm_per_s: 20000.0}
-    - {position_hard_rad: [-0.5, 2.5], position_soft_rad: [-0.3, 2.3], velocity_max_rad_s: 4.0,
-       torque_max_nm: 60.0, torque_slew_nm_per_s: 20000.0}

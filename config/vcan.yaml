@@ -24,3 +24,16 @@ emulator:
     torque_limit_nm: 65
     current_loop_time_constant_s: 0.0003
     command_timeout_s: 0.02          # drive-side watchdog: zero torque 20 ms after the last command
+daemon:
+  rate_hz: 1000
+  in_process_emulator: false   # the emulator runs as its own process: exohil emulate
+  auto_arm: true               # an emulator on the other end: arm as soon as healthy
+  approach_s: 0.0              # the paper's initial error is part of its scenario
+  control_socket: runs/exohil-vcan.sock
+safety:
+  # The paper's arm is not a human arm (J = 5 kg·m², L1 = 1 m): limits sized for its scenario.
+  joints:
+    - {position_hard_rad: [-0.5, 2.5], position_soft_rad: [-0.3, 2.3], velocity_max_rad_s: 4.0,
+       torque_max_nm: 60.0, torque_slew_nm_per_s: 20000.0}
+    - {position_hard_rad: [-0.5, 2.5], position_soft_rad: [-0.3, 2.3], velocity_max_rad_s: 4.0,
+       torque_max_nm: 60.0, torque_slew_nm_per_s: 20000.0}

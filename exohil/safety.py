@@ -93,7 +93,9 @@ class SafetyParams:
             many ticks while the tracking error |q − q_d| grew by more than
             ``stuck_error_growth_rad`` is a stuck encoder. (An arm holding still, or waiting
             for a reference that comes towards it, legitimately reports a constant position;
-            a frozen reading while the reference moves away cannot be a healthy tracking arm.)
+            a frozen reading while the reference moves away cannot be a healthy tracking arm.
+            Friction makes a real arm stick for tens of ms while the torque builds up, so the
+            growth must clearly exceed what stick-slip produces: 20 mrad by default.)
         stuck_error_growth_rad: See ``stuck_encoder_ticks``.
         jump_margin: A position change per tick above ``velocity_max · dt · jump_margin`` is an
             implausible jump (fault).
@@ -109,7 +111,7 @@ class SafetyParams:
     malformed_window_ticks: int = 100
     bus_errors_allowed: int = 0
     stuck_encoder_ticks: int = 10
-    stuck_error_growth_rad: float = 0.005
+    stuck_error_growth_rad: float = 0.02
     jump_margin: float = 3.0
     d_hat_max: float = 1000.0
     surface_max: float = 10.0

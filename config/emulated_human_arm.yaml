@@ -1,0 +1,29 @@
+# The realistic human-arm parameter set (config/human_arm.yaml) on the built-in emulator, with
+# the drives of config/templates/mit_can0.yaml: what the hardware template will do, rehearsed.
+extends: human_arm.yaml
+description: >-
+  Daemon + in-process emulator: adult upper limb + exoskeleton, MIT drives (AK10-9 shoulder,
+  AK80-9 elbow), periodic flexion/extension, approach from the measured pose.
+bus: {interface: virtual, channel: exohil-emulated-human}
+drives:
+  protocol: mit
+  mit:
+    joints:
+      - {driver_id: 1, model: AK10-9-v1.1}
+      - {driver_id: 2, model: AK80-9}
+    reply_id: 0
+emulator:
+  physics_rate_hz: 1000
+  seed: 1
+  drive:
+    encoder_counts_per_rev: 147456
+    velocity_filter_hz: 300
+    torque_limit_nm: 18
+    current_loop_time_constant_s: 0.0003
+    command_timeout_s: 0.02
+daemon:
+  rate_hz: 1000
+  in_process_emulator: true
+  auto_arm: true
+  approach_s: 1.0
+  control_socket: runs/exohil.sock

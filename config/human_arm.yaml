@@ -1,0 +1,78 @@
+# A realistic adult upper limb in an exoskeleton (the paper's J = 5 kg·m² and L1 = 1 m are far
+# from a human arm). Base for the hardware templates and config/emulated_human_arm.yaml.
+#
+# Human segments: 80 kg male, Plagenhoef (1983) fractions: upper arm 3.25 % (2.6 kg, COM at
+# 43.6 % of 0.30 m), forearm 1.87 % (1.5 kg, COM 43 % of 0.26 m), hand 0.65 % (0.52 kg)
+# (../shared/research/reliability_perf.md A8). The model's point masses sit at the link ends,
+# so each is the gravity-equivalent mass (first moment / length), plus the exoskeleton links:
+#   link1: 2.6 kg × 0.436 = 1.13 kg human + 1.1 kg exo link and elbow motor ≈ 2.2 kg at 0.30 m
+#   link2: forearm + hand first moment 0.35 kg·m about the elbow → 1.0 kg at 0.35 m + 0.6 kg exo
+# Joint inertias J include the links' own inertia and the reflected rotor inertia.
+# Angles follow the paper's Figure 5: q1 from the horizontal (arm hanging down: q1 = −π/2),
+# q2 the elbow flexion relative to the upper arm (straight arm: q2 = 0).
+description: >-
+  Adult upper limb + exoskeleton (80 kg male, Plagenhoef fractions), textbook dynamics, limits
+  from the functional range of motion; periodic flexion/extension within it.
+scenario:
+  duration_s: 12.0
+  control_rate_hz: 1000.0
+  rk4_substeps: 2
+  initial_position_rad: [-1.40, 0.60]      # shoulder flexion ≈ 10°, elbow 34°
+  initial_velocity_rad_s: [0.0, 0.0]
+  controller: antsmc
+arm:
+  dynamics_form: textbook
+  gravity_m_s2: 9.81
+  link1: {mass_kg: 2.2, length_m: 0.30, inertia_kg_m2: 0.12}
+  link2: {mass_kg: 1.6, length_m: 0.35, inertia_kg_m2: 0.06}
+plant:
+  dynamics_form: textbook
+  mismatch: {mass_scale: 1.10}             # the wearer differs from the nominal model by 10 %
+  friction:
+    coulomb_nm: [0.3, 0.2]
+    viscous_nm_s_per_rad: [0.2, 0.1]
+  disturbance:
+    joint1: [{amplitude_nm: 0.3, angular_frequency_rad_s: 3.0}]
+    joint2: [{amplitude_nm: 0.15, angular_frequency_rad_s: 2.0}]
+reference:
+  kind: periodic
+  periodic:
+    lower_rad: [-1.40, 0.60]               # shoulder flexion 10°–55°, elbow 34°–92°
+    upper_rad: [-0.60, 1.60]
+    period_s: 6.0
+controllers:
+  antsmc:
+    a: 7
+    b: 5
+    beta: [0.3, 0.3]
+    alpha1: 1.0
+    alpha2: 0.5
+    sigma: [5.0, 5.0, 5.0]
+    d_hat_initial: [1.0, 1.0, 0.5]
+    delta: 0.02
+    d_hat_max: 30.0                        # a long-running daemon: bounded adaptation
+    leakage_per_s: 0.01
+  rntsmc: {a: 7, b: 5, beta: [0.3, 0.3], alpha1: 1.0, alpha2: 0.5, d: [2.0, 2.0, 1.0]}
+  mobayen: {a: 7, b: 5, beta: [0.3, 0.3], k1_per_s2: [4.0, 4.0], k2: [4.0, 4.0], p: 0.5}
+  ctc: {kp_per_s2: [100.0, 100.0], kd_per_s: [20.0, 20.0]}
+safety:
+  joints:
+    # shoulder: ADL flexion 121° / extension 46° (Namdari 2012) → q1 = θ − 90°
+    - position_hard_rad: [-2.37, 0.54]
+      position_soft_rad: [-2.25, 0.40]
+      soft_stiffness_nm_per_rad: 40.0
+      velocity_max_rad_s: 2.0              # conservative rehab limit (A8: no ADL source; justify per user)
+      torque_max_nm: 25.0
+      torque_slew_nm_per_s: 2000.0
+    # elbow: anatomical 0–150°, functional 30–130° (Morrey 1981), contemporary 23–142°
+    - position_hard_rad: [0.10, 2.50]
+      position_soft_rad: [0.30, 2.30]
+      soft_stiffness_nm_per_rad: 20.0
+      velocity_max_rad_s: 2.0
+      torque_max_nm: 12.0
+      torque_slew_nm_per_s: 1000.0
+  d_hat_max: 30.0
+  surface_max: 2.0
+  fault_damping_nm_s_per_rad: 1.0
+metrics:
+  converge_threshold_rad: 0.01

@@ -1,0 +1,38 @@
+# TEMPLATE — real CiA 402 drives in cyclic synchronous torque (mode 10) on SocketCAN can0.
+# Read every line before strapping anyone in. Bring the bus up first:
+#   sudo ip link set can0 up type can bitrate 1000000
+# At start-up the daemon configures each drive over SDO (PDO map, mode 10, RPDO watchdog,
+# heartbeat), checks mode display = 10 and the rated torque 0x6076 against the preset, then
+# starts it with NMT. Then: exohil ctl arm.
+extends: ../human_arm.yaml
+description: >-
+  TEMPLATE: two CiA 402 CST drives on can0 (nodes 1 and 2), human-arm parameters and limits;
+  manual arm.
+bus:
+  interface: socketcan
+  channel: can0
+  bitrate_bps: 1000000
+drives:
+  protocol: cia402
+  cia402:
+    joints:
+      # CHECK: add your drive's scaling (rated torque, encoder counts, gear) to
+      # config/motors/cia402.yaml and name it here; start-up refuses a rated-torque mismatch.
+      - {node_id: 1, preset: emulated-cst-65nm}
+      - {node_id: 2, preset: emulated-cst}
+    on_out_of_range: raise
+    heartbeat_producer_ms: 100
+    rpdo_timeout_ms: 20         # drive-side watchdog: no RPDO for 20 ms -> fault, torque off
+    sdo_timeout_s: 0.5
+daemon:
+  rate_hz: 1000
+  in_process_emulator: false
+  auto_arm: false
+  approach_s: 2.0
+  stop_ramp_s: 0.3
+  fault_damping_s: 0.2          # CST has no drive damping: quick stop, then disable
+  control_socket: runs/exohil.sock
+  realtime:
+    sched_fifo_priority: 80
+    lock_memory: true
+    cpu_affinity: [1]

@@ -1,0 +1,36 @@
+# TEMPLATE — real MIT-protocol drives (T-Motor AK / CubeMars in MIT mode) on SocketCAN can0.
+# Read every line before strapping anyone in. Bring the bus up first:
+#   sudo ip link set can0 up type can bitrate 1000000
+# Then: exohil run --config config/templates/mit_can0.yaml   (arms only on `exohil ctl arm`)
+extends: ../human_arm.yaml
+description: >-
+  TEMPLATE: two MIT drives on can0 (AK10-9 shoulder id 1, AK80-9 elbow id 2), human-arm
+  parameters and limits; manual arm.
+bus:
+  interface: socketcan
+  channel: can0
+  bitrate_bps: 1000000          # set on the interface with `ip link` for socketcan
+drives:
+  protocol: mit
+  mit:
+    joints:
+      - {driver_id: 1, model: AK10-9-v1.1}   # CHECK: your drive's CAN id and firmware preset
+      - {driver_id: 2, model: AK80-9}        # config/motors/mit.yaml lists the presets
+    reply_id: 0                              # the "master" id your firmware replies to
+    on_out_of_range: raise                   # on hardware, refuse rather than clamp
+# MIT has no protocol message for the drive-side command timeout: set it to <= 20 ms with the
+# vendor's tool (CubeMars "CAN timeout"), and test it with `exohil ctl` + kill -9 before use.
+daemon:
+  rate_hz: 1000
+  in_process_emulator: false
+  auto_arm: false               # arm explicitly: exohil ctl arm
+  approach_s: 2.0               # the reference starts from where the arm is
+  stop_ramp_s: 0.3
+  fault_damping_s: 0.5
+  control_socket: runs/exohil.sock
+  realtime:
+    sched_fifo_priority: 80     # needs CAP_SYS_NICE / rtprio limits; the log says if refused
+    lock_memory: true
+    cpu_affinity: [1]
+safety:
+  fault_damping_nm_s_per_rad: 1.0   # MIT Kd during safe stop

@@ -10,6 +10,7 @@ import logging
 import os
 import socket
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -38,7 +39,7 @@ class JsonLineServer:
         finally:
             os.umask(old_umask)
         os.chmod(path, 0o600)
-        self._sock.listen(4)
+        self._sock.listen(16)
         self._sock.settimeout(0.2)
         self._stop = threading.Event()
         self._closed = False
@@ -65,6 +66,9 @@ class JsonLineServer:
                         reply = self.handler(json.loads(line))
                     except (ValueError, UnicodeDecodeError) as exc:
                         reply = {"ok": False, "error": str(exc)}
+                    except Exception as exc:  # a handler bug must not kill the server thread
+                        log.exception("%s: request failed", self._thread.name)
+                        reply = {"ok": False, "error": f"internal error: {type(exc).__name__}"}
                     text = line.decode(errors="replace").strip()[:200]
                     log.info("%s: %s -> %s", self._thread.name, text, reply.get("error", "ok"))
                     stream.write(json.dumps(reply).encode() + b"\n")
@@ -90,9 +94,17 @@ def request(path: Path, message: dict[str, object], timeout_s: float = 5.0) -> d
     Raises:
         OSError: the socket is missing or does not answer.
     """
+    deadline = time.monotonic() + timeout_s
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
         sock.settimeout(timeout_s)
-        sock.connect(str(path))
+        while True:
+            try:
+                sock.connect(str(path))
+                break
+            except BlockingIOError:  # the server's backlog is full: wait for it
+                if time.monotonic() >= deadline:
+                    raise
+                time.sleep(0.01)
         sock.sendall(json.dumps(message).encode() + b"\n")
         with sock.makefile("rb") as stream:
             reply: dict[str, object] = json.loads(stream.readline())

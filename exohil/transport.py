@@ -7,8 +7,9 @@ drains replies until a deadline. Frames cross this boundary as :class:`drives.fr
 Nothing here raises into the control loop on a bus problem: a full transmit queue
 (``ENOBUFS`` / :class:`can.CanOperationError`), an error frame, an unknown id or a malformed
 frame is counted in :class:`TransportStats` and reported as a :class:`TransportEvent`.
-With filters installed, frames outside them are dropped by the driver/kernel and not counted;
-``install_filters: false`` counts every foreign frame (to diagnose a babbling node).
+With filters installed (real drivers), frames outside them are dropped by the driver/kernel
+and not counted; ``install_filters: false`` counts every foreign frame (to diagnose a
+babbling node). On python-can's ``virtual`` bus every foreign frame is counted.
 """
 
 import logging
@@ -86,7 +87,11 @@ def open_bus(params: BusParams, ids: Iterable[int]) -> can.BusABC:
     """
     wanted = sorted(set(ids))
     filters: list[can.typechecking.CanFilter] | None = None
-    if params.install_filters and wanted:
+    # python-can's virtual bus applies filters in software inside recv(): a zero-timeout recv
+    # then returns None after discarding a filtered frame (ending a drain early), and it
+    # filters error frames by id. We filter by id ourselves, so it gets none. Real drivers
+    # (socketcan) filter in the kernel, and deliver error frames regardless of id filters.
+    if params.install_filters and wanted and params.interface != "virtual":
         filters = [
             {"can_id": i, "can_mask": 0x1FFFFFFF if i > 0x7FF else 0x7FF, "extended": i > 0x7FF}
             for i in wanted

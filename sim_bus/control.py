@@ -43,9 +43,15 @@ def _joint(cmd: Mapping[str, object], n_joints: int) -> int:
 
 def _number(cmd: Mapping[str, object], key: str, default: float | None = None) -> float:
     value = cmd.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, int | float):
         raise ControlError(f"{key}: must be a finite number, got {value!r}")
-    return float(value)
+    try:
+        number = float(value)
+    except OverflowError:
+        raise ControlError(f"{key}: {value} is too large") from None
+    if not math.isfinite(number):
+        raise ControlError(f"{key}: must be a finite number, got {value!r}")
+    return number
 
 
 def _flag(cmd: Mapping[str, object]) -> bool:

@@ -57,17 +57,18 @@ class DrivePhysicsParams:
 class JointSensor:
     """Encoder counts and the drive's velocity estimate for one joint."""
 
-    __slots__ = ("_alpha_per_s", "_counts", "_rad_per_count", "_velocity_rad_s")
+    __slots__ = ("_alpha_per_s", "_counts", "_offset_counts", "_rad_per_count", "_velocity_rad_s")
 
     def __init__(self, p: DrivePhysicsParams, position_rad: float) -> None:
         self._rad_per_count = 2.0 * math.pi / p.encoder_counts_per_rev
         self._alpha_per_s = 2.0 * math.pi * p.velocity_filter_hz
+        self._offset_counts = 0
         self._counts = round(position_rad / self._rad_per_count)
         self._velocity_rad_s = 0.0
 
     def update(self, position_rad: float, dt_s: float) -> None:
         """Sample the true joint angle after a physics step of ``dt_s``."""
-        counts = round(position_rad / self._rad_per_count)
+        counts = round(position_rad / self._rad_per_count) + self._offset_counts
         raw = (counts - self._counts) * self._rad_per_count / dt_s
         blend = 1.0 - math.exp(-self._alpha_per_s * dt_s)
         self._velocity_rad_s += blend * (raw - self._velocity_rad_s)
@@ -89,8 +90,13 @@ class JointSensor:
         return self._velocity_rad_s
 
     def jump(self, delta_rad: float) -> None:
-        """Shift the encoder by ``delta_rad`` (fault injection: encoder jump)."""
-        self._counts += round(delta_rad / self._rad_per_count)
+        """Shift the encoder by ``delta_rad`` for good (fault injection: encoder jump).
+
+        The velocity estimate does not see the step (a real drive's estimator filters it).
+        """
+        step = round(delta_rad / self._rad_per_count)
+        self._offset_counts += step
+        self._counts += step
 
 
 class TorqueActuator:

@@ -60,6 +60,7 @@ class MitEmulatedDrive:
         elif payload is MitSpecial.EXIT_MOTOR_MODE:
             self.motor_mode = False
             self.command = MitCommand()
+            self.hw.actuator.reset()  # the bridge is disabled: no torque from the next instant
         elif payload is MitSpecial.SET_ZERO:
             self.zero_offset_rad = self.hw.sensor.position_rad
             reply = self._reply()

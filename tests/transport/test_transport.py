@@ -67,12 +67,18 @@ def test_drain_returns_accepted_frames_and_counts_unknown_ids(
     assert unfiltered.take_events() == []
 
 
-def test_kernel_filters_keep_foreign_ids_out(transport: Transport, peer: can.BusABC) -> None:
-    """With filters installed, a frame outside them never reaches the transport."""
+def test_on_the_virtual_bus_foreign_ids_are_counted_and_queued_frames_all_drained(
+    transport: Transport, peer: can.BusABC
+) -> None:
+    """python-can's virtual bus filters inside recv (a zero-timeout recv would then return None
+    on a filtered frame), so the transport installs no filters there and filters by id itself:
+    the foreign frame is counted, and the frames queued behind it are still drained."""
     peer.send(can.Message(arbitration_id=0x123, data=b"", is_extended_id=False))
+    peer.send(can.Message(arbitration_id=0x001, data=b"\x06", is_extended_id=False))
     peer.send(can.Message(arbitration_id=0x002, data=b"\x07", is_extended_id=False))
-    assert transport.drain(transport.clock() + 0.5, expected=1) == [CanFrame(0x002, b"\x07")]
-    assert transport.stats.unknown_id == 0
+    frames = transport.drain(transport.clock() - 1.0, expected=2)
+    assert frames == [CanFrame(0x001, b"\x06"), CanFrame(0x002, b"\x07")]
+    assert transport.stats.unknown_id == 1
 
 
 def test_drain_stops_at_the_deadline(transport: Transport) -> None:

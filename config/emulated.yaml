@@ -14,3 +14,8 @@ daemon:
   rate_hz: 1000
   in_process_emulator: true
   control_socket: runs/exohil.sock
+safety:
+  # The in-process emulator advances inside this loop's 1 ms, so on a busy shared machine the
+  # loop runs late more often than it would against real drives. The hardware templates keep
+  # the default streak of 3; a streak of 20 late ticks (20 ms) is still a fault here.
+  overrun_streak: 20

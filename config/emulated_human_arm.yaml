@@ -27,3 +27,5 @@ daemon:
   auto_arm: true
   approach_s: 1.0
   control_socket: runs/exohil.sock
+safety:
+  overrun_streak: 20   # as in config/emulated.yaml: the emulator shares the loop's 1 ms

@@ -1,0 +1,95 @@
+"""Benchmark: the daemon's 1 kHz loop against a bare sleep-to-deadline loop (numbers, not tests).
+
+Runs, in one process and one after the other:
+
+1. a bare loop that only sleeps to absolute deadlines at the same rate, with the same sleep
+   function and clock as the daemon — the floor this machine gives a Python loop;
+2. the daemon with the in-process emulator (``config/emulated.yaml`` by default) for the same
+   time, armed and tracking.
+
+Prints both lateness distributions (median, p99, p99.9, max), the ratio of the daemon's p99 to
+the bare loop's, the daemon's tick compute time (transport + codecs + controller + supervisor,
+without the sleep and without the emulator, which is reported apart), overruns and missed
+ticks. Targets: compute ≤ 100 µs median; daemon p99 lateness within 1.5× the bare loop's.
+Timing on shared machines is noisy: compare the two within one run.
+
+Usage: python tools/bench_loop.py [--seconds 30] [--config config/emulated.yaml]
+"""
+
+import argparse
+import gc
+import statistics
+import sys
+import threading
+import time
+from pathlib import Path
+
+from exohil.config import load_config
+from exohil.daemon.app import build_daemon
+from exohil.daemon.loop import sleep_until
+
+
+def _pcts(data: list[float]) -> str:
+    ordered = sorted(data)
+
+    def at(q: float) -> float:
+        return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+
+    return (
+        f"median {statistics.median(ordered):7.1f}  p99 {at(0.99):7.1f}  "
+        f"p99.9 {at(0.999):7.1f}  max {ordered[-1]:7.1f} µs"
+    )
+
+
+def bare_loop(seconds: float, rate_hz: float) -> list[float]:
+    """Lateness (µs) of a loop that only sleeps to absolute deadlines."""
+    period = 1.0 / rate_hz
+    stop = threading.Event()
+    clock = time.monotonic
+    t0 = clock() + period
+    lateness = []
+    for k in range(round(seconds * rate_hz)):
+        deadline = t0 + k * period
+        sleep_until(deadline, clock, stop)
+        lateness.append((clock() - deadline) * 1e6)
+    return lateness
+
+
+def main() -> int:
+    """Run both loops and print the comparison."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=30.0)
+    parser.add_argument("--config", type=Path, default=Path("config/emulated.yaml"))
+    args = parser.parse_args()
+    cfg = load_config(args.config)
+    rate = cfg.daemon.rate_hz
+    out = sys.stdout.write
+
+    bare = bare_loop(args.seconds, rate)
+    gc.collect()
+    daemon = build_daemon(cfg, args.config.parent, args.seconds)
+    daemon.start_drives()
+    try:
+        stats = daemon.loop.run()
+    finally:
+        daemon.close()
+    core = daemon.core
+    lateness = stats.lateness_us
+
+    out(f"config {args.config}, {rate:g} Hz, {args.seconds:g} s each\n")
+    out(f"bare loop lateness   {_pcts(bare)}  ({len(bare)} ticks)\n")
+    out(f"daemon loop lateness {_pcts(lateness)}  ({stats.ticks} ticks)\n")
+    bare_p99 = sorted(bare)[int(0.99 * len(bare))]
+    daemon_p99 = sorted(lateness)[int(0.99 * len(lateness))]
+    out(f"p99 lateness ratio daemon / bare = {daemon_p99 / bare_p99:.2f} (target <= 1.5)\n")
+    out(f"daemon tick compute  {_pcts(stats.compute_us)}  (target median <= 100 µs)\n")
+    if stats.emulator_us:
+        out(f"in-process emulator  {_pcts(stats.emulator_us)}  (not part of the compute)\n")
+    out(f"overruns {stats.overruns}, missed ticks {stats.missed_ticks}\n")
+    faults = ", ".join(f"{f.kind.value} at tick {f.tick}" for f in core.faults) or "none"
+    out(f"final mode {core.mode.value}; faults: {faults}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -15,7 +15,7 @@ there).
 import enum
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 from exohil.config_loader import check_positive
@@ -181,21 +181,29 @@ class Trip:
     detail: str
 
 
-@dataclass(frozen=True, slots=True)
-class SupervisorState:
-    """What the supervisor remembers between ticks."""
+class SupervisorState(NamedTuple):
+    """What the supervisor remembers between ticks.
+
+    Attributes:
+        last_torque_nm: Torque commanded in the previous tick (slew limit).
+        last_position_rad: Previous finite position (jump and stuck checks).
+        unchanged_ticks: Consecutive ticks with an exactly frozen position, per joint.
+        frozen_error_rad: |e| when the position froze, per joint.
+        malformed_events: (tick, count) of recent ticks with malformed frames (usually empty).
+        clamp_count: Clamped joint-ticks so far.
+        soft_limit_count: Soft-limited joint-ticks so far.
+    """
 
     last_torque_nm: Pair = (0.0, 0.0)
     last_position_rad: Pair | None = None
     unchanged_ticks: tuple[int, int] = (0, 0)
     frozen_error_rad: Pair = (0.0, 0.0)
-    malformed_window: tuple[int, ...] = ()
+    malformed_events: tuple[tuple[int, int], ...] = ()
     clamp_count: int = 0
     soft_limit_count: int = 0
 
 
-@dataclass(frozen=True, slots=True)
-class Decision:
+class Decision(NamedTuple):
     """The supervisor's verdict for one tick.
 
     Attributes:
@@ -208,10 +216,11 @@ class Decision:
     torque_nm: Pair
     trips: tuple[Trip, ...] = ()
     clamped: tuple[int, ...] = ()
-    soft_limited: tuple[int, ...] = field(default=())
+    soft_limited: tuple[int, ...] = ()
 
 
 Check = Callable[[SafetyParams, SupervisorState, TickInput], list[Trip]]
+_NO_TRIPS: list[Trip] = []  # returned (never mutated) when a check finds nothing
 
 
 def _finite(*values: float) -> bool:
@@ -220,6 +229,15 @@ def _finite(*values: float) -> bool:
 
 def check_non_finite(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
     """NaN/Inf anywhere in feedback, controller output or controller state."""
+    q0, q1 = t.position_rad
+    w0, w1 = t.velocity_rad_s
+    r0, r1 = t.torque_request_nm
+    s0, s1 = t.surface
+    d = 0.0 if t.d_hat is None else t.d_hat[0] + t.d_hat[1] + t.d_hat[2]
+    # x - x is 0 for every finite x and NaN for NaN and ±Inf: one test for the common case.
+    total = q0 - q0 + q1 - q1 + w0 - w0 + w1 - w1 + r0 - r0 + r1 - r1 + s0 - s0 + s1 - s1 + d - d
+    if total == 0.0:
+        return _NO_TRIPS
     trips = []
     for j in range(2):
         if not _finite(t.position_rad[j], t.velocity_rad_s[j]):
@@ -324,7 +342,7 @@ def check_loop(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
                 f"{t.bus_errors} bus errors (error frames, send failures)",
             )
         )
-    recent = sum(s.malformed_window) + t.malformed_frames
+    recent = t.malformed_frames + sum(n for _, n in s.malformed_events)
     if recent > p.malformed_per_window:
         trips.append(
             Trip(
@@ -401,7 +419,9 @@ def supervise(
     """
     trips: list[Trip] = []
     for _, check, _ in CHECKS:
-        trips.extend(check(p, s, t))
+        found = check(p, s, t)
+        if found:
+            trips.extend(found)
 
     torque: list[float] = [0.0, 0.0]
     clamped: list[int] = []
@@ -417,35 +437,32 @@ def supervise(
             if was_soft:
                 soft.append(j + 1)
 
-    unchanged = []
-    frozen_error = []
-    for j in range(2):
-        frozen = (
-            t.reference_position_rad is not None
-            and s.last_position_rad is not None
-            and t.position_rad[j] == s.last_position_rad[j]
-        )
-        if frozen and t.reference_position_rad is not None:
-            if s.unchanged_ticks[j] == 0:
-                frozen_error.append(abs(t.position_rad[j] - t.reference_position_rad[j]))
-            else:
-                frozen_error.append(s.frozen_error_rad[j])
-            unchanged.append(s.unchanged_ticks[j] + 1)
-        else:
-            unchanged.append(0)
-            frozen_error.append(0.0)
-    window = (
-        (*s.malformed_window, t.malformed_frames)[-(p.malformed_window_ticks - 1) :]
-        if p.malformed_window_ticks > 1
-        else ()
-    )
+    ref = t.reference_position_rad
+    last = s.last_position_rad
+    if ref is not None and last is not None and t.position_rad[0] == last[0]:
+        u0 = s.unchanged_ticks[0] + 1
+        f0 = s.frozen_error_rad[0] if s.unchanged_ticks[0] else abs(t.position_rad[0] - ref[0])
+    else:
+        u0, f0 = 0, 0.0
+    if ref is not None and last is not None and t.position_rad[1] == last[1]:
+        u1 = s.unchanged_ticks[1] + 1
+        f1 = s.frozen_error_rad[1] if s.unchanged_ticks[1] else abs(t.position_rad[1] - ref[1])
+    else:
+        u1, f1 = 0, 0.0
+    events = s.malformed_events
+    if events and events[0][0] <= t.tick - p.malformed_window_ticks + 1:
+        horizon = t.tick - p.malformed_window_ticks + 1
+        events = tuple(e for e in events if e[0] > horizon)
+    if t.malformed_frames:
+        events = (*events, (t.tick, t.malformed_frames))
+    position = t.position_rad
     new_state = SupervisorState(
-        last_torque_nm=(torque[0], torque[1]),
-        last_position_rad=t.position_rad if _finite(*t.position_rad) else s.last_position_rad,
-        unchanged_ticks=(unchanged[0], unchanged[1]),
-        frozen_error_rad=(frozen_error[0], frozen_error[1]),
-        malformed_window=window,
-        clamp_count=s.clamp_count + len(clamped),
-        soft_limit_count=s.soft_limit_count + len(soft),
+        (torque[0], torque[1]),
+        position if position[0] - position[0] == 0.0 and position[1] - position[1] == 0.0 else last,
+        (u0, u1),
+        (f0, f1),
+        events,
+        s.clamp_count + len(clamped),
+        s.soft_limit_count + len(soft),
     )
     return Decision((torque[0], torque[1]), tuple(trips), tuple(clamped), tuple(soft)), new_state

@@ -2,8 +2,10 @@
 
 Pure and deterministic (time steps and the random generator are passed in):
 
-* encoder quantisation to ``encoder_counts_per_rev`` and the drive's own velocity estimate
-  (counts differentiated over a physics step, first-order low-pass at ``velocity_filter_hz``);
+* encoder quantisation to ``encoder_counts_per_rev`` and the drive's own velocity estimate, a
+  first-order low-pass of the joint velocity at ``velocity_filter_hz`` (the bandwidth of the
+  drive's PLL/observer: real drives estimate velocity at tens of kHz, so differentiating
+  counts at the emulator's physics rate would invent quantisation noise they do not have);
 * optional Gaussian sensor noise on the reported position and velocity;
 * a first-order current (torque) loop lag with time constant ``current_loop_time_constant_s``
   and saturation at ``torque_limit_nm`` (saturations are counted);
@@ -66,13 +68,11 @@ class JointSensor:
         self._counts = round(position_rad / self._rad_per_count)
         self._velocity_rad_s = 0.0
 
-    def update(self, position_rad: float, dt_s: float) -> None:
-        """Sample the true joint angle after a physics step of ``dt_s``."""
-        counts = round(position_rad / self._rad_per_count) + self._offset_counts
-        raw = (counts - self._counts) * self._rad_per_count / dt_s
+    def update(self, position_rad: float, velocity_rad_s: float, dt_s: float) -> None:
+        """Sample the true joint angle and velocity after a physics step of ``dt_s``."""
+        self._counts = round(position_rad / self._rad_per_count) + self._offset_counts
         blend = 1.0 - math.exp(-self._alpha_per_s * dt_s)
-        self._velocity_rad_s += blend * (raw - self._velocity_rad_s)
-        self._counts = counts
+        self._velocity_rad_s += blend * (velocity_rad_s - self._velocity_rad_s)
 
     @property
     def counts(self) -> int:
@@ -92,7 +92,7 @@ class JointSensor:
     def jump(self, delta_rad: float) -> None:
         """Shift the encoder by ``delta_rad`` for good (fault injection: encoder jump).
 
-        The velocity estimate does not see the step (a real drive's estimator filters it).
+        The velocity estimate does not see the step.
         """
         step = round(delta_rad / self._rad_per_count)
         self._offset_counts += step

@@ -198,8 +198,11 @@ class PlantEmulator:
         self.state = rk4_advance(self.plant, t, self.state, tau, h, 1)
         if not is_finite(self.state):
             raise SimulationError(f"emulated plant state became non-finite at t = {t + h:.4f} s")
-        for drive, q in zip(self.drives, (self.state.q1_rad, self.state.q2_rad), strict=False):
-            drive.hw.sensor.update(q, h)
+        x = self.state
+        for drive, q, w in zip(
+            self.drives, (x.q1_rad, x.q2_rad), (x.w1_rad_s, x.w2_rad_s), strict=False
+        ):
+            drive.hw.sensor.update(q, w, h)
         self.now_s = t + h
 
     def _bus_faults(self, t: float, h: float) -> None:

@@ -48,25 +48,26 @@ def test_sensor_quantisation_step_is_two_pi_over_counts() -> None:
     step = 2.0 * math.pi / counts_per_rev
     start = 1000 * step
     sensor = JointSensor(DrivePhysicsParams(encoder_counts_per_rev=counts_per_rev), start)
-    sensor.update(start + 0.4 * step, PHYSICS_DT_S)
+    sensor.update(start + 0.4 * step, 0.0, PHYSICS_DT_S)
     assert sensor.position_rad == pytest.approx(start, abs=1e-15)
-    sensor.update(start + step, PHYSICS_DT_S)
+    sensor.update(start + step, 0.0, PHYSICS_DT_S)
     assert sensor.position_rad - start == pytest.approx(step, rel=1e-9)
-    sensor.update(start + 3 * step, PHYSICS_DT_S)
+    sensor.update(start + 3 * step, 0.0, PHYSICS_DT_S)
     assert sensor.counts == 1003
 
 
 @given(velocity_rad_s=st.floats(-30.0, 30.0, allow_nan=False))
 def test_velocity_estimate_of_a_constant_velocity_ramp_converges(velocity_rad_s: float) -> None:
     """After the filter settles, every estimate is within one count per step of the true
-    velocity and their mean within two counts over the averaging window."""
+    velocity and their mean within two counts over the averaging window (the estimate is
+    the drive's observer: a low-pass of the joint velocity)."""
     p = DrivePhysicsParams()
     count = 2.0 * math.pi / p.encoder_counts_per_rev
     start = 0.3
     sensor = JointSensor(p, start)
     estimates = []
     for k in range(1, 401):
-        sensor.update(start + velocity_rad_s * k * PHYSICS_DT_S, PHYSICS_DT_S)
+        sensor.update(start + velocity_rad_s * k * PHYSICS_DT_S, velocity_rad_s, PHYSICS_DT_S)
         estimates.append(sensor.velocity_rad_s)
     settled = estimates[100:]
     assert max(abs(v - velocity_rad_s) for v in settled) <= count / PHYSICS_DT_S
@@ -79,7 +80,7 @@ def test_velocity_estimate_is_low_passed_at_the_configured_cut_off() -> None:
     p = DrivePhysicsParams(encoder_counts_per_rev=1 << 24, velocity_filter_hz=100.0)
     sensor = JointSensor(p, 0.0)
     velocity = 2.0
-    sensor.update(velocity * PHYSICS_DT_S, PHYSICS_DT_S)
+    sensor.update(velocity * PHYSICS_DT_S, velocity, PHYSICS_DT_S)
     blend = 1.0 - math.exp(-2.0 * math.pi * 100.0 * PHYSICS_DT_S)
     assert sensor.velocity_rad_s == pytest.approx(blend * velocity, rel=1e-3)
     assert sensor.velocity_rad_s < 0.5 * velocity

@@ -30,13 +30,14 @@ from __future__ import annotations
 import enum
 import math
 import struct
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Final
 
 from drives import _config
 from drives._checks import check_int
+from drives._fast import slot_twin
 from drives.canopen_ids import (
     MAX_NODE_ID,
     NMT_ID,
@@ -55,7 +56,13 @@ from drives.cia301 import (
     decode_nmt,
     decode_sync,
 )
-from drives.cia402_state import Cia402Command, Cia402State, StatusBits, decode_statusword
+from drives.cia402_state import (
+    STATE_BITS_MASK,
+    Cia402Command,
+    Cia402State,
+    StatusBits,
+    decode_statusword,
+)
 from drives.cia402_state import statusword_for as _statusword_for
 from drives.codec import (
     NO_CLAMPS,
@@ -68,10 +75,14 @@ from drives.codec import (
     JointCommand,
     JointFeedback,
     OutOfRange,
+    _encoded,
+    _encoded_batch,
+    _feedback_part,
+    _joint_command,
     out_of_range_from_config,
 )
 from drives.errors import DecodeError, DriveConfigError, EncodeError
-from drives.frame import CanFrame
+from drives.frame import CanFrame, _is_plain_standard_id, _unchecked_frame
 
 __all__ = [
     "PROTOCOL",
@@ -526,6 +537,84 @@ _FEEDBACK_STATUSWORD: Final = MappingProxyType(
 """Statusword the emulator reports for each combination of FAULT, NOT_ENABLED, WARNING."""
 
 
+# -- the per-tick path -------------------------------------------------------------------------
+#
+# Cia402Codec precomputes, per drive, the COB-IDs, the frame constructor and the scale factors;
+# the arithmetic is Cia402Scaling's and _to_wire's (same operations), so every frame, value,
+# clamp set and error is the one of the plain functions; tests/drives/test_drives_fast_paths.py
+# checks it against a straightforward reference.
+
+_MakeFrame = Callable[[int, bytes], CanFrame]
+_STATUS_BITS_MASK: Final = STATE_BITS_MASK | _WARNING_BIT
+"""Statusword bits that decide the feedback flags: the state bits and the warning bit."""
+
+
+def _status_entry(bits: int) -> tuple[Cia402State, FeedbackFlag] | None:
+    try:
+        state = decode_statusword(bits)
+    except DecodeError:
+        return None
+    return state, _STATUS_FEEDBACK[(state, bool(bits & _WARNING_BIT))]
+
+
+_STATUS_BY_BITS: Final = tuple(_status_entry(bits) for bits in range(_STATUS_BITS_MASK + 1))
+"""(state, feedback flags) by ``statusword & _STATUS_BITS_MASK``; None: no state matches."""
+_ENABLE_OPERATION: Final = Cia402Command.ENABLE_OPERATION
+_RAISE: Final = OutOfRange.RAISE
+_isfinite: Final = math.isfinite
+_TPDO1_FUNCTION: Final = CobFunction.TPDO1
+_TPDO2_FUNCTION: Final = CobFunction.TPDO2
+_RPDO1_FUNCTION: Final = CobFunction.RPDO1
+
+
+def _frame_maker(arbitration_id: object) -> _MakeFrame:
+    """The unchecked constructor for an id the validating one accepts, else the validating one."""
+    return _unchecked_frame if _is_plain_standard_id(arbitration_id) else CanFrame
+
+
+_Cia402StatusSlots: Final = slot_twin(Cia402Status)
+_Cia402MotionSlots: Final = slot_twin(Cia402Motion)
+_Cia402SetpointSlots: Final = slot_twin(Cia402Setpoint)
+
+
+def _cia402_status(
+    joint: int, statusword: int, state: Cia402State, torque_nm: float
+) -> Cia402Status:
+    obj = _Cia402StatusSlots()
+    obj.joint = joint
+    obj.statusword = statusword
+    obj.state = state
+    obj.torque_nm = torque_nm
+    obj.__class__ = Cia402Status
+    result: Cia402Status = obj
+    return result
+
+
+def _cia402_motion(joint: int, position_rad: float, velocity_rad_s: float) -> Cia402Motion:
+    obj = _Cia402MotionSlots()
+    obj.joint = joint
+    obj.position_rad = position_rad
+    obj.velocity_rad_s = velocity_rad_s
+    obj.__class__ = Cia402Motion
+    result: Cia402Motion = obj
+    return result
+
+
+def _cia402_setpoint(joint: int, controlword: int, torque_nm: float) -> Cia402Setpoint:
+    obj = _Cia402SetpointSlots()
+    obj.joint = joint
+    obj.controlword = controlword
+    obj.torque_nm = torque_nm
+    obj.__class__ = Cia402Setpoint
+    result: Cia402Setpoint = obj
+    return result
+
+
+_JointPlan = tuple[int, _MakeFrame, int, _MakeFrame, int, _MakeFrame, float, float, float, int]
+"""Per joint: RPDO1, TPDO1, TPDO2 COB-ID and frame constructor each, N·m per ‰, rad per
+count, rad/s per velocity unit, max |target torque| ‰."""
+
+
 class Cia402Codec:
     """Both directions of the CST PDO set for a set of drives, one per joint.
 
@@ -556,6 +645,8 @@ class Cia402Codec:
         "_drives",
         "_feedback_ids",
         "_out_of_range",
+        "_plans",
+        "_raise",
         "_routes",
         "_send_sync",
     )
@@ -581,6 +672,7 @@ class Cia402Codec:
         self._drives = tuple(drives)
         self._by_node = by_node
         self._out_of_range = out_of_range
+        self._raise = out_of_range is _RAISE
         self._send_sync = send_sync
         self._drive_ids = tuple(d.node_id for d in self._drives)
         routes: dict[int, tuple[CobFunction, int]] = {}
@@ -593,6 +685,26 @@ class Cia402Codec:
         )
         self._command_ids = frozenset(
             (NMT_ID, SYNC_ID, *(cob for cob, (f, _) in routes.items() if f is CobFunction.RPDO1))
+        )
+        self._plans = tuple(self._plan(drive) for drive in self._drives)
+
+    @staticmethod
+    def _plan(drive: Cia402Drive) -> _JointPlan:
+        rpdo1 = cob_id(CobFunction.RPDO1, drive.node_id)
+        tpdo1 = cob_id(CobFunction.TPDO1, drive.node_id)
+        tpdo2 = cob_id(CobFunction.TPDO2, drive.node_id)
+        scaling = drive.scaling
+        return (
+            rpdo1,
+            _frame_maker(rpdo1),
+            tpdo1,
+            _frame_maker(tpdo1),
+            tpdo2,
+            _frame_maker(tpdo2),
+            scaling.torque_resolution_nm,
+            scaling.position_resolution_rad,
+            scaling.velocity_resolution_rad_s,
+            scaling.max_torque_permille,
         )
 
     # -- configuration ---------------------------------------------------------------------
@@ -638,6 +750,11 @@ class Cia402Codec:
             raise EncodeError("joint", joint, f"must be in [0, {len(self._drives) - 1}]")
         return self._drives[joint]
 
+    def _joint_plan(self, joint: int) -> _JointPlan:
+        if not 0 <= joint < len(self._drives):
+            self._drive(joint)  # raises
+        return self._plans[joint]
+
     def _route(self, frame: CanFrame, function: CobFunction) -> int:
         """Return the joint of ``frame`` if it is ``function`` of one of our nodes.
 
@@ -664,20 +781,16 @@ class Cia402Codec:
             EncodeError: Unknown joint, controlword not u16, torque NaN/Inf or out of range
                 under RAISE.
         """
-        drive = self._drive(joint)
-        scaling = drive.scaling
+        plan = self._joint_plan(joint)
+        limit = plan[9]
         clamped: list[str] = []
-        limit = scaling.max_torque_permille
         permille = _to_wire(
-            torque_nm,
-            scaling.torque_resolution_nm,
-            (-limit, limit),
-            "torque_nm",
-            self._out_of_range,
-            clamped,
+            torque_nm, plan[6], (-limit, limit), "torque_nm", self._out_of_range, clamped
         )
-        frame = encode_rpdo1(drive.node_id, controlword, permille)
-        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+        check_int("controlword", controlword, (0, _U16_MAX))
+        # |permille| <= limit <= 0x7FFF: the i16 check of encode_rpdo1 cannot fail.
+        frame = plan[1](plan[0], _WORD_I16.pack(controlword, permille))
+        return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     def decode_tpdo1(self, frame: CanFrame) -> Cia402Status:
         """Decode TPDO1 into statusword, state and joint torque.
@@ -688,13 +801,9 @@ class Cia402Codec:
         joint = self._route(frame, CobFunction.TPDO1)
         require_length(frame, _WORD_I16.size, "TPDO1")
         statusword, permille = _WORD_I16.unpack(frame.data)
-        scaling = self._drives[joint].scaling
-        return Cia402Status(
-            joint,
-            statusword,
-            decode_statusword(statusword),
-            scaling.permille_to_torque_nm(permille),
-        )
+        entry = _STATUS_BY_BITS[statusword & _STATUS_BITS_MASK]
+        state = decode_statusword(statusword) if entry is None else entry[0]  # None: raises
+        return _cia402_status(joint, statusword, state, permille * self._plans[joint][6])
 
     def decode_tpdo2(self, frame: CanFrame) -> Cia402Motion:
         """Decode TPDO2 into joint position and velocity.
@@ -705,10 +814,8 @@ class Cia402Codec:
         joint = self._route(frame, CobFunction.TPDO2)
         require_length(frame, _TPDO2.size, "TPDO2")
         counts, units = _TPDO2.unpack(frame.data)
-        scaling = self._drives[joint].scaling
-        return Cia402Motion(
-            joint, scaling.counts_to_position_rad(counts), scaling.units_to_velocity_rad_s(units)
-        )
+        plan = self._plans[joint]
+        return _cia402_motion(joint, counts * plan[7], units * plan[8])
 
     # -- emulator side ---------------------------------------------------------------------
 
@@ -721,8 +828,7 @@ class Cia402Codec:
         joint = self._route(frame, CobFunction.RPDO1)
         require_length(frame, _WORD_I16.size, "RPDO1")
         controlword, permille = _WORD_I16.unpack(frame.data)
-        scaling = self._drives[joint].scaling
-        return Cia402Setpoint(joint, controlword, scaling.permille_to_torque_nm(permille))
+        return _cia402_setpoint(joint, controlword, permille * self._plans[joint][6])
 
     def encode_tpdo1(self, joint: int, statusword: int, torque_nm: float) -> Encoded:
         """Encode TPDO1 for ``joint``: statusword and actual joint torque, N·m.
@@ -731,18 +837,12 @@ class Cia402Codec:
             EncodeError: Unknown joint, statusword not u16, torque NaN/Inf or beyond i16 under
                 RAISE.
         """
-        drive = self._drive(joint)
+        plan = self._joint_plan(joint)
         clamped: list[str] = []
-        permille = _to_wire(
-            torque_nm,
-            drive.scaling.torque_resolution_nm,
-            _I16,
-            "torque_nm",
-            self._out_of_range,
-            clamped,
-        )
-        frame = encode_tpdo1(drive.node_id, statusword, permille)
-        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+        permille = _to_wire(torque_nm, plan[6], _I16, "torque_nm", self._out_of_range, clamped)
+        check_int("statusword", statusword, (0, _U16_MAX))
+        frame = plan[3](plan[2], _WORD_I16.pack(statusword, permille))  # permille is an i16
+        return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     def encode_tpdo2(self, joint: int, position_rad: float, velocity_rad_s: float) -> Encoded:
         """Encode TPDO2 for ``joint``: joint position, rad, and velocity, rad/s.
@@ -750,23 +850,13 @@ class Cia402Codec:
         Raises:
             EncodeError: Unknown joint, NaN/Inf, beyond i32 under RAISE.
         """
-        drive = self._drive(joint)
-        scaling = drive.scaling
+        plan = self._joint_plan(joint)
         policy = self._out_of_range
         clamped: list[str] = []
-        counts = _to_wire(
-            position_rad, scaling.position_resolution_rad, _I32, "position_rad", policy, clamped
-        )
-        units = _to_wire(
-            velocity_rad_s,
-            scaling.velocity_resolution_rad_s,
-            _I32,
-            "velocity_rad_s",
-            policy,
-            clamped,
-        )
-        frame = encode_tpdo2(drive.node_id, counts, units)
-        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+        counts = _to_wire(position_rad, plan[7], _I32, "position_rad", policy, clamped)
+        units = _to_wire(velocity_rad_s, plan[8], _I32, "velocity_rad_s", policy, clamped)
+        frame = plan[5](plan[4], _TPDO2.pack(counts, units))  # both are i32
+        return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     # -- DriveCodec ------------------------------------------------------------------------
 
@@ -784,21 +874,38 @@ class Cia402Codec:
         Raises:
             EncodeError: Not one torque (or controlword) per joint; as :meth:`encode_rpdo1`.
         """
-        count = len(self._drives)
+        plans = self._plans
+        count = len(plans)
         if len(torques_nm) != count:
             raise EncodeError("torques_nm", len(torques_nm), f"expected {count}")
         if controlwords is not None and len(controlwords) != count:
             raise EncodeError("controlwords", len(controlwords), f"expected {count}")
         frames: list[CanFrame] = []
-        clamps: list[tuple[int, str]] = []
+        clamps: list[tuple[int, str]] | None = None
+        raise_ = self._raise
+        pack = _WORD_I16.pack
         for joint, torque in enumerate(torques_nm):
-            word = Cia402Command.ENABLE_OPERATION if controlwords is None else controlwords[joint]
-            encoded = self.encode_rpdo1(joint, word, torque)
-            frames.append(encoded.frame)
-            clamps.extend((joint, name) for name in encoded.clamped)
+            word = _ENABLE_OPERATION if controlwords is None else controlwords[joint]
+            plan = self._joint_plan(joint) if joint >= count else plans[joint]
+            cob, make_frame, resolution, limit = plan[0], plan[1], plan[6], plan[9]
+            # _to_wire, inline
+            if not _isfinite(torque):
+                raise EncodeError("torque_nm", torque, "must be finite")
+            permille = round(torque / resolution)
+            if not -limit <= permille <= limit:
+                if raise_:
+                    raise EncodeError(
+                        "torque_nm", torque, f"wire value {permille} outside [{-limit}, {limit}]"
+                    )
+                clamps = [] if clamps is None else clamps
+                clamps.append((joint, "torque_nm"))
+                permille = -limit if permille < -limit else limit
+            if word is not _ENABLE_OPERATION:
+                check_int("controlword", word, (0, _U16_MAX))
+            frames.append(make_frame(cob, pack(word, permille)))
         if self._send_sync:
             frames.append(SYNC_FRAME)
-        return EncodedBatch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
+        return _encoded_batch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
 
     def decode_feedback(self, frame: CanFrame) -> FeedbackPart:
         """Decode TPDO1, TPDO2, EMCY or heartbeat of one of the drives.
@@ -822,19 +929,33 @@ class Cia402Codec:
                 "arbitration_id", frame.arbitration_id, f"{cob.function.name} is not drive feedback"
             )
         function, joint = route
-        if function is CobFunction.TPDO1:
-            status = self.decode_tpdo1(frame)
-            warning = bool(status.statusword & _WARNING_BIT)
-            return FeedbackPart(
+        if function is _TPDO1_FUNCTION:
+            data = frame.data
+            if len(data) != 4:
+                raise DecodeError("length", len(data), "TPDO1 is 4 bytes")
+            statusword, permille = _WORD_I16.unpack(data)
+            entry = _STATUS_BY_BITS[statusword & _STATUS_BITS_MASK]
+            if entry is None:
+                decode_statusword(statusword)  # raises
+                raise AssertionError  # pragma: no cover
+            return _feedback_part(
                 joint,
-                torque_nm=status.torque_nm,
-                flags=_STATUS_FEEDBACK[(status.state, warning)],
-                flags_known=_STATUS_FLAGS,
+                None,
+                None,
+                permille * self._plans[joint][6],
+                None,
+                None,
+                entry[1],
+                _STATUS_FLAGS,
             )
-        if function is CobFunction.TPDO2:
-            motion = self.decode_tpdo2(frame)
-            return FeedbackPart(
-                joint, position_rad=motion.position_rad, velocity_rad_s=motion.velocity_rad_s
+        if function is _TPDO2_FUNCTION:
+            data = frame.data
+            if len(data) != 8:
+                raise DecodeError("length", len(data), "TPDO2 is 8 bytes")
+            counts, units = _TPDO2.unpack(data)
+            plan = self._plans[joint]
+            return _feedback_part(
+                joint, counts * plan[7], units * plan[8], None, None, None, NO_FLAGS, NO_FLAGS
             )
         if function is CobFunction.EMCY:
             emcy = decode_emcy(frame)
@@ -877,8 +998,10 @@ class Cia402Codec:
             )
         status = self.encode_tpdo1(joint, _FEEDBACK_STATUSWORD[flags], feedback.torque_nm)
         motion = self.encode_tpdo2(joint, feedback.position_rad, feedback.velocity_rad_s)
+        if not (status.clamped or motion.clamped):
+            return _encoded_batch((status.frame, motion.frame), NO_JOINT_CLAMPS)
         clamps = frozenset((joint, name) for name in status.clamped | motion.clamped)
-        return EncodedBatch((status.frame, motion.frame), clamps if clamps else NO_JOINT_CLAMPS)
+        return _encoded_batch((status.frame, motion.frame), clamps)
 
     def decode_command(self, frame: CanFrame) -> JointCommand | None:
         """Decode RPDO1 into a torque command; valid NMT and SYNC frames return None.
@@ -886,6 +1009,18 @@ class Cia402Codec:
         Raises:
             DecodeError: Another COB-ID, unknown node, wrong length, invalid NMT/SYNC.
         """
+        if not frame.is_extended_id:
+            arbitration_id = frame.arbitration_id
+            route = self._routes.get(arbitration_id)
+            if route is not None and route[0] is _RPDO1_FUNCTION:
+                joint = route[1]
+                data = frame.data
+                if len(data) != 4:
+                    raise DecodeError("length", len(data), "RPDO1 is 4 bytes")
+                _, permille = _WORD_I16.unpack(data)
+                return _joint_command(joint, permille * self._plans[joint][6], 0.0, 0.0, 0.0, 0.0)
+            if arbitration_id == SYNC_ID and not frame.data:
+                return None  # the empty SYNC
         cob = classify(frame.arbitration_id, is_extended_id=frame.is_extended_id)
         if cob.function is CobFunction.RPDO1:
             setpoint = self.decode_rpdo1(frame)

@@ -22,9 +22,11 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from itertools import repeat
 from typing import Final, Protocol, runtime_checkable
 
 from drives import _config
+from drives._fast import slot_twin
 from drives.errors import DecodeError, DriveConfigError
 from drives.frame import CanFrame
 
@@ -291,6 +293,15 @@ class FeedbackBatch:
 
 
 _MOTION_COMPLETE: Final = 0b111
+_FLAG_BY_VALUE: Final = tuple(FeedbackFlag(value) for value in range(1 << len(FeedbackFlag)))
+"""``FeedbackFlag(value)`` of every combination of the defined bits (the call is slow)."""
+
+
+def _flag(value: int) -> FeedbackFlag:
+    """Return ``FeedbackFlag(value)``, from the table for the defined bits."""
+    if 0 <= value < len(_FLAG_BY_VALUE):
+        return _FLAG_BY_VALUE[value]
+    return FeedbackFlag(value)
 
 
 def merge_feedback(previous: JointFeedback, parts: Iterable[FeedbackPart]) -> JointFeedback:
@@ -307,11 +318,20 @@ def merge_feedback(previous: JointFeedback, parts: Iterable[FeedbackPart]) -> Jo
     Returns:
         The new feedback; ``fresh`` is True iff position, velocity and torque were all updated.
     """
+    return _fold(previous, parts, repeat(0), 0)
+
+
+def _fold(
+    previous: JointFeedback, parts: Iterable[FeedbackPart], owners: Iterable[int], joint: int
+) -> JointFeedback:
+    """:func:`merge_feedback` of those ``parts`` whose owner (in ``owners``) is ``joint``."""
     position, velocity, torque = previous.position_rad, previous.velocity_rad_s, previous.torque_nm
     fault_code, temperature = previous.fault_code, previous.temperature_c
     flags = int(previous.flags)  # plain int arithmetic: IntFlag operators are slow
     updated = 0
-    for part in parts:
+    for part, owner in zip(parts, owners, strict=False):  # owners may be endless
+        if owner != joint:
+            continue
         if part.position_rad is not None:
             position = part.position_rad
             updated |= 0b001
@@ -325,18 +345,17 @@ def merge_feedback(previous: JointFeedback, parts: Iterable[FeedbackPart]) -> Jo
             temperature = part.temperature_c
         if part.fault_code is not None:
             fault_code = part.fault_code
-        if part.flags_known:
-            known = int(part.flags_known)
-            flags = (flags & ~known) | (int(part.flags) & known)
-    return JointFeedback(
-        position_rad=position,
-        velocity_rad_s=velocity,
-        torque_nm=torque,
-        flags=FeedbackFlag(flags),
-        fault_code=fault_code,
-        temperature_c=temperature,
-        fresh=updated == _MOTION_COMPLETE,
-    )
+        known = part.flags_known
+        if known is not NO_FLAGS and known:  # the identity test skips the slow Flag.__bool__
+            bits = int(known)
+            flags = (flags & ~bits) | (int(part.flags) & bits)
+    fresh = updated == _MOTION_COMPLETE
+    return _joint_feedback(position, velocity, torque, _flag(flags), fault_code, temperature, fresh)
+
+
+_JOINT_PROBES: Final = tuple(list(range(count)) for count in range(9))
+"""``list(range(n))`` for small ``n``, never mutated: indexing one checks a joint index exactly
+as indexing a list of ``n`` per-joint lists would (negative indices wrap, others raise)."""
 
 
 def collect_feedback(
@@ -347,7 +366,7 @@ def collect_feedback(
     A malformed frame does not stop the batch: its :class:`DecodeError` is returned in
     ``errors`` for the caller to count and act on.
 
-    Real-time: allocates one list per joint plus the result tuples.
+    Real-time: allocates two lists (the parts and their joints) plus the result tuples.
 
     Args:
         codec: The protocol codec.
@@ -357,16 +376,139 @@ def collect_feedback(
     Raises:
         DecodeError: ``previous`` does not have one entry per joint (field ``"previous"``).
     """
-    if len(previous) != len(codec.drive_ids):
+    count = len(codec.drive_ids)
+    if len(previous) != count:
         raise DecodeError("previous", len(previous), f"expected {len(codec.drive_ids)} joints")
-    parts: list[list[FeedbackPart]] = [[] for _ in previous]
-    errors: list[DecodeError] = []
+    decode = codec.decode_feedback
+    parts: list[FeedbackPart] = []
+    owners: list[int] = []
+    errors: list[DecodeError] | None = None
     for frame in frames:
         try:
-            part = codec.decode_feedback(frame)
+            part = decode(frame)
         except DecodeError as exc:
+            if errors is None:
+                errors = []
             errors.append(exc)
             continue
-        parts[part.joint].append(part)
-    joints = tuple(merge_feedback(p, q) for p, q in zip(previous, parts, strict=True))
-    return FeedbackBatch(joints=joints, errors=tuple(errors))
+        joint = part.joint
+        if type(joint) is not int or not 0 <= joint < count:
+            probe = _JOINT_PROBES[count] if count < len(_JOINT_PROBES) else list(range(count))
+            joint = probe[joint]  # wraps or raises as the per-joint list would
+        parts.append(part)
+        owners.append(joint)
+    joints = tuple([_fold(p, parts, owners, joint) for joint, p in enumerate(previous)])
+    return _feedback_batch(joints, () if errors is None else tuple(errors))
+
+
+# -- fast constructors of the per-tick types (see drives._fast) --------------------------------
+
+_EncodedSlots: Final = slot_twin(Encoded)
+_EncodedBatchSlots: Final = slot_twin(EncodedBatch)
+_JointFeedbackSlots: Final = slot_twin(JointFeedback)
+_FeedbackPartSlots: Final = slot_twin(FeedbackPart)
+_JointCommandSlots: Final = slot_twin(JointCommand)
+_FeedbackBatchSlots: Final = slot_twin(FeedbackBatch)
+
+
+def _encoded(frame: CanFrame, clamped: frozenset[str]) -> Encoded:
+    """``Encoded(frame, clamped)``."""
+    obj = _EncodedSlots()
+    obj.frame = frame
+    obj.clamped = clamped
+    obj.__class__ = Encoded
+    result: Encoded = obj
+    return result
+
+
+def _encoded_batch(
+    frames: tuple[CanFrame, ...], clamped: frozenset[tuple[int, str]]
+) -> EncodedBatch:
+    """``EncodedBatch(frames, clamped)``."""
+    obj = _EncodedBatchSlots()
+    obj.frames = frames
+    obj.clamped = clamped
+    obj.__class__ = EncodedBatch
+    result: EncodedBatch = obj
+    return result
+
+
+def _joint_feedback(
+    position_rad: float,
+    velocity_rad_s: float,
+    torque_nm: float,
+    flags: FeedbackFlag,
+    fault_code: int,
+    temperature_c: float | None,
+    fresh: bool,
+) -> JointFeedback:
+    """``JointFeedback(...)``, all fields positional."""
+    obj = _JointFeedbackSlots()
+    obj.position_rad = position_rad
+    obj.velocity_rad_s = velocity_rad_s
+    obj.torque_nm = torque_nm
+    obj.flags = flags
+    obj.fault_code = fault_code
+    obj.temperature_c = temperature_c
+    obj.fresh = fresh
+    obj.__class__ = JointFeedback
+    result: JointFeedback = obj
+    return result
+
+
+def _feedback_part(
+    joint: int,
+    position_rad: float | None,
+    velocity_rad_s: float | None,
+    torque_nm: float | None,
+    temperature_c: float | None,
+    fault_code: int | None,
+    flags: FeedbackFlag,
+    flags_known: FeedbackFlag,
+) -> FeedbackPart:
+    """``FeedbackPart(...)``, all fields positional."""
+    obj = _FeedbackPartSlots()
+    obj.joint = joint
+    obj.position_rad = position_rad
+    obj.velocity_rad_s = velocity_rad_s
+    obj.torque_nm = torque_nm
+    obj.temperature_c = temperature_c
+    obj.fault_code = fault_code
+    obj.flags = flags
+    obj.flags_known = flags_known
+    obj.__class__ = FeedbackPart
+    result: FeedbackPart = obj
+    return result
+
+
+def _joint_command(
+    joint: int,
+    torque_nm: float,
+    position_rad: float,
+    velocity_rad_s: float,
+    kp_nm_per_rad: float,
+    kd_nm_s_per_rad: float,
+) -> JointCommand:
+    """``JointCommand(...)``, all fields positional."""
+    obj = _JointCommandSlots()
+    obj.joint = joint
+    obj.torque_nm = torque_nm
+    obj.position_rad = position_rad
+    obj.velocity_rad_s = velocity_rad_s
+    obj.kp_nm_per_rad = kp_nm_per_rad
+    obj.kd_nm_s_per_rad = kd_nm_s_per_rad
+    obj.__class__ = JointCommand
+    result: JointCommand = obj
+    return result
+
+
+def _feedback_batch(
+    joints: tuple[JointFeedback, ...], errors: tuple[DecodeError, ...]
+) -> FeedbackBatch:
+    """``FeedbackBatch(joints, errors)``."""
+    obj = _FeedbackBatchSlots()
+    obj.joints = joints
+    obj.errors = errors
+    obj.__class__ = FeedbackBatch
+    result: FeedbackBatch = obj
+    return result

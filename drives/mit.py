@@ -42,11 +42,14 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping, Sequence
+import struct
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Final
 
 from drives import _config
+from drives._fast import slot_twin
 from drives.codec import (
     NO_CLAMPS,
     NO_FLAGS,
@@ -58,10 +61,14 @@ from drives.codec import (
     JointCommand,
     JointFeedback,
     OutOfRange,
+    _encoded,
+    _encoded_batch,
+    _feedback_part,
+    _joint_command,
     out_of_range_from_config,
 )
 from drives.errors import DecodeError, DriveConfigError, EncodeError
-from drives.frame import MAX_STANDARD_ID, CanFrame
+from drives.frame import MAX_STANDARD_ID, CanFrame, _is_plain_standard_id, _unchecked_frame
 
 __all__ = [
     "COMMAND_LENGTH",
@@ -364,6 +371,143 @@ def _quantise(
     return raw
 
 
+# -- the per-tick path -------------------------------------------------------------------------
+#
+# MitCodec precomputes, per drive, everything that depends on configuration only: each field's
+# range as (low, high, 2^bits − 1, high − low, field name, clamp reason), the frame constructor
+# and, for encode_torques, the fixed bits of a pure torque command. The arithmetic is exactly
+# float_to_uint / uint_to_float's (same operations in the same order), so every frame, value,
+# clamp set and error is the one the plain functions give; tests/drives/test_drives_fast_paths.py
+# checks it against a straightforward reference.
+
+_Field = tuple[float, float, int, float, str, str]
+"""A field's (low, high, full scale, span, field name, reason of a clamp under RAISE)."""
+_MakeFrame = Callable[[int, bytes], CanFrame]
+
+_U64: Final = struct.Struct(">Q")
+"""A command or special frame as one big-endian word."""
+_REPLY_LAYOUTS: Final = MappingProxyType(
+    {6: struct.Struct(">BHHB"), 7: struct.Struct(">BHHBB"), 8: struct.Struct(">BHHBBB")}
+)
+"""Replies by length: id, p, v[11:0]<<4 | t[11:8], t[7:0] (, temperature (, error))."""
+_SPECIAL_HIGH: Final = (1 << 56) - 1
+"""A command word ``w`` is a special frame iff ``w >> 8`` is this (and the low byte a special)."""
+_SPECIAL_BY_VALUE: Final = MappingProxyType({int(s): s for s in MitSpecial})
+_ERROR_BY_BYTE: Final = tuple({int(e): e for e in MitError}.get(code) for code in range(256))
+"""``MitError(b)`` for every byte value, None where no error code has it."""
+_FAULT: Final = FeedbackFlag.FAULT
+_RAISE: Final = OutOfRange.RAISE
+_isfinite: Final = math.isfinite
+
+
+def _field(value_range: ValueRange, bits: int, field: str) -> _Field:
+    low, high = value_range.minimum, value_range.maximum
+    return (low, high, (1 << bits) - 1, high - low, field, f"outside [{low}, {high}]")
+
+
+_TEMPERATURE_FIELD: Final = _field(_TEMPERATURE_RANGE, 8, "temperature_c")
+
+
+def _quantise_field(value: float, spec: _Field, raise_: bool, clamped: list[str]) -> int:
+    """:func:`_quantise` with a precomputed field (identical results and errors)."""
+    low, high, full, span, field, reason = spec
+    if not _isfinite(value):
+        raise EncodeError(field, value, "must be finite")
+    if low <= value <= high:
+        raw: int = round((value - low) * full / span)
+        return raw if raw < full else full
+    if raise_:
+        raise EncodeError(field, value, reason)
+    clamped.append(field)
+    raw = round(((low if value < low else high) - low) * full / span)
+    return raw if raw < full else full
+
+
+def _frame_maker(arbitration_id: object) -> _MakeFrame:
+    """The unchecked constructor for an id the validating one accepts, else the validating one."""
+    return _unchecked_frame if _is_plain_standard_id(arbitration_id) else CanFrame
+
+
+_MitCommandSlots: Final = slot_twin(MitCommand)
+_MitReplySlots: Final = slot_twin(MitReply)
+_MitRequestSlots: Final = slot_twin(MitRequest)
+
+
+def _mit_command(p: float, v: float, kp: float, kd: float, t: float) -> MitCommand:
+    obj = _MitCommandSlots()
+    obj.position_rad = p
+    obj.velocity_rad_s = v
+    obj.kp_nm_per_rad = kp
+    obj.kd_nm_s_per_rad = kd
+    obj.torque_nm = t
+    obj.__class__ = MitCommand
+    result: MitCommand = obj
+    return result
+
+
+def _mit_reply(
+    driver_id: int,
+    p: float,
+    v: float,
+    t: float,
+    temperature: float | None,
+    error: MitError | None,
+) -> MitReply:
+    obj = _MitReplySlots()
+    obj.driver_id = driver_id
+    obj.position_rad = p
+    obj.velocity_rad_s = v
+    obj.torque_nm = t
+    obj.temperature_c = temperature
+    obj.error = error
+    obj.__class__ = MitReply
+    result: MitReply = obj
+    return result
+
+
+def _mit_request(joint: int, payload: MitCommand | MitSpecial) -> MitRequest:
+    obj = _MitRequestSlots()
+    obj.joint = joint
+    obj.payload = payload
+    obj.__class__ = MitRequest
+    result: MitRequest = obj
+    return result
+
+
+_CommandPlan = tuple[int, _MakeFrame, _Field, _Field, _Field, _Field, _Field]
+"""Per joint: driver id, frame constructor, position, velocity, Kp, Kd, torque fields."""
+_TorquePlan = tuple[int, _MakeFrame, int, _Field]
+"""Per joint: driver id, frame constructor, the word of a zero command without torque bits,
+torque field; None for a drive whose zero position/velocity/gains clamp or could form a
+special frame (encode_torques then takes encode_command's path)."""
+_RequestPlan = tuple[int, float, float, float, float, float, float, float, float, float, float]
+"""Per driver id: joint, then (low, span) of position, velocity, Kp, Kd, command torque."""
+_ReplyPlan = tuple[
+    int, MitDrive, int, int, bool, _MakeFrame, _Field, _Field, _Field, float, float, float, float,
+    float, float,
+]  # fmt: skip
+"""Per driver id: joint, drive, reply length (6/7/8), reply arbitration id, driver id is an
+int, frame constructor, position/velocity/torque fields, (low, span) of position, velocity,
+reply torque."""
+
+
+def _torque_plan(drive: MitDrive, policy: OutOfRange) -> _TorquePlan | None:
+    ranges = drive.ranges
+    clamped: list[str] = []
+    try:
+        p = _quantise(0.0, ranges.position_rad, POSITION_BITS, "position_rad", policy, clamped)
+        v = _quantise(0.0, ranges.velocity_rad_s, VELOCITY_BITS, "velocity_rad_s", policy, clamped)
+        kp = _quantise(0.0, ranges.kp_nm_per_rad, KP_BITS, "kp_nm_per_rad", policy, clamped)
+        kd = _quantise(0.0, ranges.kd_nm_s_per_rad, KD_BITS, "kd_nm_s_per_rad", policy, clamped)
+    except EncodeError:
+        return None
+    word = (p << 48) | (v << 36) | (kp << 24) | (kd << 12)
+    if clamped or word >> 12 == (1 << 52) - 1:
+        return None
+    torque = _field(ranges.command_torque_nm, TORQUE_BITS, "torque_nm")
+    return (drive.driver_id, _frame_maker(drive.driver_id), word, torque)
+
+
 class MitCodec:
     """Both directions of the MIT protocol for a set of drives, one per joint.
 
@@ -385,11 +529,17 @@ class MitCodec:
     __slots__ = (
         "_by_id",
         "_command_ids",
+        "_command_plans",
         "_drive_ids",
         "_drives",
         "_feedback_ids",
         "_out_of_range",
+        "_raise",
         "_reply_id",
+        "_reply_plans",
+        "_request_plans",
+        "_special_frames",
+        "_torque_plans",
     )
 
     def __init__(
@@ -424,9 +574,71 @@ class MitCodec:
         self._by_id = by_id
         self._reply_id = reply_id
         self._out_of_range = out_of_range
+        self._raise = out_of_range is _RAISE
         self._drive_ids = tuple(d.driver_id for d in self._drives)
         self._command_ids = frozenset(self._drive_ids)
         self._feedback_ids = self._command_ids if reply_id is None else frozenset((reply_id,))
+        self._command_plans = tuple(self._command_plan(d) for d in self._drives)
+        self._torque_plans = tuple(_torque_plan(d, out_of_range) for d in self._drives)
+        self._request_plans = {d.driver_id: self._request_plan(j, d) for j, d in enumerate(drives)}
+        self._reply_plans = {d.driver_id: self._reply_plan(j, d) for j, d in enumerate(drives)}
+        self._special_frames = tuple(
+            {s: encode_special(d.driver_id, s) for s in MitSpecial}
+            if _is_plain_standard_id(d.driver_id)
+            else {}
+            for d in self._drives
+        )
+
+    @staticmethod
+    def _command_plan(drive: MitDrive) -> _CommandPlan:
+        r = drive.ranges
+        return (
+            drive.driver_id,
+            _frame_maker(drive.driver_id),
+            _field(r.position_rad, POSITION_BITS, "position_rad"),
+            _field(r.velocity_rad_s, VELOCITY_BITS, "velocity_rad_s"),
+            _field(r.kp_nm_per_rad, KP_BITS, "kp_nm_per_rad"),
+            _field(r.kd_nm_s_per_rad, KD_BITS, "kd_nm_s_per_rad"),
+            _field(r.command_torque_nm, TORQUE_BITS, "torque_nm"),
+        )
+
+    @staticmethod
+    def _request_plan(joint: int, drive: MitDrive) -> _RequestPlan:
+        r = drive.ranges
+        return (
+            joint,
+            r.position_rad.minimum,
+            r.position_rad.span,
+            r.velocity_rad_s.minimum,
+            r.velocity_rad_s.span,
+            r.kp_nm_per_rad.minimum,
+            r.kp_nm_per_rad.span,
+            r.kd_nm_s_per_rad.minimum,
+            r.kd_nm_s_per_rad.span,
+            r.command_torque_nm.minimum,
+            r.command_torque_nm.span,
+        )
+
+    def _reply_plan(self, joint: int, drive: MitDrive) -> _ReplyPlan:
+        r = drive.ranges
+        arbitration_id = drive.driver_id if self._reply_id is None else self._reply_id
+        return (
+            joint,
+            drive,
+            int(drive.reply_bytes),
+            arbitration_id,
+            type(drive.driver_id) is int,
+            _frame_maker(arbitration_id),
+            _field(r.position_rad, POSITION_BITS, "position_rad"),
+            _field(r.velocity_rad_s, VELOCITY_BITS, "velocity_rad_s"),
+            _field(r.reply_torque_nm, TORQUE_BITS, "torque_nm"),
+            r.position_rad.minimum,
+            r.position_rad.span,
+            r.velocity_rad_s.minimum,
+            r.velocity_rad_s.span,
+            r.reply_torque_nm.minimum,
+            r.reply_torque_nm.span,
+        )
 
     # -- configuration ---------------------------------------------------------------------
 
@@ -484,7 +696,12 @@ class MitCodec:
         Raises:
             EncodeError: Unknown joint.
         """
-        return encode_special(self._drive(joint).driver_id, special)
+        driver_id = self._drive(joint).driver_id
+        if type(special) is MitSpecial:
+            frame = self._special_frames[joint].get(special)
+            if frame is not None:
+                return frame
+        return encode_special(driver_id, special)
 
     def encode_command(self, joint: int, command: MitCommand) -> Encoded:
         """Encode an impedance command for ``joint``.
@@ -499,49 +716,26 @@ class MitCodec:
                 to a special frame (all fields at their maximum, torque within 3 LSB of it),
                 which the drive would take for enter/exit motor mode or set zero.
         """
-        ranges = self._drive(joint).ranges
-        policy = self._out_of_range
+        if not 0 <= joint < len(self._drives):
+            self._drive(joint)  # raises
+        driver_id, make_frame, fp, fv, fkp, fkd, ft = self._command_plans[joint]
+        raise_ = self._raise
         clamped: list[str] = []
-        p = _quantise(
-            command.position_rad,
-            ranges.position_rad,
-            POSITION_BITS,
-            "position_rad",
-            policy,
-            clamped,
+        word = (
+            (_quantise_field(command.position_rad, fp, raise_, clamped) << 48)
+            | (_quantise_field(command.velocity_rad_s, fv, raise_, clamped) << 36)
+            | (_quantise_field(command.kp_nm_per_rad, fkp, raise_, clamped) << 24)
+            | (_quantise_field(command.kd_nm_s_per_rad, fkd, raise_, clamped) << 12)
+            | _quantise_field(command.torque_nm, ft, raise_, clamped)
         )
-        v = _quantise(
-            command.velocity_rad_s,
-            ranges.velocity_rad_s,
-            VELOCITY_BITS,
-            "velocity_rad_s",
-            policy,
-            clamped,
-        )
-        kp = _quantise(
-            command.kp_nm_per_rad, ranges.kp_nm_per_rad, KP_BITS, "kp_nm_per_rad", policy, clamped
-        )
-        kd = _quantise(
-            command.kd_nm_s_per_rad,
-            ranges.kd_nm_s_per_rad,
-            KD_BITS,
-            "kd_nm_s_per_rad",
-            policy,
-            clamped,
-        )
-        t = _quantise(
-            command.torque_nm, ranges.command_torque_nm, TORQUE_BITS, "torque_nm", policy, clamped
-        )
-        data = bytes((
-            p >> 8, p & 0xFF,
-            v >> 4, ((v & 0xF) << 4) | (kp >> 8), kp & 0xFF,
-            kd >> 4, ((kd & 0xF) << 4) | (t >> 8), t & 0xFF,
-        ))  # fmt: skip
-        special = recognise_special(data)
-        if special is not None:
-            raise EncodeError("command", command, f"encodes to the {special.name} special frame")
-        frame = CanFrame(self._drives[joint].driver_id, data)
-        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+        if word >> 8 == _SPECIAL_HIGH:
+            special = _SPECIAL_BY_VALUE.get(word & 0xFF)
+            if special is not None:
+                raise EncodeError(
+                    "command", command, f"encodes to the {special.name} special frame"
+                )
+        frame = make_frame(driver_id, _U64.pack(word))
+        return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     def decode_reply(self, frame: CanFrame) -> MitReply:
         """Decode a drive's reply.
@@ -552,6 +746,19 @@ class MitCodec:
             DecodeError: Extended id; arbitration id not the reply id; unknown driver id in
                 byte 0; length not the drive's ``reply_bytes``; unknown error code.
         """
+        plan, fields = self._reply_fields(frame)
+        error = None if plan[2] < 8 else _ERROR_BY_BYTE[fields[5]]
+        return _mit_reply(
+            fields[0],
+            fields[1] * plan[10] / 65535 + plan[9],
+            (fields[2] >> 4) * plan[12] / 4095 + plan[11],
+            (((fields[2] & 0xF) << 8) | fields[3]) * plan[14] / 4095 + plan[13],
+            None if plan[2] < 7 else float(fields[4]),
+            error,
+        )
+
+    def _reply_fields(self, frame: CanFrame) -> tuple[_ReplyPlan, tuple[int, ...]]:
+        """Check a reply as :meth:`decode_reply` does; return its drive's plan and raw fields."""
         data = frame.data
         if frame.is_extended_id:
             raise DecodeError("is_extended_id", True, "MIT replies use 11-bit ids")
@@ -565,35 +772,19 @@ class MitCodec:
                 )
         elif frame.arbitration_id != self._reply_id:
             raise DecodeError("arbitration_id", frame.arbitration_id, f"not {self._reply_id}")
-        drive = self._drives[self.joint_of(driver_id)]
-        if len(data) != drive.reply_bytes:
+        plan = self._reply_plans.get(driver_id)
+        if plan is None:  # as joint_of
+            raise DecodeError("driver_id", driver_id, f"not one of {sorted(self._by_id)}")
+        length = plan[2]
+        if len(data) != length:
+            reply_bytes = plan[1].reply_bytes
             raise DecodeError(
-                "length", len(data), f"driver {driver_id} sends {drive.reply_bytes}-byte replies"
+                "length", len(data), f"driver {driver_id} sends {reply_bytes}-byte replies"
             )
-        ranges = drive.ranges
-        temperature: float | None = None
-        error: MitError | None = None
-        if len(data) >= 7:
-            temperature = float(data[6])
-        if len(data) == 8:
-            try:
-                error = MitError(data[7])
-            except ValueError:
-                raise DecodeError("error", data[7], "unknown MIT error code") from None
-        return MitReply(
-            driver_id=driver_id,
-            position_rad=uint_to_float(
-                (data[1] << 8) | data[2], ranges.position_rad, POSITION_BITS
-            ),
-            velocity_rad_s=uint_to_float(
-                (data[3] << 4) | (data[4] >> 4), ranges.velocity_rad_s, VELOCITY_BITS
-            ),
-            torque_nm=uint_to_float(
-                ((data[4] & 0xF) << 8) | data[5], ranges.reply_torque_nm, TORQUE_BITS
-            ),
-            temperature_c=temperature,
-            error=error,
-        )
+        fields = _REPLY_LAYOUTS[length].unpack(data)
+        if length == 8 and _ERROR_BY_BYTE[fields[5]] is None:
+            raise DecodeError("error", fields[5], "unknown MIT error code")
+        return plan, fields
 
     # -- emulator side ---------------------------------------------------------------------
 
@@ -605,36 +796,28 @@ class MitCodec:
         """
         if frame.is_extended_id:
             raise DecodeError("is_extended_id", True, "MIT commands use 11-bit ids")
-        joint = self._by_id.get(frame.arbitration_id)
-        if joint is None:
+        plan = self._request_plans.get(frame.arbitration_id)
+        if plan is None:
             raise DecodeError(
                 "arbitration_id", frame.arbitration_id, f"not one of {sorted(self._by_id)}"
             )
         data = frame.data
         if len(data) != COMMAND_LENGTH:
             raise DecodeError("length", len(data), "MIT commands are 8 bytes")
-        special = recognise_special(data)
-        if special is not None:
-            return MitRequest(joint, special)
-        ranges = self._drives[joint].ranges
-        command = MitCommand(
-            position_rad=uint_to_float(
-                (data[0] << 8) | data[1], ranges.position_rad, POSITION_BITS
-            ),
-            velocity_rad_s=uint_to_float(
-                (data[2] << 4) | (data[3] >> 4), ranges.velocity_rad_s, VELOCITY_BITS
-            ),
-            kp_nm_per_rad=uint_to_float(
-                ((data[3] & 0xF) << 8) | data[4], ranges.kp_nm_per_rad, KP_BITS
-            ),
-            kd_nm_s_per_rad=uint_to_float(
-                (data[5] << 4) | (data[6] >> 4), ranges.kd_nm_s_per_rad, KD_BITS
-            ),
-            torque_nm=uint_to_float(
-                ((data[6] & 0xF) << 8) | data[7], ranges.command_torque_nm, TORQUE_BITS
-            ),
+        (word,) = _U64.unpack(data)
+        if word >> 8 == _SPECIAL_HIGH:
+            special = _SPECIAL_BY_VALUE.get(word & 0xFF)
+            if special is not None:
+                return _mit_request(plan[0], special)
+        joint, pl, ps, vl, vs, kpl, kps, kdl, kds, tl, ts = plan
+        command = _mit_command(
+            (word >> 48) * ps / 65535 + pl,
+            ((word >> 36) & 0xFFF) * vs / 4095 + vl,
+            ((word >> 24) & 0xFFF) * kps / 4095 + kpl,
+            ((word >> 12) & 0xFFF) * kds / 4095 + kdl,
+            (word & 0xFFF) * ts / 4095 + tl,
         )
-        return MitRequest(joint, command)
+        return _mit_request(joint, command)
 
     def encode_reply(self, reply: MitReply) -> Encoded:
         """Encode a drive's reply in the length its firmware sends.
@@ -650,50 +833,43 @@ class MitCodec:
                 error the reply length needs is None; a non-zero error a 6/7-byte reply
                 cannot carry.
         """
-        joint = self._by_id.get(reply.driver_id)
-        if joint is None:
+        plan = self._reply_plans.get(reply.driver_id)
+        if plan is None:
             raise EncodeError("driver_id", reply.driver_id, f"not one of {sorted(self._by_id)}")
-        drive = self._drives[joint]
-        ranges = drive.ranges
-        policy = self._out_of_range
+        _, drive, length, arbitration_id, int_id, make_frame, fp, fv, ft = plan[:9]
+        raise_ = self._raise
         clamped: list[str] = []
-        p = _quantise(
-            reply.position_rad, ranges.position_rad, POSITION_BITS, "position_rad", policy, clamped
-        )
-        v = _quantise(
-            reply.velocity_rad_s,
-            ranges.velocity_rad_s,
-            VELOCITY_BITS,
-            "velocity_rad_s",
-            policy,
-            clamped,
-        )
-        t = _quantise(
-            reply.torque_nm, ranges.reply_torque_nm, TORQUE_BITS, "torque_nm", policy, clamped
-        )
-        payload = [drive.driver_id, p >> 8, p & 0xFF, v >> 4, ((v & 0xF) << 4) | (t >> 8), t & 0xFF]
-        if drive.reply_bytes >= 7:
-            payload.append(self._temperature_byte(reply.temperature_c, clamped))
-        if drive.reply_bytes == 8:
-            if reply.error is None:
+        p = _quantise_field(reply.position_rad, fp, raise_, clamped)
+        v = _quantise_field(reply.velocity_rad_s, fv, raise_, clamped)
+        t = _quantise_field(reply.torque_nm, ft, raise_, clamped)
+        driver_id = drive.driver_id
+        word = (driver_id << 40) | (p << 24) | (v << 12) | t if int_id else 0
+        if length >= 7:
+            temperature = reply.temperature_c
+            if temperature is None:
+                raise EncodeError(
+                    "temperature_c", None, "7- and 8-byte replies carry a temperature"
+                )
+            word = (word << 8) | _quantise_field(temperature, _TEMPERATURE_FIELD, raise_, clamped)
+        error = reply.error
+        if length == 8:
+            if error is None:
                 raise EncodeError("error", None, "8-byte replies carry an error code")
-            try:
-                payload.append(MitError(reply.error))
-            except ValueError:
-                raise EncodeError("error", reply.error, "not an MIT error code") from None
-        elif reply.error not in (None, MitError.NONE):
-            raise EncodeError("error", reply.error, f"{drive.reply_bytes}-byte replies have none")
-        frame = CanFrame(
-            drive.driver_id if self._reply_id is None else self._reply_id, bytes(payload)
-        )
-        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
-
-    def _temperature_byte(self, temperature_c: float | None, clamped: list[str]) -> int:
-        if temperature_c is None:
-            raise EncodeError("temperature_c", None, "7- and 8-byte replies carry a temperature")
-        return _quantise(
-            temperature_c, _TEMPERATURE_RANGE, 8, "temperature_c", self._out_of_range, clamped
-        )
+            if type(error) is not MitError:
+                try:
+                    error = MitError(error)
+                except ValueError:
+                    raise EncodeError("error", reply.error, "not an MIT error code") from None
+            word = (word << 8) | error
+        elif error not in (None, MitError.NONE):
+            raise EncodeError("error", error, f"{drive.reply_bytes}-byte replies have none")
+        if int_id:
+            data = word.to_bytes(length, "big")
+        else:  # the reference path, for its exact TypeError on a driver id that is no int
+            head = [driver_id, p >> 8, p & 0xFF, v >> 4, ((v & 0xF) << 4) | (t >> 8), t & 0xFF]
+            data = bytes(head + list(word.to_bytes(length - 6, "big") if length > 6 else b""))
+        frame = make_frame(arbitration_id, data)
+        return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     # -- DriveCodec ------------------------------------------------------------------------
 
@@ -703,29 +879,57 @@ class MitCodec:
         Raises:
             EncodeError: Not one torque per joint; NaN/Inf; out of range under RAISE.
         """
-        if len(torques_nm) != len(self._drives):
+        plans = self._torque_plans
+        if len(torques_nm) != len(plans):
             raise EncodeError("torques_nm", len(torques_nm), f"expected {len(self._drives)}")
         frames: list[CanFrame] = []
-        clamps: list[tuple[int, str]] = []
+        clamps: list[tuple[int, str]] | None = None
+        raise_ = self._raise
         for joint, torque in enumerate(torques_nm):
-            encoded = self.encode_command(joint, MitCommand(torque_nm=torque))
-            frames.append(encoded.frame)
-            clamps.extend((joint, name) for name in encoded.clamped)
-        return EncodedBatch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
+            plan = plans[joint] if joint < len(plans) else None
+            if plan is None:  # a drive without a torque plan: the general path
+                encoded = self.encode_command(joint, MitCommand(torque_nm=torque))
+                frames.append(encoded.frame)
+                if encoded.clamped:
+                    clamps = [] if clamps is None else clamps
+                    clamps.extend((joint, name) for name in encoded.clamped)
+                continue
+            driver_id, make_frame, word, (low, high, full, span, _, reason) = plan
+            if not _isfinite(torque):
+                raise EncodeError("torque_nm", torque, "must be finite")
+            if low <= torque <= high:
+                raw: int = round((torque - low) * full / span)
+            else:
+                if raise_:
+                    raise EncodeError("torque_nm", torque, reason)
+                clamps = [] if clamps is None else clamps
+                clamps.append((joint, "torque_nm"))
+                raw = round(((low if torque < low else high) - low) * full / span)
+            frames.append(make_frame(driver_id, _U64.pack(word | (raw if raw < full else full))))
+        return _encoded_batch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
 
     def decode_feedback(self, frame: CanFrame) -> FeedbackPart:
         """Decode a reply; reports FAULT (error ≠ 0) only for 8-byte replies."""
-        reply = self.decode_reply(frame)
-        error = reply.error
-        return FeedbackPart(
-            joint=self._by_id[reply.driver_id],
-            position_rad=reply.position_rad,
-            velocity_rad_s=reply.velocity_rad_s,
-            torque_nm=reply.torque_nm,
-            temperature_c=reply.temperature_c,
-            fault_code=None if error is None else int(error),
-            flags=FeedbackFlag.FAULT if error else NO_FLAGS,
-            flags_known=NO_FLAGS if error is None else FeedbackFlag.FAULT,
+        plan, fields = self._reply_fields(frame)
+        length = plan[2]
+        position = fields[1] * plan[10] / 65535 + plan[9]
+        velocity = (fields[2] >> 4) * plan[12] / 4095 + plan[11]
+        torque = (((fields[2] & 0xF) << 8) | fields[3]) * plan[14] / 4095 + plan[13]
+        if length < 8:
+            temperature = None if length < 7 else float(fields[4])
+            return _feedback_part(
+                plan[0], position, velocity, torque, temperature, None, NO_FLAGS, NO_FLAGS
+            )
+        code = fields[5]
+        return _feedback_part(
+            plan[0],
+            position,
+            velocity,
+            torque,
+            float(fields[4]),
+            code,
+            _FAULT if code else NO_FLAGS,
+            _FAULT,
         )
 
     def encode_feedback(self, joint: int, feedback: JointFeedback) -> EncodedBatch:
@@ -747,17 +951,19 @@ class MitCodec:
             error = MitError(feedback.fault_code)
         except ValueError:
             raise EncodeError("fault_code", feedback.fault_code, "not an MIT error code") from None
-        reply = MitReply(
-            driver_id=drive.driver_id,
-            position_rad=feedback.position_rad,
-            velocity_rad_s=feedback.velocity_rad_s,
-            torque_nm=feedback.torque_nm,
-            temperature_c=feedback.temperature_c,
-            error=error if drive.reply_bytes == 8 or error else None,
+        reply = _mit_reply(
+            drive.driver_id,
+            feedback.position_rad,
+            feedback.velocity_rad_s,
+            feedback.torque_nm,
+            feedback.temperature_c,
+            error if drive.reply_bytes == 8 or error else None,
         )
         encoded = self.encode_reply(reply)
+        if not encoded.clamped:
+            return _encoded_batch((encoded.frame,), NO_JOINT_CLAMPS)
         clamps = frozenset((joint, name) for name in encoded.clamped)
-        return EncodedBatch((encoded.frame,), clamps if clamps else NO_JOINT_CLAMPS)
+        return _encoded_batch((encoded.frame,), clamps)
 
     def decode_command(self, frame: CanFrame) -> JointCommand | None:
         """Decode a command frame; special frames return None (see :meth:`decode_request`)."""
@@ -765,13 +971,13 @@ class MitCodec:
         command = request.payload
         if isinstance(command, MitSpecial):
             return None
-        return JointCommand(
-            joint=request.joint,
-            torque_nm=command.torque_nm,
-            position_rad=command.position_rad,
-            velocity_rad_s=command.velocity_rad_s,
-            kp_nm_per_rad=command.kp_nm_per_rad,
-            kd_nm_s_per_rad=command.kd_nm_s_per_rad,
+        return _joint_command(
+            request.joint,
+            command.torque_nm,
+            command.position_rad,
+            command.velocity_rad_s,
+            command.kp_nm_per_rad,
+            command.kd_nm_s_per_rad,
         )
 
 

@@ -224,7 +224,8 @@ class Cia402Session:
         return self._batch(words, (0.0,) * len(words)).frames
 
     def drive_enabled(self, joint: int, feedback: JointFeedback) -> bool | None:
-        """None until the drive first reached OPERATION ENABLED, then whether it still is."""
+        """None until the drive first reached OPERATION ENABLED, then whether it still is (and
+        its heartbeat still says OPERATIONAL)."""
         if not self._reached[joint]:
             return None
-        return not feedback.flags & FeedbackFlag.NOT_ENABLED
+        return not feedback.flags & (FeedbackFlag.NOT_ENABLED | FeedbackFlag.NMT_NOT_OPERATIONAL)

@@ -5,10 +5,12 @@ virtual channel records every frame that went onto the bus, tick by tick, so tes
 what the drives actually received.
 """
 
+import dataclasses
 import itertools
 import re
 import uuid
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,12 +18,17 @@ import can
 import pytest
 import yaml
 
+from drives.codec import FeedbackPart
+from drives.errors import DecodeError
 from drives.frame import CanFrame
-from drives.mit import MitCodec, recognise_special
+from drives.mit import KD_BITS, MitCodec, MitSpecial, recognise_special
 from exohil.config import ExohilConfig, load_config
 from exohil.daemon.app import Daemon, build_daemon
+from exohil.daemon.core import FaultRecord, TickRecord
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.recorder import TraceRecorder
+from exohil.modes import Event, Mode, TransitionError
+from exohil.safety import FaultKind
 from exohil.transport import from_message
 
 REPO = Path(__file__).resolve().parents[2]
@@ -81,6 +88,9 @@ class Rig:
     ticks: list[TickFrames] = field(default_factory=list)
     actions: dict[int, Callable[["Rig"], None]] = field(default_factory=dict)
     recorder: TraceRecorder = field(default_factory=TraceRecorder)
+    core_ticks: dict[int, TickRecord] = field(default_factory=dict)
+    true_q_rad: dict[int, tuple[float, float]] = field(default_factory=dict)
+    lateness_s: dict[int, float] = field(default_factory=dict)
 
     @property
     def loop(self) -> ControlLoop:
@@ -94,9 +104,22 @@ class Rig:
     def _on_tick(self, loop: ControlLoop) -> None:
         self.recorder.record(loop.core)
         self._record(loop.tick_index)
+        self._observe(loop)
         action = self.actions.get(loop.tick_index)
         if action is not None:
             action(self)
+
+    def _observe(self, loop: ControlLoop) -> None:
+        """Keep the core's record of this tick and the true (emulated) arm angles after it."""
+        last = loop.core.last
+        if last is not None and last.tick == loop.tick_index:
+            self.core_ticks[last.tick] = last
+        if loop.stats.lateness_us:
+            self.lateness_s[loop.tick_index] = loop.stats.lateness_us[-1] * 1e-6
+        runner = self.daemon.emulator_runner
+        if runner is not None:
+            state = runner.emulator.state
+            self.true_q_rad[loop.tick_index] = (state.q1_rad, state.q2_rad)
 
     def _record(self, tick: int) -> None:
         record = TickFrames(tick, self.loop.core.mode.value)
@@ -182,3 +205,280 @@ def rig_factory(tmp_path: Path) -> Iterator[Callable[..., Rig]]:
     for rig in made:
         rig.daemon.close()
         rig.tap.shutdown()
+
+
+# -- fault-injection helpers (tests/daemon/test_fault_*.py) ----------------------------------
+#
+# Every assertion below reads what went onto the bus (the tap's per-tick records) or the
+# emulator; targets come from docs/safety.md (TARGETS), limits from the rig's own config.
+
+EXIT_MOTOR_MODE = int(MitSpecial.EXIT_MOTOR_MODE)
+ENTER_MOTOR_MODE = int(MitSpecial.ENTER_MOTOR_MODE)
+
+
+def detection_target(kind: FaultKind) -> int:
+    """Detection target of ``kind`` in ticks, from docs/safety.md."""
+    detection, _ = TARGETS[kind.value]
+    assert detection is not None, f"docs/safety.md gives no detection target for {kind.value}"
+    return detection
+
+
+def reaction_target(kind: FaultKind) -> int:
+    """Reaction target of ``kind`` in ticks (detection → safe torque on the bus)."""
+    _, reaction = TARGETS[kind.value]
+    assert reaction is not None, f"docs/safety.md gives no reaction target for {kind.value}"
+    return reaction
+
+
+def joint_limits(changes: dict[int, dict[str, object]]) -> list[dict[str, object]]:
+    """``safety.joints`` of config/emulated.yaml as an override (YAML lists are replaced whole),
+    with ``changes[j]`` merged into joint ``j`` (0-based)."""
+    cfg = load_config(CONFIG_DIR / "emulated.yaml")
+    joints: list[dict[str, object]] = []
+    for j, lim in enumerate(cfg.safety.joints):
+        limits = {
+            k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(lim).items()
+        }
+        limits.update(changes.get(j, {}))
+        joints.append(limits)
+    return joints
+
+
+def build_rig(tmp: Path, overrides: dict[str, object] | None, duration_s: float | None) -> Rig:
+    """A rig as ``rig_factory`` builds it (the caller shuts it down with :func:`close_rig`)."""
+    cfg = make_config(tmp, dict(overrides or {}))
+    clock = SimClock()
+    daemon = build_daemon(cfg, CONFIG_DIR, duration_s, clock, clock.wait)
+    tap = can.Bus(interface="virtual", channel=cfg.bus.channel, ignore_config=True)
+    codec = daemon.core.session.codec
+    assert isinstance(codec, MitCodec)
+    return Rig(daemon, clock, tap, codec)
+
+
+def close_rig(rig: Rig) -> None:
+    """Close the daemon (disable frames, buses) and the tap."""
+    rig.daemon.close()
+    rig.tap.shutdown()
+
+
+#: Length of the shared undisturbed run the link-fault tests compare the true arm against.
+UNDISTURBED_TICKS = 1500
+
+
+@pytest.fixture(scope="session")
+def undisturbed(tmp_path_factory: pytest.TempPathFactory) -> Rig:
+    """The paper scenario with no fault for ``UNDISTURBED_TICKS`` ticks (run once, then closed)."""
+    rig = build_rig(tmp_path_factory.mktemp("undisturbed"), None, None)
+    try:
+        rig.run(UNDISTURBED_TICKS)
+    finally:
+        close_rig(rig)
+    assert rig.daemon.core.faults == []
+    return rig
+
+
+def bus_records(rig: Rig) -> dict[int, TickFrames]:
+    """The bus records by tick (a resumed run leaves an empty record at its first tick: merged)."""
+    merged: dict[int, TickFrames] = {}
+    for rec in rig.ticks:
+        have = merged.get(rec.tick)
+        if have is None:
+            merged[rec.tick] = TickFrames(
+                rec.tick, rec.mode, dict(rec.commands), list(rec.specials), list(rec.replies)
+            )
+        else:
+            have.mode = rec.mode
+            have.commands.update(rec.commands)
+            have.specials.extend(rec.specials)
+            have.replies.extend(rec.replies)
+    return merged
+
+
+def replies(rig: Rig, rec: TickFrames) -> dict[int, FeedbackPart]:
+    """The newest decodable reply of each joint (0-based) among one tick's bus frames."""
+    parts: dict[int, FeedbackPart] = {}
+    for frame in rec.replies:
+        try:
+            part = rig.codec.decode_feedback(frame)
+        except DecodeError:
+            continue
+        parts[part.joint] = part
+    return parts
+
+
+def malformed_on_bus(rig: Rig, rec: TickFrames) -> int:
+    """Frames on the drives' reply id in one tick that do not decode."""
+    count = 0
+    for frame in rec.replies:
+        try:
+            rig.codec.decode_feedback(frame)
+        except DecodeError:
+            count += 1
+    return count
+
+
+def first_tick(rig: Rig, after: int, predicate: Callable[[TickFrames], bool]) -> int:
+    """First bus-record tick > ``after`` satisfying ``predicate``."""
+    for tick, rec in sorted(bus_records(rig).items()):
+        if tick > after and predicate(rec):
+            return tick
+    raise AssertionError(f"no tick after {after} shows the condition on the bus")
+
+
+def last_reply_tick(rig: Rig, joint: int, before: int) -> int:
+    """Last tick < ``before`` whose bus frames carry a decodable reply from ``joint`` (0-based)."""
+    found = [
+        tick
+        for tick, rec in bus_records(rig).items()
+        if tick < before and joint in replies(rig, rec)
+    ]
+    assert found, f"joint {joint + 1} never replied before tick {before}"
+    return max(found)
+
+
+def assert_torque_within_limits(rig: Rig) -> None:
+    """(c) No command on the bus in the whole run asked for more than ``torque_max_nm`` + 1 LSB."""
+    lsb = rig.torque_lsb_nm
+    limits = [lim.torque_max_nm for lim in rig.daemon.cfg.safety.joints]
+    commands = 0
+    for rec in rig.ticks:
+        for joint, (tau, _) in rec.commands.items():
+            commands += 1
+            assert abs(tau) <= limits[joint] + lsb, (
+                f"tick {rec.tick}: joint {joint + 1} commanded {tau:.3f} N·m, "
+                f"limit ±{limits[joint]} N·m"
+            )
+    assert commands > 0, "no command went onto the bus"
+
+
+def assert_detected(rig: Rig, kind: FaultKind, visible_tick: int, joint: int | None) -> FaultRecord:
+    """(a) The first latched fault is ``kind`` on ``joint`` (1-based; None: system), latched no
+    earlier than ``visible_tick`` and within the docs/safety.md detection target of it."""
+    faults = rig.daemon.core.faults
+    assert faults, f"{kind.value} was never detected (visible from tick {visible_tick})"
+    first = faults[0]
+    assert (first.kind, first.joint) == (kind, joint), (
+        f"first fault {first.kind.value} joint {first.joint} at tick {first.tick} "
+        f"({first.detail}); expected {kind.value} joint {joint}"
+    )
+    latency = first.tick - visible_tick
+    target = detection_target(kind)
+    assert 0 <= latency <= target, (
+        f"{kind.value} latched at tick {first.tick}, {latency} ticks after it became visible "
+        f"at tick {visible_tick}; target {target}"
+    )
+    return first
+
+
+def assert_safe_stop(rig: Rig, fault: FaultRecord, until: int | None = None) -> None:
+    """(b) and (d) from the bus: safe torque within the reaction target, zero torque with Kd
+    damping for ``daemon.fault_damping_s``, then exit motor mode; latched in FAULT with safe
+    frames only (no enter-motor-mode) until tick ``until`` (None: the end of the run; pass the
+    last tick before a reset when the test goes on to reset)."""
+    cfg = rig.daemon.cfg
+    records = {t: r for t, r in bus_records(rig).items() if until is None or t <= until}
+    tick = fault.tick
+    reaction = reaction_target(fault.kind)
+    safe = rig.safe_tick_after(tick)
+    assert safe - tick <= reaction, (
+        f"safe torque on the bus at tick {safe}, {safe - tick} ticks after detection "
+        f"(target {reaction})"
+    )
+    window = max(1, round(cfg.daemon.fault_damping_s * cfg.daemon.rate_hz))
+    exit_tick = tick + window + 1
+    end = max(records)
+    assert end > exit_tick, f"the run (to tick {end}) must outlast the damping window"
+    kd = cfg.safety.fault_damping_nm_s_per_rad
+    kd_lsb = max(d.ranges.kd_nm_s_per_rad.resolution(KD_BITS) for d in rig.codec.drives)
+    for t in range(tick + 1, exit_tick):
+        rec = records.get(t)
+        if rec is None:
+            continue  # a skipped (missed) tick sends nothing
+        assert rig.is_safe(rec), f"tick {t} (damping window): {rec.commands} is not zero torque"
+        for joint, (_, d) in rec.commands.items():
+            assert d > 0.0 and abs(d - kd) <= kd_lsb, (
+                f"tick {t}: joint {joint + 1} Kd {d:.4f}, expected {kd} N·m·s/rad"
+            )
+        assert rec.specials == [], f"tick {t}: special frames {rec.specials} in the damping window"
+    exit_rec = records.get(exit_tick)
+    exits = sorted(exit_rec.specials) if exit_rec is not None else []
+    assert exits == [(0, EXIT_MOTOR_MODE), (1, EXIT_MOTOR_MODE)], (
+        f"expected exit motor mode for both drives at tick {exit_tick} "
+        f"(detection {tick} + {window} damping ticks + 1); got {exits}; special frames in the "
+        f"run: {[(t, r.specials) for t, r in records.items() if r.specials]}"
+    )
+    for t, rec in records.items():
+        if t <= tick:
+            continue
+        assert rec.mode == "fault", f"tick {t}: mode {rec.mode}, the fault must stay latched"
+        assert rec.commands == {} or rig.is_safe(rec), f"tick {t}: torque {rec.commands}"
+        assert all(s != ENTER_MOTOR_MODE for _, s in rec.specials), f"tick {t}: re-enabled"
+        if t > exit_tick:
+            assert all(d == 0.0 for _, d in rec.commands.values()), f"tick {t}: {rec.commands}"
+
+
+def assert_slew_limited(rig: Rig, records: list[TickFrames]) -> None:
+    """Consecutive torque commands on the bus differ by at most ``slew · dt`` + 1 LSB per joint,
+    starting from zero (the drop to zero of a safe stop, Kd > 0, is exempt)."""
+    cfg = rig.daemon.cfg
+    lsb = rig.torque_lsb_nm
+    dt = 1.0 / cfg.daemon.rate_hz
+    steps = [lim.torque_slew_nm_per_s * dt for lim in cfg.safety.joints]
+    previous = [0.0, 0.0]
+    for rec in records:
+        for joint, (tau, kd) in sorted(rec.commands.items()):
+            if kd > 0.0:
+                previous[joint] = 0.0
+                continue
+            assert abs(tau - previous[joint]) <= steps[joint] + lsb, (
+                f"tick {rec.tick}: joint {joint + 1} torque {previous[joint]:.3f} → {tau:.3f} N·m, "
+                f"slew limit {steps[joint]:.3f} N·m per tick"
+            )
+            previous[joint] = tau
+
+
+def last_tick(rig: Rig) -> int:
+    """The last tick the loop has run."""
+    return rig.loop.tick_index
+
+
+def request(rig: Rig, event: Event, ticks: int = 3) -> Future[str]:
+    """Queue an operator request and run ``ticks`` ticks (it is answered at the next tick)."""
+    future = rig.daemon.core.request(event)
+    rig.run_more(ticks)
+    assert future.done(), f"{event.value} was not answered within {ticks} ticks"
+    return future
+
+
+def assert_reset_refused(rig: Rig, match: str) -> None:
+    """A reset while the fault condition persists is refused; the daemon stays in FAULT."""
+    future = request(rig, Event.RESET)
+    with pytest.raises(TransitionError, match=match):
+        future.result(timeout=0)
+    assert rig.daemon.core.mode is Mode.FAULT
+
+
+def assert_reset_and_rearm_from_zero(rig: Rig, armed_ticks: int = 60) -> None:
+    """Reset is accepted once healthy (READY, faults cleared, zero-torque polls only); an
+    explicit ARM enters motor mode and the torque on the bus starts from zero, slew-limited,
+    with no new fault."""
+    core = rig.daemon.core
+    reset = request(rig, Event.RESET)
+    assert reset.result(timeout=0).startswith("reset"), reset.result(timeout=0)
+    assert core.mode is Mode.READY and core.faults == []
+    start = len(rig.ticks)
+    arm = request(rig, Event.ARM, ticks=armed_ticks)
+    assert arm.result(timeout=0) == "armed"
+    assert core.mode is Mode.ARMED and core.faults == [], core.faults
+    after = rig.ticks[start:]
+    enter = [
+        rec.tick
+        for rec in after
+        if sorted(rec.specials) == [(0, ENTER_MOTOR_MODE), (1, ENTER_MOTOR_MODE)]
+    ]
+    assert len(enter) == 1, f"enter motor mode sent at ticks {enter}"
+    before_enter = [rec for rec in after if rec.tick < enter[0]]
+    assert all(rec.commands == {} or rig.is_safe(rec) for rec in before_enter)
+    torques = [rec for rec in after if rec.tick > enter[0] and rec.commands]
+    assert torques, "no torque after re-arming"
+    assert_slew_limited(rig, after)

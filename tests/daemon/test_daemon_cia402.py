@@ -1,0 +1,171 @@
+"""The daemon against emulated CiA 402 drives: SDO start-up, state machine, EMCY, watchdog.
+
+Lockstep runs (simulated clock) of config/emulated_cia402.yaml; a passive tap records what
+went onto the bus, decoded with the CiA 402 codec.
+"""
+
+import itertools
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+import pytest
+import yaml
+
+from drives.canopen_ids import CobFunction, classify
+from drives.cia402 import Cia402Codec
+from drives.cia402_state import Cia402Command
+from exohil.config import load_config
+from exohil.daemon.app import Daemon, build_daemon
+from exohil.daemon.loop import ControlLoop
+from exohil.modes import Event, Mode
+from exohil.safety import FaultKind
+from exohil.transport import from_message
+from sim_bus.faults import DriveFault
+from tests.daemon.conftest import TARGETS, SimClock
+
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+_ids = itertools.count()
+
+
+@dataclass
+class Cia402Rig:
+    """Daemon + in-process CiA 402 emulator + a tap decoding every RPDO1 on the bus."""
+
+    daemon: Daemon
+    tap: can.BusABC
+    codec: Cia402Codec
+    ticks: list[tuple[int, str, dict[int, tuple[int, float]]]] = field(default_factory=list)
+
+    def _on_tick(self, loop: ControlLoop) -> None:
+        setpoints: dict[int, tuple[int, float]] = {}
+        while (msg := self.tap.recv(timeout=0.0)) is not None:
+            if msg.is_error_frame:
+                continue
+            frame = from_message(msg)
+            if classify(frame.arbitration_id).function is CobFunction.RPDO1:
+                sp = self.codec.decode_rpdo1(frame)
+                setpoints[sp.joint] = (sp.controlword, sp.torque_nm)
+        self.ticks.append((loop.tick_index, loop.core.mode.value, setpoints))
+
+    def run(self, ticks: int) -> None:
+        self.daemon.loop.on_tick = self._on_tick
+        self.daemon.loop.run(max_ticks=ticks)
+
+    @property
+    def emulator(self):  # type: ignore[no-untyped-def]
+        assert self.daemon.emulator_runner is not None
+        return self.daemon.emulator_runner.emulator
+
+
+@pytest.fixture
+def cia_rig(tmp_path: Path) -> Iterator[Cia402Rig]:
+    """A started CiA 402 rig (SDO start-up done), not yet ticking."""
+    channel = f"cia402-{uuid.uuid4().hex[:8]}-{next(_ids)}"
+    path = tmp_path / "cia.yaml"
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "extends": str(CONFIG_DIR / "emulated_cia402.yaml"),
+                "bus": {"interface": "virtual", "channel": channel},
+                "daemon": {"control_socket": None},
+            }
+        )
+    )
+    cfg = load_config(path)
+    clock = SimClock()
+    daemon = build_daemon(cfg, CONFIG_DIR, None, clock, clock.wait)
+    tap = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+    codec = daemon.core.session.codec
+    assert isinstance(codec, Cia402Codec)
+    rig = Cia402Rig(daemon, tap, codec)
+    try:
+        report = daemon.start_drives()
+        assert len(report) == 2 and all("CST configured" in line for line in report)
+        yield rig
+    finally:
+        daemon.close()
+        tap.shutdown()
+
+
+def test_start_up_arms_through_the_state_machine_and_tracks(cia_rig: Cia402Rig) -> None:
+    """After SDO start-up the controlwords walk 0x00 (disabled) → 0x06 → 0x07 → 0x0F; torque
+    then flows. (Frames chosen in a tick go out at the start of the next, so the first tick
+    recorded as armed still carries the last disabled poll.)"""
+    cia_rig.run(1500)
+    core = cia_rig.daemon.core
+    assert core.faults == []
+    assert core.mode is Mode.ARMED
+    words = [sp[0][0] for _, mode, sp in cia_rig.ticks if mode == "armed" and 0 in sp]
+    first_enable = words.index(int(Cia402Command.ENABLE_OPERATION))
+    walk = [int(Cia402Command.SHUTDOWN), int(Cia402Command.SWITCH_ON)]
+    assert words[:first_enable] == [int(Cia402Command.DISABLE_VOLTAGE), *walk]
+    assert all(w == int(Cia402Command.ENABLE_OPERATION) for w in words[first_enable:])
+    assert max(abs(sp[0][1]) for _, _, sp in cia_rig.ticks[-200:] if 0 in sp) > 1.0
+    assert all(d.state.applies_torque for d in cia_rig.emulator.drives)
+
+
+def test_an_emcy_drive_fault_gives_quick_stop_at_once(cia_rig: Cia402Rig) -> None:
+    """An over-current EMCY is detected within the target; QUICK STOP with zero torque follows."""
+    cia_rig.run(600)
+    cia_rig.emulator.set_drive_fault(0, DriveFault.OVER_CURRENT)
+    injected = cia_rig.ticks[-1][0]
+    cia_rig.run(100)
+    core = cia_rig.daemon.core
+    detection, reaction = TARGETS["drive_fault"]
+    assert detection is not None and reaction is not None
+    fault = core.faults[0]
+    assert fault.kind is FaultKind.DRIVE_FAULT
+    assert fault.tick - injected <= detection
+    after = [(t, sp) for t, _, sp in cia_rig.ticks if t > fault.tick]
+    first_safe = next(
+        t for t, sp in after if all(sp[j] == (int(Cia402Command.QUICK_STOP), 0.0) for j in (0, 1))
+    )
+    assert first_safe - fault.tick <= reaction
+    assert core.mode is Mode.FAULT
+
+
+def test_reset_sends_the_fault_reset_edge_and_rearms_from_zero(cia_rig: Cia402Rig) -> None:
+    """Reset is refused while the drive is still faulted but sends the bit-7 edge; once the
+    condition has cleared the drive leaves FAULT, reset succeeds and arm starts at 0 N·m."""
+    cia_rig.run(300)
+    cia_rig.emulator.set_drive_fault(1, DriveFault.UNDER_VOLTAGE)
+    cia_rig.run(700)  # past the damping window: drives disabled
+    core = cia_rig.daemon.core
+    cia_rig.emulator.set_drive_fault(1, DriveFault.NONE)
+    reset = core.request(Event.RESET)
+    cia_rig.run(5)
+    assert reset.exception() is not None
+    edges = [sp[1][0] for _, _, sp in cia_rig.ticks[-5:] if 1 in sp]
+    assert int(Cia402Command.FAULT_RESET) in edges
+    cia_rig.run(20)
+    reset = core.request(Event.RESET)
+    cia_rig.run(5)
+    assert reset.result(timeout=0).startswith("reset")
+    arm = core.request(Event.ARM)
+    cia_rig.run(50)
+    assert arm.result(timeout=0) == "armed"
+    armed = [sp for t, mode, sp in cia_rig.ticks[-50:] if mode == "armed" and 0 in sp]
+    assert abs(armed[0][0][1]) < 1e-9  # the first armed setpoint is zero torque
+
+
+def test_a_silent_daemon_trips_the_drives_rpdo_watchdog(cia_rig: Cia402Rig) -> None:
+    """The daemon stops (as if killed): each drive faults on its 20 ms RPDO timeout, sends EMCY
+    0x8250 and stops applying torque."""
+    cia_rig.run(800)
+    runner = cia_rig.daemon.emulator_runner
+    assert runner is not None
+    emulator = runner.emulator
+    assert max(abs(t) for t in emulator.applied_torques_nm()) > 1.0
+    last_command_s = max(d.hw.last_command_s or 0.0 for d in emulator.drives)
+    timeout_s = cia_rig.daemon.cfg.drives.cia402.rpdo_timeout_ms / 1000.0
+    zero_at = None
+    for _ in range(100):
+        runner.service(0.001)
+        if zero_at is None and all(t == 0.0 for t in emulator.applied_torques_nm()):
+            zero_at = emulator.now_s
+    assert zero_at is not None
+    assert zero_at - last_command_s <= timeout_s + 2 * emulator.physics_period_s
+    assert all(not d.state.applies_torque for d in emulator.drives)

@@ -30,7 +30,7 @@ from __future__ import annotations
 import enum
 import math
 import struct
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Final
@@ -65,11 +65,13 @@ from drives.cia402_state import (
 )
 from drives.cia402_state import statusword_for as _statusword_for
 from drives.codec import (
+    _FUSED_COLLECT,
     NO_CLAMPS,
     NO_FLAGS,
     NO_JOINT_CLAMPS,
     Encoded,
     EncodedBatch,
+    FeedbackBatch,
     FeedbackFlag,
     FeedbackPart,
     JointCommand,
@@ -77,8 +79,11 @@ from drives.codec import (
     OutOfRange,
     _encoded,
     _encoded_batch,
+    _feedback_batch,
     _feedback_part,
+    _flag,
     _joint_command,
+    _joint_feedback,
     out_of_range_from_config,
 )
 from drives.errors import DecodeError, DriveConfigError, EncodeError
@@ -559,6 +564,10 @@ def _status_entry(bits: int) -> tuple[Cia402State, FeedbackFlag] | None:
 
 _STATUS_BY_BITS: Final = tuple(_status_entry(bits) for bits in range(_STATUS_BITS_MASK + 1))
 """(state, feedback flags) by ``statusword & _STATUS_BITS_MASK``; None: no state matches."""
+_STATUS_FLAG_BITS_BY_BITS: Final = tuple(
+    -1 if entry is None else int(entry[1]) for entry in _STATUS_BY_BITS
+)
+"""``int`` of the feedback flags in :data:`_STATUS_BY_BITS`; −1: no state matches."""
 _ENABLE_OPERATION: Final = Cia402Command.ENABLE_OPERATION
 _RAISE: Final = OutOfRange.RAISE
 _isfinite: Final = math.isfinite
@@ -610,9 +619,34 @@ def _cia402_setpoint(joint: int, controlword: int, torque_nm: float) -> Cia402Se
     return result
 
 
-_JointPlan = tuple[int, _MakeFrame, int, _MakeFrame, int, _MakeFrame, float, float, float, int]
-"""Per joint: RPDO1, TPDO1, TPDO2 COB-ID and frame constructor each, N·m per ‰, rad per
-count, rad/s per velocity unit, max |target torque| ‰."""
+class _Cia402Plan:
+    """What the per-tick path needs about one drive, computed once by :class:`Cia402Codec`."""
+
+    __slots__ = (
+        "max_permille",
+        "nm_per_permille",
+        "rad_per_count",
+        "rad_s_per_unit",
+        "rpdo1_frame",
+        "rpdo1_id",
+        "tpdo1_frame",
+        "tpdo1_id",
+        "tpdo2_frame",
+        "tpdo2_id",
+    )
+
+    def __init__(self, drive: Cia402Drive) -> None:
+        self.rpdo1_id = cob_id(CobFunction.RPDO1, drive.node_id)
+        self.tpdo1_id = cob_id(CobFunction.TPDO1, drive.node_id)
+        self.tpdo2_id = cob_id(CobFunction.TPDO2, drive.node_id)
+        self.rpdo1_frame = _frame_maker(self.rpdo1_id)
+        self.tpdo1_frame = _frame_maker(self.tpdo1_id)
+        self.tpdo2_frame = _frame_maker(self.tpdo2_id)
+        scaling = drive.scaling
+        self.nm_per_permille = scaling.torque_resolution_nm
+        self.rad_per_count = scaling.position_resolution_rad
+        self.rad_s_per_unit = scaling.velocity_resolution_rad_s
+        self.max_permille = scaling.max_torque_permille
 
 
 class Cia402Codec:
@@ -686,26 +720,7 @@ class Cia402Codec:
         self._command_ids = frozenset(
             (NMT_ID, SYNC_ID, *(cob for cob, (f, _) in routes.items() if f is CobFunction.RPDO1))
         )
-        self._plans = tuple(self._plan(drive) for drive in self._drives)
-
-    @staticmethod
-    def _plan(drive: Cia402Drive) -> _JointPlan:
-        rpdo1 = cob_id(CobFunction.RPDO1, drive.node_id)
-        tpdo1 = cob_id(CobFunction.TPDO1, drive.node_id)
-        tpdo2 = cob_id(CobFunction.TPDO2, drive.node_id)
-        scaling = drive.scaling
-        return (
-            rpdo1,
-            _frame_maker(rpdo1),
-            tpdo1,
-            _frame_maker(tpdo1),
-            tpdo2,
-            _frame_maker(tpdo2),
-            scaling.torque_resolution_nm,
-            scaling.position_resolution_rad,
-            scaling.velocity_resolution_rad_s,
-            scaling.max_torque_permille,
-        )
+        self._plans = tuple(_Cia402Plan(drive) for drive in self._drives)
 
     # -- configuration ---------------------------------------------------------------------
 
@@ -750,7 +765,7 @@ class Cia402Codec:
             raise EncodeError("joint", joint, f"must be in [0, {len(self._drives) - 1}]")
         return self._drives[joint]
 
-    def _joint_plan(self, joint: int) -> _JointPlan:
+    def _joint_plan(self, joint: int) -> _Cia402Plan:
         if not 0 <= joint < len(self._drives):
             self._drive(joint)  # raises
         return self._plans[joint]
@@ -782,14 +797,19 @@ class Cia402Codec:
                 under RAISE.
         """
         plan = self._joint_plan(joint)
-        limit = plan[9]
+        limit = plan.max_permille
         clamped: list[str] = []
         permille = _to_wire(
-            torque_nm, plan[6], (-limit, limit), "torque_nm", self._out_of_range, clamped
+            torque_nm,
+            plan.nm_per_permille,
+            (-limit, limit),
+            "torque_nm",
+            self._out_of_range,
+            clamped,
         )
         check_int("controlword", controlword, (0, _U16_MAX))
         # |permille| <= limit <= 0x7FFF: the i16 check of encode_rpdo1 cannot fail.
-        frame = plan[1](plan[0], _WORD_I16.pack(controlword, permille))
+        frame = plan.rpdo1_frame(plan.rpdo1_id, _WORD_I16.pack(controlword, permille))
         return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     def decode_tpdo1(self, frame: CanFrame) -> Cia402Status:
@@ -802,8 +822,10 @@ class Cia402Codec:
         require_length(frame, _WORD_I16.size, "TPDO1")
         statusword, permille = _WORD_I16.unpack(frame.data)
         entry = _STATUS_BY_BITS[statusword & _STATUS_BITS_MASK]
-        state = decode_statusword(statusword) if entry is None else entry[0]  # None: raises
-        return _cia402_status(joint, statusword, state, permille * self._plans[joint][6])
+        state = decode_statusword(statusword) if entry is None else entry[0]  # None: it raises
+        return _cia402_status(
+            joint, statusword, state, permille * self._plans[joint].nm_per_permille
+        )
 
     def decode_tpdo2(self, frame: CanFrame) -> Cia402Motion:
         """Decode TPDO2 into joint position and velocity.
@@ -815,7 +837,7 @@ class Cia402Codec:
         require_length(frame, _TPDO2.size, "TPDO2")
         counts, units = _TPDO2.unpack(frame.data)
         plan = self._plans[joint]
-        return _cia402_motion(joint, counts * plan[7], units * plan[8])
+        return _cia402_motion(joint, counts * plan.rad_per_count, units * plan.rad_s_per_unit)
 
     # -- emulator side ---------------------------------------------------------------------
 
@@ -828,7 +850,7 @@ class Cia402Codec:
         joint = self._route(frame, CobFunction.RPDO1)
         require_length(frame, _WORD_I16.size, "RPDO1")
         controlword, permille = _WORD_I16.unpack(frame.data)
-        return _cia402_setpoint(joint, controlword, permille * self._plans[joint][6])
+        return _cia402_setpoint(joint, controlword, permille * self._plans[joint].nm_per_permille)
 
     def encode_tpdo1(self, joint: int, statusword: int, torque_nm: float) -> Encoded:
         """Encode TPDO1 for ``joint``: statusword and actual joint torque, N·m.
@@ -839,9 +861,13 @@ class Cia402Codec:
         """
         plan = self._joint_plan(joint)
         clamped: list[str] = []
-        permille = _to_wire(torque_nm, plan[6], _I16, "torque_nm", self._out_of_range, clamped)
+        permille = _to_wire(
+            torque_nm, plan.nm_per_permille, _I16, "torque_nm", self._out_of_range, clamped
+        )
         check_int("statusword", statusword, (0, _U16_MAX))
-        frame = plan[3](plan[2], _WORD_I16.pack(statusword, permille))  # permille is an i16
+        frame = plan.tpdo1_frame(
+            plan.tpdo1_id, _WORD_I16.pack(statusword, permille)
+        )  # permille is an i16
         return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     def encode_tpdo2(self, joint: int, position_rad: float, velocity_rad_s: float) -> Encoded:
@@ -853,9 +879,11 @@ class Cia402Codec:
         plan = self._joint_plan(joint)
         policy = self._out_of_range
         clamped: list[str] = []
-        counts = _to_wire(position_rad, plan[7], _I32, "position_rad", policy, clamped)
-        units = _to_wire(velocity_rad_s, plan[8], _I32, "velocity_rad_s", policy, clamped)
-        frame = plan[5](plan[4], _TPDO2.pack(counts, units))  # both are i32
+        counts = _to_wire(position_rad, plan.rad_per_count, _I32, "position_rad", policy, clamped)
+        units = _to_wire(
+            velocity_rad_s, plan.rad_s_per_unit, _I32, "velocity_rad_s", policy, clamped
+        )
+        frame = plan.tpdo2_frame(plan.tpdo2_id, _TPDO2.pack(counts, units))  # both are i32
         return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     # -- DriveCodec ------------------------------------------------------------------------
@@ -887,11 +915,11 @@ class Cia402Codec:
         for joint, torque in enumerate(torques_nm):
             word = _ENABLE_OPERATION if controlwords is None else controlwords[joint]
             plan = self._joint_plan(joint) if joint >= count else plans[joint]
-            cob, make_frame, resolution, limit = plan[0], plan[1], plan[6], plan[9]
+            limit = plan.max_permille
             # _to_wire, inline
             if not _isfinite(torque):
                 raise EncodeError("torque_nm", torque, "must be finite")
-            permille = round(torque / resolution)
+            permille = round(torque / plan.nm_per_permille)
             if not -limit <= permille <= limit:
                 if raise_:
                     raise EncodeError(
@@ -902,7 +930,8 @@ class Cia402Codec:
                 permille = -limit if permille < -limit else limit
             if word is not _ENABLE_OPERATION:
                 check_int("controlword", word, (0, _U16_MAX))
-            frames.append(make_frame(cob, pack(word, permille)))
+            # |permille| <= limit <= 0x7FFF: the i16 check of encode_rpdo1 cannot fail.
+            frames.append(plan.rpdo1_frame(plan.rpdo1_id, pack(word, permille)))
         if self._send_sync:
             frames.append(SYNC_FRAME)
         return _encoded_batch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
@@ -935,19 +964,13 @@ class Cia402Codec:
                 raise DecodeError("length", len(data), "TPDO1 is 4 bytes")
             statusword, permille = _WORD_I16.unpack(data)
             entry = _STATUS_BY_BITS[statusword & _STATUS_BITS_MASK]
-            if entry is None:
-                decode_statusword(statusword)  # raises
-                raise AssertionError  # pragma: no cover
-            return _feedback_part(
-                joint,
-                None,
-                None,
-                permille * self._plans[joint][6],
-                None,
-                None,
-                entry[1],
-                _STATUS_FLAGS,
-            )
+            if entry is None:  # no state matches: decode_statusword raises
+                warning = bool(statusword & _WARNING_BIT)
+                flags = _STATUS_FEEDBACK[(decode_statusword(statusword), warning)]
+            else:
+                flags = entry[1]
+            torque = permille * self._plans[joint].nm_per_permille
+            return _feedback_part(joint, None, None, torque, None, None, flags, _STATUS_FLAGS)
         if function is _TPDO2_FUNCTION:
             data = frame.data
             if len(data) != 8:
@@ -955,7 +978,14 @@ class Cia402Codec:
             counts, units = _TPDO2.unpack(data)
             plan = self._plans[joint]
             return _feedback_part(
-                joint, counts * plan[7], units * plan[8], None, None, None, NO_FLAGS, NO_FLAGS
+                joint,
+                counts * plan.rad_per_count,
+                units * plan.rad_s_per_unit,
+                None,
+                None,
+                None,
+                NO_FLAGS,
+                NO_FLAGS,
             )
         if function is CobFunction.EMCY:
             emcy = decode_emcy(frame)
@@ -972,6 +1002,87 @@ class Cia402Codec:
             flags=NO_FLAGS if operational else FeedbackFlag.NMT_NOT_OPERATIONAL,
             flags_known=FeedbackFlag.NMT_NOT_OPERATIONAL,
         )
+
+    def _collect_feedback(
+        self, frames: Iterable[CanFrame], previous: Sequence[JointFeedback]
+    ) -> FeedbackBatch:
+        """:func:`~drives.codec.collect_feedback` fused for CiA 402 feedback (registered below).
+
+        TPDO1 (torque; FAULT, NOT_ENABLED, WARNING), TPDO2 (position, velocity), EMCY (fault
+        code; EMERGENCY) and heartbeat (NMT_NOT_OPERATIONAL) set disjoint fields and flags, so
+        a joint's merge is the last frame of each kind: valid TPDOs are kept raw and converted
+        once; EMCY, heartbeat and malformed frames go through :meth:`decode_feedback`.
+        """
+        count = len(self._plans)
+        status: list[tuple[int, int] | None] = [None] * count
+        motion: list[tuple[int, int] | None] = [None] * count
+        events: list[list[FeedbackPart]] | None = None
+        errors: list[DecodeError] | None = None
+        routes = self._routes
+        for frame in frames:
+            route = None if frame.is_extended_id else routes.get(frame.arbitration_id)
+            if route is not None:
+                function, joint = route
+                if function is _TPDO1_FUNCTION:
+                    data = frame.data
+                    if len(data) == 4:
+                        statusword, permille = _WORD_I16.unpack(data)
+                        bits = _STATUS_FLAG_BITS_BY_BITS[statusword & _STATUS_BITS_MASK]
+                        if bits >= 0:
+                            status[joint] = (bits, permille)
+                            continue
+                elif function is _TPDO2_FUNCTION:
+                    data = frame.data
+                    if len(data) == 8:
+                        motion[joint] = _TPDO2.unpack(data)
+                        continue
+            try:  # EMCY, heartbeat, or an error
+                part = self.decode_feedback(frame)
+            except DecodeError as exc:
+                if errors is None:
+                    errors = []
+                errors.append(exc)
+                continue
+            if events is None:
+                events = [[] for _ in range(count)]
+            events[part.joint].append(part)
+        joints: list[JointFeedback] = []
+        for joint, before in enumerate(previous):
+            position, velocity = before.position_rad, before.velocity_rad_s
+            torque, fault_code = before.torque_nm, before.fault_code
+            flags = int(before.flags)
+            plan = self._plans[joint]
+            updated = False
+            raw_status = status[joint]
+            if raw_status is not None:
+                bits, permille = raw_status
+                torque = permille * plan.nm_per_permille
+                flags = (flags & ~_STATUS_FLAG_BITS) | bits
+            raw_motion = motion[joint]
+            if raw_motion is not None:
+                position, velocity = (
+                    raw_motion[0] * plan.rad_per_count,
+                    raw_motion[1] * plan.rad_s_per_unit,
+                )
+                updated = raw_status is not None
+            if events is not None:
+                for part in events[joint]:
+                    if part.fault_code is not None:
+                        fault_code = part.fault_code
+                    known = int(part.flags_known)
+                    flags = (flags & ~known) | (int(part.flags) & known)
+            joints.append(
+                _joint_feedback(
+                    position,
+                    velocity,
+                    torque,
+                    _flag(flags),
+                    fault_code,
+                    before.temperature_c,
+                    updated,
+                )
+            )
+        return _feedback_batch(tuple(joints), () if errors is None else tuple(errors))
 
     def encode_feedback(self, joint: int, feedback: JointFeedback) -> EncodedBatch:
         """Encode ``feedback`` as ``joint``'s TPDO1 and TPDO2.
@@ -1018,7 +1129,9 @@ class Cia402Codec:
                 if len(data) != 4:
                     raise DecodeError("length", len(data), "RPDO1 is 4 bytes")
                 _, permille = _WORD_I16.unpack(data)
-                return _joint_command(joint, permille * self._plans[joint][6], 0.0, 0.0, 0.0, 0.0)
+                return _joint_command(
+                    joint, permille * self._plans[joint].nm_per_permille, 0.0, 0.0, 0.0, 0.0
+                )
             if arbitration_id == SYNC_ID and not frame.data:
                 return None  # the empty SYNC
         cob = classify(frame.arbitration_id, is_extended_id=frame.is_extended_id)
@@ -1034,6 +1147,9 @@ class Cia402Codec:
         raise DecodeError(
             "arbitration_id", frame.arbitration_id, f"{cob.function.name} is not a drive command"
         )
+
+
+_FUSED_COLLECT[Cia402Codec] = Cia402Codec._collect_feedback
 
 
 # -- plain-dict configuration ----------------------------------------------------------------

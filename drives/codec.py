@@ -23,7 +23,7 @@ import enum
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import repeat
-from typing import Final, Protocol, runtime_checkable
+from typing import Any, Final, Protocol, runtime_checkable
 
 from drives import _config
 from drives._fast import slot_twin
@@ -353,6 +353,16 @@ def _fold(
     return _joint_feedback(position, velocity, torque, _flag(flags), fault_code, temperature, fresh)
 
 
+_FusedCollect = Callable[[Any, Iterable[CanFrame], Sequence[JointFeedback]], FeedbackBatch]
+_FUSED_COLLECT: Final[dict[type, _FusedCollect]] = {}
+"""Exact codec type → its fused :func:`collect_feedback` (private to drives).
+
+A built-in codec registers one when its module is imported: it decodes and folds in one pass,
+without building a :class:`FeedbackPart` per frame, and returns exactly what the general path
+(``decode_feedback`` per frame, then :func:`merge_feedback` per joint) returns; it is called
+after the ``previous`` length check. Keyed by exact type, so a subclass that overrides
+``decode_feedback`` takes the general path."""
+
 _JOINT_PROBES: Final = tuple(list(range(count)) for count in range(9))
 """``list(range(n))`` for small ``n``, never mutated: indexing one checks a joint index exactly
 as indexing a list of ``n`` per-joint lists would (negative indices wrap, others raise)."""
@@ -379,6 +389,9 @@ def collect_feedback(
     count = len(codec.drive_ids)
     if len(previous) != count:
         raise DecodeError("previous", len(previous), f"expected {len(codec.drive_ids)} joints")
+    fused = _FUSED_COLLECT.get(type(codec))
+    if fused is not None:
+        return fused(codec, frames, previous)
     decode = codec.decode_feedback
     parts: list[FeedbackPart] = []
     owners: list[int] = []

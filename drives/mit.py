@@ -43,19 +43,21 @@ from __future__ import annotations
 import enum
 import math
 import struct
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Final
+from typing import Any, Final
 
 from drives import _config
 from drives._fast import slot_twin
 from drives.codec import (
+    _FUSED_COLLECT,
     NO_CLAMPS,
     NO_FLAGS,
     NO_JOINT_CLAMPS,
     Encoded,
     EncodedBatch,
+    FeedbackBatch,
     FeedbackFlag,
     FeedbackPart,
     JointCommand,
@@ -63,8 +65,11 @@ from drives.codec import (
     OutOfRange,
     _encoded,
     _encoded_batch,
+    _feedback_batch,
     _feedback_part,
+    _flag,
     _joint_command,
+    _joint_feedback,
     out_of_range_from_config,
 )
 from drives.errors import DecodeError, DriveConfigError, EncodeError
@@ -373,23 +378,24 @@ def _quantise(
 
 # -- the per-tick path -------------------------------------------------------------------------
 #
-# MitCodec precomputes, per drive, everything that depends on configuration only: each field's
-# range as (low, high, 2^bits − 1, high − low, field name, clamp reason), the frame constructor
-# and, for encode_torques, the fixed bits of a pure torque command. The arithmetic is exactly
-# float_to_uint / uint_to_float's (same operations in the same order), so every frame, value,
-# clamp set and error is the one the plain functions give; tests/drives/test_drives_fast_paths.py
-# checks it against a straightforward reference.
+# MitCodec precomputes, per drive, everything that depends on configuration only (_MitPlan):
+# each field's bounds and span, the frame constructors and, for encode_torques, the bits of a
+# pure torque command other than the torque. The arithmetic is float_to_uint's and
+# uint_to_float's (the same operations in the same order), so every frame, value, clamp set and
+# error is the one of the plain functions; tests/drives/test_drives_fast_paths.py checks it
+# against a straightforward reference.
 
-_Field = tuple[float, float, int, float, str, str]
-"""A field's (low, high, full scale, span, field name, reason of a clamp under RAISE)."""
 _MakeFrame = Callable[[int, bytes], CanFrame]
 
 _U64: Final = struct.Struct(">Q")
 """A command or special frame as one big-endian word."""
-_REPLY_LAYOUTS: Final = MappingProxyType(
-    {6: struct.Struct(">BHHB"), 7: struct.Struct(">BHHBB"), 8: struct.Struct(">BHHBBB")}
-)
-"""Replies by length: id, p, v[11:0]<<4 | t[11:8], t[7:0] (, temperature (, error))."""
+_REPLY_6: Final = struct.Struct(">BHHB")
+"""A 6-byte reply: id, p, v[11:0]<<4 | t[11:8], t[7:0]."""
+_REPLY_7: Final = struct.Struct(">BHHBB")
+"""A 7-byte reply: a 6-byte one, temperature."""
+_REPLY_8: Final = struct.Struct(">BHHBBB")
+"""An 8-byte reply: a 7-byte one, error code."""
+_REPLY_LAYOUTS: Final = MappingProxyType({6: _REPLY_6, 7: _REPLY_7, 8: _REPLY_8})
 _SPECIAL_HIGH: Final = (1 << 56) - 1
 """A command word ``w`` is a special frame iff ``w >> 8`` is this (and the low byte a special)."""
 _SPECIAL_BY_VALUE: Final = MappingProxyType({int(s): s for s in MitSpecial})
@@ -398,34 +404,116 @@ _ERROR_BY_BYTE: Final = tuple({int(e): e for e in MitError}.get(code) for code i
 _FAULT: Final = FeedbackFlag.FAULT
 _RAISE: Final = OutOfRange.RAISE
 _isfinite: Final = math.isfinite
+_P_FULL: Final = (1 << POSITION_BITS) - 1
+_V_FULL: Final = (1 << VELOCITY_BITS) - 1
+_KP_FULL: Final = (1 << KP_BITS) - 1
+_KD_FULL: Final = (1 << KD_BITS) - 1
+_T_FULL: Final = (1 << TORQUE_BITS) - 1
 
 
-def _field(value_range: ValueRange, bits: int, field: str) -> _Field:
-    low, high = value_range.minimum, value_range.maximum
-    return (low, high, (1 << bits) - 1, high - low, field, f"outside [{low}, {high}]")
+class _Field:
+    """One wire field for :func:`_quantise_field`: its range, full scale, name, clamp reason."""
+
+    __slots__ = ("full", "high", "low", "name", "reason", "span")
+
+    def __init__(self, value_range: ValueRange, bits: int, name: str) -> None:
+        self.low = value_range.minimum
+        self.high = value_range.maximum
+        self.full = (1 << bits) - 1
+        self.span = self.high - self.low
+        self.name = name
+        self.reason = f"outside [{self.low}, {self.high}]"
 
 
-_TEMPERATURE_FIELD: Final = _field(_TEMPERATURE_RANGE, 8, "temperature_c")
+_TEMPERATURE_FIELD: Final = _Field(_TEMPERATURE_RANGE, 8, "temperature_c")
 
 
 def _quantise_field(value: float, spec: _Field, raise_: bool, clamped: list[str]) -> int:
     """:func:`_quantise` with a precomputed field (identical results and errors)."""
-    low, high, full, span, field, reason = spec
+    low, high, full = spec.low, spec.high, spec.full
     if not _isfinite(value):
-        raise EncodeError(field, value, "must be finite")
+        raise EncodeError(spec.name, value, "must be finite")
     if low <= value <= high:
-        raw: int = round((value - low) * full / span)
+        raw: int = round((value - low) * full / spec.span)
         return raw if raw < full else full
     if raise_:
-        raise EncodeError(field, value, reason)
-    clamped.append(field)
-    raw = round(((low if value < low else high) - low) * full / span)
+        raise EncodeError(spec.name, value, spec.reason)
+    clamped.append(spec.name)
+    raw = round(((low if value < low else high) - low) * full / spec.span)
     return raw if raw < full else full
 
 
 def _frame_maker(arbitration_id: object) -> _MakeFrame:
     """The unchecked constructor for an id the validating one accepts, else the validating one."""
     return _unchecked_frame if _is_plain_standard_id(arbitration_id) else CanFrame
+
+
+class _MitPlan:
+    """What the per-tick path needs about one drive, computed once by :class:`MitCodec`.
+
+    ``torque_word`` is the command word of ``MitCommand(torque_nm=τ)`` without the torque bits,
+    or None where the zero position, velocity or gains would clamp (or raise) or the word could
+    form a special frame: :meth:`MitCodec.encode_torques` then takes the general path.
+    """
+
+    __slots__ = (
+        "command_frame",
+        "drive",
+        "driver_id",
+        "int_id",
+        "joint",
+        "kd",
+        "kp",
+        "position",
+        "reply_frame",
+        "reply_id",
+        "reply_length",
+        "reply_position",
+        "reply_torque",
+        "reply_velocity",
+        "torque",
+        "torque_word",
+        "velocity",
+    )
+
+    def __init__(
+        self, joint: int, drive: MitDrive, reply_id: int | None, policy: OutOfRange
+    ) -> None:
+        r = drive.ranges
+        self.joint = joint
+        self.drive = drive
+        self.driver_id = drive.driver_id
+        self.int_id = type(drive.driver_id) is int
+        self.command_frame = _frame_maker(drive.driver_id)
+        self.position = _Field(r.position_rad, POSITION_BITS, "position_rad")
+        self.velocity = _Field(r.velocity_rad_s, VELOCITY_BITS, "velocity_rad_s")
+        self.kp = _Field(r.kp_nm_per_rad, KP_BITS, "kp_nm_per_rad")
+        self.kd = _Field(r.kd_nm_s_per_rad, KD_BITS, "kd_nm_s_per_rad")
+        self.torque = _Field(r.command_torque_nm, TORQUE_BITS, "torque_nm")
+        self.torque_word = self._torque_word(policy)
+        self.reply_length = int(drive.reply_bytes)
+        self.reply_id = drive.driver_id if reply_id is None else reply_id
+        self.reply_frame = _frame_maker(self.reply_id)
+        self.reply_position = self.position
+        self.reply_velocity = self.velocity
+        self.reply_torque = _Field(r.reply_torque_nm, TORQUE_BITS, "torque_nm")
+
+    def _torque_word(self, policy: OutOfRange) -> int | None:
+        ranges = self.drive.ranges
+        clamped: list[str] = []
+        try:
+            p = _quantise(0.0, ranges.position_rad, POSITION_BITS, "position_rad", policy, clamped)
+            v = _quantise(
+                0.0, ranges.velocity_rad_s, VELOCITY_BITS, "velocity_rad_s", policy, clamped
+            )
+            kp = _quantise(0.0, ranges.kp_nm_per_rad, KP_BITS, "kp_nm_per_rad", policy, clamped)
+            kd = _quantise(0.0, ranges.kd_nm_s_per_rad, KD_BITS, "kd_nm_s_per_rad", policy, clamped)
+        except EncodeError:
+            return None
+        word = (p << 48) | (v << 36) | (kp << 24) | (kd << 12)
+        if clamped or word >> 12 == (1 << 52) - 1:  # clamps, or a special frame is possible
+            return None
+        return word
 
 
 _MitCommandSlots: Final = slot_twin(MitCommand)
@@ -474,38 +562,14 @@ def _mit_request(joint: int, payload: MitCommand | MitSpecial) -> MitRequest:
     return result
 
 
-_CommandPlan = tuple[int, _MakeFrame, _Field, _Field, _Field, _Field, _Field]
-"""Per joint: driver id, frame constructor, position, velocity, Kp, Kd, torque fields."""
-_TorquePlan = tuple[int, _MakeFrame, int, _Field]
-"""Per joint: driver id, frame constructor, the word of a zero command without torque bits,
-torque field; None for a drive whose zero position/velocity/gains clamp or could form a
-special frame (encode_torques then takes encode_command's path)."""
-_RequestPlan = tuple[int, float, float, float, float, float, float, float, float, float, float]
-"""Per driver id: joint, then (low, span) of position, velocity, Kp, Kd, command torque."""
-_ReplyPlan = tuple[
-    int, MitDrive, int, int, bool, _MakeFrame, _Field, _Field, _Field, float, float, float, float,
-    float, float,
-]  # fmt: skip
-"""Per driver id: joint, drive, reply length (6/7/8), reply arbitration id, driver id is an
-int, frame constructor, position/velocity/torque fields, (low, span) of position, velocity,
-reply torque."""
-
-
-def _torque_plan(drive: MitDrive, policy: OutOfRange) -> _TorquePlan | None:
-    ranges = drive.ranges
-    clamped: list[str] = []
-    try:
-        p = _quantise(0.0, ranges.position_rad, POSITION_BITS, "position_rad", policy, clamped)
-        v = _quantise(0.0, ranges.velocity_rad_s, VELOCITY_BITS, "velocity_rad_s", policy, clamped)
-        kp = _quantise(0.0, ranges.kp_nm_per_rad, KP_BITS, "kp_nm_per_rad", policy, clamped)
-        kd = _quantise(0.0, ranges.kd_nm_s_per_rad, KD_BITS, "kd_nm_s_per_rad", policy, clamped)
-    except EncodeError:
-        return None
-    word = (p << 48) | (v << 36) | (kp << 24) | (kd << 12)
-    if clamped or word >> 12 == (1 << 52) - 1:
-        return None
-    torque = _field(ranges.command_torque_nm, TORQUE_BITS, "torque_nm")
-    return (drive.driver_id, _frame_maker(drive.driver_id), word, torque)
+def _reply_values(plan: _MitPlan, fields: tuple[int, ...]) -> tuple[float, float, float]:
+    """Position, velocity and torque of a reply's raw fields (as :func:`uint_to_float`)."""
+    p, v, t = plan.reply_position, plan.reply_velocity, plan.reply_torque
+    return (
+        fields[1] * p.span / _P_FULL + p.low,
+        (fields[2] >> 4) * v.span / _V_FULL + v.low,
+        (((fields[2] & 0xF) << 8) | fields[3]) * t.span / _T_FULL + t.low,
+    )
 
 
 class MitCodec:
@@ -529,17 +593,15 @@ class MitCodec:
     __slots__ = (
         "_by_id",
         "_command_ids",
-        "_command_plans",
         "_drive_ids",
         "_drives",
         "_feedback_ids",
         "_out_of_range",
+        "_plans",
+        "_plans_by_id",
         "_raise",
         "_reply_id",
-        "_reply_plans",
-        "_request_plans",
         "_special_frames",
-        "_torque_plans",
     )
 
     def __init__(
@@ -578,66 +640,15 @@ class MitCodec:
         self._drive_ids = tuple(d.driver_id for d in self._drives)
         self._command_ids = frozenset(self._drive_ids)
         self._feedback_ids = self._command_ids if reply_id is None else frozenset((reply_id,))
-        self._command_plans = tuple(self._command_plan(d) for d in self._drives)
-        self._torque_plans = tuple(_torque_plan(d, out_of_range) for d in self._drives)
-        self._request_plans = {d.driver_id: self._request_plan(j, d) for j, d in enumerate(drives)}
-        self._reply_plans = {d.driver_id: self._reply_plan(j, d) for j, d in enumerate(drives)}
+        self._plans = tuple(
+            _MitPlan(joint, drive, reply_id, out_of_range) for joint, drive in enumerate(drives)
+        )
+        self._plans_by_id = {plan.driver_id: plan for plan in self._plans}
         self._special_frames = tuple(
             {s: encode_special(d.driver_id, s) for s in MitSpecial}
             if _is_plain_standard_id(d.driver_id)
             else {}
             for d in self._drives
-        )
-
-    @staticmethod
-    def _command_plan(drive: MitDrive) -> _CommandPlan:
-        r = drive.ranges
-        return (
-            drive.driver_id,
-            _frame_maker(drive.driver_id),
-            _field(r.position_rad, POSITION_BITS, "position_rad"),
-            _field(r.velocity_rad_s, VELOCITY_BITS, "velocity_rad_s"),
-            _field(r.kp_nm_per_rad, KP_BITS, "kp_nm_per_rad"),
-            _field(r.kd_nm_s_per_rad, KD_BITS, "kd_nm_s_per_rad"),
-            _field(r.command_torque_nm, TORQUE_BITS, "torque_nm"),
-        )
-
-    @staticmethod
-    def _request_plan(joint: int, drive: MitDrive) -> _RequestPlan:
-        r = drive.ranges
-        return (
-            joint,
-            r.position_rad.minimum,
-            r.position_rad.span,
-            r.velocity_rad_s.minimum,
-            r.velocity_rad_s.span,
-            r.kp_nm_per_rad.minimum,
-            r.kp_nm_per_rad.span,
-            r.kd_nm_s_per_rad.minimum,
-            r.kd_nm_s_per_rad.span,
-            r.command_torque_nm.minimum,
-            r.command_torque_nm.span,
-        )
-
-    def _reply_plan(self, joint: int, drive: MitDrive) -> _ReplyPlan:
-        r = drive.ranges
-        arbitration_id = drive.driver_id if self._reply_id is None else self._reply_id
-        return (
-            joint,
-            drive,
-            int(drive.reply_bytes),
-            arbitration_id,
-            type(drive.driver_id) is int,
-            _frame_maker(arbitration_id),
-            _field(r.position_rad, POSITION_BITS, "position_rad"),
-            _field(r.velocity_rad_s, VELOCITY_BITS, "velocity_rad_s"),
-            _field(r.reply_torque_nm, TORQUE_BITS, "torque_nm"),
-            r.position_rad.minimum,
-            r.position_rad.span,
-            r.velocity_rad_s.minimum,
-            r.velocity_rad_s.span,
-            r.reply_torque_nm.minimum,
-            r.reply_torque_nm.span,
         )
 
     # -- configuration ---------------------------------------------------------------------
@@ -718,15 +729,15 @@ class MitCodec:
         """
         if not 0 <= joint < len(self._drives):
             self._drive(joint)  # raises
-        driver_id, make_frame, fp, fv, fkp, fkd, ft = self._command_plans[joint]
+        plan = self._plans[joint]
         raise_ = self._raise
         clamped: list[str] = []
         word = (
-            (_quantise_field(command.position_rad, fp, raise_, clamped) << 48)
-            | (_quantise_field(command.velocity_rad_s, fv, raise_, clamped) << 36)
-            | (_quantise_field(command.kp_nm_per_rad, fkp, raise_, clamped) << 24)
-            | (_quantise_field(command.kd_nm_s_per_rad, fkd, raise_, clamped) << 12)
-            | _quantise_field(command.torque_nm, ft, raise_, clamped)
+            (_quantise_field(command.position_rad, plan.position, raise_, clamped) << 48)
+            | (_quantise_field(command.velocity_rad_s, plan.velocity, raise_, clamped) << 36)
+            | (_quantise_field(command.kp_nm_per_rad, plan.kp, raise_, clamped) << 24)
+            | (_quantise_field(command.kd_nm_s_per_rad, plan.kd, raise_, clamped) << 12)
+            | _quantise_field(command.torque_nm, plan.torque, raise_, clamped)
         )
         if word >> 8 == _SPECIAL_HIGH:
             special = _SPECIAL_BY_VALUE.get(word & 0xFF)
@@ -734,7 +745,7 @@ class MitCodec:
                 raise EncodeError(
                     "command", command, f"encodes to the {special.name} special frame"
                 )
-        frame = make_frame(driver_id, _U64.pack(word))
+        frame = plan.command_frame(plan.driver_id, _U64.pack(word))
         return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     def decode_reply(self, frame: CanFrame) -> MitReply:
@@ -747,17 +758,18 @@ class MitCodec:
                 byte 0; length not the drive's ``reply_bytes``; unknown error code.
         """
         plan, fields = self._reply_fields(frame)
-        error = None if plan[2] < 8 else _ERROR_BY_BYTE[fields[5]]
+        length = plan.reply_length
+        position, velocity, torque = _reply_values(plan, fields)
         return _mit_reply(
             fields[0],
-            fields[1] * plan[10] / 65535 + plan[9],
-            (fields[2] >> 4) * plan[12] / 4095 + plan[11],
-            (((fields[2] & 0xF) << 8) | fields[3]) * plan[14] / 4095 + plan[13],
-            None if plan[2] < 7 else float(fields[4]),
-            error,
+            position,
+            velocity,
+            torque,
+            None if length < 7 else float(fields[4]),
+            None if length < 8 else _ERROR_BY_BYTE[fields[5]],
         )
 
-    def _reply_fields(self, frame: CanFrame) -> tuple[_ReplyPlan, tuple[int, ...]]:
+    def _reply_fields(self, frame: CanFrame) -> tuple[_MitPlan, tuple[int, ...]]:
         """Check a reply as :meth:`decode_reply` does; return its drive's plan and raw fields."""
         data = frame.data
         if frame.is_extended_id:
@@ -772,16 +784,17 @@ class MitCodec:
                 )
         elif frame.arbitration_id != self._reply_id:
             raise DecodeError("arbitration_id", frame.arbitration_id, f"not {self._reply_id}")
-        plan = self._reply_plans.get(driver_id)
+        plan = self._plans_by_id.get(driver_id)
         if plan is None:  # as joint_of
             raise DecodeError("driver_id", driver_id, f"not one of {sorted(self._by_id)}")
-        length = plan[2]
+        length = plan.reply_length
         if len(data) != length:
-            reply_bytes = plan[1].reply_bytes
             raise DecodeError(
-                "length", len(data), f"driver {driver_id} sends {reply_bytes}-byte replies"
+                "length",
+                len(data),
+                f"driver {driver_id} sends {plan.drive.reply_bytes}-byte replies",
             )
-        fields = _REPLY_LAYOUTS[length].unpack(data)
+        fields: tuple[int, ...] = _REPLY_LAYOUTS[length].unpack(data)
         if length == 8 and _ERROR_BY_BYTE[fields[5]] is None:
             raise DecodeError("error", fields[5], "unknown MIT error code")
         return plan, fields
@@ -796,7 +809,7 @@ class MitCodec:
         """
         if frame.is_extended_id:
             raise DecodeError("is_extended_id", True, "MIT commands use 11-bit ids")
-        plan = self._request_plans.get(frame.arbitration_id)
+        plan = self._plans_by_id.get(frame.arbitration_id)
         if plan is None:
             raise DecodeError(
                 "arbitration_id", frame.arbitration_id, f"not one of {sorted(self._by_id)}"
@@ -808,16 +821,16 @@ class MitCodec:
         if word >> 8 == _SPECIAL_HIGH:
             special = _SPECIAL_BY_VALUE.get(word & 0xFF)
             if special is not None:
-                return _mit_request(plan[0], special)
-        joint, pl, ps, vl, vs, kpl, kps, kdl, kds, tl, ts = plan
+                return _mit_request(plan.joint, special)
+        p, v, kp, kd, t = plan.position, plan.velocity, plan.kp, plan.kd, plan.torque
         command = _mit_command(
-            (word >> 48) * ps / 65535 + pl,
-            ((word >> 36) & 0xFFF) * vs / 4095 + vl,
-            ((word >> 24) & 0xFFF) * kps / 4095 + kpl,
-            ((word >> 12) & 0xFFF) * kds / 4095 + kdl,
-            (word & 0xFFF) * ts / 4095 + tl,
+            (word >> 48) * p.span / _P_FULL + p.low,
+            ((word >> 36) & _V_FULL) * v.span / _V_FULL + v.low,
+            ((word >> 24) & _KP_FULL) * kp.span / _KP_FULL + kp.low,
+            ((word >> 12) & _KD_FULL) * kd.span / _KD_FULL + kd.low,
+            (word & _T_FULL) * t.span / _T_FULL + t.low,
         )
-        return _mit_request(joint, command)
+        return _mit_request(plan.joint, command)
 
     def encode_reply(self, reply: MitReply) -> Encoded:
         """Encode a drive's reply in the length its firmware sends.
@@ -833,24 +846,44 @@ class MitCodec:
                 error the reply length needs is None; a non-zero error a 6/7-byte reply
                 cannot carry.
         """
-        plan = self._reply_plans.get(reply.driver_id)
+        plan = self._plans_by_id.get(reply.driver_id)
         if plan is None:
             raise EncodeError("driver_id", reply.driver_id, f"not one of {sorted(self._by_id)}")
-        _, drive, length, arbitration_id, int_id, make_frame, fp, fv, ft = plan[:9]
         raise_ = self._raise
         clamped: list[str] = []
-        p = _quantise_field(reply.position_rad, fp, raise_, clamped)
-        v = _quantise_field(reply.velocity_rad_s, fv, raise_, clamped)
-        t = _quantise_field(reply.torque_nm, ft, raise_, clamped)
-        driver_id = drive.driver_id
-        word = (driver_id << 40) | (p << 24) | (v << 12) | t if int_id else 0
+        fp, fv, ft = plan.reply_position, plan.reply_velocity, plan.reply_torque
+        x, y, z = reply.position_rad, reply.velocity_rad_s, reply.torque_nm
+        if (
+            _isfinite(x)
+            and fp.low <= x <= fp.high
+            and _isfinite(y)
+            and fv.low <= y <= fv.high
+            and _isfinite(z)
+            and ft.low <= z <= ft.high
+        ):  # all in range: _quantise_field's arithmetic, inline
+            p: int = round((x - fp.low) * _P_FULL / fp.span)
+            v: int = round((y - fv.low) * _V_FULL / fv.span)
+            t: int = round((z - ft.low) * _T_FULL / ft.span)
+            p = p if p < _P_FULL else _P_FULL
+            v = v if v < _V_FULL else _V_FULL
+            t = t if t < _T_FULL else _T_FULL
+        else:
+            p = _quantise_field(x, fp, raise_, clamped)
+            v = _quantise_field(y, fv, raise_, clamped)
+            t = _quantise_field(z, ft, raise_, clamped)
+        length = plan.reply_length
+        temperature_byte = 0
         if length >= 7:
             temperature = reply.temperature_c
             if temperature is None:
                 raise EncodeError(
                     "temperature_c", None, "7- and 8-byte replies carry a temperature"
                 )
-            word = (word << 8) | _quantise_field(temperature, _TEMPERATURE_FIELD, raise_, clamped)
+            if _isfinite(temperature) and 0.0 <= temperature <= _TEMPERATURE_BYTE_MAX:
+                raw: int = round((temperature - 0.0) * _TEMPERATURE_BYTE_MAX / 255.0)
+                temperature_byte = raw if raw < _TEMPERATURE_BYTE_MAX else _TEMPERATURE_BYTE_MAX
+            else:
+                temperature_byte = _quantise_field(temperature, _TEMPERATURE_FIELD, raise_, clamped)
         error = reply.error
         if length == 8:
             if error is None:
@@ -860,15 +893,23 @@ class MitCodec:
                     error = MitError(error)
                 except ValueError:
                     raise EncodeError("error", reply.error, "not an MIT error code") from None
-            word = (word << 8) | error
         elif error not in (None, MitError.NONE):
-            raise EncodeError("error", error, f"{drive.reply_bytes}-byte replies have none")
-        if int_id:
-            data = word.to_bytes(length, "big")
-        else:  # the reference path, for its exact TypeError on a driver id that is no int
-            head = [driver_id, p >> 8, p & 0xFF, v >> 4, ((v & 0xF) << 4) | (t >> 8), t & 0xFF]
-            data = bytes(head + list(word.to_bytes(length - 6, "big") if length > 6 else b""))
-        frame = make_frame(arbitration_id, data)
+            raise EncodeError("error", error, f"{plan.drive.reply_bytes}-byte replies have none")
+        vt = (v << 4) | (t >> 8)
+        if not plan.int_id:  # the reference's bytes(list), for its TypeError on a non-int id
+            payload: list[Any] = [plan.driver_id, p >> 8, p & 0xFF, vt >> 8, vt & 0xFF, t & 0xFF]
+            if length >= 7:
+                payload.append(temperature_byte)
+            if length == 8:
+                payload.append(error)
+            data = bytes(payload)
+        elif length == 8:
+            data = _REPLY_8.pack(plan.driver_id, p, vt, t & 0xFF, temperature_byte, error)
+        elif length == 7:
+            data = _REPLY_7.pack(plan.driver_id, p, vt, t & 0xFF, temperature_byte)
+        else:
+            data = _REPLY_6.pack(plan.driver_id, p, vt, t & 0xFF)
+        frame = plan.reply_frame(plan.reply_id, data)
         return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     # -- DriveCodec ------------------------------------------------------------------------
@@ -879,58 +920,105 @@ class MitCodec:
         Raises:
             EncodeError: Not one torque per joint; NaN/Inf; out of range under RAISE.
         """
-        plans = self._torque_plans
-        if len(torques_nm) != len(plans):
+        plans = self._plans
+        count = len(plans)
+        if len(torques_nm) != count:
             raise EncodeError("torques_nm", len(torques_nm), f"expected {len(self._drives)}")
         frames: list[CanFrame] = []
         clamps: list[tuple[int, str]] | None = None
-        raise_ = self._raise
         for joint, torque in enumerate(torques_nm):
-            plan = plans[joint] if joint < len(plans) else None
-            if plan is None:  # a drive without a torque plan: the general path
+            plan = plans[joint] if joint < count else None
+            word = None if plan is None else plan.torque_word
+            if plan is None or word is None:  # the general path
                 encoded = self.encode_command(joint, MitCommand(torque_nm=torque))
                 frames.append(encoded.frame)
                 if encoded.clamped:
                     clamps = [] if clamps is None else clamps
                     clamps.extend((joint, name) for name in encoded.clamped)
                 continue
-            driver_id, make_frame, word, (low, high, full, span, _, reason) = plan
+            f = plan.torque  # _quantise_field, inline
             if not _isfinite(torque):
                 raise EncodeError("torque_nm", torque, "must be finite")
-            if low <= torque <= high:
-                raw: int = round((torque - low) * full / span)
+            if f.low <= torque <= f.high:
+                raw: int = round((torque - f.low) * _T_FULL / f.span)
             else:
-                if raise_:
-                    raise EncodeError("torque_nm", torque, reason)
+                if self._raise:
+                    raise EncodeError("torque_nm", torque, f.reason)
                 clamps = [] if clamps is None else clamps
                 clamps.append((joint, "torque_nm"))
-                raw = round(((low if torque < low else high) - low) * full / span)
-            frames.append(make_frame(driver_id, _U64.pack(word | (raw if raw < full else full))))
+                raw = round(((f.low if torque < f.low else f.high) - f.low) * _T_FULL / f.span)
+            word |= raw if raw < _T_FULL else _T_FULL
+            frames.append(plan.command_frame(plan.driver_id, _U64.pack(word)))
         return _encoded_batch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
 
     def decode_feedback(self, frame: CanFrame) -> FeedbackPart:
         """Decode a reply; reports FAULT (error ≠ 0) only for 8-byte replies."""
         plan, fields = self._reply_fields(frame)
-        length = plan[2]
-        position = fields[1] * plan[10] / 65535 + plan[9]
-        velocity = (fields[2] >> 4) * plan[12] / 4095 + plan[11]
-        torque = (((fields[2] & 0xF) << 8) | fields[3]) * plan[14] / 4095 + plan[13]
+        position, velocity, torque = _reply_values(plan, fields)
+        length = plan.reply_length
         if length < 8:
             temperature = None if length < 7 else float(fields[4])
             return _feedback_part(
-                plan[0], position, velocity, torque, temperature, None, NO_FLAGS, NO_FLAGS
+                plan.joint, position, velocity, torque, temperature, None, NO_FLAGS, NO_FLAGS
             )
         code = fields[5]
+        flags = _FAULT if code else NO_FLAGS
         return _feedback_part(
-            plan[0],
-            position,
-            velocity,
-            torque,
-            float(fields[4]),
-            code,
-            _FAULT if code else NO_FLAGS,
-            _FAULT,
+            plan.joint, position, velocity, torque, float(fields[4]), code, flags, _FAULT
         )
+
+    def _collect_feedback(
+        self, frames: Iterable[CanFrame], previous: Sequence[JointFeedback]
+    ) -> FeedbackBatch:
+        """:func:`~drives.codec.collect_feedback` fused for MIT replies (registered below).
+
+        Every reply carries position, velocity and torque, and a drive's replies all have its
+        one length, hence the same fields: the last valid reply of a joint sets everything
+        the merge would take from its replies, so only that one is converted.
+        """
+        last: list[tuple[_MitPlan, tuple[int, ...]] | None] = [None] * len(self._drives)
+        errors: list[DecodeError] | None = None
+        for frame in frames:
+            try:
+                plan, fields = self._reply_fields(frame)
+            except DecodeError as exc:
+                if errors is None:
+                    errors = []
+                errors.append(exc)
+                continue
+            last[plan.joint] = (plan, fields)
+        joints: list[JointFeedback] = []
+        for before, entry in zip(previous, last, strict=False):
+            flags = int(before.flags)
+            if entry is None:
+                joints.append(
+                    _joint_feedback(
+                        before.position_rad,
+                        before.velocity_rad_s,
+                        before.torque_nm,
+                        _flag(flags),
+                        before.fault_code,
+                        before.temperature_c,
+                        False,
+                    )
+                )
+                continue
+            plan, fields = entry
+            length = plan.reply_length
+            if length == 8:
+                fault_code = fields[5]
+                flags = (flags & ~_FAULT_BIT) | (_FAULT_BIT if fault_code else 0)
+                temperature: float | None = float(fields[4])
+            else:
+                fault_code = before.fault_code
+                temperature = before.temperature_c if length == 6 else float(fields[4])
+            position, velocity, torque = _reply_values(plan, fields)
+            joints.append(
+                _joint_feedback(
+                    position, velocity, torque, _flag(flags), fault_code, temperature, True
+                )
+            )
+        return _feedback_batch(tuple(joints), () if errors is None else tuple(errors))
 
     def encode_feedback(self, joint: int, feedback: JointFeedback) -> EncodedBatch:
         """Encode ``feedback`` as ``joint``'s reply.
@@ -979,6 +1067,9 @@ class MitCodec:
             command.kp_nm_per_rad,
             command.kd_nm_s_per_rad,
         )
+
+
+_FUSED_COLLECT[MitCodec] = MitCodec._collect_feedback
 
 
 # -- plain-dict configuration ----------------------------------------------------------------

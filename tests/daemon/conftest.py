@@ -75,6 +75,7 @@ class TickFrames:
     commands: dict[int, tuple[float, float]] = field(default_factory=dict)
     specials: list[tuple[int, int]] = field(default_factory=list)
     replies: list[CanFrame] = field(default_factory=list)
+    error_frames: int = 0
 
 
 @dataclass
@@ -125,6 +126,7 @@ class Rig:
         record = TickFrames(tick, self.loop.core.mode.value)
         while (msg := self.tap.recv(timeout=0.0)) is not None:
             if msg.is_error_frame:
+                record.error_frames += 1
                 continue
             frame = from_message(msg)
             if frame.arbitration_id in self.codec.command_ids:
@@ -284,13 +286,19 @@ def bus_records(rig: Rig) -> dict[int, TickFrames]:
         have = merged.get(rec.tick)
         if have is None:
             merged[rec.tick] = TickFrames(
-                rec.tick, rec.mode, dict(rec.commands), list(rec.specials), list(rec.replies)
+                rec.tick,
+                rec.mode,
+                dict(rec.commands),
+                list(rec.specials),
+                list(rec.replies),
+                rec.error_frames,
             )
         else:
             have.mode = rec.mode
             have.commands.update(rec.commands)
             have.specials.extend(rec.specials)
             have.replies.extend(rec.replies)
+            have.error_frames += rec.error_frames
     return merged
 
 
@@ -304,6 +312,48 @@ def replies(rig: Rig, rec: TickFrames) -> dict[int, FeedbackPart]:
             continue
         parts[part.joint] = part
     return parts
+
+
+def assert_feedback_is_newest_reply(rig: Rig) -> None:
+    """The controller acts on the newest reply on the bus: every tick, each joint's feedback in
+    the core is its last decodable reply among that tick's bus frames (fresh), or the previous
+    feedback carried over (not fresh) when none arrived."""
+    records = bus_records(rig)
+    checked = 0
+    for tick, core_rec in sorted(rig.core_ticks.items()):
+        parts = replies(rig, records[tick])
+        for joint, fb in enumerate(core_rec.feedback):
+            part = parts.get(joint)
+            if part is None:
+                assert not fb.fresh, f"tick {tick}: joint {joint + 1} fresh without a reply"
+                continue
+            checked += 1
+            assert fb.fresh and (fb.position_rad, fb.velocity_rad_s) == (
+                part.position_rad,
+                part.velocity_rad_s,
+            ), (
+                f"tick {tick}: joint {joint + 1} feedback ({fb.position_rad:.5f} rad, "
+                f"{fb.velocity_rad_s:.4f} rad/s) is not the newest reply on the bus "
+                f"({part.position_rad:.5f} rad, {part.velocity_rad_s:.4f} rad/s)"
+            )
+    assert checked > 0
+
+
+def assert_tracks_like_undisturbed(rig: Rig, undisturbed: Rig) -> None:
+    """The true (emulated) arm stays within ``metrics.converge_threshold_rad`` of the
+    undisturbed run at every common tick."""
+    threshold = rig.daemon.cfg.metrics.converge_threshold_rad
+    common = sorted(set(rig.true_q_rad) & set(undisturbed.true_q_rad))
+    assert len(common) > 1000
+    worst = max(
+        (abs(a - b), t, j)
+        for t in common
+        for j, (a, b) in enumerate(zip(rig.true_q_rad[t], undisturbed.true_q_rad[t], strict=True))
+    )
+    assert worst[0] <= threshold, (
+        f"true joint {worst[2] + 1} is {worst[0]:.4f} rad off the undisturbed run at tick "
+        f"{worst[1]} (threshold {threshold} rad)"
+    )
 
 
 def malformed_on_bus(rig: Rig, rec: TickFrames) -> int:
@@ -385,9 +435,15 @@ def assert_safe_stop(rig: Rig, fault: FaultRecord, until: int | None = None) -> 
         f"(target {reaction})"
     )
     window = max(1, round(cfg.daemon.fault_damping_s * cfg.daemon.rate_hz))
-    exit_tick = tick + window + 1
     end = max(records)
-    assert end > exit_tick, f"the run (to tick {end}) must outlast the damping window"
+    # the first tick the loop runs once the window is over chooses the disable frames; they
+    # go onto the bus at the start of the next tick that runs (ticks may be skipped)
+    ran = sorted(t for t in rig.core_ticks if until is None or t <= until)
+    chooses = next((t for t in ran if t >= tick + window), None)
+    assert chooses is not None and chooses < end, (
+        f"the run (to tick {end}) must outlast the damping window"
+    )
+    exit_tick = min(t for t in records if t > chooses)
     kd = cfg.safety.fault_damping_nm_s_per_rad
     kd_lsb = max(d.ranges.kd_nm_s_per_rad.resolution(KD_BITS) for d in rig.codec.drives)
     for t in range(tick + 1, exit_tick):
@@ -403,8 +459,8 @@ def assert_safe_stop(rig: Rig, fault: FaultRecord, until: int | None = None) -> 
     exit_rec = records.get(exit_tick)
     exits = sorted(exit_rec.specials) if exit_rec is not None else []
     assert exits == [(0, EXIT_MOTOR_MODE), (1, EXIT_MOTOR_MODE)], (
-        f"expected exit motor mode for both drives at tick {exit_tick} "
-        f"(detection {tick} + {window} damping ticks + 1); got {exits}; special frames in the "
+        f"expected exit motor mode for both drives at tick {exit_tick} (detection at {tick}, "
+        f"{window} damping ticks, chosen at tick {chooses}); got {exits}; special frames in the "
         f"run: {[(t, r.specials) for t, r in records.items() if r.specials]}"
     )
     for t, rec in records.items():
@@ -450,11 +506,23 @@ def request(rig: Rig, event: Event, ticks: int = 3) -> Future[str]:
     return future
 
 
+def _fault_list(rig: Rig) -> list[tuple[str, int | None, int]]:
+    return [(f.kind.value, f.joint, f.tick) for f in rig.daemon.core.faults]
+
+
 def assert_reset_refused(rig: Rig, match: str) -> None:
-    """A reset while the fault condition persists is refused; the daemon stays in FAULT."""
+    """A reset while the fault condition persists is refused (the reason matching ``match``);
+    the daemon stays in FAULT."""
     future = request(rig, Event.RESET)
-    with pytest.raises(TransitionError, match=match):
-        future.result(timeout=0)
+    try:
+        answer = future.result(timeout=0)
+    except TransitionError as exc:
+        assert re.search(match, str(exc)), f"refused for another reason: {exc}"
+    else:
+        pytest.fail(
+            f"reset accepted ({answer!r}) while unhealthy; now mode "
+            f"{rig.daemon.core.mode.value}, faults {_fault_list(rig)}"
+        )
     assert rig.daemon.core.mode is Mode.FAULT
 
 
@@ -463,13 +531,19 @@ def assert_reset_and_rearm_from_zero(rig: Rig, armed_ticks: int = 60) -> None:
     explicit ARM enters motor mode and the torque on the bus starts from zero, slew-limited,
     with no new fault."""
     core = rig.daemon.core
-    reset = request(rig, Event.RESET)
+    ticks_after = 3
+    reset = request(rig, Event.RESET, ticks=ticks_after)
     assert reset.result(timeout=0).startswith("reset"), reset.result(timeout=0)
-    assert core.mode is Mode.READY and core.faults == []
+    assert core.mode is Mode.READY and core.faults == [], (
+        f"{ticks_after} ticks after an accepted reset: mode {core.mode.value}, "
+        f"faults {_fault_list(rig)}"
+    )
     start = len(rig.ticks)
     arm = request(rig, Event.ARM, ticks=armed_ticks)
     assert arm.result(timeout=0) == "armed"
-    assert core.mode is Mode.ARMED and core.faults == [], core.faults
+    assert core.mode is Mode.ARMED and core.faults == [], (
+        f"{armed_ticks} ticks after re-arming: mode {core.mode.value}, faults {_fault_list(rig)}"
+    )
     after = rig.ticks[start:]
     enter = [
         rec.tick

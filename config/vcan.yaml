@@ -31,6 +31,9 @@ daemon:
   approach_s: 0.0              # the paper's initial error is part of its scenario
   control_socket: runs/exohil-vcan.sock
 safety:
+  # The paper's arm: |q̈| <= 60 N·m / λ_min(M) ≈ 60 / 9 ≈ 7 rad/s², so a reading that stops dead
+  # within 2 mrad while the joint moved faster than sqrt(2·10·0.002) = 0.2 rad/s is a stuck encoder.
+  plausible_deceleration_rad_s2: 10.0
   # The paper's arm is not a human arm (J = 5 kg·m², L1 = 1 m): limits sized for its scenario.
   joints:
     - {position_hard_rad: [-0.5, 2.5], position_soft_rad: [-0.3, 2.3], velocity_max_rad_s: 4.0,

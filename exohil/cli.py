@@ -1,7 +1,9 @@
 """The ``exohil`` command line: the composition root that builds objects from the config.
 
 Sub-commands: ``sim`` (offline run), ``paper`` (reproduce section 5), ``check`` (validate a
-config). Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad input (config/usage).
+config), ``run`` (the daemon), ``replay`` (a CAN log back through the daemon's core), ``ctl``,
+``emulate``, ``fault``. ``--rerun SINK`` sends a run to Rerun (:mod:`exohil.telemetry.sinks`).
+Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad input (config/usage).
 """
 
 import argparse
@@ -19,6 +21,8 @@ from exohil.errors import ConfigError, ExohilError
 from exohil.metrics import RunMetrics, compute_metrics
 from exohil.paper import TableRow, relative_distance, table2_rows, verdicts
 from exohil.sim import SimTrace, simulate
+from exohil.telemetry.analytics import disable_rerun_analytics
+from exohil.telemetry.sinks import SinkSpec, add_rerun_argument
 
 log = logging.getLogger("exohil")
 
@@ -87,14 +91,108 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
         for path in write_figures([trace], args.plot):
             _out(f"figure written to {path}")
+    if args.rerun:
+        _record_sim(args.rerun, trace, f"exohil sim {trace.controller} ({args.config.name})")
     return EXIT_OK
+
+
+def _record_sim(sinks: Sequence[SinkSpec], trace: SimTrace, name: str) -> None:
+    from exohil.telemetry import dashboard  # noqa: PLC0415 - needs the 'dashboard' extra
+    from exohil.telemetry.columns import batch_from_trace  # noqa: PLC0415
+    from exohil.telemetry.recording import record  # noqa: PLC0415
+
+    recording = record(
+        sinks, dashboard.sim_blueprint(), name, dashboard.sim_styles(), [batch_from_trace(trace)]
+    )
+    for line in recording.describe():
+        _out(f"rerun: {line}")
+    recording.linger(_out)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from exohil.daemon.runner import run_daemon  # noqa: PLC0415 - keeps `exohil sim` light
+    from exohil.telemetry.live import TelemetryOptions  # noqa: PLC0415
 
+    if args.no_telemetry and (args.rerun or args.can_log is not None):
+        sys.stderr.write("exohil: --no-telemetry cannot be combined with --rerun or --can-log\n")
+        return EXIT_BAD_INPUT
+    options = TelemetryOptions(
+        enabled=not args.no_telemetry,
+        sinks=tuple(args.rerun),
+        rrd=not args.no_rrd,
+        can_log=args.can_log,
+        write_can_log=not args.no_can_log,
+    )
     cfg = load_config(args.config)
-    return run_daemon(cfg, args.config, args.duration, args.out, _out)
+    return run_daemon(cfg, args.config, args.duration, args.out, _out, options)
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from exohil.telemetry.replay import replay_can_log, run_folder  # noqa: PLC0415
+
+    log_path: Path = args.log
+    if not log_path.is_file():
+        sys.stderr.write(f"exohil: no CAN log at {log_path}\n")
+        return EXIT_BAD_INPUT
+    folder = run_folder(log_path)
+    config = args.config or folder.config
+    if config is None:
+        sys.stderr.write(
+            f"exohil: {log_path} is not in a run folder (no config.json beside it): pass --config\n"
+        )
+        return EXIT_BAD_INPUT
+    cfg = load_config(config)
+    duration = args.duration if args.duration is not None else folder.duration_s
+    config_dir = folder.config_dir if args.config is None and folder.config_dir else config.parent
+    result = replay_can_log(log_path, cfg, config_dir, duration, folder.tick0_s)
+    _out(
+        f"replay of {log_path}: {result.frames} frames, {result.ticks} ticks "
+        f"({result.skipped_groups} start-up groups skipped); commands reproduced "
+        f"{result.matched}/{result.compared} ticks byte for byte"
+        + (
+            ""
+            if result.first_mismatch is None
+            else f", first difference at tick {result.first_mismatch}"
+        )
+        + ("; shutdown frames match" if result.shutdown_matched else "")
+    )
+    core = result.core
+    t0 = core.changes[0].t_s if core.changes else 0.0
+    for f in core.faults:
+        joint = f"joint {f.joint}" if f.joint else "system"
+        _out(
+            f"FAULT at t = {f.t_s - t0:.3f} s (tick {f.tick}): {f.kind.value} ({joint}): {f.detail}"
+        )
+    trace = result.trace()
+    if trace is not None:
+        metrics = compute_metrics(trace, cfg.metrics)
+        _out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
+        if args.json is not None:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(metrics.to_json(), indent=2) + "\n", encoding="utf-8")
+            _out(f"metrics written to {args.json}")
+    else:
+        _out("the replayed daemon never armed: no tracking metrics")
+    sinks = list(args.rerun)
+    if not args.no_rrd:
+        from exohil.telemetry.sinks import SinkKind  # noqa: PLC0415
+
+        sinks.insert(0, SinkSpec(SinkKind.SAVE, path=log_path.with_suffix(".replay.rrd")))
+    if sinks:
+        from exohil.telemetry import dashboard  # noqa: PLC0415 - needs the 'dashboard' extra
+        from exohil.telemetry.recording import record  # noqa: PLC0415
+
+        recording = record(
+            sinks,
+            dashboard.daemon_blueprint(),
+            f"exohil replay {log_path.name}",
+            dashboard.daemon_styles(),
+            result.batches(),
+        )
+        for line in recording.describe():
+            _out(f"rerun: {line}")
+        recording.linger(_out)
+    return EXIT_OK if result.first_mismatch is None else EXIT_FAILED
 
 
 def _cmd_ctl(args: argparse.Namespace) -> int:
@@ -148,13 +246,15 @@ def _cmd_fault(args: argparse.Namespace) -> int:
     return EXIT_OK if reply.get("ok") else EXIT_BAD_INPUT
 
 
+PAPER_CONTROLLERS = ("rntsmc", "antsmc", "mobayen")
+
+
 def _run_paper_set(
-    label: str, path: Path, out_dir: Path, figures: bool
+    label: str, path: Path, out_dir: Path, figures: bool, traces: list[SimTrace]
 ) -> tuple[dict[str, RunMetrics], list[str]]:
     cfg: ExohilConfig = load_config(path)
-    traces: list[SimTrace] = []
     runs: dict[str, RunMetrics] = {}
-    for name in ("rntsmc", "antsmc", "mobayen"):
+    for name in PAPER_CONTROLLERS:
         trace = simulate(cfg, name)
         traces.append(trace)
         runs[name] = compute_metrics(trace, cfg.metrics)
@@ -191,8 +291,10 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     sets = [("printed", args.config), ("calibrated", args.calibrated)]
     summary: dict[str, object] = {}
     lines: list[str] = []
+    traces: dict[str, list[SimTrace]] = {}
     for label, path in sets:
-        runs, report = _run_paper_set(label, path, out_dir, not args.no_figures)
+        traces[label] = []
+        runs, report = _run_paper_set(label, path, out_dir, not args.no_figures, traces[label])
         summary[label] = {name: m.to_json() for name, m in runs.items()}
         lines += [*report, ""]
     lines.append(_conclusion(summary))
@@ -201,7 +303,32 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     (out_dir / "report.txt").write_text(text + "\n", encoding="utf-8")
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     _out(f"\nreport written to {out_dir / 'report.txt'}, metrics to {out_dir / 'summary.json'}")
+    if args.rerun:
+        _record_paper(args.rerun, traces)
     return EXIT_OK
+
+
+def _record_paper(sinks: Sequence[SinkSpec], traces: dict[str, list[SimTrace]]) -> None:
+    from exohil.telemetry import dashboard  # noqa: PLC0415 - needs the 'dashboard' extra
+    from exohil.telemetry.columns import batch_from_trace  # noqa: PLC0415
+    from exohil.telemetry.recording import record  # noqa: PLC0415
+
+    sets = list(traces)
+    batches = [
+        batch_from_trace(trace, dashboard.paper_prefix(label, trace.controller))
+        for label in sets
+        for trace in traces[label]
+    ]
+    recording = record(
+        sinks,
+        dashboard.paper_blueprint(sets, PAPER_CONTROLLERS),
+        "exohil paper: section 5",
+        dashboard.paper_styles(sets, PAPER_CONTROLLERS),
+        batches,
+    )
+    for line in recording.describe():
+        _out(f"rerun: {line}")
+    recording.linger(_out)
 
 
 def _conclusion(summary: dict[str, object]) -> str:
@@ -239,6 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float, default=None, metavar="S")
     sim.add_argument("--json", type=Path, default=None, metavar="PATH")
     sim.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write figures")
+    add_rerun_argument(sim, "the run")
     sim.set_defaults(func=_cmd_sim)
 
     run = sub.add_parser(
@@ -247,7 +375,45 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", type=Path, default=configs / "emulated.yaml")
     run.add_argument("--duration", type=float, default=None, metavar="S", help="armed run length")
     run.add_argument("--out", type=Path, default=Path("runs"), metavar="DIR", help="runs folder")
+    tel = run.add_argument_group(
+        "telemetry (by default recording.rrd and can.log in the run folder)"
+    )
+    add_rerun_argument(tel, "the live dashboard")
+    tel.add_argument("--no-rrd", action="store_true", help="no recording.rrd in the run folder")
+    tel.add_argument(
+        "--can-log",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="CAN log path instead of <run folder>/can.log; .log (candump), .asc, .blf or .csv",
+    )
+    tel.add_argument("--no-can-log", action="store_true", help="no CAN log")
+    tel.add_argument(
+        "--no-telemetry", action="store_true", help="no dashboard, recording or CAN log at all"
+    )
     run.set_defaults(func=_cmd_run)
+
+    replay = sub.add_parser(
+        "replay", help="re-decode a CAN log through the daemon's core: dashboard and metrics"
+    )
+    replay.add_argument("log", type=Path, metavar="FILE", help="CAN log (.log, .asc, .blf, .csv)")
+    replay.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="the run's config (default: config.json beside the log, in its run folder)",
+    )
+    replay.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="the run's armed length (default: from summary.json beside the log)",
+    )
+    replay.add_argument("--json", type=Path, default=None, metavar="PATH", help="write metrics")
+    replay.add_argument("--no-rrd", action="store_true", help="no FILE.replay.rrd beside the log")
+    add_rerun_argument(replay, "the replayed dashboard")
+    replay.set_defaults(func=_cmd_replay)
 
     ctl = sub.add_parser("ctl", help="talk to a running daemon: status, arm, stop, estop, reset")
     ctl.add_argument("cmd", choices=("status", "arm", "stop", "estop", "reset"))
@@ -280,12 +446,14 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--config", type=Path, default=configs / "paper.yaml")
     paper.add_argument("--calibrated", type=Path, default=configs / "paper_calibrated.yaml")
     paper.add_argument("--no-figures", action="store_true")
+    add_rerun_argument(paper, "the figures' runs")
     paper.set_defaults(func=_cmd_paper)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``exohil`` console script."""
+    disable_rerun_analytics()
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(

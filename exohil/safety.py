@@ -88,7 +88,8 @@ class SafetyParams:
         malformed_per_window: More malformed/undecodable frames than this within
             ``malformed_window_ticks`` is a fault.
         malformed_window_ticks: Window of the malformed-frame count.
-        bus_errors_allowed: Error frames / send failures tolerated (cumulative) before a fault.
+        bus_errors_allowed: Error frames / send failures tolerated within one tick before a
+            fault (0: any bus error is a fault; once the bus is clean a reset is accepted).
         stuck_encoder_ticks: A reported position frozen (exactly unchanged) for at least this
             many ticks while the tracking error |q − q_d| grew by more than
             ``stuck_error_growth_rad`` is a stuck encoder. (An arm holding still, or waiting
@@ -97,6 +98,11 @@ class SafetyParams:
             Friction makes a real arm stick for tens of ms while the torque builds up, so the
             growth must clearly exceed what stick-slip produces: 20 mrad by default.)
         stuck_error_growth_rad: See ``stuck_encoder_ticks``.
+        plausible_deceleration_rad_s2: The hardest deceleration the arm can show. A reading
+            that froze while the joint was moving at v0 is also a stuck encoder once frozen for
+            ``stuck_encoder_ticks`` if stopping within ``stuck_stop_distance_rad`` would need
+            more than this (v0² / (2 d) > a): a moving arm cannot stop dead within a few counts.
+        stuck_stop_distance_rad: See ``plausible_deceleration_rad_s2`` (a few encoder counts).
         jump_margin: A position change per tick above ``velocity_max · dt · jump_margin`` is an
             implausible jump (fault).
         d_hat_max: Any adaptive estimate above this is controller divergence.
@@ -112,6 +118,8 @@ class SafetyParams:
     bus_errors_allowed: int = 0
     stuck_encoder_ticks: int = 10
     stuck_error_growth_rad: float = 0.02
+    plausible_deceleration_rad_s2: float = 50.0
+    stuck_stop_distance_rad: float = 0.002
     jump_margin: float = 3.0
     d_hat_max: float = 1000.0
     surface_max: float = 10.0
@@ -129,6 +137,8 @@ class SafetyParams:
         if self.malformed_per_window < 0 or self.bus_errors_allowed < 0:
             raise ConfigError("malformed_per_window", "counts must be >= 0")
         check_positive("jump_margin", self.jump_margin)
+        check_positive("plausible_deceleration_rad_s2", self.plausible_deceleration_rad_s2)
+        check_positive("stuck_stop_distance_rad", self.stuck_stop_distance_rad)
         check_positive("d_hat_max", self.d_hat_max)
         check_positive("surface_max", self.surface_max)
         if not self.fault_damping_nm_s_per_rad >= 0:
@@ -152,7 +162,7 @@ class TickInput(NamedTuple):
         d_hat: Adaptive estimates, or None.
         overrun_streak: Consecutive late ticks so far.
         malformed_frames: Malformed/undecodable frames received this tick.
-        bus_errors: Error frames + send failures since start.
+        bus_errors: Error frames + send failures in this tick.
     """
 
     tick: int
@@ -188,8 +198,16 @@ class SupervisorState(NamedTuple):
         last_torque_nm: Torque commanded in the previous tick (slew limit).
         last_position_rad: Previous finite position (jump and stuck checks).
         unchanged_ticks: Consecutive ticks with an exactly frozen position, per joint.
-        frozen_error_rad: |e| when the position froze, per joint.
+        frozen_error_rad: Smallest |e| since the position froze, per joint (the baseline the
+            error must grow from: a reference passing the frozen reading first shrinks |e|).
         malformed_events: (tick, count) of recent ticks with malformed frames (usually empty).
+        feedback_age_ticks: The previous tick's feedback ages (a fresh sample after a gap of g
+            stale ticks may have moved g + 1 ticks' worth).
+        last_velocity_rad_s: The previous tick's reported velocity.
+        previous_velocity_rad_s: The reported velocity two ticks ago.
+        freeze_speed_rad_s: Speed when the position froze: the larger |reported velocity| of
+            the two ticks before the first frozen one (a stuck encoder takes the drive's
+            velocity estimate down with it in the very reply where the position last moved).
         clamp_count: Clamped joint-ticks so far.
         soft_limit_count: Soft-limited joint-ticks so far.
     """
@@ -199,6 +217,10 @@ class SupervisorState(NamedTuple):
     unchanged_ticks: tuple[int, int] = (0, 0)
     frozen_error_rad: Pair = (0.0, 0.0)
     malformed_events: tuple[tuple[int, int], ...] = ()
+    feedback_age_ticks: tuple[int, int] = (0, 0)
+    last_velocity_rad_s: Pair = (0.0, 0.0)
+    previous_velocity_rad_s: Pair = (0.0, 0.0)
+    freeze_speed_rad_s: Pair = (0.0, 0.0)
     clamp_count: int = 0
     soft_limit_count: int = 0
 
@@ -307,21 +329,24 @@ def check_encoder(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Tri
         return trips
     for j, lim in enumerate(p.joints):
         step = abs(t.position_rad[j] - s.last_position_rad[j])
-        allowed = (
-            lim.velocity_max_rad_s * t.dt_s * p.jump_margin * max(1, t.feedback_age_ticks[j] + 1)
-        )
+        gap = s.feedback_age_ticks[j] + 1 if t.feedback_age_ticks[j] == 0 else 1
+        allowed = lim.velocity_max_rad_s * t.dt_s * p.jump_margin * gap
         if math.isfinite(step) and step > allowed:
             trips.append(
                 Trip(FaultKind.POSITION_JUMP, j + 1, f"position jumped {step:.4f} rad in one tick")
             )
         ref = t.reference_position_rad
         growth = abs(t.position_rad[j] - ref[j]) - s.frozen_error_rad[j] if ref else 0.0
-        if s.unchanged_ticks[j] >= p.stuck_encoder_ticks and growth > p.stuck_error_growth_rad:
+        v0 = s.freeze_speed_rad_s[j]
+        cannot_stop = v0 * v0 > 2.0 * p.plausible_deceleration_rad_s2 * p.stuck_stop_distance_rad
+        frozen_long = s.unchanged_ticks[j] >= p.stuck_encoder_ticks
+        if frozen_long and (growth > p.stuck_error_growth_rad or cannot_stop):
             trips.append(
                 Trip(
                     FaultKind.STUCK_ENCODER,
                     j + 1,
-                    f"position frozen {s.unchanged_ticks[j]} ticks while |e| grew {growth:.4f} rad",
+                    f"position frozen {s.unchanged_ticks[j]} ticks (|e| grew {growth:.4f} rad, "
+                    f"it froze at {v0:.3f} rad/s)",
                 )
             )
     return trips
@@ -339,7 +364,7 @@ def check_loop(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
             Trip(
                 FaultKind.BUS_ERROR,
                 None,
-                f"{t.bus_errors} bus errors (error frames, send failures)",
+                f"{t.bus_errors} bus errors this tick (error frames, send failures)",
             )
         )
     recent = t.malformed_frames + sum(n for _, n in s.malformed_events)
@@ -441,14 +466,20 @@ def supervise(
     last = s.last_position_rad
     if ref is not None and last is not None and t.position_rad[0] == last[0]:
         u0 = s.unchanged_ticks[0] + 1
-        f0 = s.frozen_error_rad[0] if s.unchanged_ticks[0] else abs(t.position_rad[0] - ref[0])
+        e0 = abs(t.position_rad[0] - ref[0])
+        f0 = min(s.frozen_error_rad[0], e0) if s.unchanged_ticks[0] else e0
     else:
         u0, f0 = 0, 0.0
     if ref is not None and last is not None and t.position_rad[1] == last[1]:
         u1 = s.unchanged_ticks[1] + 1
-        f1 = s.frozen_error_rad[1] if s.unchanged_ticks[1] else abs(t.position_rad[1] - ref[1])
+        e1 = abs(t.position_rad[1] - ref[1])
+        f1 = min(s.frozen_error_rad[1], e1) if s.unchanged_ticks[1] else e1
     else:
         u1, f1 = 0, 0.0
+    w = t.velocity_rad_s
+    lv, pv = s.last_velocity_rad_s, s.previous_velocity_rad_s
+    z0 = s.freeze_speed_rad_s[0] if u0 > 1 else (max(abs(lv[0]), abs(pv[0])) if u0 else 0.0)
+    z1 = s.freeze_speed_rad_s[1] if u1 > 1 else (max(abs(lv[1]), abs(pv[1])) if u1 else 0.0)
     events = s.malformed_events
     if events and events[0][0] <= t.tick - p.malformed_window_ticks + 1:
         horizon = t.tick - p.malformed_window_ticks + 1
@@ -462,6 +493,10 @@ def supervise(
         (u0, u1),
         (f0, f1),
         events,
+        t.feedback_age_ticks,
+        w if w[0] - w[0] == 0.0 and w[1] - w[1] == 0.0 else lv,
+        lv,
+        (z0, z1),
         s.clamp_count + len(clamped),
         s.soft_limit_count + len(soft),
     )

@@ -214,7 +214,10 @@ class Transport:
             self.stats.malformed += 1
             self._event("malformed", str(exc))
             return
-        if frame.arbitration_id not in self.accepted_ids:
+        # An accepted id is 11-bit when it fits in 11 bits (the rule open_bus filters by):
+        # a 29-bit frame 0x00000184 is not the 11-bit 0x184.
+        wanted_extended = frame.arbitration_id > 0x7FF
+        if frame.arbitration_id not in self.accepted_ids or frame.is_extended_id != wanted_extended:
             self.stats.unknown_id += 1
             self._event("unknown_id", f"id 0x{frame.arbitration_id:X}")
             return

@@ -127,6 +127,7 @@ class DaemonCore:
     _active_reference: Reference | None = None
     _mode_since_s: float = 0.0
     _mode_since_tick: int = 0
+    _fault_disabled: bool = False
     _t_ref0_s: float = 0.0
     _start_s: float = 0.0
     _requests: deque[tuple[Event, Future[str]]] = field(default_factory=deque)
@@ -166,6 +167,7 @@ class DaemonCore:
             self.mode = new
             self._mode_since_s = t_s
             self._mode_since_tick = tick
+            self._fault_disabled = False
 
     def _latch(self, trips: Sequence[Trip], tick: int, t_s: float) -> None:
         known = {(f.kind, f.joint) for f in self.faults}
@@ -234,6 +236,11 @@ class DaemonCore:
                 raise _RefusedError(f"reset needs mode fault, the daemon is {self.mode.value}")
             self.session.begin_fault_reset()
             problems = self._reset_problems()
+            if self.last is not None and self.last.decision.trips:
+                still = "; ".join(
+                    f"{tr.kind.value}: {tr.detail}" for tr in self.last.decision.trips
+                )
+                problems.append(f"the supervisor still trips ({still})")
             if problems:
                 raise _RefusedError(
                     "still unhealthy (drive fault reset sent where the protocol has one; retry "
@@ -276,7 +283,7 @@ class DaemonCore:
             t_s: Time of the tick's deadline (s, the loop's monotonic clock).
             received: Frames received this tick, in arrival order.
             overrun_streak: Consecutive late ticks (from the loop).
-            bus_errors: Error frames + send failures since start (from the transport).
+            bus_errors: Error frames + send failures in this tick (from the transport).
             foreign_frames: Malformed frames / unknown ids the transport saw this tick.
 
         Raises:
@@ -383,12 +390,11 @@ class DaemonCore:
             self.counters.codec_clamps += len(encoded.clamped)
             return encoded.frames
         if mode is Mode.FAULT:
-            held = t_s - self._mode_since_s
-            if held < self.daemon.fault_damping_s:
+            damping_ticks = max(1, round(self.daemon.fault_damping_s * self.daemon.rate_hz))
+            if tick - self._mode_since_tick < damping_ticks:
                 return self.session.safe()
-            if tick == self._mode_since_tick + max(
-                1, round(self.daemon.fault_damping_s * self.daemon.rate_hz)
-            ):
+            if not self._fault_disabled:
+                self._fault_disabled = True
                 return self.session.disable()
             return self.session.poll()
         if mode is Mode.STOPPED:

@@ -143,13 +143,13 @@ class ControlLoop:
                 self.wait(deadline, self.clock, self.stop)
                 started = self.clock()
                 lateness = started - deadline
-                if lateness >= period:
-                    missed = int(lateness / period)
+                missed = int(lateness / period) if lateness >= period else 0
+                if missed:
+                    # Skip the missed periods, never catch up: this tick takes the newest one.
                     self.stats.missed_ticks += missed
                     k += missed
                     deadline = self._t0 + k * period
-                    lateness = started - deadline
-                late = lateness > daemon.late_fraction * period
+                late = missed > 0 or lateness > daemon.late_fraction * period
                 self._streak = self._streak + 1 if late else 0
                 self.stats.overruns += 1 if late else 0
                 self._frames = self._one_tick(k, deadline, period, self._streak)
@@ -187,6 +187,7 @@ class ControlLoop:
     ) -> tuple[CanFrame, ...]:
         transport = self.transport
         stats_before = transport.stats.malformed + transport.stats.unknown_id
+        errors_before = transport.stats.error_frames + transport.stats.send_errors
         self._send(self._frames)
         if self.emulator is not None:
             before = self.clock()
@@ -197,9 +198,8 @@ class ControlLoop:
         )
         s = transport.stats
         foreign = s.malformed + s.unknown_id - stats_before
-        return self.core.tick(
-            k, deadline, received, streak, s.error_frames + s.send_errors, foreign
-        )
+        bus_errors = s.error_frames + s.send_errors - errors_before
+        return self.core.tick(k, deadline, received, streak, bus_errors, foreign)
 
     def _send(self, frames: tuple[CanFrame, ...]) -> None:
         if frames:

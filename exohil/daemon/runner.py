@@ -2,9 +2,11 @@
 
 SIGINT/SIGTERM ask for a controlled stop (ramp down, disable, exit); a second signal stops at
 once through the safe-exit path. Any unexpected exception ends in safe stop and a clean bus
-shutdown (the loop's own exception path), then exit code 1 with the reason. At the end the
-tracking metrics, loop statistics and faults are printed and written to a run folder
-(``<out>/<UTC time>/summary.json`` with the resolved config beside it).
+shutdown (the loop's own exception path), then exit code 1 with the reason. Each run has a
+folder ``<out>/<UTC start time>/``: the resolved config (``config.json``) from the start, the
+recording (``recording.rrd``) and CAN log (``can.log``) written during the run by telemetry
+(:mod:`exohil.telemetry`), and at the end ``summary.json`` with the tracking metrics, loop
+statistics, faults and what telemetry recorded (also printed).
 """
 
 import dataclasses
@@ -19,11 +21,13 @@ from types import FrameType
 from exohil.config import ExohilConfig
 from exohil.daemon.app import build_daemon
 from exohil.daemon.ctl import handle
+from exohil.daemon.loop import ControlLoop
 from exohil.daemon.realtime import apply_realtime
 from exohil.daemon.recorder import TraceRecorder
 from exohil.errors import ExohilError
 from exohil.jsonline import JsonLineServer
 from exohil.metrics import compute_metrics
+from exohil.telemetry.live import TelemetryOptions, attach
 
 log = logging.getLogger(__name__)
 
@@ -43,15 +47,39 @@ def run_daemon(
     duration_s: float | None,
     out_dir: Path,
     out: Callable[[str], None],
+    telemetry: TelemetryOptions | None = None,
 ) -> int:
-    """Run the daemon until it finishes or is signalled; return the process exit code."""
+    """Run the daemon until it finishes or is signalled; return the process exit code.
+
+    Raises:
+        TelemetryError: a telemetry sink or the CAN log could not be opened (before the run).
+    """
     from exohil.cli import format_metrics  # noqa: PLC0415 - the CLI owns formatting
 
     daemon = build_daemon(cfg, config_path.parent, duration_s)
+    folder = out_dir / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "config.json").write_text(
+            json.dumps(dataclasses.asdict(cfg), indent=2, default=str) + "\n"
+        )
+        live = attach(daemon, folder, telemetry or TelemetryOptions())
+    except BaseException:
+        daemon.close()
+        raise
+    # after attach: telemetry's threads (and Rerun's) must not inherit a real-time policy
     for line in apply_realtime(cfg.daemon.realtime):
         log.info("real-time: %s", line)
     recorder = TraceRecorder()
-    daemon.loop.on_tick = lambda loop: recorder.record(loop.core)
+    if live is None:
+        daemon.loop.on_tick = lambda loop: recorder.record(loop.core)
+    else:
+
+        def on_tick(loop: ControlLoop) -> None:
+            recorder.record(loop.core)
+            live.on_tick(loop)
+
+        daemon.loop.on_tick = on_tick
     server = None
     if cfg.daemon.control_socket is not None:
         server = JsonLineServer(
@@ -75,6 +103,8 @@ def run_daemon(
         f"{cfg.bus.interface}:{cfg.bus.channel} ({cfg.drives.protocol} drives, {where}); "
         f"control socket {cfg.daemon.control_socket or 'off'}"
     )
+    for line in live.lines if live is not None else ["telemetry off"]:
+        out(f"telemetry: {line}")
     error: str | None = None
     try:
         for line in daemon.start_drives():
@@ -89,7 +119,10 @@ def run_daemon(
             signal.signal(s, handler)
         if server is not None:
             server.close()
-        daemon.close()
+        try:
+            daemon.close()
+        finally:
+            recorded = live.close() if live is not None else None
 
     core = daemon.core
     summary: dict[str, object] = {"mode": core.mode.value, "error": error}
@@ -116,14 +149,24 @@ def run_daemon(
         loop=stats,
         bus=bus,
         faults=[dataclasses.asdict(f) | {"kind": f.kind.value} for f in core.faults],
+        duration_s=duration_s,
+        config_dir=str(config_path.parent.resolve()),
     )
-    folder = out_dir / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "config.json").write_text(
-        json.dumps(dataclasses.asdict(cfg), indent=2, default=str) + "\n"
-    )
+    if recorded is not None:
+        summary["telemetry"] = recorded.to_json()
+        out(
+            f"telemetry: {recorded.samples_sent} of {recorded.samples_offered} ticks sent, "
+            f"{recorded.samples_dropped} dropped; {recorded.frames_logged} frames logged, "
+            f"{recorded.frames_dropped} dropped" + ("; a sink stalled" if recorded.stalled else "")
+        )
+        for path in recorded.rrd:
+            out(f"recording: {path}")
+        if recorded.can_log is not None:
+            out(f"CAN log: {recorded.can_log}")
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     out(f"run folder: {folder}")
+    if live is not None:
+        live.linger(out)
     if error is not None:
         out(f"exohil run: stopped by an error after a safe stop: {error}")
         return 1

@@ -13,12 +13,12 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import can
 import pytest
 import yaml
 
-from drives.codec import FeedbackPart
 from drives.errors import DecodeError
 from drives.frame import CanFrame
 from drives.mit import KD_BITS, MitCodec, MitSpecial, recognise_special
@@ -302,15 +302,24 @@ def bus_records(rig: Rig) -> dict[int, TickFrames]:
     return merged
 
 
-def replies(rig: Rig, rec: TickFrames) -> dict[int, FeedbackPart]:
+class Reply(NamedTuple):
+    """What one drive's reply on the bus said."""
+
+    position_rad: float
+    velocity_rad_s: float
+    fault_code: int
+
+
+def replies(rig: Rig, rec: TickFrames) -> dict[int, Reply]:
     """The newest decodable reply of each joint (0-based) among one tick's bus frames."""
-    parts: dict[int, FeedbackPart] = {}
+    parts: dict[int, Reply] = {}
     for frame in rec.replies:
         try:
             part = rig.codec.decode_feedback(frame)
         except DecodeError:
             continue
-        parts[part.joint] = part
+        if part.position_rad is not None and part.velocity_rad_s is not None:
+            parts[part.joint] = Reply(part.position_rad, part.velocity_rad_s, part.fault_code or 0)
     return parts
 
 
@@ -506,6 +515,10 @@ def request(rig: Rig, event: Event, ticks: int = 3) -> Future[str]:
     return future
 
 
+def _mode(rig: Rig) -> Mode:
+    return rig.daemon.core.mode
+
+
 def _fault_list(rig: Rig) -> list[tuple[str, int | None, int]]:
     return [(f.kind.value, f.joint, f.tick) for f in rig.daemon.core.faults]
 
@@ -541,7 +554,7 @@ def assert_reset_and_rearm_from_zero(rig: Rig, armed_ticks: int = 60) -> None:
     start = len(rig.ticks)
     arm = request(rig, Event.ARM, ticks=armed_ticks)
     assert arm.result(timeout=0) == "armed"
-    assert core.mode is Mode.ARMED and core.faults == [], (
+    assert _mode(rig) is Mode.ARMED and core.faults == [], (
         f"{armed_ticks} ticks after re-arming: mode {core.mode.value}, faults {_fault_list(rig)}"
     )
     after = rig.ticks[start:]

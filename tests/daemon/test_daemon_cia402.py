@@ -116,9 +116,13 @@ def test_an_emcy_drive_fault_gives_quick_stop_at_once(cia_rig: Cia402Rig) -> Non
     core = cia_rig.daemon.core
     detection, reaction = TARGETS["drive_fault"]
     assert detection is not None and reaction is not None
+    # The TPDO1 statusword (FAULT: drive_state) and the EMCY (drive_fault) may come in either
+    # order; both must be within the detection target.
     fault = core.faults[0]
-    assert fault.kind is FaultKind.DRIVE_FAULT
-    assert fault.tick - injected <= detection
+    kinds = {f.kind: f.tick for f in core.faults}
+    assert FaultKind.DRIVE_FAULT in kinds
+    assert fault.kind in (FaultKind.DRIVE_FAULT, FaultKind.DRIVE_STATE)
+    assert max(kinds[FaultKind.DRIVE_FAULT], fault.tick) - injected <= detection
     after = [(t, sp) for t, _, sp in cia_rig.ticks if t > fault.tick]
     first_safe = next(
         t for t, sp in after if all(sp[j] == (int(Cia402Command.QUICK_STOP), 0.0) for j in (0, 1))

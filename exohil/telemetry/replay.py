@@ -1,0 +1,416 @@
+"""``exohil replay``: a CAN log back through the daemon's own deterministic core.
+
+The core (:class:`~exohil.daemon.core.DaemonCore`) is frames in, frames out, with time as an
+argument, so replaying a run is running the same core, built from the same config, on the
+frames the daemon received, tick by tick. It decodes them with the drive codecs exactly as the
+live daemon did, and yields the same tick records, hence the same dashboard and the same
+metrics (:func:`exohil.metrics.compute_metrics`). The frames the replayed core chooses are
+compared with the ones the daemon sent (the next tick's commands in the log): a replay that
+reproduces them all is the evidence that the log holds the run.
+
+Ticks are recovered from the log: a tick starts with the daemon's commands (a sent frame after
+a received one, or after half a period) and holds the replies received until the next. The
+direction of a frame is the log's own where the format writes one (``.log``, ``.asc``,
+``.blf``), else from its id (the codec's feedback ids and error frames are received). Tick
+indices come from the commands' timestamps (``round(Δt / period)``, so skipped ticks keep their
+gap). The first tick is the first one whose commands equal the core's start frames: CANopen
+start-up traffic before the loop is skipped.
+
+What a CAN log cannot hold is not replayed: operator requests through the control socket
+(``exohil ctl``) and the loop's own late-tick streaks beyond what the timestamps show; a run
+that had them replays up to the first of them, and the mismatch is reported.
+"""
+
+import json
+import logging
+import math
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+
+from drives.frame import CanFrame
+from exohil.arm_model import compile_arm
+from exohil.config import ExohilConfig
+from exohil.controllers.factory import build_controller
+from exohil.daemon.app import build_session
+from exohil.daemon.core import DaemonCore, FaultRecord, ModeChange
+from exohil.daemon.recorder import TraceRecorder
+from exohil.references import build_reference
+from exohil.sim import SimTrace
+from exohil.telemetry.canlog import (
+    LoggedFrame,
+    TickEntry,
+    read_can_log,
+    read_tick_index,
+    tick_index_path,
+)
+from exohil.telemetry.columns import Batch, SampleColumns
+from exohil.telemetry.sample import TickSample
+from exohil.telemetry.sinks import TelemetryError
+from exohil.transport import from_message
+
+log = logging.getLogger(__name__)
+
+#: Formats whose files record each frame's direction.
+_DIRECTIONAL = (".log", ".asc", ".blf")
+
+
+@dataclass
+class LogTick:
+    """The frames of one tick in a CAN log.
+
+    Attributes:
+        t_s: Log time of the tick's first frame, s.
+        sent: Frames the daemon sent at the start of the tick, in order.
+        received: Frames it received during the tick, in order.
+    """
+
+    t_s: float
+    sent: list[can.Message] = field(default_factory=list)
+    received: list[can.Message] = field(default_factory=list)
+
+
+def tick_indices(
+    times_s: Sequence[float], period_s: float, grid_s: float | None = None
+) -> tuple[list[int], float]:
+    """Tick indices of ticks that started at ``times_s``, and the log time of tick 0's deadline.
+
+    The loop's deadlines are ``t0 + k·period`` and a tick starts in ``[deadline, deadline +
+    period)`` (a late tick takes the newest deadline, skipping the missed ones), so
+    ``k = ⌊(t − t0) / period⌋``, with a hundredth of a period for the log's timestamp rounding.
+
+    Args:
+        times_s: Log time of each tick's first frame, s.
+        period_s: The loop period, s.
+        grid_s: ``t0`` in log time (the run summary's ``telemetry.tick0_wall_s``); None:
+            the first tick is taken to have started on time.
+    """
+    if not times_s:
+        return [], 0.0
+    grid = times_s[0] if grid_s is None else grid_s
+    indices: list[int] = []
+    previous = -1
+    for t in times_s:
+        k = max(previous + 1, math.floor((t - grid) / period_s + 0.01))
+        indices.append(k)
+        previous = k
+    return indices, grid
+
+
+class _Direction:
+    """Tells a received frame from a sent one (the log's flag, else the id)."""
+
+    def __init__(self, directional: bool, feedback_ids: frozenset[int]) -> None:
+        self._directional = directional
+        self._feedback_ids = feedback_ids
+
+    def __call__(self, msg: can.Message) -> bool:
+        if msg.is_error_frame:
+            return True
+        if self._directional:
+            return bool(msg.is_rx)
+        return msg.arbitration_id in self._feedback_ids
+
+
+def split_ticks(
+    frames: Iterable[LoggedFrame], period_s: float, is_received: _Direction
+) -> list[LogTick]:
+    """Group a log's frames into ticks (see the module docstring).
+
+    Received frames before the first sent frame are dropped (nothing asked for them).
+    """
+    ticks: list[LogTick] = []
+    current: LogTick | None = None
+    for logged in frames:
+        msg = logged.message
+        if is_received(msg):
+            if current is not None:
+                current.received.append(msg)
+            continue
+        if current is None or current.received or logged.t_s - current.t_s > 0.5 * period_s:
+            current = LogTick(logged.t_s)
+            ticks.append(current)
+        current.sent.append(msg)
+    return ticks
+
+
+def _frames(messages: Sequence[can.Message]) -> tuple[CanFrame, ...]:
+    return tuple(from_message(m) for m in messages if not m.is_error_frame)
+
+
+def _ticks_from_index(
+    frames: Sequence[LoggedFrame],
+    entries: Sequence[TickEntry],
+    is_received: _Direction,
+    start_frames: tuple[CanFrame, ...],
+) -> tuple[list[LogTick], LogTick | None, int]:
+    """Ticks as the tick index delimits them; start-up traffic before the start frames in the
+    first tick is cut off. Returns the ticks, the frames after the last tick (the shutdown)
+    and how many frames were cut (none: empty ticks)."""
+    if not entries:
+        return [], None, 0
+    chunks: list[Sequence[LoggedFrame]] = []
+    previous = 0
+    for entry in entries:
+        chunks.append(frames[previous : entry.frames])
+        previous = entry.frames
+    first = chunks[0]
+    sent_at = [i for i, f in enumerate(first) if not is_received(f.message)]
+    cut = next(
+        (
+            i
+            for n, i in enumerate(sent_at)
+            if _frames([first[j].message for j in sent_at[n:]]) == start_frames
+        ),
+        None,
+    )
+    if cut is None:
+        return [], None, 0
+    chunks[0] = first[cut:]
+
+    def tick_of(chunk: Sequence[LoggedFrame], fallback_s: float) -> LogTick:
+        tick = LogTick(chunk[0].t_s if chunk else fallback_s)
+        for f in chunk:
+            (tick.received if is_received(f.message) else tick.sent).append(f.message)
+        return tick
+
+    ticks = [tick_of(c, 0.0) for c in chunks]
+    rest = frames[previous:]
+    tail = tick_of(rest, 0.0) if rest else None
+    return ticks, tail, cut
+
+
+@dataclass
+class ReplayResult:
+    """What a replay reproduced.
+
+    Attributes:
+        core: The replayed core (its mode changes, faults and counters).
+        recorder: Its armed ticks (the metrics' trace).
+        samples: One sample per replayed tick (the dashboard's input).
+        ticks: Ticks replayed.
+        compared: Ticks whose chosen frames could be compared with the log's next commands.
+        matched: Of those, ticks whose frames equal the logged ones byte for byte.
+        first_mismatch: Tick index of the first difference (None: none).
+        skipped_groups: Frame groups (frames, with a tick index) before the daemon's start
+            (CANopen start-up).
+        frames: Frames read from the log.
+        log_t0_s: Log time of the first tick's deadline, s (estimated from the timestamps).
+        shutdown_matched: The log ends with the frames the core sends on shutdown.
+    """
+
+    core: DaemonCore
+    recorder: TraceRecorder
+    samples: list[TickSample]
+    ticks: int
+    compared: int
+    matched: int
+    first_mismatch: int | None
+    skipped_groups: int
+    frames: int
+    log_t0_s: float
+    shutdown_matched: bool
+
+    def trace(self) -> SimTrace | None:
+        """The armed ticks as a trace (None if the replay never armed)."""
+        return self.recorder.trace(self.core.dt_s)
+
+    def batches(self, size: int = 2000) -> Iterator[Batch]:
+        """The dashboard's columns, ``size`` ticks per batch."""
+        columns = SampleColumns(0.0, self.log_t0_s - self.core.dt_s)
+        for start in range(0, len(self.samples), size):
+            yield columns.batch(self.samples[start : start + size])
+
+
+def build_core(cfg: ExohilConfig, config_dir: Path, duration_s: float | None) -> DaemonCore:
+    """The daemon core ``exohil run`` builds for ``cfg`` (no bus, no clock)."""
+    session = build_session(cfg, config_dir)
+    controller = build_controller(cfg.scenario.controller, compile_arm(cfg.arm), cfg.controllers)
+    reference = build_reference(cfg.reference, cfg.scenario.initial_position_rad)
+    return DaemonCore(session, controller, reference, cfg.daemon, cfg.safety, duration_s)
+
+
+def replay_can_log(
+    path: Path,
+    cfg: ExohilConfig,
+    config_dir: Path,
+    duration_s: float | None,
+    tick0_s: float | None = None,
+) -> ReplayResult:
+    """Replay the CAN log at ``path`` through a fresh core built from ``cfg``.
+
+    Args:
+        path: The CAN log (``.log``, ``.asc``, ``.blf``, ``.csv``).
+        cfg: The run's configuration (``config.json`` of its run folder).
+        config_dir: Where relative files of the config (drive presets) are found.
+        duration_s: The run's armed duration (``--duration`` of the run), or None.
+        tick0_s: Log time of the loop's first deadline (the run summary's
+            ``telemetry.tick0_wall_s``); None: estimated from the first tick.
+
+    Raises:
+        TelemetryError: the log cannot be read, or holds no start of the configured daemon.
+        ConfigError: the config does not build a daemon (e.g. unknown drive presets).
+    """
+    core = build_core(cfg, config_dir, duration_s)
+    codec = core.session.codec
+    dt = core.dt_s
+    frames = list(read_can_log(path))
+    direction = _Direction(path.suffix.lower() in _DIRECTIONAL, codec.feedback_ids)
+    # the loop's first deadline: from the tick index (the daemon's own clock, exactly), else
+    # as on a clock that starts at 0 (lockstep's)
+    t0 = dt
+    start_frames = core.session.poll()
+    index_path = tick_index_path(path)
+    ticks: list[LogTick] = []
+    indices: list[int] = []
+    grid_s = 0.0
+    tail: LogTick | None = None
+    first = 0
+    deadlines: list[float] | None = None
+    if index_path.is_file():
+        offset, entries = read_tick_index(index_path)
+        ticks, tail, first = _ticks_from_index(frames, entries, direction, start_frames)
+        if ticks:
+            indices = [e.tick for e in entries]
+            deadlines = [e.deadline_s for e in entries]
+            t0 = deadlines[0] - indices[0] * dt
+            grid_s = t0 + offset
+    else:
+        groups = split_ticks(frames, dt, direction)
+        found = next((i for i, g in enumerate(groups) if _frames(g.sent) == start_frames), None)
+        if found is not None:
+            first = found
+            ticks = groups[first:-1] if len(groups) > first + 1 else groups[first:]
+            tail = groups[-1] if len(groups) > first + 1 else None
+            indices, grid_s = tick_indices([g.t_s for g in ticks], dt, tick0_s)
+    if not ticks:
+        raise TelemetryError(
+            f"{path}: no tick sends the configured daemon's start frames "
+            f"({len(frames)} frames): wrong --config?"
+        )
+    core.start(0, t0 - dt)
+    recorder = TraceRecorder()
+    samples: list[TickSample] = []
+    compared = matched = 0
+    first_mismatch: int | None = None
+    tx = rx = foreign = error_frames = 0
+    streak = 0
+    previous_k = -1
+    seen_changes = seen_faults = 0
+    for i, (group, k) in enumerate(zip(ticks, indices, strict=True)):
+        lateness_s = group.t_s - grid_s - k * dt
+        late = k - previous_k > 1 or lateness_s > cfg.daemon.late_fraction * dt
+        streak = streak + 1 if late else 0
+        previous_k = k
+        accepted = [m for m in group.received if not m.is_error_frame]
+        errors_now = len(group.received) - len(accepted)
+        received = [from_message(m) for m in accepted if m.arbitration_id in codec.feedback_ids]
+        foreign_now = len(accepted) - len(received)
+        tx += len(group.sent)
+        rx += len(received)
+        foreign += foreign_now
+        error_frames += errors_now
+        t_s = t0 + k * dt if deadlines is None else deadlines[i]
+        chosen = core.tick(k, t_s, received, streak, errors_now, foreign_now)
+        recorder.record(core)
+        if i + 1 < len(ticks):
+            compared += 1
+            if _frames(ticks[i + 1].sent) == chosen:
+                matched += 1
+            elif first_mismatch is None:
+                first_mismatch = k
+        last = core.last
+        record = last if last is not None and last.tick == k else None
+        changes, faults = core.changes, core.faults
+        if len(faults) < seen_faults:
+            seen_faults = 0
+        events: tuple[ModeChange | FaultRecord, ...] = (
+            *changes[seen_changes:],
+            *faults[seen_faults:],
+        )
+        seen_changes, seen_faults = len(changes), len(faults)
+        samples.append(
+            TickSample(
+                k,
+                t_s,
+                core.mode,
+                core.feedback,
+                record,
+                lateness_s * 1e6,
+                math.nan,
+                (tx, rx, foreign, error_frames, 0, 0, core.counters.decode_errors),
+                events,
+                0,
+            )
+        )
+        if core.finished(t_s):
+            break
+    final = core.shutdown(previous_k + 1, t0 + (previous_k + 1) * dt, "replay ended")
+    shutdown_matched = tail is not None and _frames(tail.sent) == final
+    if first_mismatch is not None:
+        log.warning(
+            "replay diverged from the log at tick %d (operator requests and late-tick streaks "
+            "are not in a CAN log)",
+            first_mismatch,
+        )
+    return ReplayResult(
+        core,
+        recorder,
+        samples,
+        len(samples),
+        compared,
+        matched,
+        first_mismatch,
+        first,
+        len(frames),
+        grid_s,
+        shutdown_matched,
+    )
+
+
+@dataclass(frozen=True)
+class RunFolder:
+    """What a run folder says about its CAN log (all None outside a run folder).
+
+    Attributes:
+        config: The run's ``config.json``.
+        duration_s: The run's armed duration.
+        config_dir: The folder the run's config was loaded from (drive presets).
+        tick0_s: Log time of the loop's first deadline.
+    """
+
+    config: Path | None = None
+    duration_s: float | None = None
+    config_dir: Path | None = None
+    tick0_s: float | None = None
+
+
+def run_folder(log_path: Path) -> RunFolder:
+    """Read ``config.json`` and ``summary.json`` beside ``log_path``, where they exist.
+
+    Raises:
+        TelemetryError: ``summary.json`` exists but is not valid JSON.
+    """
+    folder = log_path.parent
+    config = folder / "config.json"
+    summary = folder / "summary.json"
+    data: object = {}
+    if summary.is_file():
+        try:
+            data = json.loads(summary.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise TelemetryError(f"{summary}: unreadable run summary: {exc}") from exc
+    if not isinstance(data, dict):
+        data = {}
+    telemetry = data.get("telemetry")
+    tick0 = telemetry.get("tick0_wall_s") if isinstance(telemetry, dict) else None
+    duration = data.get("duration_s")
+    where = data.get("config_dir")
+    return RunFolder(
+        config if config.is_file() else None,
+        float(duration) if isinstance(duration, int | float) else None,
+        Path(where) if isinstance(where, str) else None,
+        float(tick0) if isinstance(tick0, int | float) else None,
+    )

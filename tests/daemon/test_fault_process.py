@@ -1,0 +1,129 @@
+"""``exohil run`` as a process, in real time: a timed run, SIGTERM, SIGKILL.
+
+Real time on a shared machine: only loose assertions (exit code, output lines, the run
+folder's summary). The config is config/emulated.yaml with the control socket off.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.daemon.conftest import CONFIG_DIR, REPO
+
+_TIMEOUT_S = 60.0
+
+
+def _config(tmp_path: Path) -> Path:
+    path = tmp_path / "run.yaml"
+    path.write_text(
+        f"extends: {CONFIG_DIR / 'emulated.yaml'}\ndaemon: {{control_socket: null}}\n",
+        encoding="utf-8",
+    )
+    return path
+
+
+def _command(tmp_path: Path, duration_s: float) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "exohil",
+        "run",
+        "--config",
+        str(_config(tmp_path)),
+        "--duration",
+        str(duration_s),
+        "--out",
+        str(tmp_path / "runs"),
+    ]
+
+
+def _summary(tmp_path: Path) -> dict[str, object]:
+    (folder,) = (tmp_path / "runs").iterdir()
+    data = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    assert isinstance(data, dict)
+    return data
+
+
+def _env() -> dict[str, str]:
+    return {**os.environ, "PYTHONUNBUFFERED": "1"}
+
+
+def _assert_summary_printed(out: str) -> None:
+    lines = out.splitlines()
+    assert lines[0].startswith("exohil run: antsmc at 1000 Hz"), out
+    assert any(line.startswith("controller antsmc") for line in lines), out
+    assert any("IAE" in line and "ISE" in line for line in lines), out
+    assert any(line.startswith("loop: ") and " ticks, " in line for line in lines), out
+    assert any(line.startswith("frames: ") for line in lines), out
+    assert any(line.startswith("run folder: ") for line in lines), out
+
+
+def test_a_one_second_run_exits_cleanly_with_metrics_and_loop_statistics(
+    tmp_path: Path,
+) -> None:
+    """Fault: none (a 1 s armed run in real time, in-process emulator).
+
+    Target: exit code 0 with no FAULT line; the metrics table, the loop statistics (ticks,
+    overruns, missed, lateness and compute percentiles) and the run folder are printed, and
+    the summary says the daemon stopped with no fault.
+    """
+    done = subprocess.run(
+        _command(tmp_path, 1.0),
+        capture_output=True,
+        text=True,
+        timeout=_TIMEOUT_S,
+        cwd=REPO,
+        env=_env(),
+        check=False,
+    )
+    faults = [line for line in done.stdout.splitlines() if line.startswith("FAULT")]
+    assert (done.returncode, faults) == (0, []), done.stdout + done.stderr
+    _assert_summary_printed(done.stdout)
+    summary = _summary(tmp_path)
+    assert (summary["mode"], summary["error"], summary["faults"]) == ("stopped", None, [])
+
+
+def test_sigterm_gives_a_controlled_stop(tmp_path: Path) -> None:
+    """Fault: SIGTERM to an ``exohil run --duration 30`` half a second after it started.
+
+    Target: a controlled stop (ramp down, disable, exit) well before the 30 s: exit code 0,
+    summary and loop statistics printed, the run folder's summary says stopped, no fault.
+    """
+    with subprocess.Popen(
+        _command(tmp_path, 30.0),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+        env=_env(),
+    ) as proc:
+        assert proc.stdout is not None
+        first = proc.stdout.readline()
+        time.sleep(0.5)
+        started = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=_TIMEOUT_S)
+        stopped_in_s = time.monotonic() - started
+    out = first + out
+    faults = [line for line in out.splitlines() if line.startswith("FAULT")]
+    assert (proc.returncode, faults) == (0, []), out + err
+    assert stopped_in_s < 10.0
+    _assert_summary_printed(out)
+    summary = _summary(tmp_path)
+    assert (summary["mode"], summary["error"], summary["faults"]) == ("stopped", None, [])
+
+
+@pytest.mark.skip(
+    reason="SIGKILL leaves the daemon nothing to observe in-process; the drive-side watchdog "
+    "that covers it is tested from the emulator in "
+    "test_fault_loop.py::test_killed_daemon_drive_watchdog_zeroes_torque"
+)
+def test_sigkill_of_a_running_daemon() -> None:
+    """Fault: SIGKILL of ``exohil run --duration 30``. Not observable from the process itself:
+    the emulator-side kill test asserts the drives' watchdog reaction instead."""

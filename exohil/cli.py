@@ -36,7 +36,10 @@ def default_config_dir() -> Path:
 
 
 def _out(text: str = "") -> None:
+    # Flushed: long-running commands (run, emulate) print status lines that a pipe or a log
+    # must see at once, not when a buffer fills.
     sys.stdout.write(text + "\n")
+    sys.stdout.flush()
 
 
 def format_metrics(m: RunMetrics, threshold_rad: float) -> str:

@@ -7,9 +7,10 @@ Errors from the ``drives`` package's own validation are re-raised as
 :class:`~exohil.errors.ConfigError` with the dotted key.
 """
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Literal, TypeVar
 
 import yaml
 
@@ -18,6 +19,8 @@ from drives.codec import DriveCodec, OutOfRange
 from drives.errors import DriveConfigError
 from drives.mit import MitCodec, MitDrive, mit_presets_from_dict
 from exohil.errors import ConfigError
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,6 +120,25 @@ def _presets_path(name: str, config_dir: Path) -> Path:
     return shipped if shipped.is_file() else candidate
 
 
+def _presets(
+    name: str, config_dir: Path, section: str, parse: Callable[[object], dict[str, T]]
+) -> tuple[Path, dict[str, T]]:
+    """Read and parse a presets file; errors name ``drives.<section>.presets_file``."""
+    path = _presets_path(name, config_dir)
+    key = f"drives.{section}.presets_file"
+    try:
+        return path, parse(_load_yaml(path, key))
+    except DriveConfigError as exc:
+        raise ConfigError(key, f"{path}: {exc}") from exc
+
+
+def _unknown(
+    key: str, what: str, name: str, path: Path, presets: Mapping[str, object]
+) -> ConfigError:
+    known = ", ".join(sorted(presets))
+    return ConfigError(key, f"unknown {what} {name!r} (presets in {path}: {known})")
+
+
 def build_mit_codec(params: MitBusParams, config_dir: Path) -> MitCodec:
     """Resolve the presets and build the MIT codec.
 
@@ -124,19 +146,13 @@ def build_mit_codec(params: MitBusParams, config_dir: Path) -> MitCodec:
         ConfigError: unknown model, unreadable presets file, or an invalid id/range, with the
             dotted key (``drives.mit.joints[1].model``, ...).
     """
-    path = _presets_path(params.presets_file, config_dir)
-    try:
-        presets = mit_presets_from_dict(_load_yaml(path, "drives.mit.presets_file"))
-    except DriveConfigError as exc:
-        raise ConfigError("drives.mit.presets_file", f"{path}: {exc}") from exc
+    path, presets = _presets(params.presets_file, config_dir, "mit", mit_presets_from_dict)
     drives = []
     for i, joint in enumerate(params.joints):
         preset = presets.get(joint.model)
         if preset is None:
-            known = ", ".join(sorted(presets))
-            raise ConfigError(
-                f"drives.mit.joints[{i}].model",
-                f"unknown motor model {joint.model!r} (presets in {path}: {known})",
+            raise _unknown(
+                f"drives.mit.joints[{i}].model", "motor model", joint.model, path, presets
             )
         drives.append(MitDrive(joint.driver_id, preset.ranges, preset.reply_bytes))
     try:
@@ -154,20 +170,13 @@ def build_cia402_codec(params: Cia402BusParams, config_dir: Path) -> Cia402Codec
     Raises:
         ConfigError: unknown preset, unreadable presets file, invalid node id, dotted key.
     """
-    path = _presets_path(params.presets_file, config_dir)
-    try:
-        presets = cia402_presets_from_dict(_load_yaml(path, "drives.cia402.presets_file"))
-    except DriveConfigError as exc:
-        raise ConfigError("drives.cia402.presets_file", f"{path}: {exc}") from exc
+    path, presets = _presets(params.presets_file, config_dir, "cia402", cia402_presets_from_dict)
     drives = []
     for i, joint in enumerate(params.joints):
         scaling = presets.get(joint.preset)
         if scaling is None:
-            known = ", ".join(sorted(presets))
-            raise ConfigError(
-                f"drives.cia402.joints[{i}].preset",
-                f"unknown scaling preset {joint.preset!r} (presets in {path}: {known})",
-            )
+            key = f"drives.cia402.joints[{i}].preset"
+            raise _unknown(key, "scaling preset", joint.preset, path, presets)
         drives.append(Cia402Drive(joint.node_id, scaling))
     try:
         return Cia402Codec(drives, out_of_range=OutOfRange(params.on_out_of_range))

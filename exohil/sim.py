@@ -121,10 +121,21 @@ def simulate(
             raise SimulationError(
                 f"{controller.name}: plant state became non-finite at t = {t + dt:.4f} s"
             )
-    data = np.asarray(rows, dtype=np.float64).reshape(n, 17)
+    return trace_from_rows(controller.name, dt, rows, d_hats)
+
+
+def trace_from_rows(
+    controller: str,
+    dt_s: float,
+    rows: list[tuple[float, ...]],
+    d_hats: list[tuple[float, float, float]],
+) -> SimTrace:
+    """Build a :class:`SimTrace` from per-tick rows ``(t, q×2, q_ref×2, q̇×2, q̇_ref×2, τ×2,
+    S×2, τ_eq×2, τ_sw×2)`` and d̂ per tick (used if there is one per row)."""
+    data = np.asarray(rows, dtype=np.float64).reshape(len(rows), 17)
     return SimTrace(
-        controller=controller.name,
-        dt_s=dt,
+        controller=controller,
+        dt_s=dt_s,
         t_s=data[:, 0].copy(),
         q_rad=data[:, 1:3].copy(),
         q_ref_rad=data[:, 3:5].copy(),
@@ -134,5 +145,5 @@ def simulate(
         surface=data[:, 11:13].copy(),
         equivalent_nm=data[:, 13:15].copy(),
         switching_nm=data[:, 15:17].copy(),
-        d_hat=np.asarray(d_hats, dtype=np.float64) if len(d_hats) == n else None,
+        d_hat=np.asarray(d_hats, dtype=np.float64) if len(d_hats) == len(rows) else None,
     )

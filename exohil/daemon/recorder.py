@@ -2,11 +2,9 @@
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from exohil.daemon.core import DaemonCore
 from exohil.modes import Mode
-from exohil.sim import SimTrace
+from exohil.sim import SimTrace, trace_from_rows
 
 
 @dataclass
@@ -53,18 +51,4 @@ class TraceRecorder:
         """The recorded run as a :class:`SimTrace` (None if nothing was armed)."""
         if not self.rows:
             return None
-        data = np.asarray(self.rows, dtype=np.float64)
-        return SimTrace(
-            controller=self.controller,
-            dt_s=dt_s,
-            t_s=data[:, 0].copy(),
-            q_rad=data[:, 1:3].copy(),
-            q_ref_rad=data[:, 3:5].copy(),
-            qdot_rad_s=data[:, 5:7].copy(),
-            qdot_ref_rad_s=data[:, 7:9].copy(),
-            torque_nm=data[:, 9:11].copy(),
-            surface=data[:, 11:13].copy(),
-            equivalent_nm=data[:, 13:15].copy(),
-            switching_nm=data[:, 15:17].copy(),
-            d_hat=np.asarray(self.d_hat) if len(self.d_hat) == len(self.rows) else None,
-        )
+        return trace_from_rows(self.controller, dt_s, self.rows, self.d_hat)

@@ -384,6 +384,10 @@ class Telemetry:
         )
         return self._summary
 
+    def wait_stopped(self, timeout_s: float) -> bool:
+        """After :meth:`close`, wait for workers it left blocked; True once none is alive."""
+        return self._dashboard.stop(timeout_s) and self._canlog.stop(timeout_s)
+
     @property
     def samples(self) -> DropBuffer[TickSample]:
         """The sample buffer (its ``offered`` and ``dropped`` counters)."""

@@ -14,9 +14,12 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
 import rerun as rr
 import rerun.blueprint as rrb
 
+from exohil.sim import FloatArray
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.columns import TICK, WALL_TIME, Batch, Rows
 from exohil.telemetry.sinks import LOOPBACK, SinkKind, SinkSpec, TelemetryError, grpc_url
@@ -69,11 +72,12 @@ class Recording:
             key = id(rows)
             found = indexes.get(key)
             if found is None:
-                found = [rr.TimeColumn(batch.time_timeline, duration=rows.times_s)]
+                found = [rr.TimeColumn(batch.time_timeline, duration=_nanoseconds(rows.times_s))]
                 if rows.ticks is not None:
                     found.append(rr.TimeColumn(TICK, sequence=rows.ticks))
                 if rows.wall_s is not None:
-                    found.append(rr.TimeColumn(WALL_TIME, timestamp=rows.wall_s))
+                    wall = _nanoseconds(rows.wall_s).astype("datetime64[ns]")
+                    found.append(rr.TimeColumn(WALL_TIME, timestamp=wall))
                 indexes[key] = found
             return found
 
@@ -139,6 +143,11 @@ class Recording:
         finally:
             signal.signal(signal.SIGINT, previous)
             self.stop_serving()
+
+
+def _nanoseconds(seconds: FloatArray) -> npt.NDArray[np.timedelta64]:
+    """Seconds as rounded nanoseconds (Rerun's own float conversion truncates)."""
+    return np.round(seconds * 1e9).astype(np.int64).astype("timedelta64[ns]")
 
 
 def open_recording(

@@ -376,7 +376,9 @@ def collect_feedback(
     A malformed frame does not stop the batch: its :class:`DecodeError` is returned in
     ``errors`` for the caller to count and act on.
 
-    Real-time: allocates two lists (the parts and their joints) plus the result tuples.
+    Real-time: allocates two lists (the parts and their joints) plus the result tuples. The
+    built-in codecs (:class:`~drives.mit.MitCodec`, :class:`~drives.cia402.Cia402Codec`)
+    take a fused path with the same result that builds no :class:`FeedbackPart` per frame.
 
     Args:
         codec: The protocol codec.

@@ -1035,10 +1035,15 @@ class MitCodec:
             raise EncodeError("flags", feedback.flags, "MIT replies carry only FAULT")
         if bool(flags & _FAULT_BIT) != (feedback.fault_code != 0):
             raise EncodeError("flags", feedback.flags, "FAULT must be set iff fault_code != 0")
-        try:
-            error = MitError(feedback.fault_code)
-        except ValueError:
-            raise EncodeError("fault_code", feedback.fault_code, "not an MIT error code") from None
+        code = feedback.fault_code
+        known = _ERROR_BY_BYTE[code] if type(code) is int and 0 <= code <= 0xFF else None
+        if known is not None:
+            error = known
+        else:  # the enum call, for its exact result or error on any other value
+            try:
+                error = MitError(code)
+            except ValueError:
+                raise EncodeError("fault_code", code, "not an MIT error code") from None
         reply = _mit_reply(
             drive.driver_id,
             feedback.position_rad,

@@ -155,3 +155,13 @@ def test_an_unopenable_bus_names_interface_and_channel() -> None:
         Transport.open(BusParams(interface="socketcan", channel="nonexistent-can9"), {1})
     assert "socketcan" in str(info.value)
     assert "nonexistent-can9" in str(info.value)
+
+
+def test_a_29_bit_frame_with_an_accepted_number_is_foreign(
+    transport: Transport, peer: can.BusABC
+) -> None:
+    """0x00000001 as a 29-bit id is not the accepted 11-bit id 0x001: counted, not returned."""
+    peer.send(can.Message(arbitration_id=0x001, data=b"\x09", is_extended_id=True))
+    peer.send(can.Message(arbitration_id=0x001, data=b"\x08", is_extended_id=False))
+    assert transport.drain(transport.clock() - 1.0, expected=1) == [CanFrame(0x001, b"\x08")]
+    assert transport.stats.unknown_id == 1

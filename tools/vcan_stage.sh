@@ -161,7 +161,7 @@ fi
 note "venv=ok"
 # -p no:hypothesispytest: the vcan tests use no hypothesis, and loading its plugin costs
 # about a fifth of the guest's pytest start-up under emulation.
-EXOHIL_REQUIRE_VCAN=1 PYTHONDONTWRITEBYTECODE=1 "$PY" -m pytest -m vcan tests/vcan -q \
+EXOHIL_REQUIRE_VCAN=1 PYTHONDONTWRITEBYTECODE=1 "$PY" -m pytest -m vcan tests/vcan -v -rA \
     -p no:cacheprovider -p no:hypothesispytest --junitxml="$OUT/junit.xml"
 rc=$?
 echo "vcan-guest: pytest done after $(cut -d' ' -f1 /proc/uptime) s of guest uptime"

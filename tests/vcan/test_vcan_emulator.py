@@ -113,7 +113,7 @@ def test_closed_loop_over_vcan_and_candump_sees_the_same_frames(
         ],
         capture_output=True,
         text=True,
-        timeout=10 * WAIT_S,
+        timeout=5 * WAIT_S,
         cwd=REPO,
     )
     frames = capture.stop()
@@ -155,7 +155,7 @@ def test_a_killed_daemon_leaves_the_drives_at_zero_torque(
         cwd=REPO,
     )
     try:
-        deadline = time.monotonic() + 10 * WAIT_S
+        deadline = time.monotonic() + 4 * WAIT_S
         while True:
             joints = emulator.status()["joints"]
             assert isinstance(joints, list)

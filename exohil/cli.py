@@ -239,7 +239,7 @@ def _cmd_fault(args: argparse.Namespace) -> int:
             sys.stderr.write(f"exohil: --set {item!r}: expected KEY=NUMBER\n")
             return EXIT_BAD_INPUT
     try:
-        reply = send_command(args.socket, command)
+        reply = send_command(args.socket, command, args.timeout)
     except OSError as exc:
         sys.stderr.write(
             f"exohil: cannot reach the emulator's control socket {args.socket}: {exc}\n"
@@ -439,6 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )  # fmt: skip
     fault.add_argument("--joint", type=int, choices=(1, 2), default=None)
+    fault.add_argument("--timeout", type=float, default=5.0, metavar="S", help="reply timeout")
     fault.add_argument("--kind", default=None, help="drive_fault kind (over_current, ...)")
     fault.add_argument("--off", action="store_true", help="release stuck_encoder / silent")
     fault.add_argument("--set", action="append", metavar="KEY=NUMBER", help="numeric argument")

@@ -10,10 +10,11 @@ checked in this order when the pipeline starts (``re_analytics``, ``native/pipel
    is set, which turns analytics on whatever the rest says.
 
 So :func:`disable_rerun_analytics` sets ``CI`` and removes ``FORCE_RERUN_ANALYTICS`` from this
-process's environment before ``rerun`` is loaded; every viewer exohil spawns inherits it. The
-*web* viewer runs in a browser and reads neither: it records no analytics in notebook mode,
-which the URLs exohil prints ask for (``notebook=1``, see
-:func:`~exohil.telemetry.sinks.web_viewer_url`).
+process's environment before ``rerun`` is loaded; every viewer exohil spawns inherits it
+(checked: ``rerun`` 0.41 logs "Analytics disabled on CI" at debug level). The *web* viewer runs
+in a browser and reads neither; it posts analytics whatever its URL says, so exohil serves its
+page with a Content-Security-Policy that allows connections to this machine only
+(:mod:`exohil.telemetry.viewer`).
 """
 
 import os

@@ -1,4 +1,4 @@
-"""A bounded hand-off from the control loop to the telemetry worker that never blocks."""
+"""A bounded hand-off from the control loop to a telemetry worker that never blocks."""
 
 from collections import deque
 from typing import Generic, TypeVar
@@ -7,11 +7,12 @@ T = TypeVar("T")
 
 
 class DropBuffer(Generic[T]):
-    """Bounded FIFO between one producer (the loop) and one consumer (the worker).
+    """Bounded FIFO between one producer (the loop) and one consumer (a worker).
 
-    :meth:`offer` never blocks and never allocates beyond the deque's own nodes: when the
-    buffer is full the offered item is dropped and counted. ``collections.deque`` appends and
-    pops are atomic in CPython, so producer and consumer need no lock.
+    :meth:`offer` never blocks: when the buffer is full the *oldest* queued item is dropped
+    and counted, so after a stall the consumer resumes with the newest data (and the samples
+    it then sends carry the drop count). ``collections.deque`` appends and pops are atomic in
+    CPython, so producer and consumer need no lock.
 
     Args:
         capacity: Items held at most.
@@ -32,22 +33,35 @@ class DropBuffer(Generic[T]):
         self.dropped = 0
 
     def offer(self, item: T) -> bool:
-        """Queue ``item``; False (and counted) if the buffer is full.
+        """Queue ``item``; False if the oldest queued item had to be dropped for it.
 
         Real-time: O(1), no lock, no allocation beyond one deque slot.
         """
         self.offered += 1
-        if len(self._items) >= self.capacity:
-            self.dropped += 1
-            return False
-        self._items.append(item)
-        return True
+        items = self._items
+        kept = True
+        if len(items) >= self.capacity:
+            try:
+                items.popleft()
+            except IndexError:  # the consumer emptied it meanwhile
+                pass
+            else:
+                self.dropped += 1
+                kept = False
+        items.append(item)
+        return kept
 
     def take(self, limit: int | None = None) -> list[T]:
         """Remove and return up to ``limit`` items (all queued ones by default), oldest first."""
         items = self._items
         count = len(items) if limit is None else min(limit, len(items))
-        return [items.popleft() for _ in range(count)]
+        taken: list[T] = []
+        try:
+            for _ in range(count):
+                taken.append(items.popleft())
+        except IndexError:  # the producer dropped the oldest meanwhile
+            pass
+        return taken
 
     def __len__(self) -> int:
         return len(self._items)

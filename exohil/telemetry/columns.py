@@ -19,15 +19,21 @@ entity                                 what                                     
 ``joint{j}/torque/commanded``          torque commanded after the supervisor       N·m
 ``joint{j}/torque/requested``          the controller's torque before it           N·m
 ``joint{j}/torque/drive``              torque the drive reports                    N·m
-``adaptive/d_hat{0,1,2}``              adaptive estimates d̂0, d̂1, d̂2 (eq. 24)      —
-``loop/period_us``, ``lateness_us``,   tick-to-tick period, start lateness,        µs
-``loop/compute_us``                    the daemon's own work per tick
-``bus/{tx,rx,foreign,…}``              running bus counters (:data:`BUS_COUNTERS`)  frames
+``adaptive/d_hat``                     adaptive estimates d̂0, d̂1, d̂2 (eq. 24)      —
+``loop/timing``                        tick-to-tick period, start lateness and     µs
+                                       the daemon's own work per tick
+``bus/traffic``                        frames sent, received (running counts)      frames
+``bus/errors``                         foreign frames, error frames, send and      frames
+                                       receive errors, undecodable frames
 ``telemetry/dropped_samples``          samples dropped because a sink stalled      samples
 ``safety/mode``                        the daemon's mode (state lanes)
 ``events``                             every mode change, fault and telemetry      text
                                        notice, with its reason
 =====================================  ==========================================  =========
+
+``adaptive/d_hat``, ``loop/timing`` and the two ``bus`` entities hold several values per row
+(one series each: :data:`LOOP_SERIES`, :data:`BUS_TRAFFIC_SERIES`, :data:`BUS_ERROR_SERIES`),
+so a batch costs fewer ``send_columns`` calls.
 """
 
 import math
@@ -52,9 +58,13 @@ SIM_TIME = "sim_time"
 EVENTS = "events"
 MODE = "safety/mode"
 DROPPED = "telemetry/dropped_samples"
-D_HAT = tuple(f"adaptive/d_hat{i}" for i in range(3))
-LOOP = ("loop/period_us", "loop/lateness_us", "loop/compute_us")
-BUS = tuple(f"bus/{name}" for name in BUS_COUNTERS)
+D_HAT = "adaptive/d_hat"
+LOOP = "loop/timing"
+LOOP_SERIES = ("period_us", "lateness_us", "compute_us")
+BUS_TRAFFIC = "bus/traffic"
+BUS_TRAFFIC_SERIES = BUS_COUNTERS[:2]
+BUS_ERRORS = "bus/errors"
+BUS_ERROR_SERIES = BUS_COUNTERS[2:]
 
 INFO, WARN, ERROR = "INFO", "WARN", "ERROR"
 
@@ -103,7 +113,7 @@ class Rows:
 
 @dataclass(frozen=True, slots=True)
 class ScalarColumn:
-    """One scalar entity's values on some rows."""
+    """One scalar entity's values on some rows: shape (rows,) or (rows, series)."""
 
     path: str
     rows: Rows
@@ -203,17 +213,22 @@ class SampleColumns:
         starts = np.asarray([s.t_s + s.lateness_us * 1e-6 for s in samples])
         previous = np.concatenate(([self._last_start_s], starts[:-1]))
         self._last_start_s = float(starts[-1])
-        loop = (
-            (starts - previous) * 1e6,
-            np.asarray([s.lateness_us for s in samples]),
-            np.asarray([s.compute_us for s in samples]),
+        loop = np.column_stack(
+            (
+                (starts - previous) * 1e6,
+                [s.lateness_us for s in samples],
+                [s.compute_us for s in samples],
+            )
         )
         bus = np.asarray([s.bus for s in samples], dtype=np.float64).reshape(len(samples), -1)
         dropped = np.asarray([s.dropped for s in samples], dtype=np.float64)
-        out = [ScalarColumn(path, rows, values) for path, values in zip(LOOP, loop, strict=True)]
-        out += [ScalarColumn(path, rows, bus[:, i]) for i, path in enumerate(BUS)]
-        out.append(ScalarColumn(DROPPED, rows, dropped))
-        return out
+        traffic = len(BUS_TRAFFIC_SERIES)
+        return [
+            ScalarColumn(LOOP, rows, loop),
+            ScalarColumn(BUS_TRAFFIC, rows, np.ascontiguousarray(bus[:, :traffic])),
+            ScalarColumn(BUS_ERRORS, rows, np.ascontiguousarray(bus[:, traffic:])),
+            ScalarColumn(DROPPED, rows, dropped),
+        ]
 
     def _per_record(self, samples: Sequence[TickSample]) -> list[ScalarColumn]:
         records = [s.record for s in samples if s.record is not None]
@@ -261,8 +276,8 @@ class SampleColumns:
             with_d = [(r, out.d_hat) for r, out in outs if out.d_hat is not None]
             if with_d:
                 d_rows = self._rows([r.tick for r, _ in with_d], [r.t_s for r, _ in with_d])
-                d = np.asarray([d_hat for _, d_hat in with_d])
-                columns += [ScalarColumn(D_HAT[i], d_rows, d[:, i].copy()) for i in range(3)]
+                d = np.asarray([d_hat for _, d_hat in with_d], dtype=np.float64)
+                columns.append(ScalarColumn(D_HAT, d_rows, d))
         return columns
 
     def _events(
@@ -320,8 +335,6 @@ def batch_from_trace(trace: SimTrace, prefix: str = "", timeline: str = SIM_TIME
             for name, values in series.items()
         ]
     if trace.d_hat is not None:
-        columns += [
-            ScalarColumn(f"{prefix}{D_HAT[i]}", rows, np.ascontiguousarray(trace.d_hat[:, i]))
-            for i in range(3)
-        ]
+        d_hat = np.ascontiguousarray(trace.d_hat, dtype=np.float64)
+        columns.append(ScalarColumn(f"{prefix}{D_HAT}", rows, d_hat))
     return Batch(timeline, tuple(columns))

@@ -18,7 +18,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from exohil.telemetry.columns import (
-    BUS,
+    BUS_ERROR_SERIES,
+    BUS_ERRORS,
+    BUS_TRAFFIC,
+    BUS_TRAFFIC_SERIES,
     D_HAT,
     DAEMON_TIME,
     DROPPED,
@@ -52,7 +55,7 @@ _JOINT_STYLE: dict[str, tuple[str, Rgb, float]] = {
     "qdot": ("q̇ (rad/s)", BLUE, 2.0),
     "qdot_d": ("q̇_d (rad/s)", GREY, 1.5),
     "S": ("S (rad)", PURPLE, 2.0),
-    "commanded": ("commanded (N·m)", GREEN, 2.0),
+    "commanded": ("commanded (N·m)", GREEN, 3.0),
     "requested": ("controller (N·m)", YELLOW, 1.0),
     "drive": ("drive (N·m)", ORANGE, 1.5),
 }
@@ -66,10 +69,17 @@ _JOINT_VIEWS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("torque", "torque (N·m)", ("commanded", "requested", "drive")),
 )
 _SIM_SERIES = ("q", "q_d", "e", "qdot", "qdot_d", "S", "commanded")
+#: Upper end of the loop-timing plot, µs: two periods at 1 kHz (longer stalls are clipped,
+#: their count is in the run summary).
+LOOP_AXIS_US = 2500.0
 
 
 def _line(name: str, color: Rgb, width: float = 1.5) -> rr.SeriesLines:
     return rr.SeriesLines(names=[name], colors=[color], widths=[width])
+
+
+def _lines(names: Sequence[str], colors: Sequence[Rgb], width: float = 1.5) -> rr.SeriesLines:
+    return rr.SeriesLines(names=list(names), colors=list(colors), widths=[width] * len(names))
 
 
 def daemon_styles() -> dict[str, rr.SeriesLines]:
@@ -80,13 +90,11 @@ def daemon_styles() -> dict[str, rr.SeriesLines]:
             name, color, width = _JOINT_STYLE[key]
             styles[path] = _line(name, color, width)
     styles.update(_d_hat_styles(""))
-    for path, name, color in zip(
-        LOOP, ("period (µs)", "lateness (µs)", "compute (µs)"), (CYAN, ORANGE, PINK), strict=True
-    ):
-        styles[path] = _line(name, color)
-    bus_colors = (BLUE, GREEN, ORANGE, RED, PINK, PURPLE, YELLOW)
-    for path, color in zip(BUS, bus_colors, strict=True):
-        styles[path] = _line(path.removeprefix("bus/").replace("_", " "), color)
+    styles[LOOP] = _lines(("period (µs)", "lateness (µs)", "compute (µs)"), (CYAN, ORANGE, PINK))
+    styles[BUS_TRAFFIC] = _lines([n.replace("_", " ") for n in BUS_TRAFFIC_SERIES], (BLUE, GREEN))
+    styles[BUS_ERRORS] = _lines(
+        [n.replace("_", " ") for n in BUS_ERROR_SERIES], (ORANGE, RED, PINK, PURPLE, YELLOW)
+    )
     styles[DROPPED] = _line("telemetry samples dropped", CYAN, 2.0)
     return styles
 
@@ -110,10 +118,8 @@ def sim_styles(
 
 
 def _d_hat_styles(prefix: str, label: str = "") -> dict[str, rr.SeriesLines]:
-    return {
-        f"{prefix}{path}": _line(f"{label}d̂{i}", color, 2.0)
-        for i, (path, color) in enumerate(zip(D_HAT, (BLUE, ORANGE, GREEN), strict=True))
-    }
+    names = [f"{label}d̂{i}" for i in range(3)]
+    return {f"{prefix}{D_HAT}": _lines(names, (BLUE, ORANGE, GREEN), 2.0)}
 
 
 def _joint_column(joint: int, prefix: str = "") -> rrb.Vertical:
@@ -144,17 +150,18 @@ def daemon_blueprint() -> rrb.Blueprint:
             name="Loop period, lateness, compute (µs)",
             origin="/loop",
             plot_legend=rrb.PlotLegend(corner="RightTop"),
+            axis_y=rrb.ScalarAxis(range=(0.0, LOOP_AXIS_US)),
         ),
         rrb.TimeSeriesView(
             name="Bus frames sent / received",
             origin="/bus",
-            contents=["+ /bus/tx", "+ /bus/rx"],
+            contents=[f"+ /{BUS_TRAFFIC}"],
             plot_legend=rrb.PlotLegend(corner="LeftTop"),
         ),
         rrb.TimeSeriesView(
             name="Bus errors and dropped telemetry",
             origin="/",
-            contents=[*(f"+ /{p}" for p in BUS[2:]), f"+ /{DROPPED}"],
+            contents=[f"+ /{BUS_ERRORS}", f"+ /{DROPPED}"],
             plot_legend=rrb.PlotLegend(corner="LeftTop"),
         ),
         row_shares=[0.6, 2.0, 1.3, 1.3, 1.0, 1.0],
@@ -162,7 +169,7 @@ def daemon_blueprint() -> rrb.Blueprint:
     )
     return rrb.Blueprint(
         rrb.Horizontal(_joint_column(1), _joint_column(2), status, column_shares=[3, 3, 2.4]),
-        rrb.TimePanel(timeline=DAEMON_TIME, state="collapsed"),
+        rrb.TimePanel(timeline=DAEMON_TIME, state="collapsed", play_state="following"),
         collapse_panels=True,
     )
 
@@ -172,7 +179,7 @@ def sim_blueprint() -> rrb.Blueprint:
     adaptive = rrb.TimeSeriesView(name="Adaptive estimates d̂0, d̂1, d̂2", origin="/adaptive")
     return rrb.Blueprint(
         rrb.Horizontal(_joint_column(1), _joint_column(2), adaptive, column_shares=[3, 3, 2]),
-        rrb.TimePanel(timeline=SIM_TIME, state="collapsed"),
+        rrb.TimePanel(timeline=SIM_TIME, state="collapsed", play_state="following"),
         collapse_panels=True,
     )
 
@@ -213,7 +220,9 @@ def paper_blueprint(sets: Sequence[str], controllers: Sequence[str]) -> rrb.Blue
         )
         tabs.append(rrb.Horizontal(*columns, d_hat, column_shares=[3, 3, 2], name=label))
     return rrb.Blueprint(
-        rrb.Tabs(*tabs), rrb.TimePanel(timeline=SIM_TIME, state="collapsed"), collapse_panels=True
+        rrb.Tabs(*tabs),
+        rrb.TimePanel(timeline=SIM_TIME, state="collapsed", play_state="following"),
+        collapse_panels=True,
     )
 
 

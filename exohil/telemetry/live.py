@@ -39,9 +39,11 @@ class TelemetryOptions:
         can_log: The CAN log's path (None: ``can.log`` in the run folder); its extension picks
             the format.
         write_can_log: Write a CAN log at all.
-        switch_interval_s: The interpreter's thread switch interval during the run, s: a
-            worker holding the GIL delays the loop by at most about this much (CPython's
-            default, 5 ms, would cost whole ticks). None leaves it alone.
+        switch_interval_s: The interpreter's thread switch interval during the run, s (None:
+            CPython's 5 ms). Measured with ``tools/bench_telemetry.py``: a short interval
+            (0.05–0.2 ms) makes the loop hand the GIL to a worker mid-tick and doubles its p99
+            compute time, while the workers already get the GIL whenever the loop sleeps or
+            waits for the bus; so the default leaves it alone.
         settings: Buffering and batching.
     """
 
@@ -50,7 +52,7 @@ class TelemetryOptions:
     rrd: bool = True
     can_log: Path | None = None
     write_can_log: bool = True
-    switch_interval_s: float | None = 2e-4
+    switch_interval_s: float | None = None
     settings: TelemetrySettings = field(default_factory=TelemetrySettings)
 
 

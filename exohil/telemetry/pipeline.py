@@ -88,6 +88,8 @@ class TelemetrySummary:
         tick0_wall_s: Wall-clock time of the loop's first deadline (tick 0), s: with the
             period it places every tick in the CAN log (replay).
         wall_offset_s: Wall-clock minus the daemon's monotonic time, s.
+        dashboard_busy_s: Time the dashboard worker spent converting and sending, s.
+        canlog_busy_s: Time the CAN-log worker spent writing, s.
     """
 
     samples_offered: int = 0
@@ -103,6 +105,8 @@ class TelemetrySummary:
     can_log: str | None = None
     tick0_wall_s: float | None = None
     wall_offset_s: float = 0.0
+    dashboard_busy_s: float = 0.0
+    canlog_busy_s: float = 0.0
 
     def to_json(self) -> dict[str, object]:
         """The summary as JSON-ready data."""
@@ -137,6 +141,7 @@ class _Worker(Generic[T]):
         self._stop = threading.Event()
         self.errors = 0
         self.consumed = 0
+        self.busy_s = 0.0
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
 
     def start(self) -> None:
@@ -155,6 +160,7 @@ class _Worker(Generic[T]):
             items = self.buffer.take(self._max_batch)
             if not items:
                 return
+            started = time.perf_counter()
             try:
                 self._consume(items)
             except Exception:  # a failing sink must not kill the worker
@@ -163,6 +169,8 @@ class _Worker(Generic[T]):
                     log.exception("telemetry: %s failed (its items are lost)", self._thread.name)
             else:
                 self.consumed += len(items)
+            finally:
+                self.busy_s += time.perf_counter() - started
             if self._max_batch is None or len(items) < self._max_batch:
                 return
 
@@ -255,11 +263,12 @@ class Telemetry:
             events = self._new_events(changes, faults)
         stats = loop.stats
         bus = loop.transport.stats
+        samples = self._samples
         t_s = record.t_s if record is not None else self._origin_s + (tick + 1) * self._dt_s
         if self._can_log is not None:
             self._marks += 1
             self._frames.offer(TickMark(tick, t_s))
-        self._samples.offer(
+        samples.offer(
             TickSample(
                 tick,
                 t_s,
@@ -278,7 +287,7 @@ class Telemetry:
                     core.counters.decode_errors,
                 ),
                 events,
-                self._samples.dropped,
+                samples.dropped + (len(samples) >= samples.capacity),  # with this offer's drop
             )
         )
 
@@ -381,6 +390,8 @@ class Telemetry:
                 None if self._origin_s is None else self._origin_s + self._dt_s + self.wall_offset_s
             ),
             wall_offset_s=self.wall_offset_s,
+            dashboard_busy_s=self._dashboard.busy_s,
+            canlog_busy_s=self._canlog.busy_s,
         )
         return self._summary
 

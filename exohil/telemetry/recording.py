@@ -23,7 +23,7 @@ from exohil.sim import FloatArray
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.columns import TICK, WALL_TIME, Batch, Rows
 from exohil.telemetry.sinks import LOOPBACK, SinkKind, SinkSpec, TelemetryError, grpc_url
-from exohil.telemetry.viewer import ServedViewer, rerun_executable, serve_web
+from exohil.telemetry.viewer import ServedViewer, optimize_rrd, rerun_executable, serve_web
 
 log = logging.getLogger(__name__)
 
@@ -109,9 +109,14 @@ class Recording:
         """Push what is batched down to the sinks (waits at most ``timeout_s``)."""
         self.stream.flush(timeout_sec=timeout_s)
 
-    def close(self, timeout_s: float = 10.0) -> None:
+    def close(self, timeout_s: float = 10.0, optimize: bool = True) -> None:
         """Flush, finalize files and disconnect; the served children stay until
-        :meth:`stop_serving`. Safe to call twice."""
+        :meth:`stop_serving`. Safe to call twice.
+
+        Args:
+            timeout_s: How long to wait for the flush, s.
+            optimize: Compact the saved ``.rrd`` files (``rerun rrd optimize``).
+        """
         if self._closed:
             return
         self._closed = True
@@ -120,6 +125,10 @@ class Recording:
         except Exception as exc:  # a stalled sink must not hide the run's result
             log.warning("rerun: flushing the recording failed: %s", exc)
         self.stream.disconnect()
+        if optimize:
+            for spec in self.sinks:
+                if spec.kind is SinkKind.SAVE and spec.path is not None and spec.path.is_file():
+                    optimize_rrd(spec.path)
 
     def stop_serving(self) -> None:
         """End the ``rerun --serve-web`` children this recording started."""

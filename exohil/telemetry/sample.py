@@ -37,7 +37,7 @@ class TickSample(NamedTuple):
         compute_us: The daemon's own work in the tick, µs.
         bus: Running bus counters, in the order of :data:`BUS_COUNTERS`.
         events: Mode changes and faults new since the previous sample (usually empty).
-        dropped: Samples dropped so far (a sink stalled), when this one was offered.
+        dropped: Samples dropped so far (a sink stalled), counting the one this offer drops.
     """
 
     tick: int

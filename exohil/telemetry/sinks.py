@@ -77,11 +77,10 @@ def grpc_url(port: int, host: str = LOOPBACK) -> str:
 def web_viewer_url(grpc_port: int, web_port: int) -> str:
     """The web viewer's address, connected to the gRPC server on ``grpc_port``.
 
-    ``persist=0``: the page keeps no layout of its own, so the recording's blueprint is used;
-    ``notebook=1``: the Rerun web viewer records no usage analytics in notebook mode.
+    ``persist=0``: the page keeps no layout of its own, so the recording's blueprint is used.
     """
     target = quote(grpc_url(grpc_port), safe="")
-    return f"http://{LOOPBACK}:{web_port}/?url={target}&persist=0&notebook=1"
+    return f"http://{LOOPBACK}:{web_port}/?url={target}&persist=0"
 
 
 def _port(text: str, what: str) -> int:

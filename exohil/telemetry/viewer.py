@@ -5,13 +5,23 @@ The Python SDK's own web-viewer server binds every interface; the ``rerun`` CLI 
 server (that the recording streams into) and the web viewer, both reachable from this machine
 only. The child inherits an environment with Rerun's analytics off
 (:mod:`exohil.telemetry.analytics`) and is ended by :meth:`ServedViewer.close`.
+
+The web viewer runs in the operator's browser, where that environment means nothing: Rerun
+0.41's page posts usage analytics to ``tel.rerun.io`` and asks ``api.github.com`` and
+``app.rerun.io`` for releases and examples whatever its URL says (seen in Chromium's request
+log). So the page is not served directly: :class:`_CspProxy` relays it from the child on
+127.0.0.1 and adds a Content-Security-Policy that lets the page connect to this machine only;
+the browser then never makes those requests.
 """
 
+import http.client
+import http.server
 import importlib.util
 import logging
 import shutil
 import socket
 import subprocess
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -52,19 +62,78 @@ def wait_for_port(port: int, timeout_s: float, host: str = LOOPBACK) -> bool:
     return False
 
 
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 nothing listens on (now)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind((LOOPBACK, 0))
+        port: int = probe.getsockname()[1]
+        return port
+
+
+def content_security_policy(grpc_port: int) -> str:
+    """The policy the web viewer is served with: this machine only."""
+    here = f"http://{LOOPBACK}:{grpc_port} http://localhost:{grpc_port}"
+    return (
+        "default-src 'self'; "
+        "script-src 'self' 'unsafe-inline' 'wasm-unsafe-eval'; "
+        "style-src 'self' 'unsafe-inline'; font-src 'self' data:; img-src 'self' data: blob:; "
+        f"connect-src 'self' {here} data: blob:; worker-src 'self' blob:"
+    )
+
+
+class _CspProxy(http.server.ThreadingHTTPServer):
+    """Relays GET requests on 127.0.0.1 to the child's web server, adding the policy."""
+
+    daemon_threads = True
+
+    def __init__(self, port: int, upstream: int, policy: str) -> None:
+        self.upstream = upstream
+        self.policy = policy
+        super().__init__((LOOPBACK, port), _CspHandler)
+
+
+class _CspHandler(http.server.BaseHTTPRequestHandler):
+    server: _CspProxy
+
+    def do_GET(self) -> None:
+        connection = http.client.HTTPConnection(LOOPBACK, self.server.upstream, timeout=30)
+        try:
+            connection.request("GET", self.path)
+            reply = connection.getresponse()
+            body = reply.read()
+        except OSError as exc:
+            self.send_error(502, f"rerun web viewer: {exc}")
+            return
+        finally:
+            connection.close()
+        self.send_response(reply.status)
+        for name, value in reply.getheaders():
+            if name.lower() not in ("content-length", "connection", "transfer-encoding"):
+                self.send_header(name, value)
+        self.send_header("Content-Security-Policy", self.server.policy)
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, format: str, *args: object) -> None:
+        log.debug("web viewer proxy: " + format, *args)
+
+
 @dataclass
 class ServedViewer:
-    """A running ``rerun --serve-web`` child bound to 127.0.0.1.
+    """A running ``rerun --serve-web`` child bound to 127.0.0.1, its page behind the proxy.
 
     Attributes:
         process: The child process.
         grpc_port: Port of its gRPC server.
-        web_port: Port of its web viewer.
+        web_port: Port the web viewer is served on (the proxy).
+        proxy: The policy-adding proxy in front of the child's web server.
     """
 
     process: "subprocess.Popen[bytes]"
     grpc_port: int
     web_port: int
+    proxy: _CspProxy | None = None
 
     @property
     def grpc_url(self) -> str:
@@ -77,7 +146,12 @@ class ServedViewer:
         return web_viewer_url(self.grpc_port, self.web_port)
 
     def close(self, timeout_s: float = 5.0) -> None:
-        """End the child (SIGTERM, then SIGKILL after ``timeout_s``); safe to call twice."""
+        """Stop the proxy, end the child (SIGTERM, then SIGKILL after ``timeout_s``); safe to
+        call twice."""
+        if self.proxy is not None:
+            self.proxy.shutdown()
+            self.proxy.server_close()
+            self.proxy = None
         if self.process.poll() is not None:
             return
         self.process.terminate()
@@ -108,6 +182,7 @@ def serve_web(
     Raises:
         TelemetryError: the executable is missing, or the server did not come up in time.
     """
+    inner_port = free_port()
     command = [
         str(rerun_executable()),
         "--serve-web",
@@ -116,7 +191,7 @@ def serve_web(
         "--port",
         str(grpc_port),
         "--web-viewer-port",
-        str(web_port),
+        str(inner_port),
         *(str(p) for p in recordings),
     ]
     output = log_path.open("wb") if log_path is not None else subprocess.DEVNULL
@@ -132,12 +207,51 @@ def serve_web(
         if log_path is not None and not isinstance(output, int):
             output.close()
     served = ServedViewer(process, grpc_port, web_port)
-    up = wait_for_port(grpc_port, timeout_s) and wait_for_port(web_port, timeout_s)
+    up = wait_for_port(grpc_port, timeout_s) and wait_for_port(inner_port, timeout_s)
     if not up or process.poll() is not None:
         served.close()
         raise TelemetryError(
-            f"rerun --serve-web did not listen on {LOOPBACK}:{grpc_port} and :{web_port} within "
-            f"{timeout_s:g} s (ports in use?)"
+            f"rerun --serve-web did not listen on {LOOPBACK}:{grpc_port} and :{inner_port} "
+            f"within {timeout_s:g} s (ports in use?)"
         )
+    try:
+        served.proxy = _CspProxy(web_port, inner_port, content_security_policy(grpc_port))
+    except OSError as exc:
+        served.close()
+        raise TelemetryError(
+            f"cannot serve the web viewer on {LOOPBACK}:{web_port}: {exc}"
+        ) from exc
+    threading.Thread(target=served.proxy.serve_forever, name="rerun-web-proxy", daemon=True).start()
     log.info("rerun server %d: gRPC %s, web viewer %s", process.pid, served.grpc_url, web_port)
     return served
+
+
+def optimize_rrd(path: Path, timeout_s: float = 120.0) -> bool:
+    """Compact a finished ``.rrd`` in place (``rerun rrd optimize``): the many small chunks a
+    live recording is made of become few large ones, so a viewer opens it in a fraction of
+    the time. Best effort: on failure the file is left as it was (logged), False returned."""
+    compact = path.with_name(f".{path.name}.optimized")
+    try:
+        result = subprocess.run(
+            [str(rerun_executable()), "rrd", "optimize", str(path), "-o", str(compact)],
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            timeout=timeout_s,
+            env=analytics_environment(),
+            check=False,
+        )
+    except (OSError, subprocess.TimeoutExpired, TelemetryError) as exc:
+        log.warning("rerun rrd optimize %s failed: %s", path, exc)
+        compact.unlink(missing_ok=True)
+        return False
+    if result.returncode != 0 or not compact.is_file():
+        log.warning(
+            "rerun rrd optimize %s failed (%d): %s",
+            path,
+            result.returncode,
+            result.stderr.decode(errors="replace").strip()[-500:],
+        )
+        compact.unlink(missing_ok=True)
+        return False
+    compact.replace(path)
+    return True

@@ -65,7 +65,7 @@ class Emulator:
 
     def status(self) -> dict[str, object]:
         out = subprocess.run(
-            [*EXOHIL, "fault", "--socket", str(self.socket), "status"],
+            [*EXOHIL, "fault", "--socket", str(self.socket), "status", "--timeout", "60"],
             capture_output=True,
             text=True,
             timeout=WAIT_S,
@@ -78,8 +78,10 @@ class Emulator:
 
     def stop(self) -> str:
         self.proc.send_signal(signal.SIGTERM)
-        rest, _ = self.proc.communicate(timeout=WAIT_S)
-        self._log.close()
+        try:
+            rest, _ = self.proc.communicate(timeout=WAIT_S)
+        finally:
+            self._log.close()
         assert self.proc.returncode == 0, f"emulator exited {self.proc.returncode}"
         return rest
 
@@ -93,12 +95,19 @@ def emulator(tmp_path: Path) -> Iterator[Emulator]:
         if emu.proc.poll() is None:
             emu.proc.kill()
             emu.proc.wait()
+        emu._log.close()
+        if emu.proc.stdout is not None:
+            emu.proc.stdout.close()
 
 
 def test_closed_loop_over_vcan_and_candump_sees_the_same_frames(
     tmp_path: Path, emulator: Emulator, capture: Capture
 ) -> None:
-    """A 3 s armed run: exit 0 with metrics; candump decodes to the frames both sides counted."""
+    """A 2 s armed run: exit 0 with metrics; candump decodes to the frames both sides counted.
+
+    Telemetry is off here: this stage tests the transport and the emulator over real SocketCAN
+    in an emulated guest, where Rerun's native threads make the run needlessly slow.
+    """
     config = _config(tmp_path)
     run = subprocess.run(  # noqa: PLW1510 - the return code is asserted below
         [
@@ -107,7 +116,8 @@ def test_closed_loop_over_vcan_and_candump_sees_the_same_frames(
             "--config",
             str(config),
             "--duration",
-            "3",
+            "2",
+            "--no-telemetry",
             "--out",
             str(tmp_path / "runs"),
         ],
@@ -149,7 +159,15 @@ def test_a_killed_daemon_leaves_the_drives_at_zero_torque(
     the torque to zero (no safe-stop frame can come from a killed process)."""
     config = _config(tmp_path)
     daemon = subprocess.Popen(
-        [*EXOHIL, "run", "--config", str(config), "--out", str(tmp_path / "runs")],
+        [
+            *EXOHIL,
+            "run",
+            "--config",
+            str(config),
+            "--out",
+            str(tmp_path / "runs"),
+            "--no-telemetry",
+        ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         cwd=REPO,

@@ -1,0 +1,112 @@
+"""The CAN log: every frame on the bus, python-can's readers parse it, replay reproduces the run."""
+
+from collections.abc import Callable
+from pathlib import Path
+
+import can
+import pytest
+from telemetry_support import CONFIG_DIR, Run
+
+from exohil.metrics import RunMetrics, compute_metrics
+from exohil.telemetry.canlog import CAN_LOG_FORMATS, read_tick_index, tick_index_path
+from exohil.telemetry.live import TelemetryOptions
+from exohil.telemetry.replay import replay_can_log
+
+
+def _frames(messages: list[can.Message]) -> list[tuple[int, bytes, bool]]:
+    return [(m.arbitration_id, bytes(m.data), m.is_error_frame) for m in messages]
+
+
+def _metrics(run: Run) -> RunMetrics:
+    trace = run.recorder.trace(run.daemon.core.dt_s)
+    assert trace is not None
+    return compute_metrics(trace, run.daemon.cfg.metrics)
+
+
+def _assert_same_metrics(replayed: RunMetrics, live: RunMetrics) -> None:
+    assert replayed.duration_s == pytest.approx(live.duration_s)
+    for a, b in zip(replayed.joints, live.joints, strict=True):
+        assert a.iae == pytest.approx(b.iae, rel=1e-9)
+        assert a.ise == pytest.approx(b.ise, rel=1e-9)
+        assert a.peak_torque_nm == pytest.approx(b.peak_torque_nm, rel=1e-9)
+        assert a.chatter_nm_per_s == pytest.approx(b.chatter_nm_per_s, rel=1e-9)
+        assert a.t_converge_s == b.t_converge_s
+    assert replayed.d_hat_final == pytest.approx(live.d_hat_final, rel=1e-9)
+
+
+@pytest.mark.parametrize("suffix", CAN_LOG_FORMATS)
+def test_the_log_holds_every_frame_and_replays_to_the_same_metrics(
+    run_factory: Callable[..., Run], tmp_path: Path, suffix: str
+) -> None:
+    """Each format parses with python-can's reader into exactly the frames a passive tap saw
+    on the bus, in order; replaying it through the core reproduces every command and the
+    live metrics."""
+    log_path = tmp_path / f"bus{suffix}"
+    run = run_factory(TelemetryOptions(rrd=False, can_log=log_path))
+    run.run(max_ticks=3000)
+    assert run.live is not None
+    summary = run.live.close()
+
+    with can.LogReader(log_path) as reader:
+        logged = list(reader)
+    assert len(logged) == summary.frames_logged == summary.frames_offered
+    assert _frames(logged) == _frames(run.bus)
+    times = [m.timestamp for m in logged]
+    assert times == sorted(times)
+    if suffix != ".csv":  # the other formats record who sent each frame
+        command_ids = run.daemon.core.session.codec.command_ids
+        assert all(m.is_rx == (m.arbitration_id not in command_ids) for m in logged)
+
+    offset, entries = read_tick_index(tick_index_path(log_path))
+    assert offset == pytest.approx(run.live.telemetry.wall_offset_s)
+    assert [e.tick for e in entries] == [k for k, _ in run.ticks]
+    assert entries[-1].frames < len(logged)  # the shutdown frames follow the last tick
+
+    result = replay_can_log(log_path, run.daemon.cfg, CONFIG_DIR, 1.0)
+    assert result.ticks == len(run.ticks)
+    assert result.matched == result.compared == len(run.ticks) - 1
+    assert result.first_mismatch is None and result.shutdown_matched
+    trace = result.trace()
+    assert trace is not None
+    _assert_same_metrics(compute_metrics(trace, run.daemon.cfg.metrics), _metrics(run))
+    assert [c.new for c in result.core.changes] == [c.new for c in run.daemon.core.changes]
+
+
+def test_without_its_tick_index_a_log_replays_from_its_timestamps(
+    run_factory: Callable[..., Run],
+) -> None:
+    """A bare candump log (no tick index beside it) still replays the lockstep run exactly."""
+    run = run_factory(TelemetryOptions(rrd=False))
+    run.run(max_ticks=3000)
+    assert run.live is not None
+    summary = run.live.close()
+    assert summary.can_log is not None
+    log_path = Path(summary.can_log)
+    tick_index_path(log_path).unlink()
+    result = replay_can_log(log_path, run.daemon.cfg, CONFIG_DIR, 1.0)
+    assert result.matched == result.compared == len(run.ticks) - 1
+    trace = result.trace()
+    assert trace is not None
+    _assert_same_metrics(compute_metrics(trace, run.daemon.cfg.metrics), _metrics(run))
+
+
+def test_replay_reports_where_it_diverges(run_factory: Callable[..., Run]) -> None:
+    """An operator stop is not in a CAN log: the replay reproduces the run up to it, then
+    says where the logged commands and the replayed ones part."""
+    run = run_factory(TelemetryOptions(rrd=False), duration_s=None)
+    stop_at = 700
+
+    def stop(run: Run, loop: object) -> None:
+        if run.loop.tick_index == stop_at:
+            run.daemon.core.request_exit()
+
+    run.extra = stop
+    run.run(max_ticks=3000)
+    assert run.live is not None
+    summary = run.live.close()
+    assert summary.can_log is not None
+    result = replay_can_log(Path(summary.can_log), run.daemon.cfg, CONFIG_DIR, None)
+    # the request is taken at the next tick, whose stop ramp starts at full torque: the
+    # commands part one tick later
+    assert result.first_mismatch == stop_at + 2
+    assert result.matched == stop_at + 2

@@ -1,0 +1,125 @@
+"""The .rrd of a lockstep run, read back with Rerun's own reader: entities, lengths, times."""
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from telemetry_support import Run, read_rrd
+
+from exohil.modes import Mode
+from exohil.telemetry.columns import (
+    BUS_ERRORS,
+    BUS_TRAFFIC,
+    D_HAT,
+    DROPPED,
+    EVENTS,
+    LOOP,
+    MODE,
+    describe_event,
+)
+from exohil.telemetry.live import RRD_NAME
+from exohil.telemetry.recording import APPLICATION_ID
+
+
+def _ns(seconds: float) -> int:
+    return round(seconds * 1e9)
+
+
+@pytest.fixture
+def finished(run_factory: Callable[..., Run]) -> Run:
+    """A 1 s armed lockstep run (discovery, arm, track, stop ramp), telemetry closed."""
+    run = run_factory(duration_s=1.0)
+    run.run(max_ticks=3000)
+    assert run.live is not None
+    summary = run.live.close()
+    assert summary.samples_dropped == 0 and summary.sink_errors == 0 and not summary.stalled
+    return run
+
+
+def test_every_entity_of_the_dashboard_is_recorded(finished: Run) -> None:
+    """Joints, d̂, loop timing, bus counters, drops, mode lanes and the event log are there,
+    with the blueprint and the series styles."""
+    rrd = read_rrd(finished.folder / RRD_NAME)
+    assert rrd.application_id == APPLICATION_ID
+    assert rrd.blueprints == 1
+    expected = {
+        f"joint{j}/{name}"
+        for j in (1, 2)
+        for name in (
+            "position/q",
+            "position/q_d",
+            "error/e",
+            "velocity/qdot",
+            "velocity/qdot_d",
+            "surface/S",
+            "torque/commanded",
+            "torque/requested",
+            "torque/drive",
+        )
+    }
+    expected |= {D_HAT, LOOP, BUS_TRAFFIC, BUS_ERRORS, DROPPED, MODE, EVENTS}
+    assert set(rrd.entities) == expected
+    assert "SeriesLines:names" in rrd.static["joint1/position/q"]
+
+
+def test_lengths_and_timestamps_match_the_run(finished: Run) -> None:
+    """One row per tick (per tick with a record for joint data, per controlled tick for the
+    reference and S), on the daemon's ticks, monotonic times and wall-clock times."""
+    rrd = read_rrd(finished.folder / RRD_NAME)
+    core = finished.daemon.core
+    origin = core.changes[0].t_s
+    records = [finished.records[k] for k in sorted(finished.records)]
+    all_ticks = [k for k, _ in finished.ticks]
+
+    q = rrd.entities["joint1/position/q"]
+    assert len(q) == len(records)
+    assert list(q.times("tick")) == [r.tick for r in records]
+    assert list(q.times("daemon_time")) == [_ns(r.t_s - origin) for r in records]
+    assert q.scalars == [r.feedback[0].position_rad for r in records]
+    assert finished.live is not None
+    offset = finished.live.telemetry.wall_offset_s
+    wall = q.times("wall_time")
+    assert np.all(np.abs(wall - np.asarray([_ns(r.t_s + offset) for r in records])) <= 1000)
+
+    controlled = [r for r in records if r.control is not None]
+    for path in ("joint2/surface/S", "joint2/torque/requested"):
+        assert list(rrd.entities[path].times("tick")) == [r.tick for r in controlled]
+    surface = rrd.entities["joint2/surface/S"].scalars
+    assert surface == [r.control.surface[1] for r in controlled if r.control is not None]
+    referenced = [r for r in records if r.reference is not None]
+    error = rrd.entities["joint1/error/e"]
+    assert len(error) == len(referenced)
+    e = [r.feedback[0].position_rad - r.reference.q1_rad for r in referenced if r.reference]
+    assert error.scalars == pytest.approx(e, abs=1e-15)
+    d_hat = rrd.entities[D_HAT]
+    assert d_hat.rows == [
+        list(r.control.d_hat) for r in controlled if r.control and r.control.d_hat
+    ]
+
+    for path in (LOOP, BUS_TRAFFIC, BUS_ERRORS, DROPPED):
+        assert list(rrd.entities[path].times("tick")) == all_ticks, path
+    stats = finished.loop.stats
+    timing = rrd.entities[LOOP].rows
+    assert [row[2] for row in timing] == stats.compute_us
+    assert [row[1] for row in timing] == stats.lateness_us
+    tx = [row[0] for row in rrd.entities[BUS_TRAFFIC].rows]
+    assert tx[-1] <= finished.loop.transport.stats.tx and tx == sorted(tx)
+    assert {tuple(row) for row in rrd.entities[BUS_ERRORS].rows} == {(0.0,) * 5}
+    assert set(rrd.entities[DROPPED].scalars) == {0.0}
+
+
+def test_every_mode_change_is_an_event_with_its_reason(finished: Run) -> None:
+    """The event log holds each mode change (reason included) at its own time; the mode lanes
+    hold each new mode."""
+    rrd = read_rrd(finished.folder / RRD_NAME)
+    core = finished.daemon.core
+    origin = core.changes[0].t_s
+    # the shutdown change happens after the last tick: it is in the core, not in a sample
+    changes = [c for c in core.changes if c.new is not Mode.STOPPED]
+    events = rrd.entities[EVENTS]
+    assert events.texts == [describe_event(c)[0] for c in changes]
+    assert "every drive answered" in events.texts[1]
+    assert list(events.times("daemon_time")) == [_ns(c.t_s - origin) for c in changes]
+    modes = rrd.entities[MODE]
+    assert modes.states == [c.new.value for c in changes]
+    assert modes.states[:3] == ["discovering", "ready", "armed"]

@@ -21,6 +21,9 @@ from sim_bus.emulator import ErrorFrame, PlantEmulator
 
 log = logging.getLogger(__name__)
 
+#: Most physics periods a real-time step catches up at once (see ``run_realtime``).
+MAX_CATCH_UP_PERIODS = 20
+
 
 class BusRunner:
     """Moves frames between a python-can bus and the emulator.
@@ -40,6 +43,7 @@ class BusRunner:
         self.lock = lock or threading.Lock()
         self.malformed_rx = 0
         self.send_errors = 0
+        self.lost_s = 0.0
 
     def poll(self) -> int:
         """Hand every frame waiting on the bus to the emulator; return how many."""
@@ -92,7 +96,10 @@ class BusRunner:
 
         Each period: sleep to the next absolute deadline, take frames, advance, send due
         frames. The plant keeps physical time: after a late wake-up it is advanced by every
-        period that elapsed (in physics steps), and the lateness is counted.
+        period that elapsed (in physics steps), and the lateness is counted — up to
+        ``MAX_CATCH_UP_PERIODS`` at once: a machine too slow to emulate in real time would
+        otherwise spiral (each catch-up taking longer than the time it covers); beyond that the
+        emulation falls behind the wall clock and the lost time is counted in ``lost_s``.
         """
         period = period_s if period_s is not None else self.emulator.physics_period_s
         late = 0
@@ -103,6 +110,8 @@ class BusRunner:
                 stop.wait(remaining)
             elapsed_periods = 1 + max(0, int((clock() - due) / period))
             late += elapsed_periods - 1
-            self.service(elapsed_periods * period)
+            advance = min(elapsed_periods, MAX_CATCH_UP_PERIODS)
+            self.lost_s += (elapsed_periods - advance) * period
+            self.service(advance * period)
             due += elapsed_periods * period
         return late

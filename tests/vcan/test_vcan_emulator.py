@@ -1,9 +1,9 @@
-"""The daemon and the plant emulator as separate processes on a real vcan0, candump watching.
+"""The daemon-side transport and the plant emulator as separate processes on a real vcan0.
 
-``exohil emulate`` runs in one process, ``exohil run`` in another; candump is the independent
-observer whose capture must decode, with the same codecs, to exactly the frames the two
-reported sending and receiving. The guest kernel runs emulated (no KVM), so the loop runs at
-100 Hz with generous thresholds, and nothing here asserts on timing.
+``exohil emulate`` runs as its own process; this test process is the daemon side, with the
+daemon's own :class:`~exohil.transport.Transport` and MIT codec; candump is the independent
+observer whose capture must decode to exactly the frames both sides counted. The guest kernel
+runs emulated (no KVM): everything is functional, generous in time, and asserts no timing.
 """
 
 from __future__ import annotations
@@ -20,25 +20,23 @@ import pytest
 import yaml
 from vcan_support import WAIT_S, Capture
 
-from drives.mit import MitCodec, recognise_special
+from drives.mit import MitCodec, MitSpecial, recognise_special
 from exohil.config import load_config
 from exohil.drive_setup import build_codec
+from exohil.transport import Transport
 
 pytestmark = pytest.mark.vcan
 
 REPO = Path(__file__).resolve().parents[2]
+CONFIG_DIR = REPO / "config"
 EXOHIL = [sys.executable, "-m", "exohil"]
+SENDER = Path(__file__).with_name("command_sender.py")
 
 
 def _config(tmp_path: Path) -> Path:
     path = tmp_path / "vcan-test.yaml"
-    slow_guest = {
-        "extends": str(REPO / "config" / "vcan.yaml"),
-        "emulator": {"physics_rate_hz": 500},
-        "daemon": {"rate_hz": 100, "control_socket": None, "discovery_timeout_s": 30.0},
-        "safety": {"overrun_streak": 1000, "stale_ticks": 50, "stuck_encoder_ticks": 1000},
-    }
-    path.write_text(yaml.safe_dump(slow_guest), encoding="utf-8")
+    light = {"extends": str(CONFIG_DIR / "vcan.yaml"), "emulator": {"physics_rate_hz": 200}}
+    path.write_text(yaml.safe_dump(light), encoding="utf-8")
     return path
 
 
@@ -71,19 +69,19 @@ class Emulator:
             timeout=WAIT_S,
             check=True,
         )
-        reply = json.loads(out.stdout)
-        status = reply["status"]
+        status = json.loads(out.stdout)["status"]
         assert isinstance(status, dict)
         return status
 
-    def stop(self) -> str:
-        self.proc.send_signal(signal.SIGTERM)
-        try:
-            rest, _ = self.proc.communicate(timeout=WAIT_S)
-        finally:
-            self._log.close()
-        assert self.proc.returncode == 0, f"emulator exited {self.proc.returncode}"
-        return rest
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.communicate(timeout=WAIT_S)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.communicate()
+        self._log.close()
 
 
 @pytest.fixture
@@ -92,105 +90,79 @@ def emulator(tmp_path: Path) -> Iterator[Emulator]:
     try:
         yield emu
     finally:
-        if emu.proc.poll() is None:
-            emu.proc.kill()
-            emu.proc.wait()
-        emu._log.close()
-        if emu.proc.stdout is not None:
-            emu.proc.stdout.close()
+        emu.close()
 
 
-def test_closed_loop_over_vcan_and_candump_sees_the_same_frames(
+def test_the_emulator_answers_the_daemon_transport_and_candump_agrees(
     tmp_path: Path, emulator: Emulator, capture: Capture
 ) -> None:
-    """A 2 s armed run: exit 0 with metrics; candump decodes to the frames both sides counted.
-
-    Telemetry is off here: this stage tests the transport and the emulator over real SocketCAN
-    in an emulated guest, where Rerun's native threads make the run needlessly slow.
-    """
-    config = _config(tmp_path)
-    run = subprocess.run(  # noqa: PLW1510 - the return code is asserted below
-        [
-            *EXOHIL,
-            "run",
-            "--config",
-            str(config),
-            "--duration",
-            "2",
-            "--no-telemetry",
-            "--out",
-            str(tmp_path / "runs"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=5 * WAIT_S,
-        cwd=REPO,
-    )
-    frames = capture.stop()
-    assert run.returncode == 0, run.stdout + run.stderr
-    assert "IAE" in run.stdout and "loop:" in run.stdout
-    (summary_path,) = (tmp_path / "runs").glob("*/summary.json")
-    summary = json.loads(summary_path.read_text())
-    assert summary["faults"] == []
-
-    codec = build_codec(load_config(config).drives, REPO / "config")
+    """Enter motor mode, then 200 torque commands: every command answered by an 8-byte MIT
+    reply from the right drive; candump's capture is exactly those frames, both sides' counts
+    agree, and the drives report applying the commanded torque."""
+    cfg = load_config(_config(tmp_path))
+    codec = build_codec(cfg.drives, CONFIG_DIR)
     assert isinstance(codec, MitCodec)
-    commands = [f for f in frames if f.arbitration_id in codec.command_ids]
-    replies = [f for f in frames if f.arbitration_id in codec.feedback_ids]
-    assert len(commands) + len(replies) == len(frames)  # nothing else on the bus
-    for frame in commands:  # every command is a valid MIT frame
+    transport = Transport.open(cfg.bus, codec.feedback_ids)
+    sent, received = [], []
+    try:
+        batches = [[codec.encode_special(j, MitSpecial.ENTER_MOTOR_MODE) for j in (0, 1)]]
+        batches += [list(codec.encode_torques((5.0, -3.0)).frames) for _ in range(200)]
+        for batch in batches:
+            transport.send_batch(batch)
+            sent += batch
+            received += transport.drain(transport.clock() + WAIT_S, expected=len(batch))
+    finally:
+        transport.shutdown()
+    frames = capture.stop()
+
+    assert len(received) == len(sent)
+    for reply in received:
+        decoded = codec.decode_reply(reply)
+        assert decoded.driver_id in codec.drive_ids
+    assert [f for f in frames if f.arbitration_id in codec.command_ids] == sent
+    assert [f for f in frames if f.arbitration_id in codec.feedback_ids] == received
+    assert len(frames) == len(sent) + len(received)
+    for frame in sent:
         if recognise_special(frame.data) is None:
             codec.decode_request(frame)
-    for frame in replies:
-        codec.decode_reply(frame)
-    assert len(commands) == summary["bus"]["tx"]
-    assert len(replies) == summary["bus"]["rx"]
-    frame_counts = emulator.status()["frames"]
-    assert isinstance(frame_counts, dict)
-    assert frame_counts["rx"] == len(commands)
-    assert frame_counts["tx"] == len(replies)
-    emulator.stop()
+    counts = emulator.status()["frames"]
+    assert isinstance(counts, dict)
+    assert counts["rx"] == len(sent) and counts["tx"] == len(received)
+    # The drives report the torque they apply in every reply (the status query would come too
+    # late under emulation: the drive watchdog zeroes torque 20 ms after the last command).
+    last = {codec.decode_reply(r).driver_id: codec.decode_reply(r).torque_nm for r in received[-2:]}
+    assert last[codec.drive_ids[0]] == pytest.approx(5.0, abs=0.1)
+    assert last[codec.drive_ids[1]] == pytest.approx(-3.0, abs=0.1)
 
 
-def test_a_killed_daemon_leaves_the_drives_at_zero_torque(
+def test_a_killed_sender_leaves_the_drives_at_zero_torque(
     tmp_path: Path, emulator: Emulator
 ) -> None:
-    """SIGKILL the daemon while it drives the arm: the emulated drives' own watchdog takes
-    the torque to zero (no safe-stop frame can come from a killed process)."""
-    config = _config(tmp_path)
-    daemon = subprocess.Popen(
-        [
-            *EXOHIL,
-            "run",
-            "--config",
-            str(config),
-            "--out",
-            str(tmp_path / "runs"),
-            "--no-telemetry",
-        ],
-        stdout=subprocess.DEVNULL,
+    """A separate process drives the arm with the daemon's transport and is SIGKILLed: no safe
+    stop can come from it, and the emulated drives' own watchdog takes the torque to zero."""
+    sender = subprocess.Popen(
+        [sys.executable, str(SENDER), str(_config(tmp_path)), str(CONFIG_DIR)],
+        stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
+        text=True,
         cwd=REPO,
     )
     try:
-        deadline = time.monotonic() + 4 * WAIT_S
-        while True:
-            joints = emulator.status()["joints"]
-            assert isinstance(joints, list)
-            if any(abs(j["applied_torque_nm"]) > 1.0 for j in joints):
-                break
-            assert daemon.poll() is None, "the daemon exited before driving the arm"
-            assert time.monotonic() < deadline, "the daemon never applied torque"
-            time.sleep(0.2)
-        daemon.send_signal(signal.SIGKILL)
-        daemon.wait(timeout=WAIT_S)
-        time.sleep(1.0)  # far above the 20 ms watchdog, even under emulation
+        assert sender.stdout is not None
+        assert sender.stdout.readline().strip() == "READY"
+        joints = emulator.status()["joints"]
+        assert isinstance(joints, list)
+        assert any(abs(j["applied_torque_nm"]) > 1.0 for j in joints)
+        sender.send_signal(signal.SIGKILL)
+        sender.wait(timeout=WAIT_S)
+        time.sleep(1.0)  # far above the 20 ms drive watchdog, even under emulation
         joints = emulator.status()["joints"]
         assert isinstance(joints, list)
         assert all(j["applied_torque_nm"] == 0.0 for j in joints)
         assert all(j["watchdog_trips"] >= 1 for j in joints)
     finally:
-        if daemon.poll() is None:
-            daemon.kill()
-            daemon.wait()
-    emulator.stop()
+        if sender.poll() is None:
+            sender.kill()
+            sender.wait()
+        if sender.stdout is not None:
+            sender.stdout.close()

@@ -13,7 +13,6 @@ supervisor have the last word on torque, follow the mode table, and pick the fra
 mode sends. Every path into FAULT ends in the session's safe frames, then disable.
 """
 
-import contextlib
 import math
 import threading
 from collections import deque
@@ -134,6 +133,12 @@ class DaemonCore:
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     @property
+    def _fresh_ticks(self) -> int:
+        """Feedback at most this many ticks old counts as fresh for arm and reset (half the
+        stale-feedback limit: recent, yet tolerant of a drive that answers a tick late)."""
+        return max(1, self.safety.stale_ticks // 2)
+
+    @property
     def dt_s(self) -> float:
         """Control period, s."""
         return 1.0 / self.daemon.rate_hz
@@ -187,7 +192,7 @@ class DaemonCore:
         problems = []
         for j, (fb, lim) in enumerate(zip(self._feedback, self.safety.joints, strict=True)):
             lo, hi = lim.position_soft_rad
-            if not self._answered[j] or self._age[j] > 1:
+            if not self._answered[j] or self._age[j] > self._fresh_ticks:
                 problems.append(f"joint {j + 1}: no fresh feedback")
             elif not lo <= fb.position_rad <= hi:
                 problems.append(f"joint {j + 1}: q = {fb.position_rad:.3f} rad outside soft limits")
@@ -199,7 +204,7 @@ class DaemonCore:
         problems = []
         for j, (fb, lim) in enumerate(zip(self._feedback, self.safety.joints, strict=True)):
             lo, hi = lim.position_hard_rad
-            if self._age[j] > 1:
+            if self._age[j] > self._fresh_ticks:
                 problems.append(f"joint {j + 1}: no fresh feedback")
             if fb.fault_code != 0:
                 problems.append(f"joint {j + 1}: drive still reports fault code {fb.fault_code}")
@@ -313,8 +318,12 @@ class DaemonCore:
         if self.mode is Mode.DISCOVERING:
             return self._discover(tick, t_s)
         if self.mode is Mode.READY and self.daemon.auto_arm and not self.armed_once:
-            with contextlib.suppress(_RefusedError):
+            try:
                 override = self._arm(tick, t_s, "auto-arm")
+            except _RefusedError as exc:
+                waited = t_s - self._mode_since_s
+                if self.run_duration_s is not None and waited > self.daemon.discovery_timeout_s:
+                    raise DiscoveryError(f"could not arm within {waited:.1f} s: {exc}") from exc
 
         ref: RefSample | None = None
         out: ControlOutput | None = None

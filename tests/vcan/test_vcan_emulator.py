@@ -166,3 +166,52 @@ def test_a_killed_sender_leaves_the_drives_at_zero_torque(
             sender.wait()
         if sender.stdout is not None:
             sender.stdout.close()
+
+
+def test_exohil_run_against_exohil_emulate(
+    tmp_path: Path, emulator: Emulator, capture: Capture
+) -> None:
+    """`exohil run` (the daemon process, 100 Hz for the emulated guest, telemetry off) against
+    `exohil emulate`: it arms, runs 2 s, stops with no fault, prints metrics and loop
+    statistics; candump's frame counts equal the daemon's own."""
+    config = tmp_path / "vcan-run.yaml"
+    config.write_text(
+        yaml.safe_dump(
+            {
+                "extends": str(_config(tmp_path)),
+                "daemon": {"rate_hz": 100, "control_socket": None, "discovery_timeout_s": 60.0},
+                "safety": {"overrun_streak": 1000, "stale_ticks": 50, "stuck_encoder_ticks": 1000},
+            }
+        ),
+        encoding="utf-8",
+    )
+    runs = tmp_path / "runs"
+    run = subprocess.run(
+        [
+            *EXOHIL,
+            "run",
+            "--config",
+            str(config),
+            "--duration",
+            "2",
+            "--out",
+            str(runs),
+            "--no-telemetry",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=5 * WAIT_S,
+        cwd=REPO,
+        check=False,
+    )
+    frames = capture.stop()
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "IAE" in run.stdout and "loop:" in run.stdout
+    (summary_path,) = runs.glob("*/summary.json")
+    summary = json.loads(summary_path.read_text())
+    assert summary["faults"] == []
+    codec = build_codec(load_config(config).drives, CONFIG_DIR)
+    commands = [f for f in frames if f.arbitration_id in codec.command_ids]
+    replies = [f for f in frames if f.arbitration_id in codec.feedback_ids]
+    assert len(commands) == summary["bus"]["tx"]
+    assert len(replies) == summary["bus"]["rx"]

@@ -356,7 +356,13 @@ def build_parser() -> argparse.ArgumentParser:
     configs = default_config_dir()
     parser = argparse.ArgumentParser(prog="exohil", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"exohil {__version__}")
-    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="debug logging (-v: exohil's own; -vv: also python-can's, a line per frame)",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     check = sub.add_parser("check", help="validate a config file and print it resolved")
@@ -464,6 +470,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
+    if args.verbose == 1:
+        logging.getLogger("can").setLevel(logging.INFO)
     if getattr(args, "duration", None) is not None and not args.duration > 0:
         parser.error("--duration must be > 0")
     try:

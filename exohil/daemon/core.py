@@ -417,19 +417,20 @@ class DaemonCore:
 
     def finished(self, t_s: float) -> bool:
         """The loop may end: a timed run or an exit request has stopped normally, or faulted
-        and the safe stop has settled.
+        (armed or not: a timed run that faults before it could arm must end too) and the safe
+        stop has settled.
 
         Without a run duration or exit request the daemon runs until told to stop (a fault
         stays latched and reported until an operator resets it).
         """
         if self.exit_requested and self.mode in (Mode.READY, Mode.DISCOVERING):
             return True
-        if (self.run_duration_s is None and not self.exit_requested) or not self.armed_once:
+        if self.run_duration_s is None and not self.exit_requested:
             return False
-        if self.mode is Mode.READY:
-            return True
-        settle_s = self.daemon.fault_damping_s + 2.0 * self.dt_s
-        return self.mode is Mode.FAULT and t_s - self._mode_since_s >= settle_s
+        if self.mode is Mode.FAULT:
+            settle_s = self.daemon.fault_damping_s + 2.0 * self.dt_s
+            return t_s - self._mode_since_s >= settle_s
+        return self.armed_once and self.mode is Mode.READY
 
     def shutdown(self, tick: int, t_s: float, reason: str) -> tuple[CanFrame, ...]:
         """Enter STOPPED; return the disable frames to send last."""

@@ -24,6 +24,7 @@ from exohil.daemon.ctl import handle
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.realtime import apply_realtime
 from exohil.daemon.recorder import TraceRecorder
+from exohil.daemon.runlog import RunLog
 from exohil.errors import ExohilError
 from exohil.jsonline import JsonLineServer
 from exohil.metrics import compute_metrics
@@ -71,15 +72,15 @@ def run_daemon(
     for line in apply_realtime(cfg.daemon.realtime):
         log.info("real-time: %s", line)
     recorder = TraceRecorder()
-    if live is None:
-        daemon.loop.on_tick = lambda loop: recorder.record(loop.core)
-    else:
+    run_log = RunLog()
 
-        def on_tick(loop: ControlLoop) -> None:
-            recorder.record(loop.core)
+    def on_tick(loop: ControlLoop) -> None:
+        recorder.record(loop.core)
+        run_log(loop)
+        if live is not None:
             live.on_tick(loop)
 
-        daemon.loop.on_tick = on_tick
+    daemon.loop.on_tick = on_tick
     server = None
     if cfg.daemon.control_socket is not None:
         server = JsonLineServer(

@@ -99,3 +99,19 @@ def test_arm_is_refused_while_faulted_and_reset_needs_health(
     rig.run_more(20)
     assert arm.result(timeout=0) == "armed"
     assert core.mode is Mode.ARMED
+
+
+def test_a_timed_run_that_faults_before_arming_ends(rig_factory: Callable[..., Rig]) -> None:
+    """A drive fault while the daemon waits to arm (auto-arm off): the timed run still ends once
+    the safe stop has settled, with the fault latched — it does not poll forever."""
+    rig = rig_factory({"daemon": {"auto_arm": False}}, duration_s=2.0)
+    rig.actions[20] = lambda r: r.emulator.set_drive_fault(0, DriveFault.OVER_TEMPERATURE)
+    rig.run(max_ticks=5000)
+    core = rig.daemon.core
+    assert not core.armed_once
+    assert [f.kind for f in core.faults] == [FaultKind.DRIVE_FAULT]
+    fault_change = next(c for c in core.changes if c.new is Mode.FAULT)
+    settle_ticks = round((core.daemon.fault_damping_s + 2 * core.dt_s) * core.daemon.rate_hz)
+    assert rig.loop.tick_index - fault_change.tick <= settle_ticks + 1
+    assert core.mode is Mode.STOPPED
+    assert all(rec.commands == {} or rig.is_safe(rec) for rec in rig.ticks)

@@ -24,6 +24,10 @@ emulator:
     torque_limit_nm: 65
     current_loop_time_constant_s: 0.0003
     command_timeout_s: 0.02          # drive-side watchdog: zero torque 20 ms after the last command
+    # `exohil emulate` runs on its own, before and between daemon runs: without brakes the undriven
+    # arm would swing under gravity all that time (and be far outside the limits when a daemon
+    # starts). Brakes hold it while the drives are not in motor mode, as on most exoskeletons.
+    holding_brake: true
 daemon:
   rate_hz: 1000
   in_process_emulator: false   # the emulator runs as its own process: exohil emulate

@@ -23,7 +23,10 @@ from exohil.arm_model import (
     LinkParams,
     PayloadParams,
     compile_arm,
+    coriolis_vector,
     forward_dynamics,
+    gravity_vector,
+    mass_matrix,
 )
 from exohil.config_loader import check_all_non_negative, check_non_negative, check_positive
 from exohil.signals import CompiledSignal, JointSignals, compile_signal, evaluate
@@ -187,15 +190,45 @@ def net_torque(p: CompiledPlant, t_s: float, state: PlantState, tau: Pair) -> Pa
     return f1, f2
 
 
-def derivative(p: CompiledPlant, t_s: float, state: PlantState, tau: Pair) -> PlantState:
-    """State derivative (q̇, q̈) of the plant."""
+_FREE = (False, False)
+
+
+def derivative(
+    p: CompiledPlant,
+    t_s: float,
+    state: PlantState,
+    tau: Pair,
+    locked: tuple[bool, bool] = _FREE,
+) -> PlantState:
+    """State derivative (q̇, q̈) of the plant.
+
+    ``locked`` joints are held still by a brake (their velocity in ``state`` must be 0): a
+    locked joint has q̇ = q̈ = 0, the other follows its own row of eq. 42 with that joint's
+    acceleration zero (the brake takes whatever the locked row needs).
+    """
     f1, f2 = net_torque(p, t_s, state, tau)
-    a1, a2 = forward_dynamics(p.arm, state[0], state[1], state[2], state[3], f1, f2)
-    return PlantState(state[2], state[3], a1, a2)
+    if not (locked[0] or locked[1]):
+        a1, a2 = forward_dynamics(p.arm, state[0], state[1], state[2], state[3], f1, f2)
+        return PlantState(state[2], state[3], a1, a2)
+    if locked[0] and locked[1]:
+        return PlantState(0.0, 0.0, 0.0, 0.0)
+    q1, q2, w1, w2 = state
+    m11, _, m22 = mass_matrix(p.arm, q2)
+    h1, h2 = coriolis_vector(p.arm, q2, w1, w2)
+    g1, g2 = gravity_vector(p.arm, q1, q2)
+    if locked[0]:
+        return PlantState(0.0, w2, 0.0, (f2 - h2 - g2) / m22)
+    return PlantState(w1, 0.0, (f1 - h1 - g1) / m11, 0.0)
 
 
 def rk4_advance(
-    p: CompiledPlant, t_s: float, state: PlantState, tau: Pair, dt_s: float, substeps: int
+    p: CompiledPlant,
+    t_s: float,
+    state: PlantState,
+    tau: Pair,
+    dt_s: float,
+    substeps: int,
+    locked: tuple[bool, bool] = _FREE,
 ) -> PlantState:
     """Advance the plant by one control period ``dt_s`` under zero-order-hold torque ``tau``.
 
@@ -206,6 +239,7 @@ def rk4_advance(
         tau: Commanded joint torques, held over the period, N·m.
         dt_s: Control period, s.
         substeps: Number of classic RK4 steps the period is split into (≥ 1).
+        locked: Joints held by a brake (see :func:`derivative`).
 
     Returns:
         The state at ``t_s + dt_s``. Non-finite values are returned as they are; the caller
@@ -215,10 +249,10 @@ def rk4_advance(
     x = state
     t = t_s
     for _ in range(substeps):
-        k1 = derivative(p, t, x, tau)
-        k2 = derivative(p, t + 0.5 * h, _axpy(x, 0.5 * h, k1), tau)
-        k3 = derivative(p, t + 0.5 * h, _axpy(x, 0.5 * h, k2), tau)
-        k4 = derivative(p, t + h, _axpy(x, h, k3), tau)
+        k1 = derivative(p, t, x, tau, locked)
+        k2 = derivative(p, t + 0.5 * h, _axpy(x, 0.5 * h, k1), tau, locked)
+        k3 = derivative(p, t + 0.5 * h, _axpy(x, 0.5 * h, k2), tau, locked)
+        k4 = derivative(p, t + h, _axpy(x, h, k3), tau, locked)
         x = PlantState(
             x[0] + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
             x[1] + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),

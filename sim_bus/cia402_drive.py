@@ -262,11 +262,15 @@ class Cia402EmulatedDrive:
 
     def torque_demand(self, t_s: float) -> float:
         """Target torque in OPERATION ENABLED (and not timed out), else 0, N·m."""
-        if not self.state.applies_torque or self.nmt is not NmtState.OPERATIONAL:
-            return 0.0
-        if self.hw.fault is not DriveFault.NONE:
-            return 0.0
-        return self.target_torque_nm
+        return self.target_torque_nm if self.power_stage_on() else 0.0
+
+    def power_stage_on(self) -> bool:
+        """In OPERATION ENABLED, NMT operational and not faulted."""
+        return (
+            self.state.applies_torque
+            and self.nmt is NmtState.OPERATIONAL
+            and self.hw.fault is DriveFault.NONE
+        )
 
     def on_fault(self, t_s: float, fault: DriveFault) -> list[CanFrame]:
         """Raise a drive fault (FAULT + EMCY) or clear its condition (a reset is still needed)."""

@@ -34,6 +34,11 @@ class DrivePhysicsParams:
         current_loop_time_constant_s: First-order lag of the torque loop (0: instantaneous).
         command_timeout_s: Drive-side watchdog: torque → 0 when no command arrived within this
             time; None disables it (not recommended).
+        holding_brake: The joint has a holding brake, engaged whenever the drive's power stage
+            is off (MIT: outside motor mode; CiA 402: any state but Operation enabled; and in a
+            drive fault) and released while it applies torque. Modelled as ideal: engaging
+            stops the joint at once and holds it against any load. Without one, an undriven
+            arm swings freely under gravity (the emulator has no end stops).
     """
 
     encoder_counts_per_rev: int = 147456
@@ -43,6 +48,7 @@ class DrivePhysicsParams:
     torque_limit_nm: float = 50.0
     current_loop_time_constant_s: float = 0.0003
     command_timeout_s: float | None = 0.02
+    holding_brake: bool = False
 
     def __post_init__(self) -> None:
         if self.encoder_counts_per_rev < 4:

@@ -56,6 +56,10 @@ class EmulatedDrive(Protocol):
         """Torque asked of the current loop at ``t_s``, N·m."""
         ...
 
+    def power_stage_on(self) -> bool:
+        """True while the drive may apply torque (a holding brake is released)."""
+        ...
+
     def on_fault(self, t_s: float, fault: DriveFault) -> list[CanFrame]:
         """Enter or clear a drive fault; return frames announcing it (EMCY)."""
         ...
@@ -195,7 +199,15 @@ class PlantEmulator:
         self._bus_faults(t, h)
         torques = [d.hw.actuator.step(d.torque_demand(t), h) for d in self.drives]
         tau = (torques[0], torques[1] if len(torques) > 1 else 0.0)
-        self.state = rk4_advance(self.plant, t, self.state, tau, h, 1)
+        braked = self._braked()
+        if braked[0] or braked[1]:
+            # An ideal brake: an engaging one stops its joint at once, then holds it.
+            x = self.state
+            self.state = x._replace(
+                w1_rad_s=0.0 if braked[0] else x.w1_rad_s,
+                w2_rad_s=0.0 if braked[1] else x.w2_rad_s,
+            )
+        self.state = rk4_advance(self.plant, t, self.state, tau, h, 1, braked)
         if not is_finite(self.state):
             raise SimulationError(f"emulated plant state became non-finite at t = {t + h:.4f} s")
         x = self.state
@@ -204,6 +216,11 @@ class PlantEmulator:
         ):
             drive.hw.sensor.update(q, w, h)
         self.now_s = t + h
+
+    def _braked(self) -> tuple[bool, bool]:
+        """Per joint: held by its engaged holding brake (see ``holding_brake``)."""
+        held = [d.hw.params.holding_brake and not d.power_stage_on() for d in self.drives]
+        return (held[0], held[1] if len(held) > 1 else False)
 
     def _bus_faults(self, t: float, h: float) -> None:
         if (

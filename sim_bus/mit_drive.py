@@ -106,6 +106,10 @@ class MitEmulatedDrive:
             + c.kd_nm_s_per_rad * (c.velocity_rad_s - velocity)
         )
 
+    def power_stage_on(self) -> bool:
+        """In motor mode and not faulted."""
+        return self.motor_mode and self.hw.fault is DriveFault.NONE
+
     def on_fault(self, t_s: float, fault: DriveFault) -> list[CanFrame]:
         """Enter (or clear) a drive fault: a fault drops out of motor mode."""
         self.hw.fault = fault

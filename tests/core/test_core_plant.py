@@ -8,7 +8,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from exohil.arm_model import ArmParams, compile_arm, kinetic_energy_j, potential_energy_j
+from exohil.arm_model import (
+    ArmParams,
+    compile_arm,
+    coriolis_vector,
+    gravity_vector,
+    kinetic_energy_j,
+    mass_matrix,
+    potential_energy_j,
+)
 from exohil.plant import (
     CompiledPlant,
     FrictionParams,
@@ -16,6 +24,7 @@ from exohil.plant import (
     PlantParams,
     PlantState,
     compile_plant,
+    derivative,
     net_torque,
     rk4_advance,
 )
@@ -196,3 +205,19 @@ def test_mass_mismatch_reaches_the_true_plant() -> None:
     assert plant.arm.p3 == pytest.approx(1.1 * c0.p3)
     assert plant.arm.j2 == pytest.approx(c0.j2)
     assert plant.arm.p1 == pytest.approx(1.1 * (0.4 + 1.2) * 1.0**2 + 5.0)
+
+
+def test_a_locked_joint_holds_and_the_free_one_follows_its_own_row() -> None:
+    """Joint 1 braked: q̈1 = 0 and q̈2 = (f2 − h2 − g2)/M22 (eq. 42 with q̈1 = 0)."""
+    p = _free_plant(ArmParams(), friction=FrictionParams(coulomb_nm=(0.5, 0.3)))
+    state = PlantState(0.4, 0.9, 0.0, 0.7)
+    d = derivative(p, 0.0, state, (3.0, 2.0), (True, False))
+    _, f2 = net_torque(p, 0.0, state, (3.0, 2.0))
+    _, _, m22 = mass_matrix(p.arm, state.q2_rad)
+    _, h2 = coriolis_vector(p.arm, state.q2_rad, 0.0, state.w2_rad_s)
+    _, g2 = gravity_vector(p.arm, state.q1_rad, state.q2_rad)
+    assert (d.q1_rad, d.w1_rad_s) == (0.0, 0.0)
+    assert d.q2_rad == state.w2_rad_s
+    assert d.w2_rad_s == pytest.approx((f2 - h2 - g2) / m22, rel=1e-12)
+    both = rk4_advance(p, 0.0, state._replace(w2_rad_s=0.0), (3.0, 2.0), 0.01, 2, (True, True))
+    assert both == state._replace(w2_rad_s=0.0)

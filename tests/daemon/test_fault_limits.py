@@ -137,7 +137,14 @@ def test_velocity_limit_trips_on_the_initial_transient(rig_factory: Callable[...
     def too_fast(joint: int) -> Callable[[TickFrames], bool]:
         return lambda rec: joint in (r := replies(rig, rec)) and abs(r[joint].velocity_rad_s) > 0.3
 
-    seen = {j: first_tick(rig, 0, too_fast(j)) for j in (0, 1)}
+    # After the safe stop the brakes hold the arm: the joint that did not trip may never show it.
+    records = sorted(bus_records(rig).items())
+    seen = {
+        j: next(tick for tick, rec in records if tick > 0 and too_fast(j)(rec))
+        for j in (0, 1)
+        if any(too_fast(j)(rec) for _, rec in records)
+    }
+    assert seen, "no reply on the bus ever showed |q̇| above the limit"
     joint = min(seen, key=lambda j: (seen[j], j))
     fault = assert_detected(rig, FaultKind.VELOCITY_LIMIT, seen[joint], joint=joint + 1)
     assert_torque_within_limits(rig)

@@ -265,3 +265,45 @@ def test_watchdog_disabled_holds_the_last_command(tmp_path: Path) -> None:
     emulator.advance(0.2)
     assert emulator.applied_torques_nm()[0] == torque
     assert emulator.drives[0].hw.watchdog_trips == 0
+
+
+# -- holding brake ------------------------------------------------------------------------
+
+
+def _braked_emulator(tmp_path: Path, brake: bool) -> tuple[PlantEmulator, MitCodec]:
+    cfg, codec = load_rig_config(tmp_path, {"drive": {"holding_brake": brake}})
+    sc = cfg.scenario
+    emulator = build_emulator(
+        codec, cfg.emulator, cfg.arm, cfg.plant, sc.initial_position_rad, (0.0, 0.0)
+    )
+    return emulator, codec
+
+
+def test_without_a_brake_an_undriven_arm_falls_under_gravity(tmp_path: Path) -> None:
+    emulator, _ = _braked_emulator(tmp_path, brake=False)
+    start = emulator.state
+    emulator.advance(0.5)
+    assert abs(emulator.state.q1_rad - start.q1_rad) > 0.05
+
+
+def test_a_holding_brake_holds_the_arm_until_its_drive_is_enabled(tmp_path: Path) -> None:
+    """Both brakes engaged (no motor mode): the pose is held exactly. Joint 1's drive enters
+    motor mode: joint 1 moves (gravity, zero torque) while joint 2 stays held. Leaving motor
+    mode engages the brake again: joint 1 stops at once and stays where it is."""
+    emulator, codec = _braked_emulator(tmp_path, brake=True)
+    start = emulator.state
+    emulator.advance(2.0)
+    assert emulator.state == start
+    emulator.receive(codec.encode_special(0, MitSpecial.ENTER_MOTOR_MODE))
+    for _ in range(300):
+        _command(emulator, codec, 0.0)
+        emulator.advance(TICK_S)
+    moved = emulator.state
+    assert abs(moved.q1_rad - start.q1_rad) > 0.01 and moved.w1_rad_s != 0.0
+    assert (moved.q2_rad, moved.w2_rad_s) == (start.q2_rad, 0.0)
+    emulator.receive(codec.encode_special(0, MitSpecial.EXIT_MOTOR_MODE))
+    emulator.advance(PHYSICS_DT_S)
+    stopped = emulator.state
+    assert stopped.w1_rad_s == 0.0
+    emulator.advance(1.0)
+    assert emulator.state == stopped

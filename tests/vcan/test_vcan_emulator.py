@@ -35,7 +35,13 @@ SENDER = Path(__file__).with_name("command_sender.py")
 
 def _config(tmp_path: Path) -> Path:
     path = tmp_path / "vcan-test.yaml"
-    light = {"extends": str(CONFIG_DIR / "vcan.yaml"), "emulator": {"physics_rate_hz": 200}}
+    # Light for the emulated guest: physics at 200 Hz, and a 100 ms drive watchdog — a 100 Hz
+    # sender there sometimes takes over 20 ms per loop, which would trip the shipped 20 ms one
+    # while it is alive (the 20 ms target is asserted in lockstep, tests/daemon).
+    light = {
+        "extends": str(CONFIG_DIR / "vcan.yaml"),
+        "emulator": {"physics_rate_hz": 200, "drive": {"command_timeout_s": 0.1}},
+    }
     path.write_text(yaml.safe_dump(light), encoding="utf-8")
     return path
 
@@ -155,7 +161,7 @@ def test_a_killed_sender_leaves_the_drives_at_zero_torque(
         assert any(abs(j["applied_torque_nm"]) > 1.0 for j in joints)
         sender.send_signal(signal.SIGKILL)
         sender.wait(timeout=WAIT_S)
-        time.sleep(1.0)  # far above the 20 ms drive watchdog, even under emulation
+        time.sleep(1.0)  # far above the 100 ms drive watchdog, even under emulation
         joints = emulator.status()["joints"]
         assert isinstance(joints, list)
         assert all(j["applied_torque_nm"] == 0.0 for j in joints)
@@ -166,3 +172,60 @@ def test_a_killed_sender_leaves_the_drives_at_zero_torque(
             sender.wait()
         if sender.stdout is not None:
             sender.stdout.close()
+
+
+def test_exohil_run_against_exohil_emulate(
+    tmp_path: Path, emulator: Emulator, capture: Capture
+) -> None:
+    """`exohil run` (the daemon process, 100 Hz for the emulated guest, telemetry off) against
+    `exohil emulate`, started well before it (its brakes hold the arm meanwhile): it arms, runs
+    2 s, tracks, stops with no fault, prints metrics and loop statistics; candump agrees with
+    the daemon's frame counts."""
+    config = tmp_path / "vcan-run.yaml"
+    config.write_text(
+        yaml.safe_dump(
+            {
+                "extends": str(_config(tmp_path)),
+                "daemon": {"rate_hz": 100, "control_socket": None, "discovery_timeout_s": 60.0},
+                "safety": {"overrun_streak": 1000, "stale_ticks": 50, "stuck_encoder_ticks": 1000},
+            }
+        ),
+        encoding="utf-8",
+    )
+    runs = tmp_path / "runs"
+    run = subprocess.run(
+        [
+            *EXOHIL,
+            "run",
+            "--config",
+            str(config),
+            "--duration",
+            "2",
+            "--out",
+            str(runs),
+            "--no-telemetry",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=5 * WAIT_S,
+        cwd=REPO,
+        check=False,
+    )
+    frames = capture.stop()
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "IAE" in run.stdout and "loop:" in run.stdout
+    (summary_path,) = runs.glob("*/summary.json")
+    summary = json.loads(summary_path.read_text())
+    assert summary["faults"] == []
+    assert summary["mode"] == "stopped"
+    iae = [j["iae"] for j in summary["metrics"]["joints"]]
+    assert all(0.0 < v < 1.0 for v in iae), iae  # 0.64 / 0.55 rad·s measured in the guest
+    codec = build_codec(load_config(config).drives, CONFIG_DIR)
+    commands = [f for f in frames if f.arbitration_id in codec.command_ids]
+    replies = [f for f in frames if f.arbitration_id in codec.feedback_ids]
+    # Every frame the daemon sent is on the bus. The emulator answers each command once; the
+    # daemon counts the replies it drained, so the few answering its last frames (disable, after
+    # its final drain) are on the bus but not in its count.
+    assert len(commands) == summary["bus"]["tx"]
+    assert summary["bus"]["rx"] <= len(replies) <= len(commands)
+    assert summary["bus"]["rx"] >= 0.9 * len(commands)

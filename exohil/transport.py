@@ -13,6 +13,7 @@ babbling node). On python-can's ``virtual`` bus every foreign frame is counted.
 """
 
 import logging
+import queue
 import time
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import can
+from can.interfaces.virtual import VirtualBus
 
 from drives.errors import FrameError
 from drives.frame import CanFrame
@@ -79,6 +81,51 @@ def from_message(msg: can.Message) -> CanFrame:
     return CanFrame(msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_fd)
 
 
+class InProcessBus(VirtualBus):
+    """python-can's ``virtual`` bus, with a cheaper copy per receiver.
+
+    ``VirtualBus.send`` gives every receiver its own copy of the message through
+    ``copy.deepcopy`` (~8 µs a frame here, most of a tick's transport time); this builds the
+    same copy with the ``Message`` constructor (~1 µs). Everything else — channels, queues,
+    timestamps, ``receive_own_messages`` — is python-can's, and instances share channels with
+    plain ``virtual`` buses (tests' taps, tools), which receive identical messages.
+    """
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Put a copy of ``msg`` into every other receiver's queue (python-can's semantics).
+
+        Raises:
+            can.CanOperationError: the bus is closed, or a bounded receive queue was full.
+        """
+        self._check_if_open()
+        timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        all_sent = True
+        for bus_queue in self.channel:
+            own = bus_queue is self.queue
+            if own and not self.receive_own_messages:
+                continue
+            copy = can.Message(
+                timestamp=timestamp,
+                arbitration_id=msg.arbitration_id,
+                is_extended_id=msg.is_extended_id,
+                is_remote_frame=msg.is_remote_frame,
+                is_error_frame=msg.is_error_frame,
+                channel=self.channel_id,
+                dlc=msg.dlc,
+                data=bytearray(msg.data),
+                is_fd=msg.is_fd,
+                is_rx=not own,
+                bitrate_switch=msg.bitrate_switch,
+                error_state_indicator=msg.error_state_indicator,
+            )
+            try:
+                bus_queue.put(copy, block=True, timeout=timeout)
+            except queue.Full:
+                all_sent = False
+        if not all_sent:
+            raise can.CanOperationError("Could not send message to one or more recipients")
+
+
 def open_bus(params: BusParams, ids: Iterable[int]) -> can.BusABC:
     """Open the python-can bus ``params`` describes, filtered to ``ids`` (if configured).
 
@@ -97,15 +144,22 @@ def open_bus(params: BusParams, ids: Iterable[int]) -> can.BusABC:
             for i in wanted
         ]
     try:
-        bus = can.Bus(
-            interface=params.interface,
-            channel=params.channel,
-            bitrate=params.bitrate_bps,
-            fd=params.fd,
-            receive_own_messages=params.receive_own_messages,
-            can_filters=filters,
-            ignore_config=True,
-        )
+        if params.interface == "virtual":
+            bus: can.BusABC = InProcessBus(
+                channel=params.channel,
+                receive_own_messages=params.receive_own_messages,
+                can_filters=filters,
+            )
+        else:
+            bus = can.Bus(
+                interface=params.interface,
+                channel=params.channel,
+                bitrate=params.bitrate_bps,
+                fd=params.fd,
+                receive_own_messages=params.receive_own_messages,
+                can_filters=filters,
+                ignore_config=True,
+            )
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         raise TransportError(
             f"cannot open CAN bus interface={params.interface!r} channel={params.channel!r}: {exc}"

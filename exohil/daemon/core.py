@@ -19,6 +19,7 @@ from collections import deque
 from collections.abc import Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from drives.codec import JointFeedback, collect_feedback
 from drives.frame import CanFrame
@@ -67,8 +68,7 @@ class ModeChange:
     reason: str
 
 
-@dataclass(frozen=True, slots=True)
-class TickRecord:
+class TickRecord(NamedTuple):
     """What one tick saw and did (for statistics, telemetry and tests)."""
 
     tick: int
@@ -131,6 +131,8 @@ class DaemonCore:
     _start_s: float = 0.0
     _requests: deque[tuple[Event, Future[str]]] = field(default_factory=deque)
     _lock: threading.Lock = field(default_factory=threading.Lock)
+    _dt_s: float = field(init=False, default=0.0)
+    _adaptive: bool = field(init=False, default=False)
 
     @property
     def _fresh_ticks(self) -> int:
@@ -138,10 +140,14 @@ class DaemonCore:
         stale-feedback limit: recent, yet tolerant of a drive that answers a tick late)."""
         return max(1, self.safety.stale_ticks // 2)
 
+    def __post_init__(self) -> None:
+        self._dt_s = 1.0 / self.daemon.rate_hz
+        self._adaptive = self.controller.name == "antsmc"
+
     @property
     def dt_s(self) -> float:
         """Control period, s."""
-        return 1.0 / self.daemon.rate_hz
+        return self._dt_s
 
     # -- operator ----------------------------------------------------------------------
 
@@ -294,48 +300,68 @@ class DaemonCore:
         Raises:
             DiscoveryError: a drive did not answer within the discovery timeout.
         """
-        self.counters.ticks += 1
-        self.session.observe(received)
-        batch = collect_feedback(self.session.codec, received, self._feedback)
-        fb = (batch.joints[0], batch.joints[1])
-        self._feedback = fb
-        self._age = (0 if fb[0].fresh else self._age[0] + 1, 0 if fb[1].fresh else self._age[1] + 1)
-        self._answered = (self._answered[0] or fb[0].fresh, self._answered[1] or fb[1].fresh)
-        malformed = len(batch.errors) + foreign_frames
-        self.counters.decode_errors += len(batch.errors)
+        counters = self.counters
+        counters.ticks += 1
+        session = self.session
+        session.observe(received)
+        batch = collect_feedback(session.codec, received, self._feedback)
+        fb0, fb1 = batch.joints
+        fb = self._feedback = (fb0, fb1)
+        fresh0, fresh1 = fb0.fresh, fb1.fresh
+        age0, age1 = self._age
+        age = self._age = (0 if fresh0 else age0 + 1, 0 if fresh1 else age1 + 1)
+        if not (fresh0 and fresh1 and self._answered[0] and self._answered[1]):
+            self._answered = (self._answered[0] or fresh0, self._answered[1] or fresh1)
+        errors = batch.errors
+        if errors:
+            counters.decode_errors += len(errors)
 
         override: tuple[CanFrame, ...] | None = None
-        for event, future in self._take_requests():
-            try:
-                message, frames = self._handle(event, tick, t_s)
-            except _RefusedError as exc:
-                future.set_exception(exc.as_transition_error())
-                continue
-            if frames is not None:
-                override = frames
-            future.set_result(message)
+        if self._requests:  # unlocked peek: a request queued after it is taken next tick
+            for event, future in self._take_requests():
+                try:
+                    message, frames = self._handle(event, tick, t_s)
+                except _RefusedError as exc:
+                    future.set_exception(exc.as_transition_error())
+                    continue
+                if frames is not None:
+                    override = frames
+                future.set_result(message)
 
-        if self.mode is Mode.DISCOVERING:
+        mode = self.mode
+        if mode is Mode.DISCOVERING:
             return self._discover(tick, t_s)
-        if self.mode is Mode.READY and self.daemon.auto_arm and not self.armed_once:
+        if mode is Mode.READY and self.daemon.auto_arm and not self.armed_once:
             try:
                 override = self._arm(tick, t_s, "auto-arm")
             except _RefusedError as exc:
                 waited = t_s - self._mode_since_s
                 if self.run_duration_s is not None and waited > self.daemon.discovery_timeout_s:
                     raise DiscoveryError(f"could not arm within {waited:.1f} s: {exc}") from exc
+            mode = self.mode
 
+        dt_s = self._dt_s
+        position = (fb0.position_rad, fb1.position_rad)
+        velocity = (fb0.velocity_rad_s, fb1.velocity_rad_s)
+        enabled = mode in ENABLED_MODES
         ref: RefSample | None = None
         out: ControlOutput | None = None
         request = _ZERO2
-        if self.mode in ENABLED_MODES and override is None and self._active_reference is not None:
+        surface = _ZERO2
+        d_hat = None
+        reference_position = None
+        if enabled and override is None and self._active_reference is not None:
             t_ref = t_s - self._t_ref0_s
             ref = self._active_reference.sample(t_ref)
-            q = (fb[0].position_rad, fb[1].position_rad)
-            w = (fb[0].velocity_rad_s, fb[1].velocity_rad_s)
-            out, self._cstate = self.controller.step(t_ref, self.dt_s, q, w, ref, self._cstate)
+            out, self._cstate = self.controller.step(
+                t_ref, dt_s, position, velocity, ref, self._cstate
+            )
             request = out.torque_nm
-            if self.mode is Mode.STOPPING:
+            surface = out.surface
+            reference_position = (ref.q1_rad, ref.q2_rad)
+            if self._adaptive:
+                d_hat = out.d_hat
+            if mode is Mode.STOPPING:
                 ramp = self.daemon.stop_ramp_s
                 scale = max(0.0, 1.0 - (t_s - self._mode_since_s) / ramp) if ramp > 0 else 0.0
                 request = (request[0] * scale, request[1] * scale)
@@ -343,29 +369,28 @@ class DaemonCore:
             self.safety,
             self._supervisor,
             TickInput(
-                tick=tick,
-                dt_s=self.dt_s,
-                position_rad=(fb[0].position_rad, fb[1].position_rad),
-                velocity_rad_s=(fb[0].velocity_rad_s, fb[1].velocity_rad_s),
-                feedback_age_ticks=self._age,
-                drive_fault_codes=(fb[0].fault_code, fb[1].fault_code),
-                drive_enabled=(
-                    self.session.drive_enabled(0, fb[0]),
-                    self.session.drive_enabled(1, fb[1]),
-                ),
-                expect_enabled=self.mode in ENABLED_MODES,
-                reference_position_rad=(ref.q1_rad, ref.q2_rad) if ref else None,
-                torque_request_nm=request,
-                surface=out.surface if out else _ZERO2,
-                d_hat=out.d_hat if out and self.controller.name == "antsmc" else None,
-                overrun_streak=overrun_streak,
-                malformed_frames=malformed,
-                bus_errors=bus_errors,
+                tick,
+                dt_s,
+                position,
+                velocity,
+                age,
+                (fb0.fault_code, fb1.fault_code),
+                (session.drive_enabled(0, fb0), session.drive_enabled(1, fb1)),
+                enabled,
+                reference_position,
+                request,
+                surface,
+                d_hat,
+                overrun_streak,
+                len(errors) + foreign_frames,
+                bus_errors,
             ),
         )
-        self.counters.supervisor_clamps += len(decision.clamped)
-        self.counters.soft_limit_ticks += 1 if decision.soft_limited else 0
-        if decision.trips and self.mode is not Mode.STOPPED:
+        if decision.clamped:
+            counters.supervisor_clamps += len(decision.clamped)
+        if decision.soft_limited:
+            counters.soft_limit_ticks += 1
+        if decision.trips and mode is not Mode.STOPPED:
             self._latch(decision.trips, tick, t_s)
         frames = override if override is not None else self._frames_for_mode(tick, t_s, decision)
         self.last = TickRecord(tick, t_s, self.mode, fb, ref, out, decision, frames)

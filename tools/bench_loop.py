@@ -13,6 +13,9 @@ without the sleep and without the emulator, which is reported apart), overruns a
 ticks. Targets: compute ≤ 100 µs median; daemon p99 lateness within 1.5× the bare loop's.
 Timing on shared machines is noisy: compare the two within one run.
 
+3. where the compute goes: the same daemon in lockstep (simulated clock, no sleep, so caches
+   stay warm), timing the transport's send and drain and the core's tick separately.
+
 Usage: python tools/bench_loop.py [--seconds 30] [--config config/emulated.yaml]
 """
 
@@ -22,9 +25,11 @@ import statistics
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-from exohil.config import load_config
+from exohil.config import ExohilConfig, load_config
 from exohil.daemon.app import build_daemon
 from exohil.daemon.loop import sleep_until
 
@@ -55,11 +60,43 @@ def bare_loop(seconds: float, rate_hz: float) -> list[float]:
     return lateness
 
 
+def breakdown(cfg: ExohilConfig, config_dir: Path, ticks: int) -> dict[str, list[float]]:
+    """µs per tick of send, drain and core tick, in lockstep (no sleep: warm caches)."""
+    now = [0.0]
+
+    def wait(deadline: float, clock: object, stop: object) -> None:
+        now[0] = deadline
+
+    daemon = build_daemon(cfg, config_dir, None, lambda: now[0], wait)
+    times: dict[str, list[float]] = {"send": [], "drain": [], "core tick": []}
+
+    def timed(fn: Callable[..., Any], into: list[float]) -> Callable[..., Any]:
+        def call(*args: Any) -> Any:
+            start = time.perf_counter()
+            result = fn(*args)
+            into.append((time.perf_counter() - start) * 1e6)
+            return result
+
+        return call
+
+    transport, core = daemon.loop.transport, daemon.core
+    transport.send_batch = timed(transport.send_batch, times["send"])  # type: ignore[method-assign]
+    transport.drain = timed(transport.drain, times["drain"])  # type: ignore[method-assign]
+    core.tick = timed(core.tick, times["core tick"])  # type: ignore[method-assign]
+    daemon.start_drives()
+    try:
+        daemon.loop.run(max_ticks=ticks)
+    finally:
+        daemon.close()
+    return {name: data[len(data) // 10 :] for name, data in times.items()}  # after start-up
+
+
 def main() -> int:
     """Run both loops and print the comparison."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--config", type=Path, default=Path("config/emulated.yaml"))
+    parser.add_argument("--breakdown-ticks", type=int, default=5000)
     args = parser.parse_args()
     cfg = load_config(args.config)
     rate = cfg.daemon.rate_hz
@@ -88,6 +125,12 @@ def main() -> int:
     out(f"overruns {stats.overruns}, missed ticks {stats.missed_ticks}\n")
     faults = ", ".join(f"{f.kind.value} at tick {f.tick}" for f in core.faults) or "none"
     out(f"final mode {core.mode.value}; faults: {faults}\n")
+    parts = breakdown(cfg, args.config.parent, args.breakdown_ticks)
+    out(f"where the compute goes, lockstep ({args.breakdown_ticks} ticks, warm caches), median:\n")
+    for name, data in parts.items():
+        out(f"  {name:10s} {statistics.median(data):7.1f} µs\n")
+    total = sum(statistics.median(data) for data in parts.values())
+    out(f"  sum        {total:7.1f} µs (the real-time compute above includes cold caches)\n")
     return 0
 
 

@@ -134,8 +134,10 @@ class SafetyParams:
         ):
             if getattr(self, name) < 1:
                 raise ConfigError(name, "must be >= 1")
-        if self.malformed_per_window < 0 or self.bus_errors_allowed < 0:
-            raise ConfigError("malformed_per_window", "counts must be >= 0")
+        for name in ("malformed_per_window", "bus_errors_allowed"):
+            if getattr(self, name) < 0:
+                raise ConfigError(name, "must be >= 0")
+        check_positive("stuck_error_growth_rad", self.stuck_error_growth_rad)
         check_positive("jump_margin", self.jump_margin)
         check_positive("plausible_deceleration_rad_s2", self.plausible_deceleration_rad_s2)
         check_positive("stuck_stop_distance_rad", self.stuck_stop_distance_rad)
@@ -201,8 +203,8 @@ class SupervisorState(NamedTuple):
         frozen_error_rad: Smallest |e| since the position froze, per joint (the baseline the
             error must grow from: a reference passing the frozen reading first shrinks |e|).
         malformed_events: (tick, count) of recent ticks with malformed frames (usually empty).
-        feedback_age_ticks: The previous tick's feedback ages (a fresh sample after a gap of g
-            stale ticks may have moved g + 1 ticks' worth).
+        fresh_tick: Tick index of each joint's last fresh sample (a fresh sample may have moved
+            as far as the ticks elapsed since then allow: stale ticks and ticks the loop skipped).
         last_velocity_rad_s: The previous tick's reported velocity.
         previous_velocity_rad_s: The reported velocity two ticks ago.
         freeze_speed_rad_s: Speed when the position froze: the larger |reported velocity| of
@@ -217,7 +219,7 @@ class SupervisorState(NamedTuple):
     unchanged_ticks: tuple[int, int] = (0, 0)
     frozen_error_rad: Pair = (0.0, 0.0)
     malformed_events: tuple[tuple[int, int], ...] = ()
-    feedback_age_ticks: tuple[int, int] = (0, 0)
+    fresh_tick: tuple[int, int] = (0, 0)
     last_velocity_rad_s: Pair = (0.0, 0.0)
     previous_velocity_rad_s: Pair = (0.0, 0.0)
     freeze_speed_rad_s: Pair = (0.0, 0.0)
@@ -329,7 +331,7 @@ def check_encoder(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Tri
         return trips
     for j, lim in enumerate(p.joints):
         step = abs(t.position_rad[j] - s.last_position_rad[j])
-        gap = s.feedback_age_ticks[j] + 1 if t.feedback_age_ticks[j] == 0 else 1
+        gap = max(1, t.tick - s.fresh_tick[j]) if t.feedback_age_ticks[j] == 0 else 1
         allowed = lim.velocity_max_rad_s * t.dt_s * p.jump_margin * gap
         if math.isfinite(step) and step > allowed:
             trips.append(
@@ -367,7 +369,9 @@ def check_loop(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
                 f"{t.bus_errors} bus errors this tick (error frames, send failures)",
             )
         )
-    recent = t.malformed_frames + sum(n for _, n in s.malformed_events)
+    # Events are pruned for the next tick index, but the loop may skip indices it missed.
+    horizon = t.tick - p.malformed_window_ticks
+    recent = t.malformed_frames + sum(n for tick, n in s.malformed_events if tick > horizon)
     if recent > p.malformed_per_window:
         trips.append(
             Trip(
@@ -423,15 +427,17 @@ def _shape(
         tau = max(tau, 0.0) + lim.soft_stiffness_nm_per_rad * (lo - q)
         soft = True
     clamped = False
-    top = lim.torque_max_nm
-    if tau > top or tau < -top:
-        tau = math.copysign(top, tau)
-        clamped = True
     step = lim.torque_slew_nm_per_s * dt_s
     if tau > last + step:
         tau, clamped = last + step, True
     elif tau < last - step:
         tau, clamped = last - step, True
+    # The torque limit last: it holds even if ``last`` were outside it (with ``last`` inside,
+    # the order does not matter: both clamps intersect).
+    top = lim.torque_max_nm
+    if tau > top or tau < -top:
+        tau = math.copysign(top, tau)
+        clamped = True
     return tau, clamped, soft
 
 
@@ -487,13 +493,21 @@ def supervise(
     if t.malformed_frames:
         events = (*events, (t.tick, t.malformed_frames))
     position = t.position_rad
+    age0, age1 = t.feedback_age_ticks
+    if last is None:  # the first tick: the samples date from ``age`` ticks ago
+        fresh_tick = (t.tick - age0, t.tick - age1)
+    else:
+        fresh_tick = (
+            t.tick if age0 == 0 else s.fresh_tick[0],
+            t.tick if age1 == 0 else s.fresh_tick[1],
+        )
     new_state = SupervisorState(
         (torque[0], torque[1]),
         position if position[0] - position[0] == 0.0 and position[1] - position[1] == 0.0 else last,
         (u0, u1),
         (f0, f1),
         events,
-        t.feedback_age_ticks,
+        fresh_tick,
         w if w[0] - w[0] == 0.0 and w[1] - w[1] == 0.0 else lv,
         lv,
         (z0, z1),

@@ -1,0 +1,1026 @@
+"""The safety supervisor called directly: every check's trip, joint and threshold boundary,
+torque shaping (soft limits, clamp, slew), purity, and the validation of its parameters.
+
+The parameters below use powers of two (period 2⁻¹⁰ s, limits such as 8 rad/s and 1/64 rad)
+so that every product the supervisor compares with is exact and the boundaries can be probed
+bit for bit with ``math.nextafter``. Shoulder and elbow get different limits, so a check that
+reads the wrong joint's limits fails.
+"""
+
+import dataclasses
+import math
+from typing import Any
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from exohil.errors import ConfigError
+from exohil.safety import (
+    CHECKS,
+    Decision,
+    FaultKind,
+    JointLimits,
+    SafetyParams,
+    SupervisorState,
+    TickInput,
+    supervise,
+)
+
+DT_S = 2.0**-10
+
+SHOULDER = JointLimits(
+    position_hard_rad=(-2.0, 2.5),
+    position_soft_rad=(-1.5, 2.0),
+    soft_stiffness_nm_per_rad=64.0,
+    velocity_max_rad_s=8.0,
+    torque_max_nm=48.0,
+    torque_slew_nm_per_s=16384.0,
+)
+ELBOW = JointLimits(
+    position_hard_rad=(-0.5, 3.0),
+    position_soft_rad=(0.0, 2.5),
+    soft_stiffness_nm_per_rad=32.0,
+    velocity_max_rad_s=4.0,
+    torque_max_nm=24.0,
+    torque_slew_nm_per_s=8192.0,
+)
+P = SafetyParams(
+    joints=(SHOULDER, ELBOW),
+    stale_ticks=5,
+    overrun_streak=3,
+    malformed_per_window=5,
+    malformed_window_ticks=100,
+    bus_errors_allowed=2,
+    stuck_encoder_ticks=10,
+    stuck_error_growth_rad=2.0**-5,
+    plausible_deceleration_rad_s2=32.0,
+    stuck_stop_distance_rad=2.0**-6,
+    jump_margin=2.0,
+    d_hat_max=1000.0,
+    surface_max=10.0,
+    fault_damping_nm_s_per_rad=1.0,
+)
+
+#: Every joint inside its soft limits, fresh feedback, healthy drives, a request the shaping
+#: leaves alone (inside ±torque_max and within one slew step of the previous torque).
+NOMINAL = TickInput(
+    tick=1000,
+    dt_s=DT_S,
+    position_rad=(0.25, 1.25),
+    velocity_rad_s=(0.5, -0.25),
+    feedback_age_ticks=(0, 0),
+    drive_fault_codes=(0, 0),
+    drive_enabled=(True, True),
+    expect_enabled=True,
+    reference_position_rad=(0.3, 1.2),
+    torque_request_nm=(5.0, -3.0),
+    surface=(0.1, -0.2),
+    d_hat=(2.0, 5.0, 9.0),
+    overrun_streak=0,
+    malformed_frames=0,
+    bus_errors=0,
+)
+#: A state one tick after a healthy tick close to ``NOMINAL`` (the jump check is active).
+NOMINAL_STATE = SupervisorState(
+    last_torque_nm=(4.0, -2.0),
+    last_position_rad=(0.249, 1.251),
+    fresh_tick=(NOMINAL.tick - 1, NOMINAL.tick - 1),
+    last_velocity_rad_s=(0.5, -0.25),
+    previous_velocity_rad_s=(0.5, -0.25),
+)
+#: A state with no previous position: the jump and stuck-encoder checks are inactive.
+FRESH = SupervisorState()
+
+
+def _tick(**overrides: Any) -> TickInput:
+    """``NOMINAL`` with some fields replaced."""
+    return NOMINAL._replace(**overrides)
+
+
+def _with(pair: tuple[Any, ...], j: int, value: Any) -> tuple[Any, ...]:
+    """``pair`` with element ``j`` replaced by ``value``."""
+    return (*pair[:j], value, *pair[j + 1 :])
+
+
+def _faults(d: Decision) -> set[tuple[FaultKind, int | None]]:
+    return {(tr.kind, tr.joint) for tr in d.trips}
+
+
+def _up(x: float) -> float:
+    return math.nextafter(x, math.inf)
+
+
+def _down(x: float) -> float:
+    return math.nextafter(x, -math.inf)
+
+
+def _step(lim: JointLimits, dt_s: float = DT_S) -> float:
+    """The most the commanded torque may change in one tick."""
+    return lim.torque_slew_nm_per_s * dt_s
+
+
+def _allowed_jump(j: int, ticks: int = 1) -> float:
+    """The largest position change the jump check accepts over ``ticks`` ticks."""
+    return P.joints[j].velocity_max_rad_s * DT_S * P.jump_margin * ticks
+
+
+# -- nominal ---------------------------------------------------------------------------------
+
+
+def test_nominal_tick_passes_the_request_through() -> None:
+    """All inside the limits, fresh feedback, no faults: no trip, the requested torque is
+    commanded unchanged, nothing clamped or soft-limited."""
+    decision, _ = supervise(P, NOMINAL_STATE, NOMINAL)
+    assert decision == Decision(NOMINAL.torque_request_nm, (), (), ())
+
+
+def test_nominal_tick_updates_the_state() -> None:
+    """The returned state remembers this tick's torque, position, ages and velocities and
+    shifts the previous velocity back; the counters do not move."""
+    _, state = supervise(P, NOMINAL_STATE, NOMINAL)
+    assert state.last_torque_nm == NOMINAL.torque_request_nm
+    assert state.last_position_rad == NOMINAL.position_rad
+    assert state.fresh_tick == (NOMINAL.tick, NOMINAL.tick)
+    assert state.last_velocity_rad_s == NOMINAL.velocity_rad_s
+    assert state.previous_velocity_rad_s == NOMINAL_STATE.last_velocity_rad_s
+    assert state.unchanged_ticks == (0, 0)
+    assert state.malformed_events == ()
+    assert (state.clamp_count, state.soft_limit_count) == (0, 0)
+
+
+def test_default_params_accept_the_nominal_tick() -> None:
+    """The shipped defaults are consistent with a healthy 1 kHz tick."""
+    decision, _ = supervise(SafetyParams(), NOMINAL_STATE, _tick(dt_s=1e-3))
+    assert decision.trips == ()
+    assert decision.torque_nm == NOMINAL.torque_request_nm
+
+
+# -- NON_FINITE ------------------------------------------------------------------------------
+
+NON_FINITE_CASES = [
+    ("position_rad", 0, 1),
+    ("position_rad", 1, 2),
+    ("velocity_rad_s", 0, 1),
+    ("velocity_rad_s", 1, 2),
+    ("torque_request_nm", 0, 1),
+    ("torque_request_nm", 1, 2),
+    ("surface", 0, 1),
+    ("surface", 1, 2),
+    ("d_hat", 0, None),
+    ("d_hat", 1, None),
+    ("d_hat", 2, None),
+]
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf], ids=["nan", "inf", "-inf"])
+@pytest.mark.parametrize(
+    ("field", "index", "joint"), NON_FINITE_CASES, ids=[f"{f}[{i}]" for f, i, _ in NON_FINITE_CASES]
+)
+def test_non_finite_input_trips_on_its_joint(
+    field: str, index: int, joint: int | None, value: float
+) -> None:
+    """NaN or ±Inf in one feedback, controller-output or adaptive-state value raises exactly one
+    NON_FINITE trip, on that joint (None for d̂, which is system-wide), and zeroes the torque."""
+    tick = _tick(**{field: _with(getattr(NOMINAL, field), index, value)})
+    decision, _ = supervise(P, NOMINAL_STATE, tick)
+    non_finite = {f for f in _faults(decision) if f[0] is FaultKind.NON_FINITE}
+    assert non_finite == {(FaultKind.NON_FINITE, joint)}
+    assert decision.torque_nm == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_non_finite_feedback_keeps_the_last_finite_reading(j: int) -> None:
+    """A NaN position or an infinite velocity is not remembered: the state keeps the previous
+    finite reading (both joints) for the jump and stuck checks of the next tick."""
+    position = _tick(position_rad=_with(NOMINAL.position_rad, j, math.nan))
+    _, state = supervise(P, NOMINAL_STATE, position)
+    assert state.last_position_rad == NOMINAL_STATE.last_position_rad
+    velocity = _tick(velocity_rad_s=_with(NOMINAL.velocity_rad_s, j, -math.inf))
+    _, state = supervise(P, NOMINAL_STATE, velocity)
+    assert state.last_velocity_rad_s == NOMINAL_STATE.last_velocity_rad_s
+
+
+def test_no_adaptive_state_is_not_a_fault() -> None:
+    """d̂ = None (a controller without adaptation) is neither non-finite nor divergent."""
+    decision, _ = supervise(P, NOMINAL_STATE, _tick(d_hat=None))
+    assert decision.trips == ()
+
+
+# -- POSITION_HARD_LIMIT, VELOCITY_LIMIT ------------------------------------------------------
+
+
+@pytest.mark.parametrize("side", [0, 1], ids=["min", "max"])
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_position_hard_limit_boundary(j: int, side: int) -> None:
+    """Exactly at a hard limit is allowed (lo <= q <= hi); one ulp beyond trips
+    POSITION_HARD_LIMIT on that joint only."""
+    bound = P.joints[j].position_hard_rad[side]
+    at, _ = supervise(P, FRESH, _tick(position_rad=_with(NOMINAL.position_rad, j, bound)))
+    assert at.trips == ()
+    beyond_q = _up(bound) if side else _down(bound)
+    beyond, _ = supervise(P, FRESH, _tick(position_rad=_with(NOMINAL.position_rad, j, beyond_q)))
+    assert _faults(beyond) == {(FaultKind.POSITION_HARD_LIMIT, j + 1)}
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["positive", "negative"])
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_velocity_limit_boundary(j: int, sign: float) -> None:
+    """|q̇| = velocity_max is allowed; one ulp above trips VELOCITY_LIMIT on that joint only,
+    in either direction."""
+    vmax = P.joints[j].velocity_max_rad_s
+    at, _ = supervise(P, NOMINAL_STATE, _tick(velocity_rad_s=_with((0.0, 0.0), j, sign * vmax)))
+    assert at.trips == ()
+    above = _tick(velocity_rad_s=_with((0.0, 0.0), j, sign * _up(vmax)))
+    decision, _ = supervise(P, NOMINAL_STATE, above)
+    assert _faults(decision) == {(FaultKind.VELOCITY_LIMIT, j + 1)}
+
+
+# -- STALE_FEEDBACK ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_stale_feedback_boundary(j: int) -> None:
+    """Feedback exactly stale_ticks old is tolerated; stale_ticks + 1 trips STALE_FEEDBACK on
+    that joint only."""
+    at, _ = supervise(P, NOMINAL_STATE, _tick(feedback_age_ticks=_with((0, 0), j, P.stale_ticks)))
+    assert at.trips == ()
+    over = _tick(feedback_age_ticks=_with((0, 0), j, P.stale_ticks + 1))
+    decision, _ = supervise(P, NOMINAL_STATE, over)
+    assert _faults(decision) == {(FaultKind.STALE_FEEDBACK, j + 1)}
+
+
+# -- DRIVE_FAULT, DRIVE_STATE -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("code", [1, 0x40, -1], ids=["1", "0x40", "-1"])
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_drive_fault_code_trips_its_joint(j: int, code: int) -> None:
+    """Any non-zero drive fault code trips DRIVE_FAULT on that joint only."""
+    decision, _ = supervise(P, NOMINAL_STATE, _tick(drive_fault_codes=_with((0, 0), j, code)))
+    assert _faults(decision) == {(FaultKind.DRIVE_FAULT, j + 1)}
+
+
+@pytest.mark.parametrize(
+    ("expect_enabled", "enabled", "trips"),
+    [
+        (True, False, True),
+        (True, None, False),
+        (True, True, False),
+        (False, False, False),
+        (False, None, False),
+        (False, True, False),
+    ],
+)
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_drive_state(j: int, expect_enabled: bool, enabled: bool | None, trips: bool) -> None:
+    """DRIVE_STATE trips only when the mode expects torque and the drive says it is not
+    enabled; None ("cannot tell") never trips, nor does a disabled drive when none is
+    expected."""
+    tick = _tick(expect_enabled=expect_enabled, drive_enabled=_with((True, True), j, enabled))
+    decision, _ = supervise(P, NOMINAL_STATE, tick)
+    assert _faults(decision) == ({(FaultKind.DRIVE_STATE, j + 1)} if trips else set())
+
+
+# -- POSITION_JUMP ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["up", "down"])
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_position_jump_boundary(j: int, sign: float) -> None:
+    """A step of exactly velocity_max · dt · jump_margin is accepted; one ulp more trips
+    POSITION_JUMP on that joint only."""
+    last = NOMINAL.position_rad
+    state = NOMINAL_STATE._replace(last_position_rad=last)
+    q_at = last[j] + sign * _allowed_jump(j)
+    assert abs(q_at - last[j]) == _allowed_jump(j)  # exact: the boundary really is probed
+    at, _ = supervise(P, state, _tick(position_rad=_with(last, j, q_at)))
+    assert at.trips == ()
+    q_over = _up(q_at) if sign > 0 else _down(q_at)
+    over, _ = supervise(P, state, _tick(position_rad=_with(last, j, q_over)))
+    assert _faults(over) == {(FaultKind.POSITION_JUMP, j + 1)}
+
+
+@pytest.mark.parametrize("gap", [1, 3, P.stale_ticks])
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_position_jump_allows_the_gap_after_stale_ticks(j: int, gap: int) -> None:
+    """A fresh sample after ``gap`` stale ticks may have moved gap + 1 ticks' worth (exactly
+    that is accepted, one ulp more trips); the other joint, fresh all along, keeps the one-tick
+    allowance."""
+    last = NOMINAL.position_rad
+    fresh_tick = _with(NOMINAL_STATE.fresh_tick, j, NOMINAL.tick - 1 - gap)
+    state = NOMINAL_STATE._replace(last_position_rad=last, fresh_tick=fresh_tick)
+    q_at = last[j] + _allowed_jump(j, gap + 1)
+    at, _ = supervise(P, state, _tick(position_rad=_with(last, j, q_at)))
+    assert at.trips == ()
+    over, _ = supervise(P, state, _tick(position_rad=_with(last, j, _up(q_at))))
+    assert _faults(over) == {(FaultKind.POSITION_JUMP, j + 1)}
+    k = 1 - j
+    other = _tick(position_rad=_with(last, k, last[k] + _allowed_jump(k, 2)))
+    decision, _ = supervise(P, state, other)
+    assert _faults(decision) == {(FaultKind.POSITION_JUMP, k + 1)}
+
+
+@pytest.mark.parametrize("skipped", [1, 4])
+def test_position_jump_allows_the_ticks_the_loop_skipped(skipped: int) -> None:
+    """The loop skips tick indices it missed: a fresh sample at tick k after one at k − 1 −
+    skipped may have moved skipped + 1 ticks' worth (one ulp more trips)."""
+    last = NOMINAL.position_rad
+    state = NOMINAL_STATE._replace(last_position_rad=last)
+    later = NOMINAL.tick + skipped
+    q_at = (last[0] + _allowed_jump(0, skipped + 1), last[1] - _allowed_jump(1, skipped + 1))
+    at, _ = supervise(P, state, _tick(tick=later, position_rad=q_at))
+    assert at.trips == ()
+    over, _ = supervise(P, state, _tick(tick=later, position_rad=(_up(q_at[0]), q_at[1])))
+    assert _faults(over) == {(FaultKind.POSITION_JUMP, 1)}
+
+
+def test_the_first_tick_dates_its_samples_by_their_age() -> None:
+    """Without a previous position the state records each sample's tick as tick − age."""
+    _, state = supervise(P, FRESH, _tick(feedback_age_ticks=(0, 3)))
+    assert state.fresh_tick == (NOMINAL.tick, NOMINAL.tick - 3)
+
+
+def test_no_jump_check_without_a_previous_position() -> None:
+    """Without a remembered position (first tick, after arming) any position is accepted."""
+    far = (NOMINAL.position_rad[0] + 1.0, NOMINAL.position_rad[1] - 1.0)
+    decision, _ = supervise(P, FRESH, _tick(position_rad=far))
+    assert decision.trips == ()
+
+
+# -- STUCK_ENCODER ----------------------------------------------------------------------------
+
+
+def _frozen_state(
+    j: int, unchanged: int, frozen_error: float, freeze_speed: float
+) -> SupervisorState:
+    """Joint ``j``'s reading frozen at ``NOMINAL.position_rad`` for ``unchanged`` ticks."""
+    return NOMINAL_STATE._replace(
+        last_position_rad=NOMINAL.position_rad,
+        unchanged_ticks=_with((0, 0), j, unchanged),
+        frozen_error_rad=_with((0.0, 0.0), j, frozen_error),
+        freeze_speed_rad_s=_with((0.0, 0.0), j, freeze_speed),
+    )
+
+
+def _reference_with_growth(j: int, frozen_error: float, growth: float) -> tuple[float, float]:
+    """A reference whose |q − q_d| on joint ``j`` is ``frozen_error + growth`` (exact)."""
+    q = NOMINAL.position_rad[j]
+    sign = 1.0 if j == 0 else -1.0  # away from the reading, upwards on one joint, down on the other
+    ref = q + sign * (frozen_error + growth)
+    assert abs(q - ref) - frozen_error == growth
+    return _with(NOMINAL.position_rad, j, ref)
+
+
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_stuck_encoder_by_error_growth_boundary(j: int) -> None:
+    """Frozen for stuck_encoder_ticks with |e| grown by more than stuck_error_growth_rad trips
+    STUCK_ENCODER on that joint; growth of exactly the threshold does not (strict >), nor does
+    a large growth after only stuck_encoder_ticks − 1 frozen ticks (>=)."""
+    n, g, e0 = P.stuck_encoder_ticks, P.stuck_error_growth_rad, 0.125
+    frozen = _frozen_state(j, n, e0, 0.0)
+    at, _ = supervise(P, frozen, _tick(reference_position_rad=_reference_with_growth(j, e0, g)))
+    assert at.trips == ()
+    more = _tick(reference_position_rad=_reference_with_growth(j, e0, 2.0 * g))
+    over, _ = supervise(P, frozen, more)
+    assert _faults(over) == {(FaultKind.STUCK_ENCODER, j + 1)}
+    short, _ = supervise(P, _frozen_state(j, n - 1, e0, 0.0), more)
+    assert short.trips == ()
+
+
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_stuck_encoder_cannot_stop_dead_boundary(j: int) -> None:
+    """Frozen for stuck_encoder_ticks with no error growth: trips STUCK_ENCODER iff the speed at
+    the freeze v0 satisfies v0² > 2 · plausible_deceleration · stuck_stop_distance (the
+    boundary itself does not trip), and not before stuck_encoder_ticks."""
+    n = P.stuck_encoder_ticks
+    v_limit = math.sqrt(2.0 * P.plausible_deceleration_rad_s2 * P.stuck_stop_distance_rad)
+    assert v_limit * v_limit == 2.0 * P.plausible_deceleration_rad_s2 * P.stuck_stop_distance_rad
+    still = _tick(reference_position_rad=NOMINAL.position_rad)  # |e| = 0, no growth
+    at, _ = supervise(P, _frozen_state(j, n, 0.0, v_limit), still)
+    assert at.trips == ()
+    over, _ = supervise(P, _frozen_state(j, n, 0.0, _up(v_limit)), still)
+    assert _faults(over) == {(FaultKind.STUCK_ENCODER, j + 1)}
+    short, _ = supervise(P, _frozen_state(j, n - 1, 0.0, 10.0 * v_limit), still)
+    assert short.trips == ()
+
+
+def _run(ticks: list[TickInput], state: SupervisorState = FRESH) -> list[Decision]:
+    decisions = []
+    for t in ticks:
+        d, state = supervise(P, state, t)
+        decisions.append(d)
+    return decisions
+
+
+def test_an_arm_holding_still_never_trips_stuck() -> None:
+    """A constant reading with a constant reference (an arm holding still) is not a stuck
+    encoder, however long it lasts."""
+    q = NOMINAL.position_rad
+    ticks = [
+        _tick(tick=k, position_rad=q, velocity_rad_s=(0.0, 0.0), reference_position_rad=(0.3, 1.2))
+        for k in range(5 * P.stuck_encoder_ticks)
+    ]
+    assert all(d.trips == () for d in _run(ticks))
+
+
+def test_a_reading_frozen_while_moving_fast_trips_stuck() -> None:
+    """The shoulder moves faster than it could stop within stuck_stop_distance_rad, then its
+    reading (and the drive's velocity estimate with it) freezes while the reference stays on
+    the frozen reading: STUCK_ENCODER on joint 1, once frozen for stuck_encoder_ticks ticks
+    (not before), within one more tick."""
+    v = 2.0 * math.sqrt(2.0 * P.plausible_deceleration_rad_s2 * P.stuck_stop_distance_rad)
+    moving = 5
+    ticks = []
+    for k in range(moving + 3 * P.stuck_encoder_ticks):
+        if k < moving:
+            q0, w0 = 0.25 + k * v * DT_S, v
+        else:
+            q0, w0 = 0.25 + (moving - 1) * v * DT_S, 0.0
+        ticks.append(
+            _tick(
+                tick=k,
+                position_rad=(q0, 1.25),
+                velocity_rad_s=(w0, 0.0),
+                reference_position_rad=(q0, 1.25),
+            )
+        )
+    decisions = _run(ticks)
+    first = next(k for k, d in enumerate(decisions) if d.trips)
+    repeats = first - (moving - 1)  # ticks the reading had been repeated at the first trip
+    assert P.stuck_encoder_ticks <= repeats <= P.stuck_encoder_ticks + 1
+    assert _faults(decisions[first]) == {(FaultKind.STUCK_ENCODER, 1)}
+
+
+def test_a_reading_frozen_while_the_reference_moves_away_trips_stuck() -> None:
+    """The elbow's reading freezes at rest while its reference moves away slowly: no trip while
+    |e| has grown by at most stuck_error_growth_rad since the freeze, STUCK_ENCODER on joint 2
+    within two ticks after it grew by more."""
+    rate = 0.3  # rad/s: the reference's speed, far too slow for the cannot-stop variant
+    q1 = 1.25
+    ticks = [
+        _tick(
+            tick=k,
+            position_rad=(0.25, q1),
+            velocity_rad_s=(0.0, 0.0),
+            reference_position_rad=(0.25, q1 + 0.01 + k * rate * DT_S),
+        )
+        for k in range(400)
+    ]
+    decisions = _run(ticks)
+    first = next(k for k, d in enumerate(decisions) if d.trips)
+    assert _faults(decisions[first]) == {(FaultKind.STUCK_ENCODER, 2)}
+    # |e| at tick k is 0.01 + k·rate·dt; its smallest value since the freeze (tick 1) is at tick 1
+    growth = (first - 1) * rate * DT_S
+    assert growth > P.stuck_error_growth_rad
+    assert growth - 2 * rate * DT_S <= P.stuck_error_growth_rad
+    assert first >= P.stuck_encoder_ticks
+
+
+def test_frozen_count_resets_when_the_reading_moves_or_nothing_is_armed() -> None:
+    """The frozen-tick count grows by one per exactly repeated reading, and resets when the
+    reading changes or when no reference is active (not armed)."""
+    state = _frozen_state(0, 4, 0.05, 0.0)
+    _, same = supervise(P, state, _tick(position_rad=NOMINAL.position_rad))
+    assert same.unchanged_ticks == (5, 1)  # the elbow's reading repeats too
+    moved = _tick(position_rad=(_up(NOMINAL.position_rad[0]), NOMINAL.position_rad[1]))
+    _, after_move = supervise(P, state, moved)
+    assert after_move.unchanged_ticks[0] == 0
+    _, unarmed = supervise(P, state, _tick(reference_position_rad=None))
+    assert unarmed.unchanged_ticks == (0, 0)
+
+
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_frozen_error_baseline_is_the_smallest_error_since_the_freeze(j: int) -> None:
+    """The growth baseline starts at |e| on the first frozen tick and then only shrinks (a
+    reference passing the frozen reading first reduces |e|); a moving reading resets it."""
+    q = NOMINAL.position_rad
+    first = NOMINAL_STATE._replace(last_position_rad=q, unchanged_ticks=(0, 0))
+    _, state = supervise(P, first, _tick(reference_position_rad=_with(q, j, q[j] + 0.25)))
+    assert state.frozen_error_rad[j] == 0.25
+    _, closer = supervise(P, state, _tick(reference_position_rad=_with(q, j, q[j] - 0.125)))
+    assert closer.frozen_error_rad[j] == 0.125
+    _, farther = supervise(P, closer, _tick(reference_position_rad=_with(q, j, q[j] + 0.5)))
+    assert farther.frozen_error_rad[j] == 0.125
+    moved = _tick(position_rad=_with(q, j, _up(q[j])))
+    _, after_move = supervise(P, farther, moved)
+    assert after_move.frozen_error_rad[j] == 0.0
+
+
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_freeze_speed_is_the_larger_of_the_two_velocities_before_the_freeze(j: int) -> None:
+    """On the first frozen tick the freeze speed is the larger |reported velocity| of the two
+    ticks before it (either one); later frozen ticks keep it whatever they report, a moving
+    reading resets it to zero."""
+    q = NOMINAL.position_rad
+    for last_w, previous_w in [(0.25, -1.5), (-1.5, 0.25)]:
+        state = NOMINAL_STATE._replace(
+            last_position_rad=q,
+            last_velocity_rad_s=_with((0.0, 0.0), j, last_w),
+            previous_velocity_rad_s=_with((0.0, 0.0), j, previous_w),
+        )
+        _, frozen = supervise(P, state, _tick(velocity_rad_s=(0.0, 0.0)))
+        assert frozen.freeze_speed_rad_s[j] == 1.5
+        _, still = supervise(P, frozen, _tick(velocity_rad_s=(3.0, 3.0)))
+        assert still.freeze_speed_rad_s[j] == 1.5
+        _, moved = supervise(P, still, _tick(position_rad=_with(q, j, _up(q[j]))))
+        assert moved.freeze_speed_rad_s[j] == 0.0
+
+
+# -- LOOP_OVERRUN, BUS_ERROR, MALFORMED_FRAMES ------------------------------------------------
+
+
+def test_loop_overrun_at_the_streak_threshold() -> None:
+    """overrun_streak − 1 consecutive late ticks are tolerated; overrun_streak trips
+    LOOP_OVERRUN (system-wide, joint None)."""
+    below, _ = supervise(P, NOMINAL_STATE, _tick(overrun_streak=P.overrun_streak - 1))
+    assert below.trips == ()
+    at, _ = supervise(P, NOMINAL_STATE, _tick(overrun_streak=P.overrun_streak))
+    assert _faults(at) == {(FaultKind.LOOP_OVERRUN, None)}
+
+
+def test_bus_errors_above_allowed() -> None:
+    """bus_errors_allowed errors in a tick are tolerated; one more trips BUS_ERROR (joint
+    None)."""
+    at, _ = supervise(P, NOMINAL_STATE, _tick(bus_errors=P.bus_errors_allowed))
+    assert at.trips == ()
+    over, _ = supervise(P, NOMINAL_STATE, _tick(bus_errors=P.bus_errors_allowed + 1))
+    assert _faults(over) == {(FaultKind.BUS_ERROR, None)}
+
+
+def test_default_bus_errors_allowed_makes_any_bus_error_a_fault() -> None:
+    """With the default bus_errors_allowed = 0 a single bus error trips BUS_ERROR."""
+    params = SafetyParams()
+    assert params.bus_errors_allowed == 0
+    decision, _ = supervise(params, NOMINAL_STATE, _tick(dt_s=1e-3, bus_errors=1))
+    assert _faults(decision) == {(FaultKind.BUS_ERROR, None)}
+
+
+@pytest.mark.parametrize("earlier", [0, 1, P.malformed_per_window])
+def test_malformed_frames_over_the_window(earlier: int) -> None:
+    """Malformed frames this tick plus those remembered in the window: exactly
+    malformed_per_window is tolerated, one more trips MALFORMED_FRAMES (joint None)."""
+    events = ((NOMINAL.tick - 1, earlier),) if earlier else ()
+    state = NOMINAL_STATE._replace(malformed_events=events)
+    at, _ = supervise(P, state, _tick(malformed_frames=P.malformed_per_window - earlier))
+    assert at.trips == ()
+    over, _ = supervise(P, state, _tick(malformed_frames=P.malformed_per_window - earlier + 1))
+    assert _faults(over) == {(FaultKind.MALFORMED_FRAMES, None)}
+
+
+def test_malformed_frames_are_remembered_with_their_tick() -> None:
+    """A tick with malformed frames appends (tick, count) to the state; a clean tick adds
+    nothing."""
+    _, state = supervise(P, FRESH, _tick(tick=7, malformed_frames=2))
+    assert state.malformed_events == ((7, 2),)
+    _, state = supervise(P, state, _tick(tick=8))
+    assert state.malformed_events == ((7, 2),)
+    _, state = supervise(P, state, _tick(tick=9, malformed_frames=1))
+    assert state.malformed_events == ((7, 2), (9, 1))
+
+
+def _malformed_run(ticks: list[int], counts: dict[int, int]) -> list[Decision]:
+    return _run(
+        [
+            _tick(tick=k, reference_position_rad=None, malformed_frames=counts.get(k, 0))
+            for k in ticks
+        ]
+    )
+
+
+def test_malformed_events_age_out_of_the_window() -> None:
+    """malformed_per_window frames at tick 0, one more at tick W − 1 (still inside the window of
+    W ticks) trips; the same frame at tick W (tick 0 has left the window) does not."""
+    w, n = P.malformed_window_ticks, P.malformed_per_window
+    inside = _malformed_run(list(range(w)), {0: n, w - 1: 1})
+    assert all(d.trips == () for d in inside[:-1])
+    assert _faults(inside[-1]) == {(FaultKind.MALFORMED_FRAMES, None)}
+    outside = _malformed_run(list(range(w + 1)), {0: n, w: 1})
+    assert all(d.trips == () for d in outside)
+
+
+def test_malformed_window_counts_ticks_even_when_the_loop_skips_some() -> None:
+    """The loop skips tick indices it missed (exohil/daemon/loop.py). malformed_per_window frames
+    at tick 0, the loop then misses tick W − 1 and calls again at tick W with one more frame:
+    tick 0 is outside the window [1, W], so this must not trip."""
+    w, n = P.malformed_window_ticks, P.malformed_per_window
+    decisions = _malformed_run([*range(w - 1), w], {0: n, w: 1})
+    assert all(d.trips == () for d in decisions[:-1])
+    assert decisions[-1].trips == ()
+
+
+# -- CONTROLLER_DIVERGENCE --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("i", [0, 1, 2])
+def test_d_hat_above_max_is_divergence(i: int) -> None:
+    """Any adaptive estimate exactly at d_hat_max is tolerated; one ulp above trips
+    CONTROLLER_DIVERGENCE (joint None)."""
+    assert NOMINAL.d_hat is not None
+    at, _ = supervise(P, NOMINAL_STATE, _tick(d_hat=_with(NOMINAL.d_hat, i, P.d_hat_max)))
+    assert at.trips == ()
+    over = _tick(d_hat=_with(NOMINAL.d_hat, i, _up(P.d_hat_max)))
+    decision, _ = supervise(P, NOMINAL_STATE, over)
+    assert _faults(decision) == {(FaultKind.CONTROLLER_DIVERGENCE, None)}
+
+
+def test_surface_norm_above_max_is_divergence() -> None:
+    """‖S‖ exactly surface_max is tolerated; one ulp above trips CONTROLLER_DIVERGENCE (joint
+    None). It is the Euclidean norm: (0.6, 0.8) · surface_max is at the limit, a little more
+    trips although each component is well below surface_max."""
+    m = P.surface_max
+    for surface in [(m, 0.0), (0.0, -m)]:
+        at, _ = supervise(P, NOMINAL_STATE, _tick(surface=surface))
+        assert at.trips == ()
+    for surface in [(_up(m), 0.0), (0.0, -_up(m)), (0.6 * m, 0.8 * m * 1.001)]:
+        over, _ = supervise(P, NOMINAL_STATE, _tick(surface=surface))
+        assert _faults(over) == {(FaultKind.CONTROLLER_DIVERGENCE, None)}
+
+
+# -- every trip zeroes the torque -------------------------------------------------------------
+
+ONE_FAULT_TICKS: dict[str, dict[str, Any]] = {
+    "non_finite": {"torque_request_nm": (math.nan, -3.0)},
+    "position_hard_limit": {"position_rad": (0.25, _up(ELBOW.position_hard_rad[1]))},
+    "velocity_limit": {"velocity_rad_s": (-_up(SHOULDER.velocity_max_rad_s), 0.0)},
+    "stale_feedback": {"feedback_age_ticks": (P.stale_ticks + 1, 0)},
+    "drive_fault": {"drive_fault_codes": (0, 3)},
+    "drive_state": {"drive_enabled": (False, True)},
+    "position_jump": {"position_rad": (0.25, 1.25 + 0.5)},
+    "loop_overrun": {"overrun_streak": P.overrun_streak},
+    "bus_error": {"bus_errors": P.bus_errors_allowed + 1},
+    "malformed_frames": {"malformed_frames": P.malformed_per_window + 1},
+    "controller_divergence": {"d_hat": (2.0, 2.0 * P.d_hat_max, 9.0)},
+}
+
+
+@pytest.mark.parametrize("kind", sorted(ONE_FAULT_TICKS))
+def test_any_trip_zeroes_both_joints(kind: str) -> None:
+    """Whatever trips, both joints get exactly zero torque (even the healthy one, with a
+    request that would otherwise pass), nothing is reported as clamped or soft-limited, and the
+    state remembers zero torque (the next healthy tick slews up from zero)."""
+    decision, state = supervise(P, NOMINAL_STATE, _tick(**ONE_FAULT_TICKS[kind]))
+    assert FaultKind(kind) in {tr.kind for tr in decision.trips}
+    assert decision.torque_nm == (0.0, 0.0)
+    assert (decision.clamped, decision.soft_limited) == ((), ())
+    assert state.last_torque_nm == (0.0, 0.0)
+    big = (SHOULDER.torque_max_nm, -ELBOW.torque_max_nm)
+    healthy = state._replace(last_position_rad=None, malformed_events=())
+    after, _ = supervise(P, healthy, _tick(torque_request_nm=big))
+    assert after.torque_nm == (_step(SHOULDER), -_step(ELBOW))
+
+
+# -- shaping: soft limits, clamp, slew --------------------------------------------------------
+
+SOFT_CASES = [
+    # (joint, q, requested torque): beyond the soft max / below the soft min, pushing out / back in
+    (0, 2.125, 5.0),
+    (0, 2.125, -3.0),
+    (0, -1.625, -5.0),
+    (0, -1.625, 3.0),
+    (1, 2.625, 5.0),
+    (1, 2.625, -3.0),
+    (1, -0.125, -5.0),
+    (1, -0.125, 3.0),
+]
+
+
+@pytest.mark.parametrize(("j", "q", "tau"), SOFT_CASES)
+def test_soft_limit_removes_outward_torque_and_adds_the_wall(j: int, q: float, tau: float) -> None:
+    """Beyond a soft limit the torque pushing further out is removed and a spring of
+    soft_stiffness · overshoot pulls back towards the soft range (torque pushing back in is
+    kept and the spring added); the joint is reported in soft_limited, the other joint's torque
+    is untouched."""
+    lim = P.joints[j]
+    lo, hi = lim.position_soft_rad
+    assert lim.position_hard_rad[0] < q < lim.position_hard_rad[1]
+    if q > hi:
+        expected = min(tau, 0.0) - lim.soft_stiffness_nm_per_rad * (q - hi)
+    else:
+        assert q < lo
+        expected = max(tau, 0.0) + lim.soft_stiffness_nm_per_rad * (lo - q)
+    assert abs(expected) <= min(lim.torque_max_nm, _step(lim))  # neither clamp nor slew binds
+    tick = _tick(
+        position_rad=_with(NOMINAL.position_rad, j, q),
+        torque_request_nm=_with(NOMINAL.torque_request_nm, j, tau),
+    )
+    decision, state = supervise(P, FRESH, tick)
+    assert decision.trips == ()
+    assert decision.torque_nm == _with(NOMINAL.torque_request_nm, j, expected)
+    assert decision.soft_limited == (j + 1,)
+    assert decision.clamped == ()
+    assert state.soft_limit_count == FRESH.soft_limit_count + 1
+
+
+@pytest.mark.parametrize("side", [0, 1], ids=["min", "max"])
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_soft_limit_boundary_is_not_shaped(j: int, side: int) -> None:
+    """Exactly at a soft limit the request passes unshaped; one ulp beyond, the joint is
+    soft-limited."""
+    bound = P.joints[j].position_soft_rad[side]
+    outward = 5.0 if side else -5.0
+    request = _with(NOMINAL.torque_request_nm, j, outward)
+    at, _ = supervise(
+        P,
+        FRESH,
+        _tick(position_rad=_with(NOMINAL.position_rad, j, bound), torque_request_nm=request),
+    )
+    assert at.torque_nm == request
+    assert at.soft_limited == ()
+    beyond_q = _up(bound) if side else _down(bound)
+    beyond, _ = supervise(
+        P,
+        FRESH,
+        _tick(position_rad=_with(NOMINAL.position_rad, j, beyond_q), torque_request_nm=request),
+    )
+    assert beyond.soft_limited == (j + 1,)
+    assert beyond.torque_nm[j] * outward < 0.0  # the wall pushes back, however small
+
+
+def test_a_wall_stronger_than_torque_max_is_clamped() -> None:
+    """A virtual-wall torque above torque_max is clamped too: both soft_limited and clamped."""
+    stiff = dataclasses.replace(SHOULDER, soft_stiffness_nm_per_rad=1000.0)
+    params = dataclasses.replace(P, joints=(stiff, ELBOW))
+    state = FRESH._replace(last_torque_nm=(-SHOULDER.torque_max_nm, 0.0))
+    decision, _ = supervise(params, state, _tick(position_rad=(2.25, 1.25)))
+    assert decision.torque_nm[0] == -SHOULDER.torque_max_nm
+    assert decision.soft_limited == (1,)
+    assert decision.clamped == (1,)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["positive", "negative"])
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_torque_clamped_at_torque_max(j: int, sign: float) -> None:
+    """A request of exactly ±torque_max passes unclamped; beyond it the torque is ±torque_max
+    and the joint (1-based) is reported in clamped and counted."""
+    top = P.joints[j].torque_max_nm
+    state = NOMINAL_STATE._replace(last_torque_nm=_with((0.0, 0.0), j, sign * top))
+    at, _ = supervise(P, state, _tick(torque_request_nm=_with((0.0, 0.0), j, sign * top)))
+    assert at.torque_nm[j] == sign * top
+    assert at.clamped == ()
+    over = _tick(torque_request_nm=_with((0.0, 0.0), j, sign * (top + 10.0)))
+    decision, new_state = supervise(P, state, over)
+    assert decision.trips == ()
+    assert decision.torque_nm[j] == sign * top
+    assert decision.clamped == (j + 1,)
+    assert new_state.clamp_count == state.clamp_count + 1
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["rising", "falling"])
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_slew_limited_relative_to_last_torque(j: int, sign: float) -> None:
+    """The torque moves at most torque_slew · dt from state.last_torque_nm per tick: exactly one
+    step passes unclamped, more is cut to one step and reported as clamped."""
+    lim = P.joints[j]
+    last = -sign * 5.0
+    state = NOMINAL_STATE._replace(last_torque_nm=_with((0.0, 0.0), j, last))
+    step = _step(lim)
+    assert abs(last + sign * (step + 1.0)) < lim.torque_max_nm  # the clamp does not bind
+    at, _ = supervise(P, state, _tick(torque_request_nm=_with((0.0, 0.0), j, last + sign * step)))
+    assert at.torque_nm[j] == last + sign * step
+    assert at.clamped == ()
+    more = _tick(torque_request_nm=_with((0.0, 0.0), j, last + sign * (step + 1.0)))
+    decision, _ = supervise(P, state, more)
+    assert decision.torque_nm[j] == last + sign * step
+    assert decision.clamped == (j + 1,)
+
+
+def test_both_joints_clamped_are_reported_in_order() -> None:
+    """When both joints are clamped, clamped is (1, 2) and the counter grows by two."""
+    state = NOMINAL_STATE._replace(last_torque_nm=(SHOULDER.torque_max_nm, -ELBOW.torque_max_nm))
+    request = (2.0 * SHOULDER.torque_max_nm, -2.0 * ELBOW.torque_max_nm)
+    decision, new_state = supervise(P, state, _tick(torque_request_nm=request))
+    assert decision.torque_nm == (SHOULDER.torque_max_nm, -ELBOW.torque_max_nm)
+    assert decision.clamped == (1, 2)
+    assert new_state.clamp_count == state.clamp_count + 2
+
+
+def test_slew_follows_the_tick_period() -> None:
+    """The slew step is torque_slew · dt_s of this tick: doubling dt doubles the step."""
+    request = (SHOULDER.torque_max_nm, 0.0)
+    for dt_s in (DT_S, 2.0 * DT_S):
+        decision, _ = supervise(P, FRESH, _tick(dt_s=dt_s, torque_request_nm=request))
+        assert decision.torque_nm[0] == _step(SHOULDER, dt_s)
+
+
+# -- the check table --------------------------------------------------------------------------
+
+
+def test_check_table_covers_every_tick_fault_once() -> None:
+    """Every fault kind the supervisor detects appears in exactly one row of CHECKS; the kinds
+    raised outside the tick (operator estop, discovery, exception) appear in none."""
+    listed = [k for kinds, _, _ in CHECKS for k in kinds]
+    assert len(listed) == len(set(listed))
+    outside = {FaultKind.OPERATOR_ESTOP, FaultKind.DISCOVERY, FaultKind.EXCEPTION}
+    assert set(listed) == set(FaultKind) - outside
+    assert all(reaction.startswith("safe stop") for _, _, reaction in CHECKS)
+
+
+# -- properties -------------------------------------------------------------------------------
+
+
+def _pair(bound: float) -> st.SearchStrategy[tuple[float, float]]:
+    return st.tuples(st.floats(-bound, bound), st.floats(-bound, bound))
+
+
+def _ints(lo: int, hi: int) -> st.SearchStrategy[tuple[int, int]]:
+    return st.tuples(st.integers(lo, hi), st.integers(lo, hi))
+
+
+TICKS = st.builds(
+    TickInput,
+    tick=st.integers(0, 10**6),
+    dt_s=st.floats(1e-4, 1e-2),
+    position_rad=_pair(4.0),
+    velocity_rad_s=_pair(12.0),
+    feedback_age_ticks=_ints(0, 8),
+    drive_fault_codes=_ints(0, 2),
+    drive_enabled=st.tuples(*[st.sampled_from([True, False, None])] * 2),
+    expect_enabled=st.booleans(),
+    reference_position_rad=st.none() | _pair(4.0),
+    torque_request_nm=_pair(1e4),
+    surface=_pair(15.0),
+    d_hat=st.none() | st.tuples(*[st.floats(-2000.0, 2000.0)] * 3),
+    overrun_streak=st.integers(0, 5),
+    malformed_frames=st.integers(0, 8),
+    bus_errors=st.integers(0, 4),
+)
+STATES = st.builds(
+    SupervisorState,
+    last_torque_nm=st.tuples(
+        st.floats(-SHOULDER.torque_max_nm, SHOULDER.torque_max_nm),
+        st.floats(-ELBOW.torque_max_nm, ELBOW.torque_max_nm),
+    ),
+    last_position_rad=st.none() | _pair(4.0),
+    unchanged_ticks=_ints(0, 20),
+    frozen_error_rad=st.tuples(st.floats(0.0, 2.0), st.floats(0.0, 2.0)),
+    malformed_events=st.lists(st.tuples(st.integers(0, 10**6), st.integers(1, 3)), max_size=3).map(
+        tuple
+    ),
+    fresh_tick=_ints(0, 10**6),
+    last_velocity_rad_s=_pair(12.0),
+    previous_velocity_rad_s=_pair(12.0),
+    freeze_speed_rad_s=st.tuples(st.floats(0.0, 5.0), st.floats(0.0, 5.0)),
+    clamp_count=st.integers(0, 1000),
+    soft_limit_count=st.integers(0, 1000),
+)
+
+
+@given(state=STATES, tick=TICKS)
+def test_torque_is_bounded_and_slew_limited_for_any_finite_input(
+    state: SupervisorState, tick: TickInput
+) -> None:
+    """For any finite input: |τ_j| <= torque_max_j; either something tripped and τ = 0, or
+    |τ_j − last_τ_j| <= torque_slew_j · dt (float tolerance); clamped/soft_limited name
+    1-based joints in order, and the counters grow by their lengths."""
+    decision, new_state = supervise(P, state, tick)
+    for j, lim in enumerate(P.joints):
+        assert abs(decision.torque_nm[j]) <= lim.torque_max_nm
+        if not decision.trips:
+            change = abs(decision.torque_nm[j] - state.last_torque_nm[j])
+            assert change <= _step(lim, tick.dt_s) * (1.0 + 1e-12) + 1e-12
+    if decision.trips:
+        assert decision.torque_nm == (0.0, 0.0)
+        assert (decision.clamped, decision.soft_limited) == ((), ())
+    for joints in (decision.clamped, decision.soft_limited):
+        assert list(joints) == sorted(set(joints))
+        assert set(joints) <= {1, 2}
+    assert new_state.clamp_count == state.clamp_count + len(decision.clamped)
+    assert new_state.soft_limit_count == state.soft_limit_count + len(decision.soft_limited)
+
+
+@given(state=STATES, tick=TICKS)
+def test_supervise_is_pure(state: SupervisorState, tick: TickInput) -> None:
+    """The same inputs give the same decision and state (no hidden memory), and the input
+    state compares equal to a copy taken before the call."""
+    before = SupervisorState(*state)
+    first = supervise(P, state, tick)
+    second = supervise(P, state, tick)
+    assert first == second
+    assert state == before
+
+
+@given(state=STATES, tick=TICKS)
+def test_returned_state_remembers_the_commanded_torque(
+    state: SupervisorState, tick: TickInput
+) -> None:
+    """The returned state's last_torque_nm is the decision's torque (the next slew limit starts
+    from what was really commanded)."""
+    decision, new_state = supervise(P, state, tick)
+    assert new_state.last_torque_nm == decision.torque_nm
+
+
+@given(state=STATES, tick=TICKS)
+def test_each_check_raises_only_its_declared_kinds(state: SupervisorState, tick: TickInput) -> None:
+    """Every check in CHECKS reports only the fault kinds its row declares, with joint 1, 2 or
+    None; supervise reports exactly the union of the checks' trips."""
+    union = []
+    for kinds, check, _ in CHECKS:
+        found = check(P, state, tick)
+        assert all(tr.kind in kinds and tr.joint in (None, 1, 2) for tr in found)
+        union.extend(found)
+    decision, _ = supervise(P, state, tick)
+    assert list(decision.trips) == union
+
+
+NON_FINITE_FIELDS = [(f, i) for f, i, _ in NON_FINITE_CASES]
+
+
+@given(
+    state=STATES,
+    tick=TICKS,
+    where=st.sampled_from(NON_FINITE_FIELDS),
+    value=st.sampled_from([math.nan, math.inf, -math.inf]),
+)
+def test_any_non_finite_value_trips_and_zeroes(
+    state: SupervisorState, tick: TickInput, where: tuple[str, int], value: float
+) -> None:
+    """Whatever else the tick holds, a NaN/Inf in any checked value trips NON_FINITE and the
+    commanded torque is exactly zero."""
+    field, index = where
+    current = getattr(tick, field)
+    if current is None:  # d_hat absent: supply one to poison
+        current = (1.0, 2.0, 3.0)
+    poisoned: dict[str, Any] = {field: _with(current, index, value)}
+    tick = tick._replace(**poisoned)
+    decision, _ = supervise(P, state, tick)
+    assert FaultKind.NON_FINITE in {tr.kind for tr in decision.trips}
+    assert decision.torque_nm == (0.0, 0.0)
+
+
+# -- parameter validation ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "key"),
+    [
+        ({"position_hard_rad": (1.0, 1.0)}, "position_hard_rad"),
+        ({"position_hard_rad": (2.0, -2.0)}, "position_hard_rad"),
+        ({"position_hard_rad": (math.nan, 3.2)}, "position_hard_rad"),
+        ({"position_soft_rad": (-3.5, 3.0)}, "position_soft_rad"),
+        ({"position_soft_rad": (-3.0, 3.5)}, "position_soft_rad"),
+        ({"position_soft_rad": (1.0, 1.0)}, "position_soft_rad"),
+        ({"position_soft_rad": (1.0, -1.0)}, "position_soft_rad"),
+        ({"soft_stiffness_nm_per_rad": 0.0}, "soft_stiffness_nm_per_rad"),
+        ({"velocity_max_rad_s": 0.0}, "velocity_max_rad_s"),
+        ({"velocity_max_rad_s": -6.0}, "velocity_max_rad_s"),
+        ({"velocity_max_rad_s": math.nan}, "velocity_max_rad_s"),
+        ({"torque_max_nm": 0.0}, "torque_max_nm"),
+        ({"torque_max_nm": -1.0}, "torque_max_nm"),
+        ({"torque_slew_nm_per_s": 0.0}, "torque_slew_nm_per_s"),
+    ],
+)
+def test_joint_limits_reject_bad_values(kwargs: dict[str, Any], key: str) -> None:
+    """Inconsistent or non-positive joint limits raise ConfigError naming the key."""
+    with pytest.raises(ConfigError) as info:
+        JointLimits(**kwargs)
+    assert info.value.key == key
+
+
+def test_joint_limits_accept_soft_limits_equal_to_hard_limits() -> None:
+    """Soft limits may coincide with the hard limits (the inclusive boundary is valid)."""
+    lim = JointLimits(position_hard_rad=(-1.0, 1.0), position_soft_rad=(-1.0, 1.0))
+    assert lim.position_soft_rad == lim.position_hard_rad
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "key"),
+    [
+        ({"stale_ticks": 0}, "stale_ticks"),
+        ({"overrun_streak": 0}, "overrun_streak"),
+        ({"malformed_window_ticks": 0}, "malformed_window_ticks"),
+        ({"stuck_encoder_ticks": 0}, "stuck_encoder_ticks"),
+        ({"malformed_per_window": -1}, "malformed_per_window"),
+        ({"bus_errors_allowed": -1}, "bus_errors_allowed"),
+        ({"stuck_error_growth_rad": -0.02}, "stuck_error_growth_rad"),
+        # zero would call any frozen reading with a growing error stuck: stick-slip trips it
+        ({"stuck_error_growth_rad": 0.0}, "stuck_error_growth_rad"),
+        ({"jump_margin": 0.0}, "jump_margin"),
+        ({"plausible_deceleration_rad_s2": 0.0}, "plausible_deceleration_rad_s2"),
+        ({"stuck_stop_distance_rad": 0.0}, "stuck_stop_distance_rad"),
+        ({"d_hat_max": 0.0}, "d_hat_max"),
+        ({"surface_max": -1.0}, "surface_max"),
+        ({"fault_damping_nm_s_per_rad": -0.5}, "fault_damping_nm_s_per_rad"),
+        ({"fault_damping_nm_s_per_rad": math.nan}, "fault_damping_nm_s_per_rad"),
+    ],
+)
+def test_safety_params_reject_bad_values(kwargs: dict[str, Any], key: str) -> None:
+    """Out-of-range supervisor thresholds raise ConfigError naming the offending key."""
+    with pytest.raises(ConfigError) as info:
+        SafetyParams(**kwargs)
+    assert info.value.key == key
+
+
+def test_safety_params_accept_their_inclusive_boundaries() -> None:
+    """Zero tolerated malformed frames / bus errors, zero fault damping and one-tick windows
+    are valid settings."""
+    params = SafetyParams(
+        stale_ticks=1,
+        overrun_streak=1,
+        malformed_per_window=0,
+        malformed_window_ticks=1,
+        bus_errors_allowed=0,
+        stuck_encoder_ticks=1,
+        fault_damping_nm_s_per_rad=0.0,
+    )
+    assert params.stale_ticks == 1

@@ -150,7 +150,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     result = replay_can_log(log_path, cfg, config_dir, duration, folder.tick0_s)
     _out(
         f"replay of {log_path}: {result.frames} frames, {result.ticks} ticks "
-        f"({result.skipped_groups} start-up groups skipped); commands reproduced "
+        f"({result.skipped_frames} start-up frames skipped); commands reproduced "
         f"{result.matched}/{result.compared} ticks byte for byte"
         + (
             ""

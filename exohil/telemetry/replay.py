@@ -194,8 +194,7 @@ class ReplayResult:
         compared: Ticks whose chosen frames could be compared with the log's next commands.
         matched: Of those, ticks whose frames equal the logged ones byte for byte.
         first_mismatch: Tick index of the first difference (None: none).
-        skipped_groups: Frame groups (frames, with a tick index) before the daemon's start
-            (CANopen start-up).
+        skipped_frames: Frames in the log before the daemon's first tick (CANopen start-up).
         frames: Frames read from the log.
         log_t0_s: Log time of the first tick's deadline, s (estimated from the timestamps).
         shutdown_matched: The log ends with the frames the core sends on shutdown.
@@ -208,7 +207,7 @@ class ReplayResult:
     compared: int
     matched: int
     first_mismatch: int | None
-    skipped_groups: int
+    skipped_frames: int
     frames: int
     log_t0_s: float
     shutdown_matched: bool
@@ -233,7 +232,7 @@ def build_core(cfg: ExohilConfig, config_dir: Path, duration_s: float | None) ->
 
 
 def replay_can_log(
-    path: Path,
+    path: Path | str,
     cfg: ExohilConfig,
     config_dir: Path,
     duration_s: float | None,
@@ -253,6 +252,7 @@ def replay_can_log(
         TelemetryError: the log cannot be read, or holds no start of the configured daemon.
         ConfigError: the config does not build a daemon (e.g. unknown drive presets).
     """
+    path = Path(path)
     core = build_core(cfg, config_dir, duration_s)
     codec = core.session.codec
     dt = core.dt_s
@@ -281,9 +281,10 @@ def replay_can_log(
         groups = split_ticks(frames, dt, direction)
         found = next((i for i, g in enumerate(groups) if _frames(g.sent) == start_frames), None)
         if found is not None:
-            first = found
-            ticks = groups[first:-1] if len(groups) > first + 1 else groups[first:]
-            tail = groups[-1] if len(groups) > first + 1 else None
+            ticks = groups[found:-1] if len(groups) > found + 1 else groups[found:]
+            tail = groups[-1] if len(groups) > found + 1 else None
+            start = ticks[0].sent[0]
+            first = next(i for i, logged in enumerate(frames) if logged.message is start)
             indices, grid_s = tick_indices([g.t_s for g in ticks], dt, tick0_s)
     if not ticks:
         raise TelemetryError(

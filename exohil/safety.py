@@ -204,7 +204,8 @@ class SupervisorState(NamedTuple):
             error must grow from: a reference passing the frozen reading first shrinks |e|).
         malformed_events: (tick, count) of recent ticks with malformed frames (usually empty).
         fresh_tick: Tick index of each joint's last fresh sample (a fresh sample may have moved
-            as far as the ticks elapsed since then allow: stale ticks and ticks the loop skipped).
+            as far as the ticks elapsed since then allow: stale ticks and ticks the loop skipped,
+            at most ``stale_ticks + 1``).
         last_velocity_rad_s: The previous tick's reported velocity.
         previous_velocity_rad_s: The reported velocity two ticks ago.
         freeze_speed_rad_s: Speed when the position froze: the larger |reported velocity| of
@@ -331,7 +332,10 @@ def check_encoder(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Tri
         return trips
     for j, lim in enumerate(p.joints):
         step = abs(t.position_rad[j] - s.last_position_rad[j])
-        gap = max(1, t.tick - s.fresh_tick[j]) if t.feedback_age_ticks[j] == 0 else 1
+        # Ticks since the last fresh sample (stale ticks and skipped periods), capped where a
+        # longer gap is stale feedback anyway: a long stall must not disable the check.
+        elapsed = t.tick - s.fresh_tick[j] if t.feedback_age_ticks[j] == 0 else 1
+        gap = min(max(1, elapsed), p.stale_ticks + 1)
         allowed = lim.velocity_max_rad_s * t.dt_s * p.jump_margin * gap
         if math.isfinite(step) and step > allowed:
             trips.append(

@@ -335,6 +335,23 @@ def test_position_jump_allows_the_ticks_the_loop_skipped(skipped: int) -> None:
     assert _faults(over) == {(FaultKind.POSITION_JUMP, 1)}
 
 
+def test_a_long_stall_does_not_disable_the_jump_check() -> None:
+    """After the loop skipped many periods the allowance stops at stale_ticks + 1 ticks' worth
+    (a longer gap is stale anyway): a jump across the joint's whole range still trips."""
+    last = NOMINAL.position_rad
+    state = NOMINAL_STATE._replace(last_position_rad=last)
+    later = NOMINAL.tick + 400
+    q_at = last[0] + _allowed_jump(0, P.stale_ticks + 1)
+    at, _ = supervise(P, state, _tick(tick=later, position_rad=(q_at, last[1])))
+    assert at.trips == ()
+    over, _ = supervise(P, state, _tick(tick=later, position_rad=(_up(q_at), last[1])))
+    assert _faults(over) == {(FaultKind.POSITION_JUMP, 1)}
+    lo, hi = P.joints[0].position_hard_rad
+    across = _tick(tick=later, position_rad=(hi, last[1]))
+    decision, _ = supervise(P, state._replace(last_position_rad=(lo, last[1])), across)
+    assert _faults(decision) == {(FaultKind.POSITION_JUMP, 1)}
+
+
 def test_the_first_tick_dates_its_samples_by_their_age() -> None:
     """Without a previous position the state records each sample's tick as tick − age."""
     _, state = supervise(P, FRESH, _tick(feedback_age_ticks=(0, 3)))

@@ -221,6 +221,22 @@ def derivative(
     return PlantState(w1, 0.0, (f1 - h1 - g1) / m11, 0.0)
 
 
+def brake_engage(p: CompiledPlant, state: PlantState, locked: tuple[bool, bool]) -> PlantState:
+    """Velocities just after ideal brakes on the ``locked`` joints engaged (an impulse on each
+    locked coordinate only): a locked joint stops; a free joint keeps its generalized momentum
+    (row of M(q) q̇, eq. 42), so kinetic energy can only fall. No-op for joints already still.
+    """
+    q1, q2, w1, w2 = state
+    if locked[0] and locked[1]:
+        return PlantState(q1, q2, 0.0, 0.0)
+    m11, m12, m22 = mass_matrix(p.arm, q2)
+    if locked[0]:
+        return PlantState(q1, q2, 0.0, w2 + m12 / m22 * w1)
+    if locked[1]:
+        return PlantState(q1, q2, w1 + m12 / m11 * w2, 0.0)
+    return state
+
+
 def rk4_advance(
     p: CompiledPlant,
     t_s: float,

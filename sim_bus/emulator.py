@@ -20,7 +20,7 @@ from typing import Protocol
 
 from drives.frame import CanFrame
 from exohil.errors import SimulationError
-from exohil.plant import CompiledPlant, PlantState, is_finite, rk4_advance
+from exohil.plant import CompiledPlant, PlantState, brake_engage, is_finite, rk4_advance
 from sim_bus.faults import DriveFault, FaultParams, LinkFaults
 from sim_bus.hardware import DriveHardware
 
@@ -200,13 +200,10 @@ class PlantEmulator:
         torques = [d.hw.actuator.step(d.torque_demand(t), h) for d in self.drives]
         tau = (torques[0], torques[1] if len(torques) > 1 else 0.0)
         braked = self._braked()
-        if braked[0] or braked[1]:
-            # An ideal brake: an engaging one stops its joint at once, then holds it.
-            x = self.state
-            self.state = x._replace(
-                w1_rad_s=0.0 if braked[0] else x.w1_rad_s,
-                w2_rad_s=0.0 if braked[1] else x.w2_rad_s,
-            )
+        x = self.state
+        if (braked[0] and x.w1_rad_s != 0.0) or (braked[1] and x.w2_rad_s != 0.0):
+            # An ideal brake engaging: its joint stops at once, the other keeps its momentum.
+            self.state = brake_engage(self.plant, x, braked)
         self.state = rk4_advance(self.plant, t, self.state, tau, h, 1, braked)
         if not is_finite(self.state):
             raise SimulationError(f"emulated plant state became non-finite at t = {t + h:.4f} s")

@@ -23,6 +23,7 @@ from exohil.plant import (
     MismatchParams,
     PlantParams,
     PlantState,
+    brake_engage,
     compile_plant,
     derivative,
     net_torque,
@@ -221,3 +222,32 @@ def test_a_locked_joint_holds_and_the_free_one_follows_its_own_row() -> None:
     assert d.w2_rad_s == pytest.approx((f2 - h2 - g2) / m22, rel=1e-12)
     both = rk4_advance(p, 0.0, state._replace(w2_rad_s=0.0), (3.0, 2.0), 0.01, 2, (True, True))
     assert both == state._replace(w2_rad_s=0.0)
+
+
+@given(
+    q2=st.floats(-3.0, 3.0),
+    w1=st.floats(-5.0, 5.0),
+    w2=st.floats(-5.0, 5.0),
+    locked=st.sampled_from([(True, False), (False, True), (True, True)]),
+)
+def test_an_engaging_brake_keeps_the_free_joints_momentum_and_never_adds_energy(
+    q2: float, w1: float, w2: float, locked: tuple[bool, bool]
+) -> None:
+    """Ideal brakes: locked joints stop; a free joint's generalized momentum (its row of M q̇)
+    is conserved, so the kinetic energy cannot grow."""
+    p = _free_plant(ArmParams())
+    before = PlantState(0.3, q2, w1, w2)
+    after = brake_engage(p, before, locked)
+    assert (after.q1_rad, after.q2_rad) == (before.q1_rad, before.q2_rad)
+    m11, m12, m22 = mass_matrix(p.arm, q2)
+    if locked[0]:
+        assert after.w1_rad_s == 0.0
+    else:
+        assert m11 * after.w1_rad_s + m12 * after.w2_rad_s == pytest.approx(m11 * w1 + m12 * w2)
+    if locked[1]:
+        assert after.w2_rad_s == 0.0
+    else:
+        assert m12 * after.w1_rad_s + m22 * after.w2_rad_s == pytest.approx(m12 * w1 + m22 * w2)
+    e_before = kinetic_energy_j(p.arm, q2, w1, w2)
+    e_after = kinetic_energy_j(p.arm, q2, after.w1_rad_s, after.w2_rad_s)
+    assert e_after <= e_before * (1 + 1e-12) + 1e-12

@@ -16,10 +16,12 @@ from hypothesis import strategies as st
 from sim_bus_support import TICK_S, load_rig_config
 
 from drives.mit import MitCodec, MitCommand, MitSpecial
+from exohil.arm_model import kinetic_energy_j, mass_matrix
 from exohil.errors import ConfigError
 from sim_bus.drive_physics import DrivePhysicsParams, JointSensor, TorqueActuator, noisy
 from sim_bus.emulator import PlantEmulator
 from sim_bus.factory import build_emulator
+from sim_bus.faults import DriveFault
 from sim_bus.mit_drive import MitEmulatedDrive
 
 PHYSICS_DT_S = 0.0005
@@ -307,3 +309,29 @@ def test_a_holding_brake_holds_the_arm_until_its_drive_is_enabled(tmp_path: Path
     assert stopped.w1_rad_s == 0.0
     emulator.advance(1.0)
     assert emulator.state == stopped
+
+
+def test_one_brake_engaging_on_a_moving_arm_keeps_the_other_joints_momentum(
+    tmp_path: Path,
+) -> None:
+    """Both joints swinging, then joint 1's drive faults (its brake engages): joint 1 stops and
+    joint 2's generalized momentum m12·w1 + m22·w2 carries over — no energy from nowhere."""
+    emulator, codec = _braked_emulator(tmp_path, brake=True)
+    for j in (0, 1):
+        emulator.receive(codec.encode_special(j, MitSpecial.ENTER_MOTOR_MODE))
+    for _ in range(200):
+        for j in (0, 1):
+            emulator.receive(codec.encode_command(j, MitCommand(torque_nm=0.0)).frame)
+        emulator.advance(TICK_S)
+    x = emulator.state
+    assert x.w1_rad_s != 0.0 and x.w2_rad_s != 0.0
+    arm = emulator.plant.arm
+    _, m12, m22 = mass_matrix(arm, x.q2_rad)
+    emulator.set_drive_fault(0, DriveFault.OVER_CURRENT)
+    emulator.advance(PHYSICS_DT_S * 1e-6)  # one physics step of negligible length
+    y = emulator.state
+    assert y.w1_rad_s == 0.0
+    assert y.w2_rad_s == pytest.approx(x.w2_rad_s + m12 / m22 * x.w1_rad_s, rel=1e-3)
+    assert kinetic_energy_j(arm, y.q2_rad, 0.0, y.w2_rad_s) <= kinetic_energy_j(
+        arm, x.q2_rad, x.w1_rad_s, x.w2_rad_s
+    )

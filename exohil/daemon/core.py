@@ -132,7 +132,6 @@ class DaemonCore:
     _requests: deque[tuple[Event, Future[str]]] = field(default_factory=deque)
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _dt_s: float = field(init=False, default=0.0)
-    _adaptive: bool = field(init=False, default=False)
 
     @property
     def _fresh_ticks(self) -> int:
@@ -142,7 +141,6 @@ class DaemonCore:
 
     def __post_init__(self) -> None:
         self._dt_s = 1.0 / self.daemon.rate_hz
-        self._adaptive = self.controller.name == "antsmc"
 
     @property
     def dt_s(self) -> float:
@@ -359,7 +357,7 @@ class DaemonCore:
             request = out.torque_nm
             surface = out.surface
             reference_position = (ref.q1_rad, ref.q2_rad)
-            if self._adaptive:
+            if self.controller.name == "antsmc":
                 d_hat = out.d_hat
             if mode is Mode.STOPPING:
                 ramp = self.daemon.stop_ramp_s

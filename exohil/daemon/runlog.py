@@ -53,3 +53,10 @@ class RunLog:
             self._next_s[kind] = event.t_s + self.interval_s
             more = f" ({folded} more since the last {kind} line)" if folded else ""
             log.warning("bus: %s: %s%s", kind, event.detail, more)
+
+    def finish(self, loop: ControlLoop) -> None:
+        """After the loop closed: log what is left (the closing mode change, folded counts)."""
+        self(loop)
+        for kind, folded in sorted(self._folded.items()):
+            log.warning("bus: %d more %s events since the last %s line", folded, kind, kind)
+        self._folded.clear()

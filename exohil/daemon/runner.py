@@ -122,6 +122,7 @@ def run_daemon(
             server.close()
         try:
             daemon.close()
+            run_log.finish(daemon.loop)
         finally:
             recorded = live.close() if live is not None else None
 

@@ -55,3 +55,24 @@ def test_bus_events_are_rate_limited_per_kind(
     assert all(line.startswith("bus: unknown_id: id 0x555") for line in lines)
     assert "(999 more since the last unknown_id line)" in lines[1]
     assert rig.daemon.core.faults == []
+
+
+def test_finish_logs_the_closing_change_and_the_folded_counts(
+    rig_factory: Callable[..., Rig], caplog: pytest.LogCaptureFixture
+) -> None:
+    rig = rig_factory({"safety": {"malformed_per_window": 100000}})
+    run_log = RunLog(interval_s=10.0)
+
+    def on_tick(loop):  # type: ignore[no-untyped-def]
+        rig.tap.send(can.Message(arbitration_id=0x555, data=b"\\x01", is_extended_id=False))
+        run_log(loop)
+
+    rig.loop.on_tick = on_tick
+    with caplog.at_level(logging.INFO, logger="exohil.daemon"):
+        rig.loop.run(max_ticks=50)
+        rig.loop.close()
+        run_log.finish(rig.loop)
+    messages = [r.getMessage() for r in caplog.records]
+    assert any("-> stopped (loop ended)" in m for m in messages)
+    # 50 sent, each drained the tick after: 49 seen, the first logged, 48 folded into the end
+    assert "bus: 48 more unknown_id events since the last unknown_id line" in messages

@@ -178,9 +178,11 @@ def test_exohil_run_against_exohil_emulate(
     tmp_path: Path, emulator: Emulator, capture: Capture
 ) -> None:
     """`exohil run` (the daemon process, 100 Hz for the emulated guest, telemetry off) against
-    `exohil emulate`, started well before it (its brakes hold the arm meanwhile): it arms, runs
-    2 s, tracks, stops with no fault, prints metrics and loop statistics; candump agrees with
-    the daemon's frame counts."""
+    `exohil emulate`, started before it (the daemon process takes seconds to start in the
+    guest; the emulator's brakes hold the arm meanwhile): it arms, runs 2 s, tracks, stops with
+    no fault, prints metrics and loop statistics; candump agrees with the daemon's frame counts.
+    The supervisor's timing thresholds are relaxed for the emulated guest (TCG: ~10x slow); its
+    checks are asserted in lockstep in tests/daemon."""
     config = tmp_path / "vcan-run.yaml"
     config.write_text(
         yaml.safe_dump(

@@ -308,8 +308,9 @@ class DaemonCore:
         fresh0, fresh1 = fb0.fresh, fb1.fresh
         age0, age1 = self._age
         age = self._age = (0 if fresh0 else age0 + 1, 0 if fresh1 else age1 + 1)
-        if not (fresh0 and fresh1 and self._answered[0] and self._answered[1]):
-            self._answered = (self._answered[0] or fresh0, self._answered[1] or fresh1)
+        answered0, answered1 = self._answered
+        if not (answered0 and answered1):
+            self._answered = (answered0 or fresh0, answered1 or fresh1)
         errors = batch.errors
         if errors:
             counters.decode_errors += len(errors)

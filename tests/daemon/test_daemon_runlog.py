@@ -36,18 +36,26 @@ def test_mode_changes_and_the_fault_reason_are_logged_when_they_happen(
     assert logged_at[message] == fault_tick
 
 
-def test_bus_events_are_rate_limited_per_kind(
-    rig_factory: Callable[..., Rig], caplog: pytest.LogCaptureFixture
-) -> None:
-    """A foreign id every tick for 2.5 s of loop time: one line per second, counting the rest."""
+def _foreign_frame_every_tick(
+    rig_factory: Callable[..., Rig], interval_s: float
+) -> tuple[Rig, RunLog]:
+    """A rig whose tap sends a frame on an unknown id every tick, logged by a RunLog."""
     rig = rig_factory({"safety": {"malformed_per_window": 100000}})
-    run_log = RunLog(interval_s=1.0)
+    run_log = RunLog(interval_s=interval_s)
 
     def on_tick(loop):  # type: ignore[no-untyped-def]
         rig.tap.send(can.Message(arbitration_id=0x555, data=b"\x01", is_extended_id=False))
         run_log(loop)
 
     rig.loop.on_tick = on_tick
+    return rig, run_log
+
+
+def test_bus_events_are_rate_limited_per_kind(
+    rig_factory: Callable[..., Rig], caplog: pytest.LogCaptureFixture
+) -> None:
+    """A foreign id every tick for 2.5 s of loop time: one line per second, counting the rest."""
+    rig, _ = _foreign_frame_every_tick(rig_factory, interval_s=1.0)
     with caplog.at_level(logging.WARNING, logger="exohil.daemon"):
         rig.loop.run(max_ticks=2500)
     lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("bus: ")]
@@ -60,14 +68,7 @@ def test_bus_events_are_rate_limited_per_kind(
 def test_finish_logs_the_closing_change_and_the_folded_counts(
     rig_factory: Callable[..., Rig], caplog: pytest.LogCaptureFixture
 ) -> None:
-    rig = rig_factory({"safety": {"malformed_per_window": 100000}})
-    run_log = RunLog(interval_s=10.0)
-
-    def on_tick(loop):  # type: ignore[no-untyped-def]
-        rig.tap.send(can.Message(arbitration_id=0x555, data=b"\\x01", is_extended_id=False))
-        run_log(loop)
-
-    rig.loop.on_tick = on_tick
+    rig, run_log = _foreign_frame_every_tick(rig_factory, interval_s=10.0)
     with caplog.at_level(logging.INFO, logger="exohil.daemon"):
         rig.loop.run(max_ticks=50)
         rig.loop.close()

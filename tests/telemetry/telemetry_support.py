@@ -12,6 +12,7 @@ from pathlib import Path
 import can
 import numpy as np
 import numpy.typing as npt
+import pytest
 import yaml
 from rerun.chunk import RrdReader
 
@@ -20,6 +21,7 @@ from exohil.daemon.app import Daemon
 from exohil.daemon.core import TickRecord
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.recorder import TraceRecorder
+from exohil.metrics import RunMetrics, compute_metrics
 from exohil.telemetry.live import LiveTelemetry
 
 REPO = Path(__file__).resolve().parents[2]
@@ -103,6 +105,25 @@ class Run:
             if close:
                 self.daemon.close()
                 self._drain_tap()
+
+
+def run_metrics(run: Run) -> RunMetrics:
+    """The tracking metrics of a recorded run."""
+    trace = run.recorder.trace(run.daemon.core.dt_s)
+    assert trace is not None
+    return compute_metrics(trace, run.daemon.cfg.metrics)
+
+
+def assert_same_metrics(replayed: RunMetrics, live: RunMetrics) -> None:
+    """A replay's metrics equal the live run's (to float rounding; convergence time exactly)."""
+    assert replayed.duration_s == pytest.approx(live.duration_s)
+    for a, b in zip(replayed.joints, live.joints, strict=True):
+        assert a.iae == pytest.approx(b.iae, rel=1e-9)
+        assert a.ise == pytest.approx(b.ise, rel=1e-9)
+        assert a.peak_torque_nm == pytest.approx(b.peak_torque_nm, rel=1e-9)
+        assert a.chatter_nm_per_s == pytest.approx(b.chatter_nm_per_s, rel=1e-9)
+        assert a.t_converge_s == b.t_converge_s
+    assert replayed.d_hat_final == pytest.approx(live.d_hat_final, rel=1e-9)
 
 
 @dataclass

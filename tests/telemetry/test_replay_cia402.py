@@ -4,32 +4,14 @@ each tick sends is a command like the RPDOs, and the log reproduces the run."""
 from collections.abc import Callable
 from pathlib import Path
 
-import pytest
-from telemetry_support import CONFIG_DIR, Run
+from telemetry_support import CONFIG_DIR, Run, assert_same_metrics, run_metrics
 
-from exohil.metrics import RunMetrics, compute_metrics
+from exohil.metrics import compute_metrics
 from exohil.telemetry.canlog import tick_index_path
 from exohil.telemetry.live import TelemetryOptions
 from exohil.telemetry.replay import replay_can_log
 
 CIA402 = {"extends": str(CONFIG_DIR / "emulated_cia402.yaml")}
-
-
-def _metrics(run: Run) -> RunMetrics:
-    trace = run.recorder.trace(run.daemon.core.dt_s)
-    assert trace is not None
-    return compute_metrics(trace, run.daemon.cfg.metrics)
-
-
-def _assert_same_metrics(replayed: RunMetrics, live: RunMetrics) -> None:
-    assert replayed.duration_s == pytest.approx(live.duration_s)
-    for a, b in zip(replayed.joints, live.joints, strict=True):
-        assert a.iae == pytest.approx(b.iae, rel=1e-9)
-        assert a.ise == pytest.approx(b.ise, rel=1e-9)
-        assert a.peak_torque_nm == pytest.approx(b.peak_torque_nm, rel=1e-9)
-        assert a.chatter_nm_per_s == pytest.approx(b.chatter_nm_per_s, rel=1e-9)
-        assert a.t_converge_s == b.t_converge_s
-    assert replayed.d_hat_final == pytest.approx(live.d_hat_final, rel=1e-9)
 
 
 def test_a_cia402_log_replays_every_command_and_the_metrics(
@@ -62,6 +44,6 @@ def test_a_cia402_log_replays_every_command_and_the_metrics(
         assert result.first_mismatch is None and result.shutdown_matched
         trace = result.trace()
         assert trace is not None
-        _assert_same_metrics(compute_metrics(trace, run.daemon.cfg.metrics), _metrics(run))
+        assert_same_metrics(compute_metrics(trace, run.daemon.cfg.metrics), run_metrics(run))
         assert [c.new for c in result.core.changes] == [c.new for c in core.changes]
     assert skipped[0] == skipped[1]  # the same frames, found by index or by timing

@@ -5,9 +5,9 @@ from pathlib import Path
 
 import can
 import pytest
-from telemetry_support import CONFIG_DIR, Run
+from telemetry_support import CONFIG_DIR, Run, assert_same_metrics, run_metrics
 
-from exohil.metrics import RunMetrics, compute_metrics
+from exohil.metrics import compute_metrics
 from exohil.telemetry.canlog import CAN_LOG_FORMATS, read_tick_index, tick_index_path
 from exohil.telemetry.live import TelemetryOptions
 from exohil.telemetry.replay import replay_can_log
@@ -15,23 +15,6 @@ from exohil.telemetry.replay import replay_can_log
 
 def _frames(messages: list[can.Message]) -> list[tuple[int, bytes, bool]]:
     return [(m.arbitration_id, bytes(m.data), m.is_error_frame) for m in messages]
-
-
-def _metrics(run: Run) -> RunMetrics:
-    trace = run.recorder.trace(run.daemon.core.dt_s)
-    assert trace is not None
-    return compute_metrics(trace, run.daemon.cfg.metrics)
-
-
-def _assert_same_metrics(replayed: RunMetrics, live: RunMetrics) -> None:
-    assert replayed.duration_s == pytest.approx(live.duration_s)
-    for a, b in zip(replayed.joints, live.joints, strict=True):
-        assert a.iae == pytest.approx(b.iae, rel=1e-9)
-        assert a.ise == pytest.approx(b.ise, rel=1e-9)
-        assert a.peak_torque_nm == pytest.approx(b.peak_torque_nm, rel=1e-9)
-        assert a.chatter_nm_per_s == pytest.approx(b.chatter_nm_per_s, rel=1e-9)
-        assert a.t_converge_s == b.t_converge_s
-    assert replayed.d_hat_final == pytest.approx(live.d_hat_final, rel=1e-9)
 
 
 @pytest.mark.parametrize("suffix", CAN_LOG_FORMATS)
@@ -68,7 +51,7 @@ def test_the_log_holds_every_frame_and_replays_to_the_same_metrics(
     assert result.first_mismatch is None and result.shutdown_matched
     trace = result.trace()
     assert trace is not None
-    _assert_same_metrics(compute_metrics(trace, run.daemon.cfg.metrics), _metrics(run))
+    assert_same_metrics(compute_metrics(trace, run.daemon.cfg.metrics), run_metrics(run))
     assert [c.new for c in result.core.changes] == [c.new for c in run.daemon.core.changes]
 
 
@@ -87,7 +70,7 @@ def test_without_its_tick_index_a_log_replays_from_its_timestamps(
     assert result.matched == result.compared == len(run.ticks) - 1
     trace = result.trace()
     assert trace is not None
-    _assert_same_metrics(compute_metrics(trace, run.daemon.cfg.metrics), _metrics(run))
+    assert_same_metrics(compute_metrics(trace, run.daemon.cfg.metrics), run_metrics(run))
 
 
 def test_replay_reports_where_it_diverges(run_factory: Callable[..., Run]) -> None:

@@ -15,8 +15,8 @@ from types import FrameType
 
 from drives.canopen_ids import CobFunction
 from drives.codec import DriveCodec
+from exohil.app import sdo_ids
 from exohil.config import ExohilConfig
-from exohil.daemon.app import sdo_ids
 from exohil.transport import open_bus
 from sim_bus.bus_runner import BusRunner
 from sim_bus.control import status

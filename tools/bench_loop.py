@@ -29,8 +29,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from exohil.app import build_daemon
 from exohil.config import ExohilConfig, load_config
-from exohil.daemon.app import build_daemon
 from exohil.daemon.loop import sleep_until
 
 

@@ -9,7 +9,7 @@ command (see ``sim_bus.control``) to the in-process emulator.
 import dataclasses
 from concurrent.futures import TimeoutError as FutureTimeout
 
-from exohil.daemon.app import Daemon
+from exohil.app import Daemon
 from exohil.errors import ExohilError
 from exohil.modes import Event
 from sim_bus.control import ControlError, apply_command

@@ -18,8 +18,8 @@ from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 
+from exohil.app import build_daemon
 from exohil.config import ExohilConfig
-from exohil.daemon.app import build_daemon
 from exohil.daemon.ctl import handle
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.realtime import apply_realtime

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import yaml
 
+from exohil.app import build_daemon
 from exohil.config import load_config
-from exohil.daemon.app import build_daemon
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.realtime import apply_realtime
 from exohil.daemon.recorder import TraceRecorder

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from exohil.daemon.app import Daemon
+from exohil.app import Daemon
 from exohil.daemon.loop import ControlLoop
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.canlog import CanLogWriter, TappedBus

@@ -31,10 +31,10 @@ from pathlib import Path
 import can
 
 from drives.frame import CanFrame
+from exohil.app import build_session
 from exohil.arm_model import compile_arm
 from exohil.config import ExohilConfig
 from exohil.controllers.factory import build_controller
-from exohil.daemon.app import build_session
 from exohil.daemon.core import DaemonCore, FaultRecord, ModeChange
 from exohil.daemon.recorder import TraceRecorder
 from exohil.references import build_reference

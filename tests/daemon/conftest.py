@@ -22,8 +22,8 @@ import yaml
 from drives.errors import DecodeError
 from drives.frame import CanFrame
 from drives.mit import KD_BITS, MitCodec, MitSpecial, recognise_special
+from exohil.app import Daemon, build_daemon
 from exohil.config import ExohilConfig, load_config
-from exohil.daemon.app import Daemon, build_daemon
 from exohil.daemon.core import FaultRecord, TickRecord
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.recorder import TraceRecorder

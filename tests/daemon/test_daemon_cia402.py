@@ -17,8 +17,8 @@ import yaml
 from drives.canopen_ids import CobFunction, classify
 from drives.cia402 import Cia402Codec
 from drives.cia402_state import Cia402Command
+from exohil.app import Daemon, build_daemon
 from exohil.config import load_config
-from exohil.daemon.app import Daemon, build_daemon
 from exohil.daemon.loop import ControlLoop
 from exohil.modes import Event, Mode
 from exohil.safety import FaultKind

@@ -13,7 +13,7 @@ import can
 import pytest
 from telemetry_support import CONFIG_DIR, Run, SimClock, make_config
 
-from exohil.daemon.app import build_daemon
+from exohil.app import build_daemon
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.live import TelemetryOptions, attach
 

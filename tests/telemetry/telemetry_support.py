@@ -16,8 +16,8 @@ import pytest
 import yaml
 from rerun.chunk import RrdReader
 
+from exohil.app import Daemon
 from exohil.config import ExohilConfig, load_config
-from exohil.daemon.app import Daemon
 from exohil.daemon.core import TickRecord
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.recorder import TraceRecorder

@@ -19,7 +19,8 @@ from exohil.config import ExohilConfig, load_config
 from exohil.controllers.factory import CONTROLLER_NAMES
 from exohil.errors import ConfigError, ExohilError
 from exohil.metrics import RunMetrics, compute_metrics
-from exohil.paper import TableRow, relative_distance, table2_rows, verdicts
+from exohil.paper import PAPER_CONTROLLERS
+from exohil.report import format_fault, format_metrics, paper_conclusion, paper_report
 from exohil.sim import SimTrace, simulate
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.sinks import SinkSpec, add_rerun_argument
@@ -40,37 +41,6 @@ def _out(text: str = "") -> None:
     # must see at once, not when a buffer fills.
     sys.stdout.write(text + "\n")
     sys.stdout.flush()
-
-
-def format_metrics(m: RunMetrics, threshold_rad: float) -> str:
-    """The metrics table printed by ``exohil sim``."""
-    lines = [
-        f"controller {m.controller}, {m.duration_s:g} s",
-        f"{'joint':<6}{'IAE (rad·s)':>13}{'ISE (rad²·s)':>14}"
-        f"{f't(|e|<{threshold_rad:g}) (s)':>20}{'peak |τ| (N·m)':>16}{'chatter (N·m/s)':>17}",
-    ]
-    for i, j in enumerate(m.joints):
-        tc = "never" if j.t_converge_s is None else f"{j.t_converge_s:.3f}"
-        lines.append(
-            f"{i + 1:<6}{j.iae:>13.4f}{j.ise:>14.4f}{tc:>20}"
-            f"{j.peak_torque_nm:>16.2f}{j.chatter_nm_per_s:>17.1f}"
-        )
-    if m.d_hat_final is not None:
-        lines.append("final d̂ (or fixed d): " + ", ".join(f"{d:.4g}" for d in m.d_hat_final))
-    return "\n".join(lines)
-
-
-def format_table2(rows: Sequence[TableRow]) -> str:
-    """Table 2 with the paper's values and ours / paper's under each of our rows."""
-    head = f"{'':<16}{'IAE j1':>10}{'IAE j2':>10}{'ISE j1':>10}{'ISE j2':>10}"
-    lines = [head]
-    for row in rows:
-        lines.append(f"{row.controller:<16}" + "".join(f"{v:>10.4f}" for v in row.ours))
-        ratio = row.ratio
-        if row.paper is not None and ratio is not None:
-            lines.append(f"{'  paper':<16}" + "".join(f"{v:>10.4f}" for v in row.paper))
-            lines.append(f"{'  ours/paper':<16}" + "".join(f"{v:>9.2f}x" for v in ratio))
-    return "\n".join(lines)
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -162,10 +132,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     core = result.core
     t0 = core.changes[0].t_s if core.changes else 0.0
     for f in core.faults:
-        joint = f"joint {f.joint}" if f.joint else "system"
-        _out(
-            f"FAULT at t = {f.t_s - t0:.3f} s (tick {f.tick}): {f.kind.value} ({joint}): {f.detail}"
-        )
+        _out(format_fault(f, t0))
     trace = result.trace()
     if trace is not None:
         metrics = compute_metrics(trace, cfg.metrics)
@@ -249,9 +216,6 @@ def _cmd_fault(args: argparse.Namespace) -> int:
     return EXIT_OK if reply.get("ok") else EXIT_BAD_INPUT
 
 
-PAPER_CONTROLLERS = ("rntsmc", "antsmc", "mobayen")
-
-
 def _run_paper_set(
     label: str, path: Path, out_dir: Path, figures: bool, traces: list[SimTrace]
 ) -> tuple[dict[str, RunMetrics], list[str]]:
@@ -261,23 +225,7 @@ def _run_paper_set(
         trace = simulate(cfg, name)
         traces.append(trace)
         runs[name] = compute_metrics(trace, cfg.metrics)
-    report = [f"== {label}: {path} ==", cfg.description.strip(), ""]
-    rows = table2_rows(runs)
-    report.append(format_table2(rows))
-    for row in rows:
-        distance = relative_distance(row)
-        if distance is not None:
-            report.append(f"{row.controller}: mean |ours/paper - 1| over Table 2 = {distance:.1%}")
-    report.append("")
-    threshold = cfg.metrics.converge_threshold_rad
-    for m in runs.values():
-        report.append(format_metrics(m, threshold))
-    report.append("")
-    report.append("Claims of the paper:")
-    for v in verdicts(runs, threshold):
-        report.append(
-            f"  [{'REPRODUCED' if v.reproduced else 'NOT REPRODUCED'}] {v.claim}: {v.evidence}"
-        )
+    report = paper_report(label, path, cfg.description, runs, cfg.metrics.converge_threshold_rad)
     if figures:
         from exohil.figures import write_figures  # noqa: PLC0415 - needs the 'paper' extra
 
@@ -292,15 +240,17 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     out_dir: Path = args.out
     out_dir.mkdir(parents=True, exist_ok=True)
     sets = [("printed", args.config), ("calibrated", args.calibrated)]
-    summary: dict[str, object] = {}
+    runs: dict[str, dict[str, RunMetrics]] = {}
     lines: list[str] = []
     traces: dict[str, list[SimTrace]] = {}
     for label, path in sets:
         traces[label] = []
-        runs, report = _run_paper_set(label, path, out_dir, not args.no_figures, traces[label])
-        summary[label] = {name: m.to_json() for name, m in runs.items()}
+        runs[label], report = _run_paper_set(
+            label, path, out_dir, not args.no_figures, traces[label]
+        )
         lines += [*report, ""]
-    lines.append(_conclusion(summary))
+    lines.append(paper_conclusion(runs["printed"]))
+    summary = {label: {name: m.to_json() for name, m in ms.items()} for label, ms in runs.items()}
     text = "\n".join(lines)
     _out(text)
     (out_dir / "report.txt").write_text(text + "\n", encoding="utf-8")
@@ -332,23 +282,6 @@ def _record_paper(sinks: Sequence[SinkSpec], traces: dict[str, list[SimTrace]]) 
     for line in recording.describe():
         _out(f"rerun: {line}")
     recording.linger(_out)
-
-
-def _conclusion(summary: dict[str, object]) -> str:
-    printed = summary["printed"]
-    if not isinstance(printed, dict):
-        return ""
-    antsmc = printed["antsmc"]
-    iae = [j["iae"] for j in antsmc["joints"]]
-    return (
-        "In plain words: with the parameters as printed, ANTSMC's adaptive bounds start at 0 and "
-        f"grow slowly (σ = 0.1), so the error is not driven to zero within the run (IAE "
-        f"{iae[0]:.2f} / {iae[1]:.2f} against the paper's 0.53 / 0.52): the printed parameters do "
-        "not reproduce Table 2. The calibrated configuration (config/paper_calibrated.yaml, "
-        "docs/paper.md) changes controller gains only; its distance to Table 2 is printed above. "
-        "With β = 2 and a/b = 7/5 no controller that approaches S = 0 from above can get IAE "
-        "below ≈0.66 / 0.59 (joint 1 / 2), under the paper's values (docs/paper.md)."
-    )
 
 
 def build_parser() -> argparse.ArgumentParser:

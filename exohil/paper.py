@@ -1,13 +1,16 @@
 """Reproduction of the paper's section 5: Table 2 side by side, and the claims checked.
 
-Pure: takes the run metrics and returns rows and verdicts; the CLI prints them.
+Pure: takes the run metrics and returns rows and verdicts; :mod:`exohil.report` renders them.
 """
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Final
 
 from exohil.metrics import RunMetrics
 
+#: The controllers of the paper's section 5, in the order its report and figures show them.
+PAPER_CONTROLLERS: Final = ("rntsmc", "antsmc", "mobayen")
 #: Table 2 of the paper: (IAE joint 1, IAE joint 2, ISE joint 1, ISE joint 2).
 PAPER_TABLE2: Final[dict[str, tuple[float, float, float, float]]] = {
     "antsmc": (0.5324, 0.5186, 0.2159, 0.2846),
@@ -48,7 +51,7 @@ class Verdict:
     evidence: str
 
 
-def table2_rows(runs: dict[str, RunMetrics]) -> list[TableRow]:
+def table2_rows(runs: Mapping[str, RunMetrics]) -> list[TableRow]:
     """Table 2 rows for every run (the paper printed only ANTSMC and Mobayen)."""
     rows = []
     for name, m in runs.items():
@@ -61,7 +64,7 @@ def _fmt_time(t: float | None) -> str:
     return "never" if t is None else f"{t:.2f} s"
 
 
-def verdicts(runs: dict[str, RunMetrics], threshold_rad: float) -> list[Verdict]:
+def verdicts(runs: Mapping[str, RunMetrics], threshold_rad: float) -> list[Verdict]:
     """Check the paper's three claims against ``runs`` (needs antsmc, rntsmc and mobayen)."""
     antsmc, rntsmc, mobayen = runs["antsmc"], runs["rntsmc"], runs["mobayen"]
     out = []

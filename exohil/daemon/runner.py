@@ -28,18 +28,10 @@ from exohil.daemon.runlog import RunLog
 from exohil.errors import ExohilError
 from exohil.jsonline import JsonLineServer
 from exohil.metrics import compute_metrics
+from exohil.report import format_fault, format_loop_stats, format_metrics
 from exohil.telemetry.live import TelemetryOptions, attach
 
 log = logging.getLogger(__name__)
-
-
-def _fmt_stats(s: dict[str, float | int]) -> str:
-    return (
-        f"{s['ticks']} ticks, {s['overruns']} overruns, {s['missed_ticks']} missed; lateness "
-        f"median {s['lateness_us_median']:.0f} µs, p99 {s['lateness_us_p99']:.0f} µs, max "
-        f"{s['lateness_us_max']:.0f} µs; compute median {s['compute_us_median']:.0f} µs, p99 "
-        f"{s['compute_us_p99']:.0f} µs"
-    )
 
 
 def run_daemon(
@@ -55,8 +47,6 @@ def run_daemon(
     Raises:
         TelemetryError: a telemetry sink or the CAN log could not be opened (before the run).
     """
-    from exohil.cli import format_metrics  # noqa: PLC0415 - the CLI owns formatting
-
     daemon = build_daemon(cfg, config_path.parent, duration_s)
     folder = out_dir / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
     try:
@@ -134,7 +124,7 @@ def run_daemon(
         out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
         summary["metrics"] = metrics.to_json()
     stats = daemon.loop.stats.summary()
-    out("loop: " + _fmt_stats(stats))
+    out("loop: " + format_loop_stats(stats))
     bus = dataclasses.asdict(daemon.loop.transport.stats)
     c = core.counters
     out(
@@ -143,10 +133,7 @@ def run_daemon(
     )
     t0 = core.changes[0].t_s if core.changes else 0.0
     for f in core.faults:
-        joint = f"joint {f.joint}" if f.joint else "system"
-        out(
-            f"FAULT at t = {f.t_s - t0:.3f} s (tick {f.tick}): {f.kind.value} ({joint}): {f.detail}"
-        )
+        out(format_fault(f, t0))
     summary.update(
         loop=stats,
         bus=bus,

@@ -1,10 +1,17 @@
-"""Builds a runnable daemon from the config (the composition root of ``exohil run``)."""
+"""The composition root beside the CLI: builds the daemon and the emulator from the config.
+
+``exohil run`` gets its :class:`Daemon` from :func:`build_daemon` (with the in-process
+emulator when configured), ``exohil emulate`` its :class:`~sim_bus.service.EmulatorProcess`
+from :func:`build_emulator_process`. Only this module and the CLI build concrete objects
+(buses, codecs, sessions, controllers, emulators) and import ``sim_bus``; the emulator's config
+section is validated here by sim_bus's own parser (:func:`emulator_params`).
+"""
 
 import logging
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from drives.canopen_ids import CobFunction, cob_id
@@ -20,10 +27,13 @@ from exohil.daemon.session import Cia402Session, DriveSession, MitSession
 from exohil.daemon.startup import configure_cia402
 from exohil.drive_setup import build_codec
 from exohil.errors import ConfigError
+from exohil.jsonline import JsonLineServer
 from exohil.references import build_reference
 from exohil.transport import Transport, open_bus
 from sim_bus.bus_runner import BusRunner
+from sim_bus.config import EmulatorParams, parse_emulator
 from sim_bus.factory import build_emulator
+from sim_bus.service import EmulatorProcess
 
 log = logging.getLogger(__name__)
 
@@ -122,7 +132,7 @@ def build_daemon(
         sc = cfg.scenario
         emulator = build_emulator(
             codec,
-            cfg.emulator,
+            emulator_params(cfg),
             cfg.arm,
             cfg.plant,
             sc.initial_position_rad,
@@ -135,3 +145,65 @@ def build_daemon(
     transport = Transport(bus, codec.feedback_ids, clock)
     loop = ControlLoop(core, transport, runner, clock, wait)
     return Daemon(cfg, core, loop, runner, closers)
+
+
+def emulator_params(cfg: ExohilConfig) -> EmulatorParams:
+    """The config's ``emulator:`` section, validated by the emulator's package.
+
+    Raises:
+        ConfigError: an invalid key of the section, named by its dotted path
+            (``emulator.drive.encoder_counts_per_rev``).
+    """
+    return parse_emulator(cfg.emulator)
+
+
+def resolved_config(cfg: ExohilConfig) -> dict[str, object]:
+    """``cfg`` as JSON-able data, every default filled in, the emulator section included.
+
+    What ``exohil check`` prints and a run folder's ``config.json`` holds.
+
+    Raises:
+        ConfigError: an invalid key of the ``emulator:`` section (dotted path).
+    """
+    return asdict(cfg) | {"emulator": asdict(emulator_params(cfg))}
+
+
+def serve_emulator_control(path: Path, runner: BusRunner) -> JsonLineServer:
+    """The emulator's fault-injection socket (``exohil fault``; mode 0600) at ``path``.
+
+    Each request is a :mod:`sim_bus.control` command, applied under the runner's lock.
+    """
+    return JsonLineServer(path, runner.inject_fault, "emulator-control")
+
+
+def build_emulator_process(
+    cfg: ExohilConfig, config_dir: Path, control_socket: Path | None = None
+) -> EmulatorProcess:
+    """Wire ``exohil emulate``: the emulator on the configured bus (opened here, filtered to
+    the drives' command and SDO request ids) and, with ``control_socket``, its fault socket.
+
+    Raises:
+        ConfigError: an invalid drives or emulator section.
+        TransportError: the bus cannot be opened.
+    """
+    codec = build_codec(cfg.drives, config_dir)
+    params = emulator_params(cfg)
+    sc = cfg.scenario
+    emulator = build_emulator(
+        codec, params, cfg.arm, cfg.plant, sc.initial_position_rad, sc.initial_velocity_rad_s
+    )
+    bus = open_bus(cfg.bus, codec.command_ids | sdo_ids(codec, CobFunction.SDO_RX))
+    runner = BusRunner(emulator, bus)
+    try:
+        server = None if control_socket is None else serve_emulator_control(control_socket, runner)
+    except BaseException:
+        bus.shutdown()
+        raise
+
+    def close() -> None:
+        if server is not None:
+            server.close()
+        bus.shutdown()
+
+    bus_name = f"{cfg.bus.interface}:{cfg.bus.channel}"
+    return EmulatorProcess(runner, codec, params, bus_name, control_socket, close)

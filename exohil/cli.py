@@ -1,4 +1,4 @@
-"""The ``exohil`` command line: the composition root that builds objects from the config.
+"""The ``exohil`` command line: with :mod:`exohil.app`, the composition root of every command.
 
 Sub-commands: ``sim`` (offline run), ``paper`` (reproduce section 5), ``check`` (validate a
 config), ``run`` (the daemon), ``replay`` (a CAN log back through the daemon's core), ``ctl``,
@@ -7,7 +7,6 @@ Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad input (config/usage
 """
 
 import argparse
-import dataclasses
 import json
 import logging
 import sys
@@ -24,6 +23,7 @@ from exohil.report import format_fault, format_metrics, paper_conclusion, paper_
 from exohil.sim import SimTrace, simulate
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.sinks import SinkSpec, add_rerun_argument
+from sim_bus.config import parse_emulator
 
 log = logging.getLogger("exohil")
 
@@ -43,15 +43,24 @@ def _out(text: str = "") -> None:
     sys.stdout.flush()
 
 
+def _load(path: Path) -> ExohilConfig:
+    """Read a config, the ``emulator:`` section checked too (by sim_bus's parser)."""
+    cfg = load_config(path)
+    parse_emulator(cfg.emulator)
+    return cfg
+
+
 def _cmd_check(args: argparse.Namespace) -> int:
-    cfg = load_config(args.config)
+    from exohil.app import resolved_config  # noqa: PLC0415 - keeps `exohil sim` light
+
+    resolved = resolved_config(load_config(args.config))
     _out(f"{args.config}: OK")
-    _out(json.dumps(dataclasses.asdict(cfg), indent=2))
+    _out(json.dumps(resolved, indent=2))
     return EXIT_OK
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
-    cfg = load_config(args.config)
+    cfg = _load(args.config)
     trace = simulate(cfg, args.controller, args.duration)
     metrics = compute_metrics(trace, cfg.metrics)
     _out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
@@ -114,7 +123,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             f"exohil: {log_path} is not in a run folder (no config.json beside it): pass --config\n"
         )
         return EXIT_BAD_INPUT
-    cfg = load_config(config)
+    cfg = _load(config)
     duration = args.duration if args.duration is not None else folder.duration_s
     config_dir = folder.config_dir if args.config is None and folder.config_dir else config.parent
     result = replay_can_log(log_path, cfg, config_dir, duration, folder.tick0_s)
@@ -179,17 +188,17 @@ def _cmd_ctl(args: argparse.Namespace) -> int:
 
 
 def _cmd_emulate(args: argparse.Namespace) -> int:
-    from exohil.drive_setup import build_codec  # noqa: PLC0415 - keeps `exohil sim` light
+    from exohil.app import build_emulator_process  # noqa: PLC0415 - keeps `exohil sim` light
     from sim_bus.service import run_emulator  # noqa: PLC0415
 
     cfg = load_config(args.config)
-    codec = build_codec(cfg.drives, args.config.parent)
-    run_emulator(cfg, codec, _out, args.control_socket, args.duration)
+    process = build_emulator_process(cfg, args.config.parent, args.control_socket)
+    run_emulator(process, _out, args.duration)
     return EXIT_OK
 
 
 def _cmd_fault(args: argparse.Namespace) -> int:
-    from sim_bus.control_server import send_command  # noqa: PLC0415
+    from exohil.jsonline import request  # noqa: PLC0415
 
     command: dict[str, object] = {"fault": args.fault}
     if args.joint is not None:
@@ -206,7 +215,7 @@ def _cmd_fault(args: argparse.Namespace) -> int:
             sys.stderr.write(f"exohil: --set {item!r}: expected KEY=NUMBER\n")
             return EXIT_BAD_INPUT
     try:
-        reply = send_command(args.socket, command, args.timeout)
+        reply = request(args.socket, command, args.timeout)
     except OSError as exc:
         sys.stderr.write(
             f"exohil: cannot reach the emulator's control socket {args.socket}: {exc}\n"
@@ -219,7 +228,7 @@ def _cmd_fault(args: argparse.Namespace) -> int:
 def _run_paper_set(
     label: str, path: Path, out_dir: Path, figures: bool, traces: list[SimTrace]
 ) -> tuple[dict[str, RunMetrics], list[str]]:
-    cfg: ExohilConfig = load_config(path)
+    cfg = _load(path)
     runs: dict[str, RunMetrics] = {}
     for name in PAPER_CONTROLLERS:
         trace = simulate(cfg, name)

@@ -1,10 +1,14 @@
 """The exohil configuration file: YAML read with ``yaml.safe_load`` into frozen dataclasses.
 
 Every section validates its own values; an unknown or mistyped key, a wrong type, NaN or a
-negative gain raises :class:`~exohil.errors.ConfigError` naming the dotted key. The config is
-loaded once by the CLI (the composition root) and passed down.
+negative gain raises :class:`~exohil.errors.ConfigError` naming the dotted key. The
+``emulator:`` section is the exception: it is kept as written and validated by the emulator's
+own package (``sim_bus.config``), which this module does not import; the composition root
+(the CLI, ``exohil.app``) has it validated with the same dotted keys. The config is loaded
+once by the CLI and passed down.
 """
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -21,7 +25,6 @@ from exohil.errors import ConfigError
 from exohil.plant import PlantParams, true_arm
 from exohil.references import ReferenceParams
 from exohil.safety import SafetyParams
-from sim_bus.config import EmulatorParams
 
 Pair = tuple[float, float]
 ControllerName = Literal["antsmc", "rntsmc", "mobayen", "ctc", "gravity"]
@@ -90,7 +93,9 @@ class ExohilConfig:
         metrics: Metric settings.
         bus: The CAN bus the daemon (or the emulator) opens.
         drives: The drives' protocol and ids.
-        emulator: The plant emulator (``exohil emulate`` and the in-process emulator).
+        emulator: The plant emulator's section (``exohil emulate`` and the in-process
+            emulator) as written: the emulator's package validates it
+            (``sim_bus.config.parse_emulator``), called by the composition root.
         daemon: How ``exohil run`` runs.
         safety: Limits and thresholds of the safety supervisor.
     """
@@ -104,7 +109,7 @@ class ExohilConfig:
     metrics: MetricsParams = field(default_factory=MetricsParams)
     bus: BusParams = field(default_factory=BusParams)
     drives: DrivesParams = field(default_factory=DrivesParams)
-    emulator: EmulatorParams = field(default_factory=EmulatorParams)
+    emulator: Mapping[str, object] = field(default_factory=dict)
     daemon: DaemonParams = field(default_factory=DaemonParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
 
@@ -170,6 +175,6 @@ def load_config(path: Path) -> ExohilConfig:
 
     Raises:
         ConfigError: unreadable file, YAML syntax error, circular ``extends``, or any invalid
-            key (dotted path).
+            key (dotted path) outside the ``emulator:`` section.
     """
     return parse_config(_resolve(path.resolve(), (path.resolve(),)), str(path))

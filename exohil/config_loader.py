@@ -6,9 +6,10 @@ less control over the error text (we want exactly ``dotted.key: what is wrong``)
 
 Supported field types: ``bool``, ``int``, ``float``, ``str``, ``Literal[...]``, ``X | None``,
 fixed-length ``tuple[float, float]`` / ``tuple[float, float, float]``, variable
-``tuple[X, ...]`` and nested dataclasses. Dataclasses validate their own values in
-``__post_init__`` by raising :class:`ConfigError` with the field name; this module prefixes it
-with the path.
+``tuple[X, ...]``, nested dataclasses and ``Mapping[str, object]`` (a section kept as written,
+a mapping or empty, which another package validates). Dataclasses validate their own values
+in ``__post_init__`` by raising :class:`ConfigError` with the field name; this module prefixes
+it with the path.
 """
 
 import dataclasses
@@ -75,6 +76,12 @@ def _convert(tp: Any, value: object, key: str) -> Any:
             choices = ", ".join(repr(a) for a in args)
             raise ConfigError(key, f"must be one of {choices}, got {value!r}")
         return value
+    if origin is Mapping:
+        if value is None:
+            return {}
+        if not isinstance(value, Mapping):
+            raise ConfigError(key, f"expected a mapping, got {type(value).__name__}")
+        return dict(value)
     if origin is tuple:
         if not isinstance(value, list | tuple):
             raise ConfigError(key, f"expected a list, got {type(value).__name__}")

@@ -1,5 +1,8 @@
 """The emulator's imperative shell: connects a :class:`PlantEmulator` to a python-can bus.
 
+The composition root opens the bus and hands it in; this module is the emulator's python-can
+edge (messages in and out, error frames), as ``exohil.transport`` is the daemon's.
+
 * **Lockstep** (:meth:`BusRunner.service`): the caller advances the emulation one control
   period at a time; deterministic on python-can's ``virtual`` bus (tests, faster than real
   time).
@@ -16,13 +19,37 @@ from collections.abc import Callable
 import can
 
 from drives.errors import FrameError
-from exohil.transport import from_message, to_message
-from sim_bus.emulator import ErrorFrame, PlantEmulator
+from drives.frame import CanFrame
+from sim_bus.control import ControlError, apply_command
+from sim_bus.emulator import ErrorFrame, OutFrame, PlantEmulator
 
 log = logging.getLogger(__name__)
 
 #: Most physics periods a real-time step catches up at once (see ``run_realtime``).
 MAX_CATCH_UP_PERIODS = 20
+
+
+def _frame(msg: can.Message) -> CanFrame:
+    """A received python-can data frame as the emulator's frame.
+
+    Raises:
+        FrameError: the message is a remote frame or not a valid data frame.
+    """
+    if msg.is_remote_frame:
+        raise FrameError("is_remote_frame", True, "remote frames carry no data")
+    return CanFrame(msg.arbitration_id, bytes(msg.data), msg.is_extended_id, msg.is_fd)
+
+
+def _message(frame: OutFrame) -> can.Message:
+    """The python-can message for a frame the emulator sends (an error frame included)."""
+    if isinstance(frame, ErrorFrame):
+        return can.Message(is_error_frame=True, arbitration_id=0x004, data=b"\x00" * 8)
+    return can.Message(
+        arbitration_id=frame.arbitration_id,
+        data=frame.data,
+        is_extended_id=frame.is_extended_id,
+        is_fd=frame.is_fd,
+    )
 
 
 class BusRunner:
@@ -55,7 +82,7 @@ class BusRunner:
             if msg.is_error_frame:
                 continue
             try:
-                frame = from_message(msg)
+                frame = _frame(msg)
             except FrameError:
                 self.malformed_rx += 1
                 continue
@@ -66,18 +93,27 @@ class BusRunner:
         """Send every frame the emulator has due; return how many were sent."""
         sent = 0
         for frame in self.emulator.take_outbound():
-            if isinstance(frame, ErrorFrame):
-                msg = can.Message(is_error_frame=True, arbitration_id=0x004, data=b"\x00" * 8)
-            else:
-                msg = to_message(frame)
             try:
-                self.bus.send(msg, timeout=0.0)
+                self.bus.send(_message(frame), timeout=0.0)
             except (can.CanError, OSError) as exc:
                 self.send_errors += 1
                 log.warning("emulator: send failed: %s", exc)
             else:
                 sent += 1
         return sent
+
+    def inject_fault(self, command: object) -> dict[str, object]:
+        """Apply one fault-injection command (:mod:`sim_bus.control`) under the lock.
+
+        Returns:
+            The command's reply; a malformed command changes nothing and is answered
+            ``{"ok": False, "error": ...}`` naming the offending key.
+        """
+        try:
+            with self.lock:
+                return apply_command(self.emulator, command)
+        except ControlError as exc:
+            return {"ok": False, "error": str(exc)}
 
     def service(self, dt_s: float) -> None:
         """Lockstep: take the daemon's frames, advance ``dt_s``, send what is due."""

@@ -1,8 +1,14 @@
-"""The ``emulator:`` config section."""
+"""The ``emulator:`` config section, validated here by the emulator's own package.
 
+The exohil config keeps this section as written (``ExohilConfig.emulator``); the composition
+root hands it to :func:`parse_emulator`, whose errors name the dotted key in the file
+(``emulator.drive.encoder_counts_per_rev``) like every other section's.
+"""
+
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from exohil.config_loader import check_non_negative, check_positive
+from exohil.config_loader import build, check_non_negative, check_positive
 from exohil.errors import ConfigError
 from sim_bus.drive_physics import DrivePhysicsParams
 from sim_bus.faults import FaultParams
@@ -47,3 +53,13 @@ class EmulatorParams:
         check_positive("physics_rate_hz", self.physics_rate_hz)
         if self.physics_rate_hz > 50_000:
             raise ConfigError("physics_rate_hz", "must be <= 50000")
+
+
+def parse_emulator(section: Mapping[str, object]) -> EmulatorParams:
+    """Validate the ``emulator:`` section of a config file (as read from YAML).
+
+    Raises:
+        ConfigError: an unknown key, a wrong type or an invalid value; ``key`` is the dotted
+            path from the file's top (``emulator.faults.link.latency_s``).
+    """
+    return build(EmulatorParams, section, "emulator")

@@ -1,46 +1,51 @@
 """``exohil emulate``: the emulator as its own process on a CAN bus, in real time.
 
-Opens the configured bus (filtered to the drives' command ids), runs the emulated drives on
-the wall clock until SIGINT/SIGTERM (or ``duration_s``), serves fault injection on a control
-socket if asked, and prints a one-line status on start and a summary on exit.
+Runs the emulated drives on the wall clock until SIGINT/SIGTERM (or ``duration_s``) and prints
+a one-line status on start and a summary on exit. Its collaborators — the emulator on its open
+bus (filtered to the drives' command ids) and the fault-injection socket, if asked for — are
+built by the composition root (``exohil.app.build_emulator_process``) and handed in.
 """
 
-import logging
 import signal
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 
-from drives.canopen_ids import CobFunction
 from drives.codec import DriveCodec
-from exohil.app import sdo_ids
-from exohil.config import ExohilConfig
-from exohil.transport import open_bus
 from sim_bus.bus_runner import BusRunner
+from sim_bus.config import EmulatorParams
 from sim_bus.control import status
-from sim_bus.control_server import ControlServer
-from sim_bus.factory import build_emulator
 
-log = logging.getLogger(__name__)
+
+@dataclass(frozen=True, slots=True)
+class EmulatorProcess:
+    """What ``exohil emulate`` runs, wired by the composition root.
+
+    Attributes:
+        runner: The emulator on its open bus.
+        codec: The drives' codec (protocol and ids, for the status line).
+        params: The emulator's validated config section.
+        bus_name: ``interface:channel`` of the bus, for the status line.
+        control_socket: The fault-injection socket being served (None: none).
+        close: Closes the fault-injection socket, then the bus; called once at the end.
+    """
+
+    runner: BusRunner
+    codec: DriveCodec
+    params: EmulatorParams
+    bus_name: str
+    control_socket: Path | None
+    close: Callable[[], None]
 
 
 def run_emulator(
-    cfg: ExohilConfig,
-    codec: DriveCodec,
-    out: Callable[[str], None],
-    control_socket: Path | None = None,
-    duration_s: float | None = None,
+    process: EmulatorProcess, out: Callable[[str], None], duration_s: float | None = None
 ) -> int:
-    """Run until a signal (or ``duration_s``); return the number of late physics periods."""
-    sc = cfg.scenario
-    emulator = build_emulator(
-        codec, cfg.emulator, cfg.arm, cfg.plant, sc.initial_position_rad, sc.initial_velocity_rad_s
-    )
-    bus = open_bus(cfg.bus, codec.command_ids | sdo_ids(codec, CobFunction.SDO_RX))
-    runner = BusRunner(emulator, bus)
-    server = ControlServer(control_socket, runner) if control_socket is not None else None
+    """Run until a signal (or ``duration_s``), then close; return the late physics periods."""
+    runner, codec = process.runner, process.codec
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -51,12 +56,12 @@ def run_emulator(
         timer = threading.Timer(duration_s, stop.set)
         timer.daemon = True
         timer.start()
-    watchdog = cfg.emulator.drive.command_timeout_s
+    watchdog = process.params.drive.command_timeout_s
     out(
         f"exohil emulate: {codec.protocol} drives {list(codec.drive_ids)} on "
-        f"{cfg.bus.interface}:{cfg.bus.channel}, physics {cfg.emulator.physics_rate_hz:g} Hz, "
+        f"{process.bus_name}, physics {process.params.physics_rate_hz:g} Hz, "
         f"drive watchdog {'off' if watchdog is None else f'{watchdog * 1000:g} ms'}, "
-        f"control socket {control_socket or 'none'}; SIGINT/SIGTERM stops"
+        f"control socket {process.control_socket or 'none'}; SIGINT/SIGTERM stops"
     )
     started = time.monotonic()
     try:
@@ -64,12 +69,10 @@ def run_emulator(
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
-        if server is not None:
-            server.close()
-        bus.shutdown()
-    frames = status(emulator)["frames"]
+        process.close()
+    frames = status(runner.emulator)["frames"]
     out(
         f"exohil emulate: stopped after {time.monotonic() - started:.1f} s "
-        f"(emulated {emulator.now_s:.1f} s, {late} late periods); frames {frames}"
+        f"(emulated {runner.emulator.now_s:.1f} s, {late} late periods); frames {frames}"
     )
     return late

@@ -12,7 +12,6 @@ from concurrent.futures import TimeoutError as FutureTimeout
 from exohil.app import Daemon
 from exohil.errors import ExohilError
 from exohil.modes import Event
-from sim_bus.control import ControlError, apply_command
 
 _EVENTS = {"arm": Event.ARM, "stop": Event.STOP, "estop": Event.ESTOP, "reset": Event.RESET}
 
@@ -74,12 +73,7 @@ def handle(daemon: Daemon, message: object) -> dict[str, object]:
                 "ok": False,
                 "error": "no in-process emulator: use `exohil fault` on `exohil emulate`",
             }
-        command = {k: v for k, v in message.items() if k != "cmd"}
-        try:
-            with runner.lock:
-                return apply_command(runner.emulator, command)
-        except ControlError as exc:
-            return {"ok": False, "error": str(exc)}
+        return runner.inject_fault({k: v for k, v in message.items() if k != "cmd"})
     return {
         "ok": False,
         "error": f"cmd: unknown command {cmd!r} (status, arm, stop, estop, reset, fault)",

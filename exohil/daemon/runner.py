@@ -18,7 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 
-from exohil.app import build_daemon
+from exohil.app import build_daemon, resolved_config
 from exohil.config import ExohilConfig
 from exohil.daemon.ctl import handle
 from exohil.daemon.loop import ControlLoop
@@ -45,15 +45,15 @@ def run_daemon(
     """Run the daemon until it finishes or is signalled; return the process exit code.
 
     Raises:
+        ConfigError: an invalid ``emulator:`` section (before anything is opened).
         TelemetryError: a telemetry sink or the CAN log could not be opened (before the run).
     """
+    resolved = resolved_config(cfg)  # checks the emulator section before anything opens
     daemon = build_daemon(cfg, config_path.parent, duration_s)
     folder = out_dir / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        (folder / "config.json").write_text(
-            json.dumps(dataclasses.asdict(cfg), indent=2, default=str) + "\n"
-        )
+        (folder / "config.json").write_text(json.dumps(resolved, indent=2, default=str) + "\n")
         live = attach(daemon, folder, telemetry or TelemetryOptions())
     except BaseException:
         daemon.close()

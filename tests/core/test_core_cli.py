@@ -91,6 +91,43 @@ def test_check_rejects_a_broken_config_with_exit_2_and_the_key(
     assert run.stdout == ""
 
 
+def test_check_prints_the_resolved_emulator_section(paper_config_path: Path) -> None:
+    """The emulator section, validated by sim_bus, is printed with its defaults filled in."""
+    resolved = json.loads(_run(["check", str(paper_config_path)]).stdout.partition("\n")[2])
+    assert resolved["emulator"]["physics_rate_hz"] == 2000.0
+    assert resolved["emulator"]["drive"]["encoder_counts_per_rev"] > 0
+
+
+def _broken_emulator(tmp_path: Path, repo_root: Path) -> Path:
+    path = tmp_path / "broken_emulator.yaml"
+    emulated = repo_root / "config" / "emulated.yaml"
+    path.write_text(
+        f"extends: {emulated}\nemulator:\n  drive:\n    encoder_counts_per_rev: 3\n",
+        encoding="utf-8",
+    )
+    return path
+
+
+@pytest.mark.parametrize("command", ["check", "run", "emulate"])
+def test_a_broken_emulator_key_is_rejected_with_exit_2_and_the_key(
+    tmp_path: Path, repo_root: Path, command: str
+) -> None:
+    """``check``, ``run`` and ``emulate`` reject a bad ``emulator.*`` key before doing
+    anything: exit 2, the dotted key on stderr, nothing printed and no run folder."""
+    broken = _broken_emulator(tmp_path, repo_root)
+    out = tmp_path / "runs"
+    argv = {
+        "check": ["check", str(broken)],
+        "run": ["run", "--config", str(broken), "--duration", "0.1", "--out", str(out)],
+        "emulate": ["emulate", "--config", str(broken), "--duration", "0.1"],
+    }[command]
+    run = _run(argv)
+    assert run.code == 2
+    assert "emulator.drive.encoder_counts_per_rev" in run.stderr
+    assert run.stdout == ""
+    assert not out.exists()
+
+
 def test_python_m_exohil_propagates_the_exit_code(
     tmp_path: Path, paper_config_path: Path, repo_root: Path
 ) -> None:

@@ -14,6 +14,7 @@ from exohil.config import ExohilConfig, load_config, parse_config
 from exohil.controllers.params import AntsmcParams, MobayenParams, RntsmcParams
 from exohil.errors import ConfigError, ExohilError
 from exohil.signals import SineTerm
+from sim_bus.config import EmulatorParams, parse_emulator
 
 Mutation = Callable[[dict[str, Any]], None]
 
@@ -185,6 +186,47 @@ def test_invalid_value_is_a_config_error_naming_the_dotted_key(
     assert info.value.key == key
     assert isinstance(info.value, ExohilError)
     assert str(info.value).startswith(f"{key}: ")
+
+
+EMULATOR_ERROR_CASES: list[tuple[str, Mutation, str]] = [
+    ("unknown key", _set("emulator.physics_rate", 1000.0), "emulator.physics_rate"),
+    ("wrong type", _set("emulator.seed", "one"), "emulator.seed"),
+    ("out of range", _set("emulator.physics_rate_hz", 60000.0), "emulator.physics_rate_hz"),
+    (
+        "nested value",
+        _set("emulator.drive.encoder_counts_per_rev", 3),
+        "emulator.drive.encoder_counts_per_rev",
+    ),
+    ("negative time", _set("emulator.mit.zero_silence_s", -1.0), "emulator.mit.zero_silence_s"),
+]
+
+
+@pytest.mark.parametrize(
+    ("mutate", "key"),
+    [(m, k) for _, m, k in EMULATOR_ERROR_CASES],
+    ids=[c[0] for c in EMULATOR_ERROR_CASES],
+)
+def test_the_emulator_section_is_checked_by_sim_bus_with_the_dotted_key(
+    tmp_path: Path, paper_data: dict[str, Any], mutate: Mutation, key: str
+) -> None:
+    """exohil.config keeps the ``emulator:`` section as written; sim_bus's parser rejects a
+    broken key there with its dotted path from the file's top."""
+    cfg = _load_mutated(tmp_path, paper_data, mutate)
+    with pytest.raises(ConfigError) as info:
+        parse_emulator(cfg.emulator)
+    assert info.value.key == key
+    assert str(info.value).startswith(f"{key}: ")
+
+
+def test_the_emulator_section_must_be_a_mapping(tmp_path: Path, paper_data: dict[str, Any]) -> None:
+    """A section that is not a mapping is rejected by the config itself; an empty one means
+    the emulator's defaults."""
+    with pytest.raises(ConfigError) as info:
+        _load_mutated(tmp_path, paper_data, _set("emulator", [1, 2]))
+    assert info.value.key == "emulator"
+    assert parse_emulator(_load_mutated(tmp_path, paper_data, _set("emulator", None)).emulator) == (
+        EmulatorParams()
+    )
 
 
 def test_mistyped_key_error_lists_the_known_keys(

@@ -11,6 +11,7 @@ import pytest
 
 from drives.mit import MitError
 from exohil.safety import FaultKind
+from sim_bus.config import parse_emulator
 from sim_bus.faults import DriveFault, LinkFaults
 from tests.daemon.conftest import (
     Rig,
@@ -215,7 +216,9 @@ def test_drive_reboot_is_detected_as_stale_feedback(rig_factory: Callable[..., R
     last, latency = _stale_latency(rig, 0)
     fault = assert_detected(rig, FaultKind.STALE_FEEDBACK, last, joint=1)
     assert latency == rig.daemon.cfg.safety.stale_ticks + 1
-    boot_ticks = round(rig.daemon.cfg.emulator.mit.boot_time_s * rig.daemon.cfg.daemon.rate_hz)
+    boot_ticks = round(
+        parse_emulator(rig.daemon.cfg.emulator).mit.boot_time_s * rig.daemon.cfg.daemon.rate_hz
+    )
     back = first_tick(rig, fault.tick, lambda rec: 0 in replies(rig, rec))
     assert back - 300 >= boot_ticks, "the drive answers again only after booting"
     assert rig.emulator.drives[0].motor_mode is False

@@ -14,6 +14,7 @@ import pytest
 from exohil.daemon.ctl import handle
 from exohil.modes import Event, Mode
 from exohil.safety import FaultKind
+from sim_bus.config import parse_emulator
 from tests.daemon.conftest import (
     Rig,
     assert_detected,
@@ -265,7 +266,7 @@ def test_killed_daemon_drive_watchdog_zeroes_torque(
     )
     rig = rig_factory(overrides)
     rig.run(300)
-    emulator, cfg = rig.emulator, rig.daemon.cfg.emulator.drive
+    emulator, cfg = rig.emulator, parse_emulator(rig.daemon.cfg.emulator).drive
     timeout = cfg.command_timeout_s
     assert timeout is not None and (timeout_s is None or timeout == timeout_s)
     lsb = rig.torque_lsb_nm
@@ -302,3 +303,18 @@ def test_killed_daemon_drive_watchdog_zeroes_torque(
                 )
     assert all(abs(tau) <= lsb for tau in samples[-1][1])
     assert_torque_within_limits(rig)
+
+
+def test_ctl_forwards_fault_injection_to_the_in_process_emulator(
+    rig_factory: Callable[..., Rig],
+) -> None:
+    """``{"cmd": "fault", ...}`` reaches the in-process emulator's fault commands (under the
+    bus runner's lock); a malformed command is answered with the offending key and changes
+    nothing."""
+    rig = rig_factory()
+    reply = handle(rig.daemon, {"cmd": "fault", "fault": "silent", "joint": 2})
+    assert reply == {"ok": True, "applied": "silent"}
+    assert [d.hw.silent for d in rig.emulator.drives] == [False, True]
+    bad = handle(rig.daemon, {"cmd": "fault", "fault": "silent", "joint": 3})
+    assert bad["ok"] is False and str(bad["error"]).startswith("joint: ")
+    assert [d.hw.silent for d in rig.emulator.drives] == [False, True]

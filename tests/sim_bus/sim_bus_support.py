@@ -2,7 +2,8 @@
 
 Every emulator is built the way the composition root builds it: a small YAML that extends
 ``config/vcan.yaml``, moved onto python-can's ``virtual`` interface with a channel no other test
-uses, then :func:`exohil.drive_setup.build_codec` and :func:`sim_bus.factory.build_emulator`.
+uses, then :func:`exohil.drive_setup.build_codec`, :func:`sim_bus.config.parse_emulator` and
+:func:`sim_bus.factory.build_emulator`.
 
 A :class:`Rig` is the daemon side (a :class:`~exohil.transport.Transport` and the codec) and
 the emulator behind a :class:`~sim_bus.bus_runner.BusRunner`, on one virtual channel, driven in
@@ -27,6 +28,7 @@ from exohil.drive_setup import build_codec
 from exohil.plant import PlantState
 from exohil.transport import Transport, open_bus
 from sim_bus.bus_runner import BusRunner
+from sim_bus.config import parse_emulator
 from sim_bus.emulator import PlantEmulator
 from sim_bus.factory import build_emulator
 
@@ -105,7 +107,7 @@ class Rig:
         self.codec = codec
         self.emulator: PlantEmulator = build_emulator(
             codec,
-            cfg.emulator,
+            parse_emulator(cfg.emulator),
             cfg.arm,
             cfg.plant,
             sc.initial_position_rad,
@@ -174,4 +176,4 @@ def lsb(codec: MitCodec, joint: int, field: str) -> float:
 
 def count_rad(cfg: ExohilConfig) -> float:
     """One encoder count, rad."""
-    return 2.0 * math.pi / cfg.emulator.drive.encoder_counts_per_rev
+    return 2.0 * math.pi / parse_emulator(cfg.emulator).drive.encoder_counts_per_rev

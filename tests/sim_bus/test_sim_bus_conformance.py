@@ -18,6 +18,7 @@ from drives.errors import EncodeError
 from drives.frame import CanFrame
 from drives.mit import MitCodec, MitCommand, MitError, MitSpecial
 from exohil.config import ExohilConfig
+from sim_bus.config import parse_emulator
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +110,7 @@ def test_commands_before_enter_motor_mode_apply_no_torque(rig: Rig) -> None:
 def test_applied_torque_follows_the_command_through_the_current_loop_lag(rig: Rig) -> None:
     """In motor mode the applied torque is the first-order response (τ = current-loop time
     constant) to the decoded command, and each reply reports the torque applied so far."""
-    tau = rig.cfg.emulator.drive.current_loop_time_constant_s
+    tau = parse_emulator(rig.cfg.emulator).drive.current_loop_time_constant_s
     assert tau > 0.0
     rig.special(MitSpecial.ENTER_MOTOR_MODE)
     assert rig.emulator.applied_torques_nm() == (0.0, 0.0)

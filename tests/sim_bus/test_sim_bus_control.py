@@ -1,4 +1,5 @@
-"""The bench control path: ``apply_command`` validation and the Unix-socket ControlServer."""
+"""The bench control path: ``apply_command`` validation and the Unix-socket fault server
+(:func:`exohil.app.serve_emulator_control`, as ``exohil emulate`` serves it)."""
 
 import contextlib
 import copy
@@ -18,8 +19,9 @@ from hypothesis import strategies as st
 from sim_bus_support import Rig
 
 from drives.mit import MitError, MitSpecial
+from exohil.app import serve_emulator_control
+from exohil.jsonline import JsonLineServer, request
 from sim_bus.control import ControlError, apply_command, status
-from sim_bus.control_server import ControlServer, send_command
 from sim_bus.emulator import PlantEmulator
 from sim_bus.faults import DriveFault, LinkFaults
 
@@ -253,7 +255,7 @@ def shared_rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
     rig.close()
 
 
-# -- ControlServer ----------------------------------------------------------------------
+# -- the fault server --------------------------------------------------------------------
 
 
 @pytest.fixture
@@ -265,9 +267,9 @@ def socket_path(tmp_path: Path) -> Path:
 
 
 @pytest.fixture
-def server(rig: Rig, socket_path: Path) -> Iterator[ControlServer]:
+def server(rig: Rig, socket_path: Path) -> Iterator[JsonLineServer]:
     """A control server for ``rig``'s emulator (closed after the test)."""
-    srv = ControlServer(socket_path, rig.runner)
+    srv = serve_emulator_control(socket_path, rig.runner)
     yield srv
     srv.close()
 
@@ -285,7 +287,7 @@ def _raw_exchange(path: Path, line: bytes, timeout_s: float = 5.0) -> dict[str, 
     return reply
 
 
-def test_socket_file_is_private(server: ControlServer, socket_path: Path) -> None:
+def test_socket_file_is_private(server: JsonLineServer, socket_path: Path) -> None:
     """The socket exists with mode 0600 (only the bench user may inject faults)."""
     mode = os.stat(socket_path).st_mode
     assert stat.S_ISSOCK(mode)
@@ -293,19 +295,19 @@ def test_socket_file_is_private(server: ControlServer, socket_path: Path) -> Non
 
 
 def test_send_command_round_trip_applies_a_fault(
-    server: ControlServer, socket_path: Path, rig: Rig
+    server: JsonLineServer, socket_path: Path, rig: Rig
 ) -> None:
     """A command over the socket is applied to the emulator and answered with ok."""
-    reply = send_command(socket_path, {"fault": "silent", "joint": 2})
+    reply = request(socket_path, {"fault": "silent", "joint": 2})
     assert reply == {"ok": True, "applied": "silent"}
     assert rig.emulator.drives[1].hw.silent
     assert [len(r) for r in rig.by_joint(rig.special(MitSpecial.EXIT_MOTOR_MODE))] == [1, 0]
-    report = send_command(socket_path, {"fault": "status"})
+    report = request(socket_path, {"fault": "status"})
     assert report["ok"] is True
 
 
 def test_several_lines_on_one_connection_get_one_reply_each(
-    server: ControlServer, socket_path: Path, rig: Rig
+    server: JsonLineServer, socket_path: Path, rig: Rig
 ) -> None:
     """One JSON object per line in, one reply per line out, on the same connection."""
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
@@ -329,7 +331,7 @@ def test_several_lines_on_one_connection_get_one_reply_each(
     ],
 )
 def test_malformed_request_gets_an_error_reply(
-    server: ControlServer, socket_path: Path, rig: Rig, line: bytes, mentions: str
+    server: JsonLineServer, socket_path: Path, rig: Rig, line: bytes, mentions: str
 ) -> None:
     """Bad JSON, bad bytes or a bad command: ``{"ok": false, "error": ...}``, nothing
     applied, and the server keeps serving."""
@@ -339,11 +341,11 @@ def test_malformed_request_gets_an_error_reply(
     assert isinstance(reply["error"], str)
     assert mentions in reply["error"]
     assert _snapshot(rig.emulator) == before
-    assert send_command(socket_path, {"fault": "status"})["ok"] is True
+    assert request(socket_path, {"fault": "status"})["ok"] is True
 
 
 def test_an_out_of_range_number_gets_an_error_reply_and_the_server_survives(
-    server: ControlServer, socket_path: Path
+    server: JsonLineServer, socket_path: Path
 ) -> None:
     """A JSON integer too large for a float is a bad value like any other: an error reply,
     and the next command is still served."""
@@ -351,7 +353,7 @@ def test_an_out_of_range_number_gets_an_error_reply_and_the_server_survives(
         socket_path, b'{"fault": "encoder_jump", "joint": 1, "delta_rad": 1' + b"0" * 400 + b"}\n"
     )
     assert reply["ok"] is False
-    assert send_command(socket_path, {"fault": "status"}, timeout_s=2.0)["ok"] is True
+    assert request(socket_path, {"fault": "status"}, timeout_s=2.0)["ok"] is True
 
 
 def _wait_for(condition: Callable[[], object], timeout_s: float = 5.0) -> bool:
@@ -365,7 +367,7 @@ def _wait_for(condition: Callable[[], object], timeout_s: float = 5.0) -> bool:
 
 
 def test_a_client_that_hangs_up_without_reading_does_not_stop_the_server(
-    server: ControlServer, socket_path: Path, rig: Rig
+    server: JsonLineServer, socket_path: Path, rig: Rig
 ) -> None:
     """A client that sends a command and disconnects at once still gets it applied, and the
     server goes on serving the next client."""
@@ -378,14 +380,14 @@ def test_a_client_that_hangs_up_without_reading_does_not_stop_the_server(
             rude.connect(str(socket_path))
             rude.sendall(json.dumps({"fault": "babble", "rate_hz": rate}).encode() + b"\n")
         assert _wait_for(babble_is(rate))
-    assert send_command(socket_path, {"fault": "status"}, timeout_s=2.0)["ok"] is True
+    assert request(socket_path, {"fault": "status"}, timeout_s=2.0)["ok"] is True
 
 
 def test_send_command_waits_for_a_busy_server_within_its_timeout(
-    server: ControlServer, socket_path: Path
+    server: JsonLineServer, socket_path: Path
 ) -> None:
     """While the server is busy with another client and its listen backlog is full,
-    send_command waits (up to timeout_s) for its turn instead of failing at once."""
+    request waits (up to timeout_s) for its turn instead of failing at once."""
     busy = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     busy.settimeout(5.0)
     busy.connect(str(socket_path))
@@ -412,7 +414,7 @@ def test_send_command_waits_for_a_busy_server_within_its_timeout(
         release = threading.Timer(0.3, release_all)
         release.start()
         try:
-            reply = send_command(socket_path, {"fault": "status"}, timeout_s=5.0)
+            reply = request(socket_path, {"fault": "status"}, timeout_s=5.0)
         finally:
             release.join()
         assert reply["ok"] is True
@@ -423,14 +425,14 @@ def test_send_command_waits_for_a_busy_server_within_its_timeout(
 
 def test_close_twice_is_safe_and_removes_the_socket(rig: Rig, socket_path: Path) -> None:
     """``close`` stops serving and removes the file; a second ``close`` does nothing."""
-    srv = ControlServer(socket_path, rig.runner)
+    srv = serve_emulator_control(socket_path, rig.runner)
     assert socket_path.exists()
     srv.close()
     assert not socket_path.exists()
     srv.close()
     assert not socket_path.exists()
     with pytest.raises(OSError):  # FileNotFoundError (or ConnectionRefusedError)
-        send_command(socket_path, {"fault": "status"}, timeout_s=1.0)
+        request(socket_path, {"fault": "status"}, timeout_s=1.0)
 
 
 def test_a_stale_socket_file_is_replaced(rig: Rig, socket_path: Path) -> None:
@@ -439,5 +441,5 @@ def test_a_stale_socket_file_is_replaced(rig: Rig, socket_path: Path) -> None:
     stale.bind(str(socket_path))
     stale.close()
     assert socket_path.exists()
-    with contextlib.closing(ControlServer(socket_path, rig.runner)):
-        assert send_command(socket_path, {"fault": "status"})["ok"] is True
+    with contextlib.closing(serve_emulator_control(socket_path, rig.runner)):
+        assert request(socket_path, {"fault": "status"})["ok"] is True

@@ -18,6 +18,7 @@ from sim_bus_support import TICK_S, load_rig_config
 from drives.mit import MitCodec, MitCommand, MitSpecial
 from exohil.arm_model import kinetic_energy_j, mass_matrix
 from exohil.errors import ConfigError
+from sim_bus.config import parse_emulator
 from sim_bus.drive_physics import DrivePhysicsParams, JointSensor, TorqueActuator, noisy
 from sim_bus.emulator import PlantEmulator
 from sim_bus.factory import build_emulator
@@ -191,7 +192,7 @@ def _instant_torque_emulator(
     )
     sc = cfg.scenario
     emulator = build_emulator(
-        codec, cfg.emulator, cfg.arm, cfg.plant, sc.initial_position_rad, (0.0, 0.0)
+        codec, parse_emulator(cfg.emulator), cfg.arm, cfg.plant, sc.initial_position_rad, (0.0, 0.0)
     )
     return emulator, codec
 
@@ -276,7 +277,7 @@ def _braked_emulator(tmp_path: Path, brake: bool) -> tuple[PlantEmulator, MitCod
     cfg, codec = load_rig_config(tmp_path, {"drive": {"holding_brake": brake}})
     sc = cfg.scenario
     emulator = build_emulator(
-        codec, cfg.emulator, cfg.arm, cfg.plant, sc.initial_position_rad, (0.0, 0.0)
+        codec, parse_emulator(cfg.emulator), cfg.arm, cfg.plant, sc.initial_position_rad, (0.0, 0.0)
     )
     return emulator, codec
 

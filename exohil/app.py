@@ -2,9 +2,9 @@
 
 ``exohil run`` gets its :class:`Daemon` from :func:`build_daemon` (with the in-process
 emulator when configured), ``exohil emulate`` its :class:`~sim_bus.service.EmulatorProcess`
-from :func:`build_emulator_process`. Only this module and the CLI build concrete objects
-(buses, codecs, sessions, controllers, emulators) and import ``sim_bus``; the emulator's config
-section is validated here by sim_bus's own parser (:func:`emulator_params`).
+from :func:`build_emulator_process`. This module and the CLI are the only product modules that
+import ``sim_bus`` (a test of the import graph holds that line); the emulator's config section
+is validated here by sim_bus's own parser (:func:`sim_bus.config.parse_emulator`).
 """
 
 import logging
@@ -31,7 +31,7 @@ from exohil.jsonline import JsonLineServer
 from exohil.references import build_reference
 from exohil.transport import Transport, open_bus
 from sim_bus.bus_runner import BusRunner
-from sim_bus.config import EmulatorParams, parse_emulator
+from sim_bus.config import parse_emulator
 from sim_bus.factory import build_emulator
 from sim_bus.service import EmulatorProcess
 
@@ -132,7 +132,7 @@ def build_daemon(
         sc = cfg.scenario
         emulator = build_emulator(
             codec,
-            emulator_params(cfg),
+            parse_emulator(cfg.emulator),
             cfg.arm,
             cfg.plant,
             sc.initial_position_rad,
@@ -147,16 +147,6 @@ def build_daemon(
     return Daemon(cfg, core, loop, runner, closers)
 
 
-def emulator_params(cfg: ExohilConfig) -> EmulatorParams:
-    """The config's ``emulator:`` section, validated by the emulator's package.
-
-    Raises:
-        ConfigError: an invalid key of the section, named by its dotted path
-            (``emulator.drive.encoder_counts_per_rev``).
-    """
-    return parse_emulator(cfg.emulator)
-
-
 def resolved_config(cfg: ExohilConfig) -> dict[str, object]:
     """``cfg`` as JSON-able data, every default filled in, the emulator section included.
 
@@ -165,7 +155,7 @@ def resolved_config(cfg: ExohilConfig) -> dict[str, object]:
     Raises:
         ConfigError: an invalid key of the ``emulator:`` section (dotted path).
     """
-    return asdict(cfg) | {"emulator": asdict(emulator_params(cfg))}
+    return asdict(cfg) | {"emulator": asdict(parse_emulator(cfg.emulator))}
 
 
 def serve_emulator_control(path: Path, runner: BusRunner) -> JsonLineServer:
@@ -187,7 +177,7 @@ def build_emulator_process(
         TransportError: the bus cannot be opened.
     """
     codec = build_codec(cfg.drives, config_dir)
-    params = emulator_params(cfg)
+    params = parse_emulator(cfg.emulator)
     sc = cfg.scenario
     emulator = build_emulator(
         codec, params, cfg.arm, cfg.plant, sc.initial_position_rad, sc.initial_velocity_rad_s

@@ -212,12 +212,15 @@ def _cmd_ctl(args: argparse.Namespace) -> int:
 
 
 def _cmd_emulate(args: argparse.Namespace) -> int:
-    from exohil.drive_setup import build_codec  # noqa: PLC0415 - keeps `exohil sim` light
+    from exohil.protocols import configure_drives  # noqa: PLC0415 - keeps `exohil sim` light
     from sim_bus.service import run_emulator  # noqa: PLC0415
 
     cfg = load_config(args.config)
-    codec = build_codec(cfg.drives, args.config.parent)
-    run_emulator(cfg, codec, _out, args.control_socket, args.duration)
+    drives = configure_drives(cfg.drives, args.config.parent)
+    emulator = drives.emulator(cfg)
+    run_emulator(
+        cfg, drives.codec, emulator, drives.emulator_ids, _out, args.control_socket, args.duration
+    )
     return EXIT_OK
 
 

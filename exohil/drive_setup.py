@@ -1,4 +1,6 @@
-"""The ``drives:`` config section and the codec it builds (composition-root helper).
+"""The ``drives:`` config section and the codecs it builds (composition-root helpers).
+
+Which builder a protocol uses is a row of the protocol table (:mod:`exohil.protocols`).
 
 MIT motor presets (field ranges per motor model and firmware) live in
 ``config/motors/mit.yaml``, CiA 402 scaling presets (rated torque, encoder, gear) in
@@ -15,7 +17,7 @@ from typing import Literal, TypeVar
 import yaml
 
 from drives.cia402 import Cia402Codec, Cia402Drive, cia402_presets_from_dict
-from drives.codec import DriveCodec, OutOfRange
+from drives.codec import OutOfRange
 from drives.errors import DriveConfigError
 from drives.mit import MitCodec, MitDrive, mit_presets_from_dict
 from exohil.errors import ConfigError
@@ -183,10 +185,3 @@ def build_cia402_codec(params: Cia402BusParams, config_dir: Path) -> Cia402Codec
     except DriveConfigError as exc:
         key = exc.field.replace("drives[", "joints[")
         raise ConfigError(f"drives.cia402.{key}", exc.reason) from exc
-
-
-def build_codec(params: DrivesParams, config_dir: Path) -> DriveCodec:
-    """Build the codec of the configured protocol."""
-    if params.protocol == "cia402":
-        return build_cia402_codec(params.cia402, config_dir)
-    return build_mit_codec(params.mit, config_dir)

@@ -35,6 +35,7 @@ from drives.cia402_state import (
 )
 from drives.errors import DecodeError, DriveError
 from drives.frame import CanFrame
+from sim_bus.config import EmulatorParams
 from sim_bus.faults import DriveFault
 from sim_bus.hardware import DriveHardware
 
@@ -108,6 +109,13 @@ class Cia402EmulatedDrive:
         }
         self._emcy_queue: list[Emcy] = []
         self._power_on(0.0)
+
+    @classmethod
+    def from_params(
+        cls, hw: DriveHardware, codec: Cia402Codec, params: EmulatorParams
+    ) -> "Cia402EmulatedDrive":
+        """The drive as the ``emulator:`` section describes it (boot time)."""
+        return cls(hw, codec, params.boot_time_s)
 
     def _power_on(self, t_s: float) -> None:
         self.nmt = NmtState.PRE_OPERATIONAL

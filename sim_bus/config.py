@@ -14,15 +14,12 @@ class MitEmulationParams:
 
     Attributes:
         zero_silence_s: After "set zero" the drive does not communicate for this long (~1 s).
-        boot_time_s: A rebooting drive is silent for this long.
     """
 
     zero_silence_s: float = 1.0
-    boot_time_s: float = 0.05
 
     def __post_init__(self) -> None:
         check_non_negative("zero_silence_s", self.zero_silence_s)
-        check_non_negative("boot_time_s", self.boot_time_s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,16 +31,19 @@ class EmulatorParams:
         seed: Seed of the emulator's random generator (noise, drops, jitter, babble).
         drive: Realism of each drive (encoder, velocity estimate, noise, torque loop, watchdog).
         faults: Faults present from the start.
+        boot_time_s: A rebooting drive (either protocol) is silent for this long.
         mit: MIT firmware behaviour.
     """
 
     physics_rate_hz: float = 2000.0
     seed: int = 1
+    boot_time_s: float = 0.05
     drive: DrivePhysicsParams = field(default_factory=DrivePhysicsParams)
     faults: FaultParams = field(default_factory=FaultParams)
     mit: MitEmulationParams = field(default_factory=MitEmulationParams)
 
     def __post_init__(self) -> None:
         check_positive("physics_rate_hz", self.physics_rate_hz)
+        check_non_negative("boot_time_s", self.boot_time_s)
         if self.physics_rate_hz > 50_000:
             raise ConfigError("physics_rate_hz", "must be <= 50000")

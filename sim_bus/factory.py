@@ -1,51 +1,53 @@
-"""Build the emulator the config describes (called by the composition root and tests)."""
+"""Build the emulator the config describes (called by the composition root and tests).
+
+Which emulated drive speaks which protocol is the caller's choice (the protocol table,
+``exohil.protocols``): this module knows no protocol.
+"""
 
 import random
+from collections.abc import Callable
+from typing import TypeVar
 
-from drives.cia402 import Cia402Codec
 from drives.codec import DriveCodec
-from drives.mit import MitCodec
 from exohil.arm_model import ArmParams
-from exohil.errors import ConfigError
 from exohil.plant import PlantParams, PlantState, compile_plant
-from sim_bus.cia402_drive import Cia402EmulatedDrive
 from sim_bus.config import EmulatorParams
 from sim_bus.emulator import EmulatedDrive, PlantEmulator
 from sim_bus.hardware import DriveHardware
-from sim_bus.mit_drive import MitEmulatedDrive
+
+C = TypeVar("C", bound=DriveCodec)
 
 
 def build_emulator(
-    codec: DriveCodec,
+    codec: C,
+    make_drive: Callable[[DriveHardware, C, EmulatorParams], EmulatedDrive],
     params: EmulatorParams,
     nominal_arm: ArmParams,
     plant: PlantParams,
     initial_position_rad: tuple[float, float],
     initial_velocity_rad_s: tuple[float, float] = (0.0, 0.0),
 ) -> PlantEmulator:
-    """An emulator whose drives speak ``codec``'s protocol, around the *true* plant.
+    """An emulator whose drives (``make_drive``, one per joint) speak ``codec``'s protocol,
+    around the *true* plant.
 
-    Raises:
-        ConfigError: the codec's protocol has no emulated drive.
+    Args:
+        codec: The drives' codec (a babbling node floods its feedback ids).
+        make_drive: Builds one joint's emulated drive, e.g.
+            :meth:`sim_bus.mit_drive.MitEmulatedDrive.from_params`.
+        params: The ``emulator:`` section.
+        nominal_arm: The arm (the plant's true parameters derive from it).
+        plant: Friction, offsets, disturbance of the true plant.
+        initial_position_rad: Initial joint angles.
+        initial_velocity_rad_s: Initial joint velocities.
     """
     rng = random.Random(params.seed)
     hardware = [
         DriveHardware(joint, params.drive, initial_position_rad[joint], rng) for joint in range(2)
     ]
-    drives: list[EmulatedDrive]
-    if isinstance(codec, MitCodec):
-        drives = [
-            MitEmulatedDrive(hw, codec, params.mit.zero_silence_s, params.mit.boot_time_s)
-            for hw in hardware
-        ]
-    elif isinstance(codec, Cia402Codec):
-        drives = [Cia402EmulatedDrive(hw, codec, params.mit.boot_time_s) for hw in hardware]
-    else:
-        raise ConfigError("drives.protocol", f"no emulated drive for protocol {codec.protocol!r}")
     return PlantEmulator(
         compile_plant(nominal_arm, plant),
         PlantState(*initial_position_rad, *initial_velocity_rad_s),
-        drives,
+        [make_drive(hw, codec, params) for hw in hardware],
         rng,
         params.faults,
         params.physics_rate_hz,

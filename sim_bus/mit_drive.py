@@ -11,6 +11,7 @@ drive's own measurement; with the command watchdog expired the torque is zero.
 from drives.errors import DecodeError, EncodeError
 from drives.frame import CanFrame
 from drives.mit import MitCodec, MitCommand, MitError, MitReply, MitSpecial
+from sim_bus.config import EmulatorParams
 from sim_bus.faults import DriveFault
 from sim_bus.hardware import DriveHardware
 
@@ -40,6 +41,13 @@ class MitEmulatedDrive:
         self.motor_mode = False
         self.command = MitCommand()
         self.zero_offset_rad = 0.0
+
+    @classmethod
+    def from_params(
+        cls, hw: DriveHardware, codec: MitCodec, params: EmulatorParams
+    ) -> "MitEmulatedDrive":
+        """The drive as the ``emulator:`` section describes it (MIT firmware, boot time)."""
+        return cls(hw, codec, params.mit.zero_silence_s, params.boot_time_s)
 
     def accepts(self, frame: CanFrame) -> bool:
         """True for frames addressed to this drive."""

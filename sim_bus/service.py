@@ -13,15 +13,13 @@ from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 
-from drives.canopen_ids import CobFunction
 from drives.codec import DriveCodec
 from exohil.config import ExohilConfig
-from exohil.daemon.app import sdo_ids
 from exohil.transport import open_bus
 from sim_bus.bus_runner import BusRunner
 from sim_bus.control import status
 from sim_bus.control_server import ControlServer
-from sim_bus.factory import build_emulator
+from sim_bus.emulator import PlantEmulator
 
 log = logging.getLogger(__name__)
 
@@ -29,16 +27,15 @@ log = logging.getLogger(__name__)
 def run_emulator(
     cfg: ExohilConfig,
     codec: DriveCodec,
+    emulator: PlantEmulator,
+    listen_ids: frozenset[int],
     out: Callable[[str], None],
     control_socket: Path | None = None,
     duration_s: float | None = None,
 ) -> int:
-    """Run until a signal (or ``duration_s``); return the number of late physics periods."""
-    sc = cfg.scenario
-    emulator = build_emulator(
-        codec, cfg.emulator, cfg.arm, cfg.plant, sc.initial_position_rad, sc.initial_velocity_rad_s
-    )
-    bus = open_bus(cfg.bus, codec.command_ids | sdo_ids(codec, CobFunction.SDO_RX))
+    """Run ``emulator`` (drives speaking ``codec``, the bus filtered to ``listen_ids``) until a
+    signal (or ``duration_s``); return the number of late physics periods."""
+    bus = open_bus(cfg.bus, listen_ids)
     runner = BusRunner(emulator, bus)
     server = ControlServer(control_socket, runner) if control_socket is not None else None
     stop = threading.Event()

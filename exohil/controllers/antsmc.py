@@ -28,6 +28,11 @@ class Antsmc:
     p: AntsmcParams
     name: str = "antsmc"
 
+    @property
+    def adaptive(self) -> bool:
+        """True: ``d_hat`` is the adaptive estimate of eq. 28, which the supervisor bounds."""
+        return True
+
     @classmethod
     def create(cls, arm: ArmCoefficients, p: AntsmcParams) -> "Antsmc":
         """Compile the controller for the nominal arm."""

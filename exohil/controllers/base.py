@@ -43,6 +43,12 @@ class Controller(Protocol):
         """The controller's name as used on the command line (``antsmc``, ...)."""
         ...
 
+    @property
+    def adaptive(self) -> bool:
+        """Whether ``ControlOutput.d_hat`` is an adaptive estimate (ANTSMC's d̂, eq. 28) that
+        the safety supervisor must check for divergence, rather than fixed gains or None."""
+        ...
+
     def initial_state(self) -> ControllerState:
         """State at the start of a run (e.g. d̂(0))."""
         ...

@@ -21,6 +21,11 @@ class ComputedTorquePd:
     p: CtcParams
     name: str = "ctc"
 
+    @property
+    def adaptive(self) -> bool:
+        """False: nothing adapts."""
+        return False
+
     def initial_state(self) -> ControllerState:
         """Stateless: ()."""
         return ()
@@ -55,6 +60,11 @@ class GravityCompensation:
     arm: ArmCoefficients
     p: GravityParams
     name: str = "gravity"
+
+    @property
+    def adaptive(self) -> bool:
+        """False: nothing adapts."""
+        return False
 
     def initial_state(self) -> ControllerState:
         """Stateless: ()."""

@@ -21,6 +21,11 @@ class Mobayen:
     p: MobayenParams
     name: str = "mobayen"
 
+    @property
+    def adaptive(self) -> bool:
+        """False: nothing adapts."""
+        return False
+
     @classmethod
     def create(cls, arm: ArmCoefficients, p: MobayenParams) -> "Mobayen":
         """Compile the controller for the nominal arm."""

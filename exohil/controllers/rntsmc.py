@@ -22,6 +22,11 @@ class Rntsmc:
     p: RntsmcParams
     name: str = "rntsmc"
 
+    @property
+    def adaptive(self) -> bool:
+        """False: ``d_hat`` carries the fixed gains (d0, d1, d2), not an estimate."""
+        return False
+
     @classmethod
     def create(cls, arm: ArmCoefficients, p: RntsmcParams) -> "Rntsmc":
         """Compile the controller for the nominal arm."""

@@ -7,23 +7,19 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from drives.canopen_ids import CobFunction, cob_id
-from drives.cia402 import Cia402Codec
-from drives.codec import DriveCodec
-from drives.mit import MitCodec
+from typing import Any
+
 from exohil.arm_model import compile_arm
 from exohil.config import ExohilConfig
 from exohil.controllers.factory import build_controller
 from exohil.daemon.core import DaemonCore
 from exohil.daemon.loop import ControlLoop, sleep_until
-from exohil.daemon.session import Cia402Session, DriveSession, MitSession
-from exohil.daemon.startup import configure_cia402
-from exohil.drive_setup import build_codec
+from exohil.daemon.session import DriveSession
 from exohil.errors import ConfigError
+from exohil.protocols import ConfiguredDrives, configure_drives
 from exohil.references import build_reference
 from exohil.transport import Transport, open_bus
 from sim_bus.bus_runner import BusRunner
-from sim_bus.factory import build_emulator
 
 log = logging.getLogger(__name__)
 
@@ -34,32 +30,28 @@ class Daemon:
 
     Attributes:
         cfg: The configuration.
+        drives: The configured protocol (its row and codec).
         core: The deterministic core.
         loop: The fixed-rate loop.
         emulator_runner: The in-process emulator's bus runner (None against real drives).
     """
 
     cfg: ExohilConfig
+    drives: ConfiguredDrives[Any]
     core: DaemonCore
     loop: ControlLoop
     emulator_runner: BusRunner | None = None
     _closers: list[Callable[[], None]] = field(default_factory=list)
 
     def start_drives(self) -> list[str]:
-        """Protocol start-up before the loop (CiA 402: SDO configuration); report lines.
+        """The protocol's start-up before the loop (CiA 402: SDO configuration); report lines.
 
         Raises:
             StartupError: a drive could not be configured (names the drive and object).
         """
-        session = self.core.session
-        if not isinstance(session, Cia402Session):
-            return []
         runner = self.emulator_runner
-        return configure_cia402(
-            self.loop.transport.bus,
-            session.cia,
-            self.cfg.drives.cia402,
-            runner.run_realtime if runner is not None else None,
+        return self.drives.start_up(
+            self.loop.transport.bus, runner.run_realtime if runner is not None else None
         )
 
     def close(self) -> None:
@@ -70,20 +62,8 @@ class Daemon:
 
 
 def build_session(cfg: ExohilConfig, config_dir: Path) -> DriveSession:
-    """The drive session of the configured protocol."""
-    codec = build_codec(cfg.drives, config_dir)
-    if isinstance(codec, MitCodec):
-        return MitSession(codec, cfg.safety.fault_damping_nm_s_per_rad)
-    if isinstance(codec, Cia402Codec):
-        return Cia402Session(codec)
-    raise ConfigError("drives.protocol", f"the daemon has no session for {codec.protocol!r}")
-
-
-def sdo_ids(codec: DriveCodec, function: CobFunction) -> frozenset[int]:
-    """SDO COB-IDs of a CiA 402 codec's nodes (empty for other protocols)."""
-    if not isinstance(codec, Cia402Codec):
-        return frozenset()
-    return frozenset(cob_id(function, node) for node in codec.drive_ids)
+    """The drive session of the configured protocol (replay builds its core with it)."""
+    return configure_drives(cfg.drives, config_dir).session(cfg.safety)
 
 
 def build_daemon(
@@ -111,27 +91,18 @@ def build_daemon(
             cfg.daemon.rate_hz,
             cfg.scenario.control_rate_hz,
         )
-    session = build_session(cfg, config_dir)
-    codec = session.codec
+    drives = configure_drives(cfg.drives, config_dir)
     controller = build_controller(cfg.scenario.controller, compile_arm(cfg.arm), cfg.controllers)
     reference = build_reference(cfg.reference, cfg.scenario.initial_position_rad)
+    session = drives.session(cfg.safety)
     core = DaemonCore(session, controller, reference, cfg.daemon, cfg.safety, run_duration_s)
     closers: list[Callable[[], None]] = []
     runner = None
     if cfg.daemon.in_process_emulator:
-        sc = cfg.scenario
-        emulator = build_emulator(
-            codec,
-            cfg.emulator,
-            cfg.arm,
-            cfg.plant,
-            sc.initial_position_rad,
-            sc.initial_velocity_rad_s,
-        )
-        emulator_bus = open_bus(cfg.bus, codec.command_ids | sdo_ids(codec, CobFunction.SDO_RX))
+        emulator_bus = open_bus(cfg.bus, drives.emulator_ids)
         closers.append(emulator_bus.shutdown)
-        runner = BusRunner(emulator, emulator_bus)
-    bus = open_bus(cfg.bus, codec.feedback_ids | sdo_ids(codec, CobFunction.SDO_TX))
-    transport = Transport(bus, codec.feedback_ids, clock)
+        runner = BusRunner(drives.emulator(cfg), emulator_bus)
+    bus = open_bus(cfg.bus, drives.daemon_ids)
+    transport = Transport(bus, drives.codec.feedback_ids, clock)
     loop = ControlLoop(core, transport, runner, clock, wait)
-    return Daemon(cfg, core, loop, runner, closers)
+    return Daemon(cfg, drives, core, loop, runner, closers)

@@ -1,33 +1,32 @@
 """The daemon's deterministic core: one call per tick, frames in, frames out.
 
-No I/O and no clock: the real-time shell (``exohil.daemon.loop``) and the lockstep tests
-call :meth:`DaemonCore.tick` with the tick's time, the frames received and the loop/bus
-health, and send back what it returns at the start of the next tick. So a command computed
-from the feedback of tick k goes on the bus at tick k+1: **one tick of latency**, the same for
-MIT (each command answered by a reply carrying the state at its arrival) and CiA 402 (TPDOs
-answer the SYNC at the start of the tick).
+No I/O, no clock and no threads: the real-time shell (``exohil.daemon.loop``) and the lockstep
+tests call :meth:`DaemonCore.tick` with the tick's time, the frames received, the loop/bus
+health and the operator requests that arrived (as data), and send back the frames it returns
+at the start of the next tick (the loop answers the requests with the returned replies). So a
+command computed from the feedback of tick k goes on the bus at tick k+1: **one tick of
+latency**, the same for MIT (each command answered by a reply carrying the state at its
+arrival) and CiA 402 (TPDOs answer the SYNC at the start of the tick).
 
-Each tick: fold the replies into per-joint feedback (counting undecodable frames), apply
-operator requests, evaluate the reference and the controller (armed only), let the safety
-supervisor have the last word on torque, follow the mode table, and pick the frames the
-mode sends. Every path into FAULT ends in the session's safe frames, then disable.
+Each tick, in named steps: read the feedback (the session decodes and folds it), apply the
+operator's requests, discover or auto-arm, evaluate the reference and the controller (armed
+only, ramped while stopping), let the safety supervisor have the last word on torque (and
+latch its trips), write the frames the mode asks for, record the tick. Every path into FAULT
+ends in the session's safe frames, then disable.
 """
 
 import math
-import threading
-from collections import deque
 from collections.abc import Sequence
-from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from drives.codec import JointFeedback, collect_feedback
+from drives.codec import JointFeedback
 from drives.frame import CanFrame
 from exohil.controllers.base import Controller, ControllerState, ControlOutput
 from exohil.daemon.params import DaemonParams
-from exohil.daemon.session import DriveSession
+from exohil.daemon.session import DriveAction, DriveSession, Feedback
 from exohil.errors import ExohilError
-from exohil.modes import ENABLED_MODES, Event, Mode, TransitionError, transition
+from exohil.modes import ENABLED_MODES, Event, Mode, transition
 from exohil.references import ApproachReference, Reference, RefSample
 from exohil.safety import (
     Decision,
@@ -81,6 +80,27 @@ class TickRecord(NamedTuple):
     frames_out: tuple[CanFrame, ...]
 
 
+class Reply(NamedTuple):
+    """The answer to one operator request.
+
+    Attributes:
+        event: The request.
+        accepted: False: refused (the mode table or a guard), ``message`` says why.
+        message: What happened, or why not.
+    """
+
+    event: Event
+    accepted: bool
+    message: str
+
+
+class TickResult(NamedTuple):
+    """What one tick returns: the frames to send next, the answers to this tick's requests."""
+
+    frames: tuple[CanFrame, ...]
+    replies: tuple[Reply, ...] = ()
+
+
 @dataclass(slots=True)
 class CoreCounters:
     """Running counts of the core."""
@@ -97,7 +117,7 @@ class DaemonCore:
     """The daemon's state machine around controller, supervisor and drive session.
 
     Args:
-        session: Frames of the drives' protocol.
+        session: Frames of the drives' protocol, both directions.
         controller: The control law (its nominal model inside).
         reference: The trajectory, started when the daemon arms.
         daemon: Daemon settings (rate, ramps, discovery, approach).
@@ -118,6 +138,7 @@ class DaemonCore:
     last: TickRecord | None = None
     armed_once: bool = False
     exit_requested: bool = False
+    _exit_pending: bool = False
     _feedback: tuple[JointFeedback, JointFeedback] = (JointFeedback(), JointFeedback())
     _age: tuple[int, int] = (1 << 30, 1 << 30)
     _answered: tuple[bool, bool] = (False, False)
@@ -129,8 +150,6 @@ class DaemonCore:
     _fault_disabled: bool = False
     _t_ref0_s: float = 0.0
     _start_s: float = 0.0
-    _requests: deque[tuple[Event, Future[str]]] = field(default_factory=deque)
-    _lock: threading.Lock = field(default_factory=threading.Lock)
     _dt_s: float = field(init=False, default=0.0)
 
     @property
@@ -147,26 +166,226 @@ class DaemonCore:
         """Control period, s."""
         return self._dt_s
 
-    # -- operator ----------------------------------------------------------------------
+    # -- the tick --------------------------------------------------------------------------
 
-    def request(self, event: Event) -> "Future[str]":
-        """Queue an operator request (ARM, STOP, ESTOP, RESET); thread-safe.
+    def start(self, tick: int, t_s: float) -> tuple[CanFrame, ...]:
+        """Begin discovery; return the first frames to send."""
+        self._start_s = t_s
+        self._go(Event.START, tick, t_s, "start")
+        return self._write(DriveAction.POLL)
 
-        The future resolves at the next tick with what happened, or with a TransitionError
-        saying why it was refused.
+    def tick(
+        self,
+        tick: int,
+        t_s: float,
+        received: Sequence[CanFrame],
+        overrun_streak: int = 0,
+        bus_errors: int = 0,
+        foreign_frames: int = 0,
+        requests: Sequence[Event] = (),
+    ) -> TickResult:
+        """Process one tick; return the frames to send at the start of the next one and the
+        answers to ``requests``.
+
+        Args:
+            tick: Tick index.
+            t_s: Time of the tick's deadline (s, the loop's monotonic clock).
+            received: Frames received this tick, in arrival order.
+            overrun_streak: Consecutive late ticks (from the loop).
+            bus_errors: Error frames + send failures in this tick (from the transport).
+            foreign_frames: Malformed frames / unknown ids the transport saw this tick.
+            requests: Operator requests (ARM, STOP, ESTOP, RESET) that arrived since the
+                previous tick, in arrival order; answered in the result, in the same order.
+
+        Raises:
+            DiscoveryError: a drive did not answer within the discovery timeout.
         """
-        future: Future[str] = Future()
-        with self._lock:
-            self._requests.append((event, future))
-        return future
+        self.counters.ticks += 1
+        feedback = self._read(received)
+        action, replies = self._operator(requests, tick, t_s)
+        if self.mode is Mode.DISCOVERING:
+            return TickResult(self._discover(tick, t_s), replies)
+        if self._auto_arm(tick, t_s):
+            action = DriveAction.ENABLE
+        control = self._control(t_s, feedback, may_run=action is None)
+        health = (overrun_streak, bus_errors, foreign_frames)
+        decision = self._supervise(tick, t_s, feedback, control, health)
+        frames = self._write(self._mode_action(tick, t_s) if action is None else action, decision)
+        fb, ref, out = feedback.joints, control.reference, control.output
+        self.last = TickRecord(tick, t_s, self.mode, fb, ref, out, decision, frames)
+        return TickResult(frames, replies)
 
-    def _take_requests(self) -> list[tuple[Event, "Future[str]"]]:
-        with self._lock:
-            requests = list(self._requests)
-            self._requests.clear()
-        return requests
+    # -- the tick's steps ------------------------------------------------------------------
 
-    # -- transitions ---------------------------------------------------------------------
+    def _read(self, received: Sequence[CanFrame]) -> Feedback:
+        """Read: the session's feedback; ages, first answers and undecodable frames counted."""
+        feedback = self.session.read(received)
+        fb0, fb1 = self._feedback = feedback.joints
+        fresh0, fresh1 = fb0.fresh, fb1.fresh
+        age0, age1 = self._age
+        self._age = (0 if fresh0 else age0 + 1, 0 if fresh1 else age1 + 1)
+        answered0, answered1 = self._answered
+        if not (answered0 and answered1):
+            self._answered = (answered0 or fresh0, answered1 or fresh1)
+        if feedback.undecodable:
+            self.counters.decode_errors += feedback.undecodable
+        return feedback
+
+    def _operator(
+        self, requests: Sequence[Event], tick: int, t_s: float
+    ) -> tuple[DriveAction | None, tuple[Reply, ...]]:
+        """Operator events: apply each request (and an exit request); ENABLE if one armed."""
+        action = None
+        if self._exit_pending:
+            self._exit_pending = False
+            self._handle(Event.STOP, tick, t_s)
+        if not requests:
+            return None, ()
+        replies = []
+        for event in requests:
+            try:
+                message, armed = self._handle(event, tick, t_s)
+            except _RefusedError as exc:
+                replies.append(Reply(event, False, str(exc)))
+                continue
+            if armed:
+                action = DriveAction.ENABLE
+            replies.append(Reply(event, True, message))
+        return action, tuple(replies)
+
+    def _discover(self, tick: int, t_s: float) -> tuple[CanFrame, ...]:
+        """Discover: READY once every drive answered; polls meanwhile."""
+        if all(self._answered):
+            self._go(Event.DISCOVERED, tick, t_s, "every drive answered")
+        elif t_s - self._start_s > self.daemon.discovery_timeout_s:
+            silent = [
+                f"joint {j + 1} (drive id {self.session.drive_ids[j]})"
+                for j in range(2)
+                if not self._answered[j]
+            ]
+            raise DiscoveryError(
+                f"no answer within {self.daemon.discovery_timeout_s} s from " + ", ".join(silent)
+            )
+        return self._write(DriveAction.POLL)
+
+    def _auto_arm(self, tick: int, t_s: float) -> bool:
+        """Arm once when READY with ``daemon.auto_arm``; whether it armed this tick.
+
+        Raises:
+            DiscoveryError: a timed run could not arm within the discovery timeout.
+        """
+        if self.mode is not Mode.READY or not self.daemon.auto_arm or self.armed_once:
+            return False
+        try:
+            self._arm(tick, t_s, "auto-arm")
+        except _RefusedError as exc:
+            waited = t_s - self._mode_since_s
+            if self.run_duration_s is not None and waited > self.daemon.discovery_timeout_s:
+                raise DiscoveryError(f"could not arm within {waited:.1f} s: {exc}") from exc
+            return False
+        return True
+
+    def _control(self, t_s: float, feedback: Feedback, may_run: bool) -> "_Control":
+        """Reference + controller while enabled (``may_run``: not the tick that enables), the
+        torque ramped down while stopping; zero torque otherwise."""
+        reference = self._active_reference
+        if not may_run or reference is None or self.mode not in ENABLED_MODES:
+            return _NO_CONTROL
+        fb0, fb1 = feedback.joints
+        t_ref = t_s - self._t_ref0_s
+        ref = reference.sample(t_ref)
+        out, self._cstate = self.controller.step(
+            t_ref,
+            self._dt_s,
+            (fb0.position_rad, fb1.position_rad),
+            (fb0.velocity_rad_s, fb1.velocity_rad_s),
+            ref,
+            self._cstate,
+        )
+        torque_nm = out.torque_nm
+        if self.mode is Mode.STOPPING:
+            ramp = self.daemon.stop_ramp_s
+            scale = max(0.0, 1.0 - (t_s - self._mode_since_s) / ramp) if ramp > 0 else 0.0
+            torque_nm = (torque_nm[0] * scale, torque_nm[1] * scale)
+        return _Control(ref, out, torque_nm)
+
+    def _supervise(
+        self,
+        tick: int,
+        t_s: float,
+        feedback: Feedback,
+        control: "_Control",
+        health: tuple[int, int, int],
+    ) -> Decision:
+        """Supervise: the supervisor's decision on this tick, its trips latched (not once
+        STOPPED). ``health``: overrun streak, bus errors, foreign frames."""
+        fb0, fb1 = feedback.joints
+        ref, out = control.reference, control.output
+        overrun_streak, bus_errors, foreign_frames = health
+        mode = self.mode
+        decision, self._supervisor = supervise(
+            self.safety,
+            self._supervisor,
+            TickInput(
+                tick=tick,
+                dt_s=self._dt_s,
+                position_rad=(fb0.position_rad, fb1.position_rad),
+                velocity_rad_s=(fb0.velocity_rad_s, fb1.velocity_rad_s),
+                feedback_age_ticks=self._age,
+                drive_fault_codes=(fb0.fault_code, fb1.fault_code),
+                drive_enabled=feedback.drive_enabled,
+                expect_enabled=mode in ENABLED_MODES,
+                reference_position_rad=None if ref is None else (ref.q1_rad, ref.q2_rad),
+                torque_request_nm=control.torque_request_nm,
+                surface=_ZERO2 if out is None else out.surface,
+                d_hat=out.d_hat if out is not None and self.controller.adaptive else None,
+                overrun_streak=overrun_streak,
+                malformed_frames=feedback.undecodable + foreign_frames,
+                bus_errors=bus_errors,
+            ),
+        )
+        counters = self.counters
+        if decision.clamped:
+            counters.supervisor_clamps += len(decision.clamped)
+        if decision.soft_limited:
+            counters.soft_limit_ticks += 1
+        if decision.trips and mode is not Mode.STOPPED:
+            self._latch(decision.trips, tick, t_s)
+        return decision
+
+    def _mode_action(self, tick: int, t_s: float) -> DriveAction:
+        """What the mode sends (ending the stop ramp and a timed run on the way)."""
+        mode = self.mode
+        if mode is Mode.ARMED or mode is Mode.STOPPING:
+            if mode is Mode.STOPPING and t_s - self._mode_since_s >= self.daemon.stop_ramp_s:
+                self._go(Event.RAMP_DONE, tick, t_s, "stop ramp done")
+                return DriveAction.DISABLE
+            duration = self.run_duration_s
+            if duration is not None and mode is Mode.ARMED and t_s - self._t_ref0_s >= duration:
+                self._go(Event.STOP, tick, t_s, f"run duration {self.run_duration_s} s reached")
+            return DriveAction.TORQUE
+        if mode is Mode.FAULT:
+            damping_ticks = max(1, round(self.daemon.fault_damping_s * self.daemon.rate_hz))
+            if tick - self._mode_since_tick < damping_ticks:
+                return DriveAction.SAFE
+            if not self._fault_disabled:
+                self._fault_disabled = True
+                return DriveAction.DISABLE
+            return DriveAction.POLL
+        if mode is Mode.STOPPED:
+            return DriveAction.DISABLE
+        return DriveAction.POLL
+
+    def _write(
+        self, action: DriveAction, decision: Decision | None = None
+    ) -> tuple[CanFrame, ...]:
+        """Write: the session's frames for ``action`` (the decision's torque), clamps counted."""
+        encoded = self.session.write(action, _ZERO2 if decision is None else decision.torque_nm)
+        if encoded.clamped:
+            self.counters.codec_clamps += len(encoded.clamped)
+        return encoded.frames
+
+    # -- transitions and operator requests -------------------------------------------------
 
     def _go(self, event: Event, tick: int, t_s: float, reason: str) -> None:
         new = transition(self.mode, event)
@@ -216,7 +435,9 @@ class DaemonCore:
                 problems.append(f"joint {j + 1}: position outside hard limits")
         return problems
 
-    def _arm(self, tick: int, t_s: float, reason: str) -> tuple[CanFrame, ...]:
+    def _arm(self, tick: int, t_s: float, reason: str) -> None:
+        """Enter ARMED (the caller writes the ENABLE frames), the reference and the
+        controller's state starting afresh."""
         problems = self._pre_arm_problems()
         if problems:
             raise _RefusedError("pre-arm checks failed: " + "; ".join(problems))
@@ -231,15 +452,18 @@ class DaemonCore:
         self._cstate = self.controller.initial_state()
         self._supervisor = SupervisorState()
         self._t_ref0_s = t_s + self.dt_s
-        return self.session.enable()
 
-    def _handle(
-        self, event: Event, tick: int, t_s: float
-    ) -> tuple[str, tuple[CanFrame, ...] | None]:
+    def _handle(self, event: Event, tick: int, t_s: float) -> tuple[str, bool]:
+        """Apply one request; return what happened and whether it armed.
+
+        Raises:
+            _RefusedError: the mode table or a guard refuses it.
+        """
         if event is Event.ARM:
             if self.mode is not Mode.READY:
                 raise _RefusedError(f"arm needs mode ready, the daemon is {self.mode.value}")
-            return "armed", self._arm(tick, t_s, "operator arm")
+            self._arm(tick, t_s, "operator arm")
+            return "armed", True
         if event is Event.RESET:
             if self.mode is not Mode.FAULT:
                 raise _RefusedError(f"reset needs mode fault, the daemon is {self.mode.value}")
@@ -257,187 +481,24 @@ class DaemonCore:
                 )
             self._go(Event.RESET, tick, t_s, "operator reset")
             self.faults.clear()
-            return "reset: ready (disarmed)", None
+            return "reset: ready (disarmed)", False
         if event is Event.ESTOP:
             self._latch([Trip(FaultKind.OPERATOR_ESTOP, None, "operator estop")], tick, t_s)
-            return "estop: safe stop", None
+            return "estop: safe stop", False
         if event is Event.STOP:
             if self.mode is Mode.ARMED:
                 self._go(Event.STOP, tick, t_s, "operator stop")
-                return "stopping", None
-            return f"nothing to stop in mode {self.mode.value}", None
+                return "stopping", False
+            return f"nothing to stop in mode {self.mode.value}", False
         raise _RefusedError(f"unsupported request {event.value}")
 
-    # -- the tick --------------------------------------------------------------------------
-
-    def start(self, tick: int, t_s: float) -> tuple[CanFrame, ...]:
-        """Begin discovery; return the first frames to send."""
-        self._start_s = t_s
-        self._go(Event.START, tick, t_s, "start")
-        return self.session.poll()
-
-    def tick(
-        self,
-        tick: int,
-        t_s: float,
-        received: Sequence[CanFrame],
-        overrun_streak: int = 0,
-        bus_errors: int = 0,
-        foreign_frames: int = 0,
-    ) -> tuple[CanFrame, ...]:
-        """Process one tick; return the frames to send at the start of the next one.
-
-        Args:
-            tick: Tick index.
-            t_s: Time of the tick's deadline (s, the loop's monotonic clock).
-            received: Frames received this tick, in arrival order.
-            overrun_streak: Consecutive late ticks (from the loop).
-            bus_errors: Error frames + send failures in this tick (from the transport).
-            foreign_frames: Malformed frames / unknown ids the transport saw this tick.
-
-        Raises:
-            DiscoveryError: a drive did not answer within the discovery timeout.
-        """
-        counters = self.counters
-        counters.ticks += 1
-        session = self.session
-        session.observe(received)
-        batch = collect_feedback(session.codec, received, self._feedback)
-        fb0, fb1 = batch.joints
-        fb = self._feedback = (fb0, fb1)
-        fresh0, fresh1 = fb0.fresh, fb1.fresh
-        age0, age1 = self._age
-        age = self._age = (0 if fresh0 else age0 + 1, 0 if fresh1 else age1 + 1)
-        answered0, answered1 = self._answered
-        if not (answered0 and answered1):
-            self._answered = (answered0 or fresh0, answered1 or fresh1)
-        errors = batch.errors
-        if errors:
-            counters.decode_errors += len(errors)
-
-        override: tuple[CanFrame, ...] | None = None
-        if self._requests:  # unlocked peek: a request queued after it is taken next tick
-            for event, future in self._take_requests():
-                try:
-                    message, frames = self._handle(event, tick, t_s)
-                except _RefusedError as exc:
-                    future.set_exception(exc.as_transition_error())
-                    continue
-                if frames is not None:
-                    override = frames
-                future.set_result(message)
-
-        mode = self.mode
-        if mode is Mode.DISCOVERING:
-            return self._discover(tick, t_s)
-        if mode is Mode.READY and self.daemon.auto_arm and not self.armed_once:
-            try:
-                override = self._arm(tick, t_s, "auto-arm")
-            except _RefusedError as exc:
-                waited = t_s - self._mode_since_s
-                if self.run_duration_s is not None and waited > self.daemon.discovery_timeout_s:
-                    raise DiscoveryError(f"could not arm within {waited:.1f} s: {exc}") from exc
-            mode = self.mode
-
-        dt_s = self._dt_s
-        position = (fb0.position_rad, fb1.position_rad)
-        velocity = (fb0.velocity_rad_s, fb1.velocity_rad_s)
-        enabled = mode in ENABLED_MODES
-        ref: RefSample | None = None
-        out: ControlOutput | None = None
-        request = _ZERO2
-        surface = _ZERO2
-        d_hat = None
-        reference_position = None
-        if enabled and override is None and self._active_reference is not None:
-            t_ref = t_s - self._t_ref0_s
-            ref = self._active_reference.sample(t_ref)
-            out, self._cstate = self.controller.step(
-                t_ref, dt_s, position, velocity, ref, self._cstate
-            )
-            request = out.torque_nm
-            surface = out.surface
-            reference_position = (ref.q1_rad, ref.q2_rad)
-            if self.controller.name == "antsmc":
-                d_hat = out.d_hat
-            if mode is Mode.STOPPING:
-                ramp = self.daemon.stop_ramp_s
-                scale = max(0.0, 1.0 - (t_s - self._mode_since_s) / ramp) if ramp > 0 else 0.0
-                request = (request[0] * scale, request[1] * scale)
-        decision, self._supervisor = supervise(
-            self.safety,
-            self._supervisor,
-            TickInput(
-                tick,
-                dt_s,
-                position,
-                velocity,
-                age,
-                (fb0.fault_code, fb1.fault_code),
-                (session.drive_enabled(0, fb0), session.drive_enabled(1, fb1)),
-                enabled,
-                reference_position,
-                request,
-                surface,
-                d_hat,
-                overrun_streak,
-                len(errors) + foreign_frames,
-                bus_errors,
-            ),
-        )
-        if decision.clamped:
-            counters.supervisor_clamps += len(decision.clamped)
-        if decision.soft_limited:
-            counters.soft_limit_ticks += 1
-        if decision.trips and mode is not Mode.STOPPED:
-            self._latch(decision.trips, tick, t_s)
-        frames = override if override is not None else self._frames_for_mode(tick, t_s, decision)
-        self.last = TickRecord(tick, t_s, self.mode, fb, ref, out, decision, frames)
-        return frames
-
-    def _discover(self, tick: int, t_s: float) -> tuple[CanFrame, ...]:
-        if all(self._answered):
-            self._go(Event.DISCOVERED, tick, t_s, "every drive answered")
-            return self.session.poll()
-        if t_s - self._start_s > self.daemon.discovery_timeout_s:
-            silent = [
-                f"joint {j + 1} (drive id {self.session.codec.drive_ids[j]})"
-                for j in range(2)
-                if not self._answered[j]
-            ]
-            raise DiscoveryError(
-                f"no answer within {self.daemon.discovery_timeout_s} s from " + ", ".join(silent)
-            )
-        return self.session.poll()
-
-    def _frames_for_mode(self, tick: int, t_s: float, decision: Decision) -> tuple[CanFrame, ...]:
-        mode = self.mode
-        if mode is Mode.ARMED or mode is Mode.STOPPING:
-            if mode is Mode.STOPPING and t_s - self._mode_since_s >= self.daemon.stop_ramp_s:
-                self._go(Event.RAMP_DONE, tick, t_s, "stop ramp done")
-                return self.session.disable()
-            duration = self.run_duration_s
-            if duration is not None and mode is Mode.ARMED and t_s - self._t_ref0_s >= duration:
-                self._go(Event.STOP, tick, t_s, f"run duration {self.run_duration_s} s reached")
-            encoded = self.session.torque(decision.torque_nm)
-            self.counters.codec_clamps += len(encoded.clamped)
-            return encoded.frames
-        if mode is Mode.FAULT:
-            damping_ticks = max(1, round(self.daemon.fault_damping_s * self.daemon.rate_hz))
-            if tick - self._mode_since_tick < damping_ticks:
-                return self.session.safe()
-            if not self._fault_disabled:
-                self._fault_disabled = True
-                return self.session.disable()
-            return self.session.poll()
-        if mode is Mode.STOPPED:
-            return self.session.disable()
-        return self.session.poll()
-
     def request_exit(self) -> None:
-        """Controlled stop and exit (SIGINT/SIGTERM): ramp down, disable, then finish."""
+        """Controlled stop and exit (SIGINT/SIGTERM): ramp down, disable, then finish.
+
+        Safe from a signal handler (it only sets flags; the next tick applies the STOP).
+        """
         self.exit_requested = True
-        self.request(Event.STOP)
+        self._exit_pending = True
 
     def finished(self, t_s: float) -> bool:
         """The loop may end: a timed run or an exit request has stopped normally, or faulted
@@ -460,7 +521,11 @@ class DaemonCore:
         """Enter STOPPED; return the disable frames to send last."""
         if self.mode is not Mode.STOPPED:
             self._go(Event.SHUTDOWN, tick, t_s, reason)
-        return self.session.disable()
+        return self._write(DriveAction.DISABLE)
+
+    def safe_stop(self) -> tuple[CanFrame, ...]:
+        """The session's safe-stop frames (the loop's exception path sends them)."""
+        return self._write(DriveAction.SAFE)
 
     @property
     def feedback(self) -> tuple[JointFeedback, JointFeedback]:
@@ -478,8 +543,16 @@ class DaemonCore:
         return self._t_ref0_s
 
 
+class _Control(NamedTuple):
+    """One tick's reference sample, controller output and torque request (N·m)."""
+
+    reference: RefSample | None
+    output: ControlOutput | None
+    torque_request_nm: tuple[float, float]
+
+
+_NO_CONTROL = _Control(None, None, _ZERO2)
+
+
 class _RefusedError(Exception):
     """An operator request the mode table or a guard refuses (internal)."""
-
-    def as_transition_error(self) -> TransitionError:
-        return TransitionError(str(self))

@@ -60,7 +60,7 @@ def handle(daemon: Daemon, message: object) -> dict[str, object]:
     if cmd == "status":
         return {"ok": True, "status": status(daemon)}
     if cmd in _EVENTS:
-        future = daemon.core.request(_EVENTS[str(cmd)])
+        future = daemon.loop.request(_EVENTS[str(cmd)])
         try:
             return {"ok": True, "result": future.result(timeout=2.0)}
         except FutureTimeout:

@@ -4,7 +4,11 @@ Deadlines are absolute (``t0 + k·period``). A tick that starts later than
 ``late_fraction · period`` is an overrun (the streak goes to the supervisor); when whole
 periods were missed they are counted and skipped, never caught up. Each tick: send the frames
 the previous tick chose, let an in-process emulator advance one period, drain replies until
-``deadline + drain_fraction · period`` (or until every drive answered), run the core.
+``deadline + drain_fraction · period`` (or until every drive answered), run the core with
+the operator requests that arrived meanwhile, and answer them with its replies.
+
+Operator requests come from other threads (``exohil ctl``): :meth:`ControlLoop.request` queues
+one under a lock and returns a future; the core sees requests only as data, once per tick.
 
 Every way out ends in safe torque: a normal exit sends the session's disable frames, an
 exception sends safe-stop then disable frames before it propagates; the transport is shut
@@ -15,24 +19,62 @@ import logging
 import statistics
 import threading
 import time
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Protocol
 
 from drives.frame import CanFrame
-from exohil.daemon.core import DaemonCore
+from exohil.daemon.core import DaemonCore, Reply
+from exohil.modes import Event, TransitionError
 from exohil.safety import FaultKind
 from exohil.transport import Transport
 
 log = logging.getLogger(__name__)
 
 
-class Servicable(Protocol):
+class Serviceable(Protocol):
     """Anything advanced once per tick between send and drain (the in-process emulator)."""
 
     def service(self, dt_s: float) -> None:
         """Advance by one control period."""
         ...
+
+
+@dataclass
+class OperatorInbox:
+    """Operator requests from other threads, taken by the loop once per tick; thread-safe."""
+
+    _pending: deque[tuple[Event, "Future[str]"]] = field(default_factory=deque)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def submit(self, event: Event) -> "Future[str]":
+        """Queue ``event``; the future resolves once a tick has answered it."""
+        future: Future[str] = Future()
+        with self._lock:
+            self._pending.append((event, future))
+        return future
+
+    def take(self) -> list[tuple[Event, "Future[str]"]]:
+        """Every request queued so far (empty without taking the lock when there is none:
+        a request queued meanwhile is taken next tick)."""
+        if not self._pending:
+            return []
+        with self._lock:
+            taken = list(self._pending)
+            self._pending.clear()
+        return taken
+
+
+def answer(taken: Sequence[tuple[Event, "Future[str]"]], replies: Sequence[Reply]) -> None:
+    """Resolve each taken request's future with the core's reply (a refusal as a
+    :class:`~exohil.modes.TransitionError` saying why)."""
+    for (_, future), reply in zip(taken, replies, strict=True):
+        if reply.accepted:
+            future.set_result(reply.message)
+        else:
+            future.set_exception(TransitionError(reply.message))
 
 
 @dataclass
@@ -97,16 +139,18 @@ class ControlLoop:
         wait: Sleeps until a deadline (tests pass a simulated clock and wait).
         stop: Set to end the loop after the current tick.
         on_tick: Called after every tick with the loop (telemetry, tests).
+        inbox: Operator requests waiting for the next tick (:meth:`request`).
     """
 
     core: DaemonCore
     transport: Transport
-    emulator: Servicable | None = None
+    emulator: Serviceable | None = None
     clock: Callable[[], float] = time.monotonic
     wait: Callable[[float, Callable[[], float], threading.Event], None] = sleep_until
     stop: threading.Event = field(default_factory=threading.Event)
     on_tick: Callable[["ControlLoop"], None] | None = None
     stats: LoopStats = field(default_factory=LoopStats)
+    inbox: OperatorInbox = field(default_factory=OperatorInbox)
     tick_index: int = 0
     _frames: tuple[CanFrame, ...] = ()
     _emulator_s: float = 0.0
@@ -115,6 +159,14 @@ class ControlLoop:
     _t0: float = 0.0
     _k: int = 0
     _streak: int = 0
+
+    def request(self, event: Event) -> "Future[str]":
+        """Queue an operator request (ARM, STOP, ESTOP, RESET) for the next tick; thread-safe.
+
+        The future resolves at that tick with what happened, or with a TransitionError saying
+        why it was refused.
+        """
+        return self.inbox.submit(event)
 
     def run(self, max_ticks: int | None = None) -> LoopStats:
         """Run until ``stop`` is set or the core has finished (then close), or for ``max_ticks``.
@@ -199,7 +251,18 @@ class ControlLoop:
         s = transport.stats
         foreign = s.malformed + s.unknown_id - stats_before
         bus_errors = s.error_frames + s.send_errors - errors_before
-        return self.core.tick(k, deadline, received, streak, bus_errors, foreign)
+        taken = self.inbox.take()
+        try:
+            result = self.core.tick(
+                k, deadline, received, streak, bus_errors, foreign, [e for e, _ in taken]
+            )
+        except BaseException as exc:
+            for _, future in taken:
+                future.set_exception(TransitionError(f"the control loop failed: {exc}"))
+            raise
+        if taken:
+            answer(taken, result.replies)
+        return result.frames
 
     def _send(self, frames: tuple[CanFrame, ...]) -> None:
         if frames:
@@ -210,6 +273,6 @@ class ControlLoop:
         log.error("control loop failed (%s): safe stop", reason)
         try:
             self.core.fault(FaultKind.EXCEPTION, reason, k, self.clock())
-            self._send(self.core.session.safe())
+            self._send(self.core.safe_stop())
         finally:
             self.close()

@@ -1,4 +1,9 @@
-"""Per-protocol frames the daemon sends in each mode (no I/O: frames in, frames out).
+"""Drive sessions: one protocol's frames in both directions (no I/O: frames in, frames out).
+
+A session owns the daemon's side of one protocol: :meth:`DriveSession.read` decodes a tick's
+received frames (each exactly once) and folds them into per-joint feedback;
+:meth:`DriveSession.write` turns what the mode asks for (a :class:`DriveAction`) into the
+tick's frames. The core never touches the codec.
 
 MIT (T-Motor AK / CubeMars): the drive answers every frame it receives, so the daemon polls
 with zero-torque commands when disabled (a drive out of motor mode does not move); enabling is
@@ -8,25 +13,76 @@ None), and MIT has no protocol message to configure the drive-side command timeo
 with the vendor's setup tool (the emulator models it as ``emulator.drive.command_timeout_s``).
 """
 
-from collections.abc import Sequence
+import enum
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from types import MappingProxyType
+from typing import Final, NamedTuple, Protocol
 
 from drives.canopen_ids import CobFunction, cob_id
-from drives.cia402 import Cia402Codec
-from drives.cia402_state import Cia402Command, Cia402State, next_controlword
-from drives.codec import DriveCodec, EncodedBatch, FeedbackFlag, JointFeedback
+from drives.cia402 import Cia402Codec, Cia402Status
+from drives.cia402_state import Cia402Command, Cia402State, StatusBits, next_controlword
+from drives.codec import (
+    DriveCodec,
+    EncodedBatch,
+    FeedbackFlag,
+    FeedbackPart,
+    JointFeedback,
+    collect_feedback,
+    merge_feedback,
+)
 from drives.errors import DecodeError
 from drives.frame import CanFrame
 from drives.mit import MitCodec, MitCommand, MitSpecial, safe_stop_command
 
+Pair = tuple[float, float]
+_ZERO2: Final[Pair] = (0.0, 0.0)
+
+
+class DriveAction(enum.Enum):
+    """What the daemon's mode asks the drives to do in one tick."""
+
+    POLL = "poll"
+    """Report state without moving (disabled drives)."""
+    ENABLE = "enable"
+    """Step towards the torque-accepting state, at zero torque."""
+    TORQUE = "torque"
+    """Apply the supervisor's torque (and keep or bring the drives enabled)."""
+    SAFE = "safe"
+    """Safe stop: zero torque, damped where the protocol allows."""
+    DISABLE = "disable"
+    """Leave the torque-accepting state."""
+
+
+class Feedback(NamedTuple):
+    """What one tick's received frames said.
+
+    Attributes:
+        joints: Freshest feedback per joint (``fresh``: position, velocity and torque all
+            arrived this tick).
+        undecodable: Frames that did not decode (counted, never raised).
+        drive_enabled: Whether each drive reports applying torque (None: cannot tell).
+    """
+
+    joints: tuple[JointFeedback, JointFeedback]
+    undecodable: int
+    drive_enabled: tuple[bool | None, bool | None]
+
+
+_CANNOT_TELL: Final[tuple[bool | None, bool | None]] = (None, None)
+
 
 class DriveSession(Protocol):
-    """The frames one protocol needs in each mode of the daemon."""
+    """One protocol's frames in both directions for the daemon's two drives."""
 
     @property
     def codec(self) -> DriveCodec:
-        """The protocol codec (decoding feedback)."""
+        """The protocol codec (for the shell: ids, tests; the core only reads and writes)."""
+        ...
+
+    @property
+    def drive_ids(self) -> tuple[int, ...]:
+        """The drives' ids on the bus, in joint order (for messages)."""
         ...
 
     @property
@@ -34,45 +90,52 @@ class DriveSession(Protocol):
         """Frames a healthy bus returns per tick (the drain stops early once all arrived)."""
         ...
 
-    def observe(self, frames: Sequence[CanFrame]) -> None:
-        """See the tick's received frames (protocols that track drive state do)."""
+    def read(self, frames: Sequence[CanFrame]) -> Feedback:
+        """Decode the tick's received frames (each once) and fold them per joint.
+
+        Real-time: one decode per frame, the per-joint fold, the result.
+        """
+        ...
+
+    def write(self, action: DriveAction, torque_nm: Pair = _ZERO2) -> EncodedBatch:
+        """The tick's frames for ``action`` (``torque_nm``, N·m, only for TORQUE; clamps
+        reported)."""
         ...
 
     def begin_fault_reset(self) -> None:
         """An operator reset: clear drive-side latched faults where the protocol can."""
         ...
 
-    def poll(self) -> tuple[CanFrame, ...]:
-        """Frames that make disabled drives report their state without moving."""
-        ...
 
-    def enable(self) -> tuple[CanFrame, ...]:
-        """Frames that bring the drives into their torque-accepting state."""
-        ...
-
-    def torque(self, torque_nm: tuple[float, float]) -> EncodedBatch:
-        """One tick's torque commands (clamps reported)."""
-        ...
-
-    def safe(self) -> tuple[CanFrame, ...]:
-        """Safe-stop frames: zero torque, damped where the protocol allows."""
-        ...
-
-    def disable(self) -> tuple[CanFrame, ...]:
-        """Frames that take the drives out of their torque-accepting state."""
-        ...
-
-    def drive_enabled(self, joint: int, feedback: JointFeedback) -> bool | None:
-        """Whether a drive reports applying torque (None: the protocol cannot tell)."""
-        ...
-
-
-@dataclass(frozen=True, slots=True)
+@dataclass
 class MitSession:
-    """MIT-protocol frames for every mode."""
+    """MIT-protocol frames for every action; every frame but the torque command is fixed."""
 
     mit: MitCodec
     damping_nm_s_per_rad: float
+    _feedback: tuple[JointFeedback, JointFeedback] = (JointFeedback(), JointFeedback())
+    _fixed: Mapping[DriveAction, EncodedBatch] = field(init=False)
+
+    def __post_init__(self) -> None:
+        joints = range(len(self.mit.drives))
+        passive = MitCommand()
+        safe = safe_stop_command(self.damping_nm_s_per_rad)
+        self._fixed = MappingProxyType(
+            {
+                DriveAction.POLL: EncodedBatch(
+                    tuple(self.mit.encode_command(j, passive).frame for j in joints)
+                ),
+                DriveAction.ENABLE: EncodedBatch(
+                    tuple(self.mit.encode_special(j, MitSpecial.ENTER_MOTOR_MODE) for j in joints)
+                ),
+                DriveAction.SAFE: EncodedBatch(
+                    tuple(self.mit.encode_command(j, safe).frame for j in joints)
+                ),
+                DriveAction.DISABLE: EncodedBatch(
+                    tuple(self.mit.encode_special(j, MitSpecial.EXIT_MOTOR_MODE) for j in joints)
+                ),
+            }
+        )
 
     @property
     def codec(self) -> DriveCodec:
@@ -80,72 +143,97 @@ class MitSession:
         return self.mit
 
     @property
+    def drive_ids(self) -> tuple[int, ...]:
+        """The drives' CAN ids."""
+        return self.mit.drive_ids
+
+    @property
     def replies_per_tick(self) -> int:
         """One reply per command frame: one per drive."""
         return len(self.mit.drives)
 
-    def observe(self, frames: Sequence[CanFrame]) -> None:
-        """MIT drives carry no state to track."""
+    def read(self, frames: Sequence[CanFrame]) -> Feedback:
+        """Fold the replies per joint (MIT replies do not say whether a drive is enabled)."""
+        batch = collect_feedback(self.mit, frames, self._feedback)
+        first, second = batch.joints
+        joints = self._feedback = (first, second)
+        return Feedback(joints, len(batch.errors), _CANNOT_TELL)
+
+    def write(self, action: DriveAction, torque_nm: Pair = _ZERO2) -> EncodedBatch:
+        """TORQUE: pure torque commands (Kp = Kd = 0). POLL: a passive command (all zero) per
+        drive, whose reply carries the state. ENABLE / DISABLE: enter / exit motor mode. SAFE:
+        zero torque with Kd damping."""
+        if action is DriveAction.TORQUE:
+            return self.mit.encode_torques(torque_nm)
+        return self._fixed[action]
 
     def begin_fault_reset(self) -> None:
         """MIT drives have no latched fault to reset (they report the condition)."""
 
-    def _each(self, command: MitCommand) -> tuple[CanFrame, ...]:
-        return tuple(self.mit.encode_command(j, command).frame for j in range(len(self.mit.drives)))
 
-    def poll(self) -> tuple[CanFrame, ...]:
-        """A passive command (all zero) per drive: the reply carries the state."""
-        return self._each(MitCommand())
+_FAULT_STATES: Final = frozenset((Cia402State.FAULT, Cia402State.FAULT_REACTION_ACTIVE))
+_STATUS_FLAGS: Final = FeedbackFlag.FAULT | FeedbackFlag.NOT_ENABLED | FeedbackFlag.WARNING
+_WARNING_BIT: Final = int(StatusBits.WARNING)
 
-    def enable(self) -> tuple[CanFrame, ...]:
-        """Enter motor mode on every drive."""
-        n = len(self.mit.drives)
-        return tuple(self.mit.encode_special(j, MitSpecial.ENTER_MOTOR_MODE) for j in range(n))
 
-    def torque(self, torque_nm: tuple[float, float]) -> EncodedBatch:
-        """Pure torque commands (Kp = Kd = 0)."""
-        return self.mit.encode_torques(torque_nm)
+def _status_flags(state: Cia402State, warning: bool) -> FeedbackFlag:
+    """The common flags a TPDO1 reports: FAULT, NOT_ENABLED (any state but OPERATION
+    ENABLED), WARNING (statusword bit 7)."""
+    flags = FeedbackFlag(0)
+    if state in _FAULT_STATES:
+        flags |= FeedbackFlag.FAULT
+    if not state.applies_torque:
+        flags |= FeedbackFlag.NOT_ENABLED
+    if warning:
+        flags |= FeedbackFlag.WARNING
+    return flags
 
-    def safe(self) -> tuple[CanFrame, ...]:
-        """Zero torque with Kd damping on every drive."""
-        return self._each(safe_stop_command(self.damping_nm_s_per_rad))
 
-    def disable(self) -> tuple[CanFrame, ...]:
-        """Exit motor mode on every drive."""
-        n = len(self.mit.drives)
-        return tuple(self.mit.encode_special(j, MitSpecial.EXIT_MOTOR_MODE) for j in range(n))
+_FLAGS_OF_STATUS: Final = MappingProxyType(
+    {(s, w): _status_flags(s, w) for s in Cia402State for w in (False, True)}
+)
+"""Flags of every (state, warning bit) (IntFlag operators are slow: computed once)."""
 
-    def drive_enabled(self, joint: int, feedback: JointFeedback) -> bool | None:
-        """MIT replies do not say whether the drive is in motor mode."""
-        return None
+
+def _status_part(status: Cia402Status) -> FeedbackPart:
+    """The feedback a decoded TPDO1 carries: joint torque and the status flags."""
+    flags = _FLAGS_OF_STATUS[(status.state, bool(status.statusword & _WARNING_BIT))]
+    return FeedbackPart(
+        status.joint, torque_nm=status.torque_nm, flags=flags, flags_known=_STATUS_FLAGS
+    )
 
 
 @dataclass
 class Cia402Session:
-    """CiA 402 CST frames for every mode; tracks each drive's power state from TPDO1.
+    """CiA 402 CST frames for every action; tracks each drive's power state from TPDO1.
 
     Every tick ends with SYNC, which the drives answer with TPDO1 + TPDO2 (so a healthy bus
-    returns 2 frames per drive). Disabled: controlword DISABLE VOLTAGE. Enabling walks the
-    state machine one controlword per tick (0x06 → 0x07 → 0x0F) with
-    :func:`drives.cia402_state.next_controlword`; until a drive first reports OPERATION
-    ENABLED, ``drive_enabled`` is None (no DRIVE_STATE trip while enabling), afterwards a drive
-    leaving it is reported. Safe stop: target torque 0 with QUICK STOP (the drive's own
-    quick-stop reaction, 0x605A); disable: DISABLE VOLTAGE. A drive in FAULT gets the fault-reset
-    edge only after :meth:`begin_fault_reset` (an explicit operator reset). The drive-side
-    watchdog (RPDO1 event timer 0x1400:05, heartbeat) is written at start-up.
+    returns 2 frames per drive). TPDO1 is decoded once (:meth:`Cia402Codec.decode_tpdo1`):
+    its state drives the state machine, its torque and flags go into the feedback. POLL:
+    controlword DISABLE VOLTAGE. ENABLE and TORQUE walk the state machine one controlword per
+    tick (0x06 → 0x07 → 0x0F) with :func:`drives.cia402_state.next_controlword`; until a drive
+    first reports OPERATION ENABLED, ``drive_enabled`` is None (no DRIVE_STATE trip while
+    enabling), afterwards a drive leaving it is reported. SAFE: target torque 0 with QUICK STOP
+    (the drive's own quick-stop reaction, 0x605A); DISABLE: DISABLE VOLTAGE. A drive in FAULT
+    gets the fault-reset edge only after :meth:`begin_fault_reset` (an explicit operator
+    reset). The drive-side watchdog (RPDO1 event timer 0x1400:05, heartbeat) is written at
+    start-up.
     """
 
     cia: Cia402Codec
+    _feedback: tuple[JointFeedback, JointFeedback] = (JointFeedback(), JointFeedback())
     _states: list[Cia402State] = field(default_factory=list)
     _previous: list[int] = field(default_factory=list)
     _reached: list[bool] = field(default_factory=list)
     _reset_requested: bool = False
+    _tpdo1_ids: frozenset[int] = frozenset()
 
     def __post_init__(self) -> None:
         n = len(self.cia.drives)
         self._states = [Cia402State.SWITCH_ON_DISABLED] * n
         self._previous = [0] * n
         self._reached = [False] * n
+        self._tpdo1_ids = frozenset(cob_id(CobFunction.TPDO1, node) for node in self.drive_ids)
 
     @property
     def codec(self) -> DriveCodec:
@@ -153,33 +241,69 @@ class Cia402Session:
         return self.cia
 
     @property
+    def drive_ids(self) -> tuple[int, ...]:
+        """The drives' node ids."""
+        return self.cia.drive_ids
+
+    @property
     def replies_per_tick(self) -> int:
         """TPDO1 and TPDO2 per drive."""
         return 2 * len(self.cia.drives)
 
-    def observe(self, frames: Sequence[CanFrame]) -> None:
-        """Track each drive's state from its TPDO1."""
-
-        tpdo1 = {cob_id(CobFunction.TPDO1, n): j for j, n in enumerate(self.cia.drive_ids)}
+    def read(self, frames: Sequence[CanFrame]) -> Feedback:
+        """Decode TPDO1 (state, torque, flags), TPDO2, EMCY and heartbeat once each; fold."""
+        cia = self.cia
+        parts: tuple[list[FeedbackPart], list[FeedbackPart]] = ([], [])
+        undecodable = 0
         for frame in frames:
-            joint = tpdo1.get(frame.arbitration_id)
-            if joint is None:
-                continue
             try:
-                self._states[joint] = self.cia.decode_tpdo1(frame).state
+                if frame.arbitration_id in self._tpdo1_ids and not frame.is_extended_id:
+                    status = cia.decode_tpdo1(frame)
+                    self._states[status.joint] = status.state
+                    part = _status_part(status)
+                else:
+                    part = cia.decode_feedback(frame)
             except DecodeError:
+                undecodable += 1
                 continue
+            parts[part.joint].append(part)
+        previous = self._feedback
+        joints = self._feedback = (
+            merge_feedback(previous[0], parts[0]),
+            merge_feedback(previous[1], parts[1]),
+        )
+        return Feedback(joints, undecodable, (self._enabled(0), self._enabled(1)))
 
-    def begin_fault_reset(self) -> None:
-        """Send the fault-reset edge to faulted drives from the next tick on."""
-        self._reset_requested = True
+    def _enabled(self, joint: int) -> bool | None:
+        """None until the drive first reached OPERATION ENABLED, then whether it still is (and
+        its heartbeat still says OPERATIONAL)."""
+        if not self._reached[joint]:
+            return None
+        not_enabled = FeedbackFlag.NOT_ENABLED | FeedbackFlag.NMT_NOT_OPERATIONAL
+        return not self._feedback[joint].flags & not_enabled
 
-    def _batch(self, words: list[int], torques: tuple[float, ...]) -> EncodedBatch:
-        self._previous = list(words)
+    def write(self, action: DriveAction, torque_nm: Pair = _ZERO2) -> EncodedBatch:
+        """RPDO1 per drive (controlword, target torque), then SYNC."""
+        torques = _ZERO2
+        if action is DriveAction.TORQUE:
+            words = self._walk(Cia402State.OPERATION_ENABLED)
+            torques = torque_nm
+        elif action is DriveAction.POLL or action is DriveAction.ENABLE:
+            self._reached = [False] * len(self._reached)
+            target = (
+                Cia402State.OPERATION_ENABLED
+                if action is DriveAction.ENABLE
+                else Cia402State.SWITCH_ON_DISABLED
+            )
+            words = self._walk(target)
+        elif action is DriveAction.SAFE:
+            words = [int(Cia402Command.QUICK_STOP)] * len(self._states)
+        else:
+            words = [int(Cia402Command.DISABLE_VOLTAGE)] * len(self._states)
+        self._previous = words
         return self.cia.encode_torques(torques, words)
 
     def _walk(self, target: Cia402State) -> list[int]:
-
         words = []
         for j, state in enumerate(self._states):
             words.append(
@@ -193,39 +317,6 @@ class Cia402Session:
             self._reset_requested = False
         return words
 
-    def poll(self) -> tuple[CanFrame, ...]:
-        """Drives held disabled (SWITCH ON DISABLED); TPDOs come on the SYNC."""
-
-        self._reached = [False] * len(self._reached)
-        words = self._walk(Cia402State.SWITCH_ON_DISABLED)
-        return self._batch(words, (0.0,) * len(words)).frames
-
-    def enable(self) -> tuple[CanFrame, ...]:
-        """First step towards OPERATION ENABLED, at zero torque."""
-
-        self._reached = [False] * len(self._reached)
-        words = self._walk(Cia402State.OPERATION_ENABLED)
-        return self._batch(words, (0.0,) * len(words)).frames
-
-    def torque(self, torque_nm: tuple[float, float]) -> EncodedBatch:
-        """Target torques with the controlword that keeps (or brings) OPERATION ENABLED."""
-
-        return self._batch(self._walk(Cia402State.OPERATION_ENABLED), torque_nm)
-
-    def safe(self) -> tuple[CanFrame, ...]:
-        """Zero target torque with QUICK STOP."""
-
-        words = [int(Cia402Command.QUICK_STOP)] * len(self._states)
-        return self._batch(words, (0.0,) * len(words)).frames
-
-    def disable(self) -> tuple[CanFrame, ...]:
-        """Zero target torque with DISABLE VOLTAGE."""
-        words = [0] * len(self._states)
-        return self._batch(words, (0.0,) * len(words)).frames
-
-    def drive_enabled(self, joint: int, feedback: JointFeedback) -> bool | None:
-        """None until the drive first reached OPERATION ENABLED, then whether it still is (and
-        its heartbeat still says OPERATIONAL)."""
-        if not self._reached[joint]:
-            return None
-        return not feedback.flags & (FeedbackFlag.NOT_ENABLED | FeedbackFlag.NMT_NOT_OPERATIONAL)
+    def begin_fault_reset(self) -> None:
+        """Send the fault-reset edge to faulted drives from the next tick on."""
+        self._reset_requested = True

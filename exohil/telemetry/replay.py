@@ -37,6 +37,7 @@ from exohil.controllers.factory import build_controller
 from exohil.daemon.app import build_session
 from exohil.daemon.core import DaemonCore, FaultRecord, ModeChange
 from exohil.daemon.recorder import TraceRecorder
+from exohil.daemon.session import DriveAction
 from exohil.references import build_reference
 from exohil.sim import SimTrace
 from exohil.telemetry.canlog import (
@@ -261,7 +262,7 @@ def replay_can_log(
     # the loop's first deadline: from the tick index (the daemon's own clock, exactly), else
     # as on a clock that starts at 0 (lockstep's)
     t0 = dt
-    start_frames = core.session.poll()
+    start_frames = core.session.write(DriveAction.POLL).frames
     index_path = tick_index_path(path)
     ticks: list[LogTick] = []
     indices: list[int] = []
@@ -314,7 +315,7 @@ def replay_can_log(
         foreign += foreign_now
         error_frames += errors_now
         t_s = t0 + k * dt if deadlines is None else deadlines[i]
-        chosen = core.tick(k, t_s, received, streak, errors_now, foreign_now)
+        chosen = core.tick(k, t_s, received, streak, errors_now, foreign_now).frames
         recorder.record(core)
         if i + 1 < len(ticks):
             compared += 1

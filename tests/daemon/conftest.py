@@ -509,7 +509,7 @@ def last_tick(rig: Rig) -> int:
 
 def request(rig: Rig, event: Event, ticks: int = 3) -> Future[str]:
     """Queue an operator request and run ``ticks`` ticks (it is answered at the next tick)."""
-    future = rig.daemon.core.request(event)
+    future = rig.daemon.loop.request(event)
     rig.run_more(ticks)
     assert future.done(), f"{event.value} was not answered within {ticks} ticks"
     return future

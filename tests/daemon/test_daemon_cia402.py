@@ -139,16 +139,16 @@ def test_reset_sends_the_fault_reset_edge_and_rearms_from_zero(cia_rig: Cia402Ri
     cia_rig.run(700)  # past the damping window: drives disabled
     core = cia_rig.daemon.core
     cia_rig.emulator.set_drive_fault(1, DriveFault.NONE)
-    reset = core.request(Event.RESET)
+    reset = cia_rig.daemon.loop.request(Event.RESET)
     cia_rig.run(5)
     assert reset.exception() is not None
     edges = [sp[1][0] for _, _, sp in cia_rig.ticks[-5:] if 1 in sp]
     assert int(Cia402Command.FAULT_RESET) in edges
     cia_rig.run(20)
-    reset = core.request(Event.RESET)
+    reset = cia_rig.daemon.loop.request(Event.RESET)
     cia_rig.run(5)
     assert reset.result(timeout=0).startswith("reset")
-    arm = core.request(Event.ARM)
+    arm = cia_rig.daemon.loop.request(Event.ARM)
     cia_rig.run(50)
     assert arm.result(timeout=0) == "armed"
     armed = [sp for t, mode, sp in cia_rig.ticks[-50:] if mode == "armed" and 0 in sp]

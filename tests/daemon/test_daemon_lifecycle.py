@@ -82,8 +82,8 @@ def test_arm_is_refused_while_faulted_and_reset_needs_health(
     rig.run(max_ticks=800)
     core = rig.daemon.core
     assert core.mode is Mode.FAULT
-    arm = core.request(Event.ARM)
-    reset = core.request(Event.RESET)
+    arm = rig.daemon.loop.request(Event.ARM)
+    reset = rig.daemon.loop.request(Event.RESET)
     rig.run_more(5)
     with pytest.raises(TransitionError, match="arm needs mode ready"):
         arm.result(timeout=0)
@@ -91,11 +91,11 @@ def test_arm_is_refused_while_faulted_and_reset_needs_health(
         reset.result(timeout=0)
     rig.emulator.set_drive_fault(0, DriveFault.NONE)
     rig.run_more(5)
-    reset = core.request(Event.RESET)
+    reset = rig.daemon.loop.request(Event.RESET)
     rig.run_more(5)
     assert reset.result(timeout=0).startswith("reset")
     assert core.mode is Mode.READY
-    arm = core.request(Event.ARM)
+    arm = rig.daemon.loop.request(Event.ARM)
     rig.run_more(20)
     assert arm.result(timeout=0) == "armed"
     assert core.mode is Mode.ARMED

@@ -215,7 +215,7 @@ def test_drive_reboot_is_detected_as_stale_feedback(rig_factory: Callable[..., R
     last, latency = _stale_latency(rig, 0)
     fault = assert_detected(rig, FaultKind.STALE_FEEDBACK, last, joint=1)
     assert latency == rig.daemon.cfg.safety.stale_ticks + 1
-    boot_ticks = round(rig.daemon.cfg.emulator.mit.boot_time_s * rig.daemon.cfg.daemon.rate_hz)
+    boot_ticks = round(rig.daemon.cfg.emulator.boot_time_s * rig.daemon.cfg.daemon.rate_hz)
     back = first_tick(rig, fault.tick, lambda rec: 0 in replies(rig, rec))
     assert back - 300 >= boot_ticks, "the drive answers again only after booting"
     assert rig.emulator.drives[0].motor_mode is False

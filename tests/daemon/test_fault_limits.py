@@ -18,7 +18,7 @@ from drives.frame import CanFrame
 from drives.mit import MitCodec
 from exohil.config import load_config
 from exohil.controllers.base import Controller, ControllerState, ControlOutput, Pair
-from exohil.drive_setup import build_codec
+from exohil.protocols import build_codec
 from exohil.modes import Mode
 from exohil.references import RefSample
 from exohil.safety import FaultKind
@@ -193,8 +193,13 @@ class PoisonedController:
 
     @property
     def name(self) -> str:
-        """The wrapped controller's name (the core passes d̂ to the supervisor for antsmc)."""
+        """The wrapped controller's name."""
         return self.inner.name
+
+    @property
+    def adaptive(self) -> bool:
+        """The wrapped controller's adaptivity (the core passes d̂ to the supervisor if so)."""
+        return self.inner.adaptive
 
     def initial_state(self) -> ControllerState:
         """The wrapped controller's initial state."""

@@ -53,7 +53,7 @@ def _stall(rig: Rig, first: int, ticks: int, delay_s: float) -> None:
 
 
 def _estop(rig: Rig) -> None:
-    rig.daemon.core.request(Event.ESTOP)
+    rig.daemon.loop.request(Event.ESTOP)
 
 
 def test_overrun_streak_trips_loop_overrun(rig_factory: Callable[..., Rig]) -> None:
@@ -136,8 +136,8 @@ def test_missed_whole_periods_count_as_overruns(rig_factory: Callable[..., Rig])
     assert_safe_stop(rig, fault)
 
 
-def test_operator_estop_through_the_core(rig_factory: Callable[..., Rig]) -> None:
-    """Fault: the operator's estop (``core.request(Event.ESTOP)``) queued after tick 300.
+def test_operator_estop_through_the_loop(rig_factory: Callable[..., Rig]) -> None:
+    """Fault: the operator's estop (``loop.request(Event.ESTOP)``) queued after tick 300.
 
     Target: operator_estop ≤ TARGETS["operator_estop"] ticks after the request, safe stop within
     the reaction target, latched; reset is accepted at once (nothing unhealthy), re-arming starts
@@ -145,7 +145,7 @@ def test_operator_estop_through_the_core(rig_factory: Callable[..., Rig]) -> Non
     """
     rig = rig_factory()
     futures: list[Future[str]] = []
-    rig.actions[300] = lambda r: futures.append(r.daemon.core.request(Event.ESTOP))
+    rig.actions[300] = lambda r: futures.append(r.daemon.loop.request(Event.ESTOP))
     rig.run(900)
     assert futures[0].result(timeout=0) == "estop: safe stop"
     fault = assert_detected(rig, FaultKind.OPERATOR_ESTOP, 300, joint=None)
@@ -170,16 +170,16 @@ def test_operator_estop_through_the_ctl_handler(
     non-object requests are answered with an error, not an exception.
     """
     rig = rig_factory()
-    core = rig.daemon.core
+    loop = rig.daemon.loop
     queued = threading.Event()
-    original = core.request
+    original = loop.request
 
     def request_and_signal(event: Event) -> Future[str]:
         future = original(event)
         queued.set()
         return future
 
-    monkeypatch.setattr(core, "request", request_and_signal)
+    monkeypatch.setattr(loop, "request", request_and_signal)
     answers: list[dict[str, object]] = []
 
     def operator() -> None:

@@ -2,7 +2,7 @@
 
 Every emulator is built the way the composition root builds it: a small YAML that extends
 ``config/vcan.yaml``, moved onto python-can's ``virtual`` interface with a channel no other test
-uses, then :func:`exohil.drive_setup.build_codec` and :func:`sim_bus.factory.build_emulator`.
+uses, then :func:`exohil.protocols.build_codec` and :func:`sim_bus.factory.build_emulator`.
 
 A :class:`Rig` is the daemon side (a :class:`~exohil.transport.Transport` and the codec) and
 the emulator behind a :class:`~sim_bus.bus_runner.BusRunner`, on one virtual channel, driven in
@@ -23,12 +23,13 @@ import yaml
 from drives.frame import CanFrame
 from drives.mit import MitCodec, MitReply, MitSpecial
 from exohil.config import ExohilConfig, load_config
-from exohil.drive_setup import build_codec
+from exohil.protocols import build_codec
 from exohil.plant import PlantState
 from exohil.transport import Transport, open_bus
 from sim_bus.bus_runner import BusRunner
 from sim_bus.emulator import PlantEmulator
 from sim_bus.factory import build_emulator
+from sim_bus.mit_drive import MitEmulatedDrive
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIR = REPO_ROOT / "config"
@@ -105,6 +106,7 @@ class Rig:
         self.codec = codec
         self.emulator: PlantEmulator = build_emulator(
             codec,
+            MitEmulatedDrive.from_params,
             cfg.emulator,
             cfg.arm,
             cfg.plant,

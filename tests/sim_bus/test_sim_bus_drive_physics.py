@@ -191,7 +191,13 @@ def _instant_torque_emulator(
     )
     sc = cfg.scenario
     emulator = build_emulator(
-        codec, cfg.emulator, cfg.arm, cfg.plant, sc.initial_position_rad, (0.0, 0.0)
+        codec,
+        MitEmulatedDrive.from_params,
+        cfg.emulator,
+        cfg.arm,
+        cfg.plant,
+        sc.initial_position_rad,
+        (0.0, 0.0),
     )
     return emulator, codec
 
@@ -276,7 +282,13 @@ def _braked_emulator(tmp_path: Path, brake: bool) -> tuple[PlantEmulator, MitCod
     cfg, codec = load_rig_config(tmp_path, {"drive": {"holding_brake": brake}})
     sc = cfg.scenario
     emulator = build_emulator(
-        codec, cfg.emulator, cfg.arm, cfg.plant, sc.initial_position_rad, (0.0, 0.0)
+        codec,
+        MitEmulatedDrive.from_params,
+        cfg.emulator,
+        cfg.arm,
+        cfg.plant,
+        sc.initial_position_rad,
+        (0.0, 0.0),
     )
     return emulator, codec
 

@@ -236,7 +236,7 @@ def test_reboot_is_silent_for_boot_time_then_answers_out_of_motor_mode(
     """Reboot: torque off at once, no replies for boot_time_s, then replies; commanded torque
     is not applied until enter-motor-mode is sent again."""
     boot_s = 0.02
-    rig = make_rig({"mit": {"boot_time_s": boot_s}})
+    rig = make_rig({"boot_time_s": boot_s})
     rig.special(MitSpecial.ENTER_MOTOR_MODE)
     for _ in range(5):
         rig.torques((10.0, 10.0))
@@ -260,7 +260,7 @@ def test_reboot_is_silent_for_boot_time_then_answers_out_of_motor_mode(
 
 def test_reboot_forgets_the_zero_offset(make_rig: RigFactory) -> None:
     """A zero set with FE is lost on reboot: replies read the absolute angle again."""
-    rig = make_rig({"mit": {"zero_silence_s": 0.005, "boot_time_s": 0.005}})
+    rig = make_rig({"mit": {"zero_silence_s": 0.005}, "boot_time_s": 0.005})
     tolerance = count_rad(rig.cfg) + lsb(rig.codec, 0, "position_rad")
     rig.special(MitSpecial.SET_ZERO, joints=(0,))
     rig.idle(10)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from drives.mit import MitSpecial
 from exohil.config import load_config
-from exohil.drive_setup import build_codec
+from exohil.protocols import build_codec
 from exohil.transport import Transport
 
 

@@ -22,7 +22,7 @@ from vcan_support import WAIT_S, Capture
 
 from drives.mit import MitCodec, MitSpecial, recognise_special
 from exohil.config import load_config
-from exohil.drive_setup import build_codec
+from exohil.protocols import build_codec
 from exohil.transport import Transport
 
 pytestmark = pytest.mark.vcan

@@ -1,0 +1,182 @@
+"""The drive protocols, one row each: everything the composition root builds per protocol.
+
+=========  ======================  ================  =====================  ================
+protocol   codec (``drives:``)     daemon session    emulated drive         start-up
+=========  ======================  ================  =====================  ================
+mit        ``build_mit_codec``     ``MitSession``    ``MitEmulatedDrive``   none
+cia402     ``build_cia402_codec``  ``Cia402Session``  ``Cia402EmulatedDrive``  SDO configuration
+=========  ======================  ================  =====================  ================
+
+Each row also says which arbitration ids the daemon and the emulator listen to (their bus
+filters): the drives' feedback and command ids, and for CiA 402 the SDO responses (daemon) and
+requests (emulator) of the start-up. The daemon (``exohil run``), the emulator
+(``exohil emulate``) and replay look a protocol up here and nowhere else; adding one is a row
+here, a session (:mod:`exohil.daemon.session`) and an emulated drive (:mod:`sim_bus`), plus its
+``drives:`` config section.
+
+Part of the composition root: it builds concrete objects and may import :mod:`sim_bus`.
+"""
+
+import threading
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Final, Generic, TypeVar
+
+import can
+
+from drives.canopen_ids import CobFunction, cob_id
+from drives.cia402 import Cia402Codec
+from drives.codec import DriveCodec
+from drives.mit import MitCodec
+from exohil.config import ExohilConfig
+from exohil.daemon.session import Cia402Session, DriveSession, MitSession
+from exohil.daemon.startup import configure_cia402
+from exohil.drive_setup import DrivesParams, build_cia402_codec, build_mit_codec
+from exohil.errors import ConfigError
+from exohil.safety import SafetyParams
+from sim_bus.cia402_drive import Cia402EmulatedDrive
+from sim_bus.config import EmulatorParams
+from sim_bus.emulator import EmulatedDrive, PlantEmulator
+from sim_bus.factory import build_emulator
+from sim_bus.hardware import DriveHardware
+from sim_bus.mit_drive import MitEmulatedDrive
+
+C = TypeVar("C", bound=DriveCodec)
+
+WhileConfiguring = Callable[[threading.Event], object]
+"""Run in a thread during a start-up (the in-process emulator in real time), then stopped."""
+
+
+@dataclass(frozen=True, slots=True)
+class DriveProtocol(Generic[C]):
+    """One protocol's row.
+
+    Attributes:
+        name: ``drives.protocol`` in the config.
+        build_codec: The codec from the ``drives:`` section (relative files beside the config).
+        build_session: The daemon's session around the codec (safety: safe-stop damping).
+        build_emulated_drive: One joint's emulated drive (:func:`sim_bus.factory.build_emulator`).
+        start_up: Run once on the daemon's bus before the loop (report lines), or None.
+        daemon_ids: Arbitration ids the daemon listens to.
+        emulator_ids: Arbitration ids the emulator listens to.
+    """
+
+    name: str
+    build_codec: Callable[[DrivesParams, Path], C]
+    build_session: Callable[[C, SafetyParams], DriveSession]
+    build_emulated_drive: Callable[[DriveHardware, C, EmulatorParams], EmulatedDrive]
+    start_up: Callable[[can.BusABC, C, DrivesParams, WhileConfiguring | None], list[str]] | None
+    daemon_ids: Callable[[C], frozenset[int]]
+    emulator_ids: Callable[[C], frozenset[int]]
+
+
+def _sdo_ids(codec: Cia402Codec, function: CobFunction) -> frozenset[int]:
+    return frozenset(cob_id(function, node) for node in codec.drive_ids)
+
+
+def _cia402_start_up(
+    bus: can.BusABC,
+    codec: Cia402Codec,
+    params: DrivesParams,
+    while_configuring: WhileConfiguring | None,
+) -> list[str]:
+    return configure_cia402(bus, codec, params.cia402, while_configuring)
+
+
+MIT: Final[DriveProtocol[MitCodec]] = DriveProtocol(
+    name="mit",
+    build_codec=lambda params, config_dir: build_mit_codec(params.mit, config_dir),
+    build_session=lambda codec, safety: MitSession(codec, safety.fault_damping_nm_s_per_rad),
+    build_emulated_drive=MitEmulatedDrive.from_params,
+    start_up=None,
+    daemon_ids=lambda codec: codec.feedback_ids,
+    emulator_ids=lambda codec: codec.command_ids,
+)
+
+CIA402: Final[DriveProtocol[Cia402Codec]] = DriveProtocol(
+    name="cia402",
+    build_codec=lambda params, config_dir: build_cia402_codec(params.cia402, config_dir),
+    build_session=lambda codec, safety: Cia402Session(codec),
+    build_emulated_drive=Cia402EmulatedDrive.from_params,
+    start_up=_cia402_start_up,
+    daemon_ids=lambda codec: codec.feedback_ids | _sdo_ids(codec, CobFunction.SDO_TX),
+    emulator_ids=lambda codec: codec.command_ids | _sdo_ids(codec, CobFunction.SDO_RX),
+)
+
+PROTOCOLS: Final[Mapping[str, DriveProtocol[Any]]] = MappingProxyType(
+    {row.name: row for row in (MIT, CIA402)}
+)
+"""The rows by name."""
+
+
+@dataclass(frozen=True, slots=True)
+class ConfiguredDrives(Generic[C]):
+    """A protocol's row with the codec the config built: everything else is built from these.
+
+    Attributes:
+        protocol: The row.
+        codec: The drives' codec.
+        params: The ``drives:`` section.
+    """
+
+    protocol: DriveProtocol[C]
+    codec: C
+    params: DrivesParams
+
+    @property
+    def daemon_ids(self) -> frozenset[int]:
+        """Arbitration ids the daemon's bus filters pass."""
+        return self.protocol.daemon_ids(self.codec)
+
+    @property
+    def emulator_ids(self) -> frozenset[int]:
+        """Arbitration ids the emulator's bus filters pass."""
+        return self.protocol.emulator_ids(self.codec)
+
+    def session(self, safety: SafetyParams) -> DriveSession:
+        """A fresh daemon session (sessions hold the drives' state: one per daemon core)."""
+        return self.protocol.build_session(self.codec, safety)
+
+    def emulator(self, cfg: ExohilConfig) -> PlantEmulator:
+        """The plant emulator with these drives, from the ``emulator:`` section and scenario."""
+        sc = cfg.scenario
+        return build_emulator(
+            self.codec,
+            self.protocol.build_emulated_drive,
+            cfg.emulator,
+            cfg.arm,
+            cfg.plant,
+            sc.initial_position_rad,
+            sc.initial_velocity_rad_s,
+        )
+
+    def start_up(self, bus: can.BusABC, while_configuring: WhileConfiguring | None) -> list[str]:
+        """The protocol's start-up on the daemon's bus (none: no lines).
+
+        Raises:
+            StartupError: a drive could not be configured (names the drive and object).
+        """
+        step = self.protocol.start_up
+        return [] if step is None else step(bus, self.codec, self.params, while_configuring)
+
+
+def configure_drives(params: DrivesParams, config_dir: Path) -> ConfiguredDrives[Any]:
+    """Look ``drives.protocol`` up and build its codec.
+
+    Raises:
+        ConfigError: unknown protocol, or the codec's own errors (presets, ids) with the
+            dotted key.
+    """
+    row = PROTOCOLS.get(params.protocol)
+    if row is None:
+        known = ", ".join(sorted(PROTOCOLS))
+        raise ConfigError("drives.protocol", f"unknown protocol {params.protocol!r} ({known})")
+    return ConfiguredDrives(row, row.build_codec(params, config_dir), params)
+
+
+def build_codec(params: DrivesParams, config_dir: Path) -> DriveCodec:
+    """The configured protocol's codec alone (tools and tests)."""
+    codec: DriveCodec = configure_drives(params, config_dir).codec
+    return codec

@@ -5,7 +5,6 @@ Modules (none is imported here; import what you use):
 * :mod:`drives.frame` — :class:`~drives.frame.CanFrame`, independent of python-can.
 * :mod:`drives.errors` — the exception tree (``DriveError`` → ``EncodeError``, ``DecodeError``…).
 * :mod:`drives.codec` — the common per-tick surface (``DriveCodec``) and its types.
-* :mod:`drives.registry` — protocol name → codec factory, plus ``exohil.drives`` entry points.
 * :mod:`drives.mit` — MIT mini-cheetah / T-Motor AK / CubeMars "MIT mode".
 * :mod:`drives.canopen_ids`, :mod:`drives.cia301`, :mod:`drives.cia402`,
   :mod:`drives.cia402_state`, :mod:`drives.cia402_startup` — CANopen CiA 301/402 (CST).

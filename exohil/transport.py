@@ -1,4 +1,8 @@
-"""CAN transport: the only daemon-side module that imports python-can.
+"""CAN transport: the control loop's python-can bus, its only way to the drives.
+
+The one other daemon-side python-can user is the CiA 402 start-up
+(:mod:`exohil.daemon.startup`): python-canopen's SDO client on the same bus, once, before the
+loop starts.
 
 Opens any python-can bus from config (``ignore_config=True``: no ``~/.canrc`` influence),
 installs driver/kernel filters for the configured ids, sends one tick's frames as a batch and

@@ -376,9 +376,7 @@ class DaemonCore:
             return DriveAction.DISABLE
         return DriveAction.POLL
 
-    def _write(
-        self, action: DriveAction, decision: Decision | None = None
-    ) -> tuple[CanFrame, ...]:
+    def _write(self, action: DriveAction, decision: Decision | None = None) -> tuple[CanFrame, ...]:
         """Write: the session's frames for ``action`` (the decision's torque), clamps counted."""
         encoded = self.session.write(action, _ZERO2 if decision is None else decision.torque_nm)
         if encoded.clamped:

@@ -6,7 +6,11 @@ before the loop starts). The sequence is data (``drives.cia402_startup``), check
 object dictionary first: NMT PRE-OPERATIONAL, the PDO map of ``drives.cia402``, mode 10, the
 drive-side watchdogs (RPDO1 event timer, heartbeat producer, 0x6007 abort option), then reads
 of the mode display (must be 10) and the rated torque (must match the configured preset),
-then NMT START. MIT drives need no start-up.
+then NMT START. MIT drives need no start-up (the protocol table, :mod:`exohil.protocols`, says
+which protocol has one).
+
+Besides the loop's transport (:mod:`exohil.transport`), this is the daemon's only python-can
+user: python-canopen needs the bus itself (and a ``can.Notifier``), for these few seconds.
 """
 
 import logging

@@ -1,9 +1,13 @@
 """Functional core, imperative shell: the pure modules must not load I/O libraries.
 
 Each check imports modules in a fresh interpreter and reports which of the forbidden
-libraries ended up in ``sys.modules`` (loaded directly or through any import chain).
+libraries ended up in ``sys.modules`` (loaded directly or through any import chain); the
+daemon's deterministic core is also read for its own imports (``time`` is loaded by every
+interpreter, so only the source can show that a module does not use the clock).
 """
 
+import ast
+import importlib.util
 import json
 import pkgutil
 import subprocess
@@ -31,14 +35,23 @@ STRICTLY_PURE = [
 ]
 #: The offline simulator, metrics and the paper verdicts: pure per STYLE.md and the issue.
 SIM_AND_ANALYSIS = ["exohil.sim", "exohil.metrics", "exohil.paper"]
+#: The daemon's deterministic core (frames, time and operator requests in; frames out) and the
+#: supervisor, mode table and sessions it stands on.
+DAEMON_CORE = ["exohil.safety", "exohil.modes", "exohil.daemon.core", "exohil.daemon.session"]
+#: What the daemon core may not load either: threads, futures, logging, the SDO client.
+CORE_FORBIDDEN = (*IO_LIBRARIES, "threading", "concurrent", "logging", "canopen", "socket")
+#: What the daemon core's own source may not import (the clock included).
+CORE_FORBIDDEN_IMPORTS = {*CORE_FORBIDDEN, "time", "asyncio", "os", "select", "subprocess"}
 
 
-def _loaded_after_import(modules: list[str], repo_root: Path) -> list[str]:
+def _loaded_after_import(
+    modules: list[str], repo_root: Path, forbidden: tuple[str, ...] = IO_LIBRARIES
+) -> list[str]:
     code = (
         "import importlib, json, sys\n"
         f"for name in {modules!r}:\n"
         "    importlib.import_module(name)\n"
-        f"print(json.dumps(sorted(m for m in {IO_LIBRARIES!r} if m in sys.modules)))\n"
+        f"print(json.dumps(sorted(m for m in {forbidden!r} if m in sys.modules)))\n"
     )
     proc = subprocess.run(
         [sys.executable, "-c", code],
@@ -76,3 +89,24 @@ def test_sim_metrics_paper_do_not_pull_in_yaml(module: str, repo_root: Path) -> 
     """STYLE.md §1: the pure core has no yaml import. exohil.sim/metrics (and paper through
     metrics) only need config *dataclasses*, so importing them must not load the YAML reader."""
     assert _loaded_after_import([module], repo_root) == []
+
+
+def test_daemon_core_loads_no_io_threads_or_logging(repo_root: Path) -> None:
+    """The supervisor, the mode table, the daemon core and the sessions load none of the I/O
+    libraries, no threads or futures (operator requests arrive as data), no logging."""
+    assert _loaded_after_import(DAEMON_CORE, repo_root, CORE_FORBIDDEN) == []
+
+
+@pytest.mark.parametrize("module", DAEMON_CORE)
+def test_daemon_core_imports_no_clock(module: str) -> None:
+    """Time is an argument: the daemon core's modules import no clock, thread or I/O module."""
+    spec = importlib.util.find_spec(module)
+    assert spec is not None and spec.origin is not None
+    tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module is not None:
+            names.add(node.module.split(".")[0])
+    assert not names & CORE_FORBIDDEN_IMPORTS, f"{module} imports {names & CORE_FORBIDDEN_IMPORTS}"

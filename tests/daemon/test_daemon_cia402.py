@@ -137,7 +137,6 @@ def test_reset_sends_the_fault_reset_edge_and_rearms_from_zero(cia_rig: Cia402Ri
     cia_rig.run(300)
     cia_rig.emulator.set_drive_fault(1, DriveFault.UNDER_VOLTAGE)
     cia_rig.run(700)  # past the damping window: drives disabled
-    core = cia_rig.daemon.core
     cia_rig.emulator.set_drive_fault(1, DriveFault.NONE)
     reset = cia_rig.daemon.loop.request(Event.RESET)
     cia_rig.run(5)

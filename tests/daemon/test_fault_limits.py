@@ -18,8 +18,8 @@ from drives.frame import CanFrame
 from drives.mit import MitCodec
 from exohil.config import load_config
 from exohil.controllers.base import Controller, ControllerState, ControlOutput, Pair
-from exohil.protocols import build_codec
 from exohil.modes import Mode
+from exohil.protocols import build_codec
 from exohil.references import RefSample
 from exohil.safety import FaultKind
 from tests.daemon.conftest import (

@@ -47,7 +47,7 @@ def imported_top_level_names(path: Path) -> set[str]:
 
 
 def test_pure_modules_exist() -> None:
-    assert {"drives.mit", "drives.cia402", "drives.registry", "drives.codec"} <= set(PURE_MODULES)
+    assert {"drives.mit", "drives.cia402", "drives.codec"} <= set(PURE_MODULES)
 
 
 def test_imports_are_stdlib_or_drives() -> None:

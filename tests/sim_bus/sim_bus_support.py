@@ -23,8 +23,8 @@ import yaml
 from drives.frame import CanFrame
 from drives.mit import MitCodec, MitReply, MitSpecial
 from exohil.config import ExohilConfig, load_config
-from exohil.protocols import build_codec
 from exohil.plant import PlantState
+from exohil.protocols import build_codec
 from exohil.transport import Transport, open_bus
 from sim_bus.bus_runner import BusRunner
 from sim_bus.emulator import PlantEmulator

@@ -1,11 +1,11 @@
 """The drive protocols, one row each: everything the composition root builds per protocol.
 
-=========  ======================  ================  =====================  ================
-protocol   codec (``drives:``)     daemon session    emulated drive         start-up
-=========  ======================  ================  =====================  ================
-mit        ``build_mit_codec``     ``MitSession``    ``MitEmulatedDrive``   none
-cia402     ``build_cia402_codec``  ``Cia402Session``  ``Cia402EmulatedDrive``  SDO configuration
-=========  ======================  ================  =====================  ================
+========  ======================  ==============  ======================  ==================
+protocol  codec (``drives:``)     daemon session  emulated drive          start-up
+========  ======================  ==============  ======================  ==================
+mit       ``build_mit_codec``     MitSession      MitEmulatedDrive        none
+cia402    ``build_cia402_codec``  Cia402Session   Cia402EmulatedDrive     SDO configuration
+========  ======================  ==============  ======================  ==================
 
 Each row also says which arbitration ids the daemon and the emulator listen to (their bus
 filters): the drives' feedback and command ids, and for CiA 402 the SDO responses (daemon) and

@@ -46,17 +46,17 @@ class Serviceable(Protocol):
 class OperatorInbox:
     """Operator requests from other threads, taken by the loop once per tick; thread-safe."""
 
-    _pending: deque[tuple[Event, "Future[str]"]] = field(default_factory=deque)
+    _pending: deque[tuple[Event, Future[str]]] = field(default_factory=deque)
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
-    def submit(self, event: Event) -> "Future[str]":
+    def submit(self, event: Event) -> Future[str]:
         """Queue ``event``; the future resolves once a tick has answered it."""
         future: Future[str] = Future()
         with self._lock:
             self._pending.append((event, future))
         return future
 
-    def take(self) -> list[tuple[Event, "Future[str]"]]:
+    def take(self) -> list[tuple[Event, Future[str]]]:
         """Every request queued so far (empty without taking the lock when there is none:
         a request queued meanwhile is taken next tick)."""
         if not self._pending:
@@ -67,7 +67,7 @@ class OperatorInbox:
         return taken
 
 
-def answer(taken: Sequence[tuple[Event, "Future[str]"]], replies: Sequence[Reply]) -> None:
+def _answer(taken: Sequence[tuple[Event, Future[str]]], replies: Sequence[Reply]) -> None:
     """Resolve each taken request's future with the core's reply (a refusal as a
     :class:`~exohil.modes.TransitionError` saying why)."""
     for (_, future), reply in zip(taken, replies, strict=True):
@@ -160,7 +160,7 @@ class ControlLoop:
     _k: int = 0
     _streak: int = 0
 
-    def request(self, event: Event) -> "Future[str]":
+    def request(self, event: Event) -> Future[str]:
         """Queue an operator request (ARM, STOP, ESTOP, RESET) for the next tick; thread-safe.
 
         The future resolves at that tick with what happened, or with a TransitionError saying
@@ -261,7 +261,7 @@ class ControlLoop:
                 future.set_exception(TransitionError(f"the control loop failed: {exc}"))
             raise
         if taken:
-            answer(taken, result.replies)
+            _answer(taken, result.replies)
         return result.frames
 
     def _send(self, frames: tuple[CanFrame, ...]) -> None:

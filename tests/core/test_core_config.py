@@ -170,6 +170,12 @@ ERROR_CASES: list[tuple[str, Mutation, str]] = [
         ),
         "arm.dynamics_form",
     ),
+    (
+        "boot time under the MIT section (it moved to emulator.boot_time_s)",
+        _set("emulator.mit.boot_time_s", 0.1),
+        "emulator.mit.boot_time_s",
+    ),
+    ("negative boot time", _set("emulator.boot_time_s", -0.1), "emulator.boot_time_s"),
 ]
 
 

@@ -522,3 +522,11 @@ def test_unknown_controller_name_is_a_config_error() -> None:
     with pytest.raises(ConfigError) as info:
         build_controller("pid", NOMINAL, ControllersParams())
     assert info.value.key == "controller"
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_only_antsmc_is_adaptive(name: str) -> None:
+    """``adaptive`` (the supervisor bounds ``d_hat``) holds for ANTSMC's d̂ only: RNTSMC's
+    ``d_hat`` is its fixed gains, the others report none."""
+    ctrl = build_controller(name, NOMINAL, ControllersParams())
+    assert ctrl.adaptive is (name == "antsmc")

@@ -198,6 +198,12 @@ EMULATOR_ERROR_CASES: list[tuple[str, Mutation, str]] = [
         "emulator.drive.encoder_counts_per_rev",
     ),
     ("negative time", _set("emulator.mit.zero_silence_s", -1.0), "emulator.mit.zero_silence_s"),
+    (
+        "boot time under the MIT section (it moved to emulator.boot_time_s)",
+        _set("emulator.mit.boot_time_s", 0.1),
+        "emulator.mit.boot_time_s",
+    ),
+    ("negative boot time", _set("emulator.boot_time_s", -0.1), "emulator.boot_time_s"),
 ]
 
 

@@ -217,7 +217,7 @@ def test_drive_reboot_is_detected_as_stale_feedback(rig_factory: Callable[..., R
     fault = assert_detected(rig, FaultKind.STALE_FEEDBACK, last, joint=1)
     assert latency == rig.daemon.cfg.safety.stale_ticks + 1
     boot_ticks = round(
-        parse_emulator(rig.daemon.cfg.emulator).mit.boot_time_s * rig.daemon.cfg.daemon.rate_hz
+        parse_emulator(rig.daemon.cfg.emulator).boot_time_s * rig.daemon.cfg.daemon.rate_hz
     )
     back = first_tick(rig, fault.tick, lambda rec: 0 in replies(rig, rec))
     assert back - 300 >= boot_ticks, "the drive answers again only after booting"

@@ -20,7 +20,6 @@ from exohil.config import ExohilConfig
 from exohil.controllers.factory import build_controller
 from exohil.daemon.core import DaemonCore
 from exohil.daemon.loop import ControlLoop, sleep_until
-from exohil.daemon.session import DriveSession
 from exohil.errors import ConfigError
 from exohil.jsonline import JsonLineServer
 from exohil.protocols import ConfiguredDrives, configure_drives
@@ -70,9 +69,24 @@ class Daemon:
             self._closers.pop()()
 
 
-def build_session(cfg: ExohilConfig, config_dir: Path) -> DriveSession:
-    """The drive session of the configured protocol (replay builds its core with it)."""
-    return configure_drives(cfg.drives, config_dir).session(cfg.safety)
+def build_core(
+    cfg: ExohilConfig,
+    config_dir: Path,
+    run_duration_s: float | None,
+    drives: ConfiguredDrives[Any] | None = None,
+) -> DaemonCore:
+    """The daemon's deterministic core for ``cfg`` (no bus, no clock): ``exohil run`` and
+    ``exohil replay`` build it here, so a replay runs the core the run ran.
+
+    Raises:
+        ConfigError: the drives section does not build (unknown protocol, presets).
+    """
+    drives = drives if drives is not None else configure_drives(cfg.drives, config_dir)
+    controller = build_controller(cfg.scenario.controller, compile_arm(cfg.arm), cfg.controllers)
+    reference = build_reference(cfg.reference, cfg.scenario.initial_position_rad)
+    return DaemonCore(
+        drives.session(cfg.safety), controller, reference, cfg.daemon, cfg.safety, run_duration_s
+    )
 
 
 def build_daemon(
@@ -101,10 +115,7 @@ def build_daemon(
             cfg.scenario.control_rate_hz,
         )
     drives = configure_drives(cfg.drives, config_dir)
-    controller = build_controller(cfg.scenario.controller, compile_arm(cfg.arm), cfg.controllers)
-    reference = build_reference(cfg.reference, cfg.scenario.initial_position_rad)
-    session = drives.session(cfg.safety)
-    core = DaemonCore(session, controller, reference, cfg.daemon, cfg.safety, run_duration_s)
+    core = build_core(cfg, config_dir, run_duration_s, drives)
     closers: list[Callable[[], None]] = []
     runner = None
     if cfg.daemon.in_process_emulator:

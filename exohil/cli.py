@@ -110,6 +110,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
+    from exohil.app import build_core  # noqa: PLC0415 - keeps `exohil sim` light
     from exohil.telemetry.replay import replay_can_log, run_folder  # noqa: PLC0415
 
     log_path: Path = args.log
@@ -126,7 +127,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     cfg = _load(config)
     duration = args.duration if args.duration is not None else folder.duration_s
     config_dir = folder.config_dir if args.config is None and folder.config_dir else config.parent
-    result = replay_can_log(log_path, cfg, config_dir, duration, folder.tick0_s)
+    result = replay_can_log(log_path, build_core(cfg, config_dir, duration), folder.tick0_s)
     _out(
         f"replay of {log_path}: {result.frames} frames, {result.ticks} ticks "
         f"({result.skipped_frames} start-up frames skipped); commands reproduced "

@@ -31,14 +31,9 @@ from pathlib import Path
 import can
 
 from drives.frame import CanFrame
-from exohil.app import build_session
-from exohil.arm_model import compile_arm
-from exohil.config import ExohilConfig
-from exohil.controllers.factory import build_controller
 from exohil.daemon.core import DaemonCore, FaultRecord, ModeChange
 from exohil.daemon.recorder import TraceRecorder
 from exohil.daemon.session import DriveAction
-from exohil.references import build_reference
 from exohil.sim import SimTrace
 from exohil.telemetry.canlog import (
     LoggedFrame,
@@ -224,37 +219,24 @@ class ReplayResult:
             yield columns.batch(self.samples[start : start + size])
 
 
-def build_core(cfg: ExohilConfig, config_dir: Path, duration_s: float | None) -> DaemonCore:
-    """The daemon core ``exohil run`` builds for ``cfg`` (no bus, no clock)."""
-    session = build_session(cfg, config_dir)
-    controller = build_controller(cfg.scenario.controller, compile_arm(cfg.arm), cfg.controllers)
-    reference = build_reference(cfg.reference, cfg.scenario.initial_position_rad)
-    return DaemonCore(session, controller, reference, cfg.daemon, cfg.safety, duration_s)
-
-
 def replay_can_log(
     path: Path | str,
-    cfg: ExohilConfig,
-    config_dir: Path,
-    duration_s: float | None,
+    core: DaemonCore,
     tick0_s: float | None = None,
 ) -> ReplayResult:
-    """Replay the CAN log at ``path`` through a fresh core built from ``cfg``.
+    """Replay the CAN log at ``path`` through ``core``.
 
     Args:
         path: The CAN log (``.log``, ``.asc``, ``.blf``, ``.csv``).
-        cfg: The run's configuration (``config.json`` of its run folder).
-        config_dir: Where relative files of the config (drive presets) are found.
-        duration_s: The run's armed duration (``--duration`` of the run), or None.
+        core: A fresh core, as ``exohil run`` built it for the run's configuration and
+            duration (:func:`exohil.app.build_core`).
         tick0_s: Log time of the loop's first deadline (the run summary's
             ``telemetry.tick0_wall_s``); None: estimated from the first tick.
 
     Raises:
         TelemetryError: the log cannot be read, or holds no start of the configured daemon.
-        ConfigError: the config does not build a daemon (e.g. unknown drive presets).
     """
     path = Path(path)
-    core = build_core(cfg, config_dir, duration_s)
     codec = core.session.codec
     dt = core.dt_s
     frames = list(read_can_log(path))
@@ -303,7 +285,7 @@ def replay_can_log(
     seen_changes = seen_faults = 0
     for i, (group, k) in enumerate(zip(ticks, indices, strict=True)):
         lateness_s = group.t_s - grid_s - k * dt
-        late = k - previous_k > 1 or lateness_s > cfg.daemon.late_fraction * dt
+        late = k - previous_k > 1 or lateness_s > core.daemon.late_fraction * dt
         streak = streak + 1 if late else 0
         previous_k = k
         accepted = [m for m in group.received if not m.is_error_frame]

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from telemetry_support import CONFIG_DIR, Run, assert_same_metrics, run_metrics
 
+from exohil.app import build_core
 from exohil.metrics import compute_metrics
 from exohil.telemetry.canlog import tick_index_path
 from exohil.telemetry.live import TelemetryOptions
@@ -36,7 +37,7 @@ def test_a_cia402_log_replays_every_command_and_the_metrics(
     for bare in (False, True):
         if bare:
             tick_index_path(log_path).unlink()
-        result = replay_can_log(log_path, run.daemon.cfg, CONFIG_DIR, 1.0)
+        result = replay_can_log(log_path, build_core(run.daemon.cfg, CONFIG_DIR, 1.0))
         assert result.skipped_frames > 0  # the SDO start-up and NMT before the first tick
         skipped.append(result.skipped_frames)
         assert result.ticks == len(run.ticks)

@@ -7,6 +7,7 @@ import can
 import pytest
 from telemetry_support import CONFIG_DIR, Run, assert_same_metrics, run_metrics
 
+from exohil.app import build_core
 from exohil.metrics import compute_metrics
 from exohil.telemetry.canlog import CAN_LOG_FORMATS, read_tick_index, tick_index_path
 from exohil.telemetry.live import TelemetryOptions
@@ -45,7 +46,7 @@ def test_the_log_holds_every_frame_and_replays_to_the_same_metrics(
     assert [e.tick for e in entries] == [k for k, _ in run.ticks]
     assert entries[-1].frames < len(logged)  # the shutdown frames follow the last tick
 
-    result = replay_can_log(log_path, run.daemon.cfg, CONFIG_DIR, 1.0)
+    result = replay_can_log(log_path, build_core(run.daemon.cfg, CONFIG_DIR, 1.0))
     assert result.ticks == len(run.ticks)
     assert result.matched == result.compared == len(run.ticks) - 1
     assert result.first_mismatch is None and result.shutdown_matched
@@ -66,7 +67,7 @@ def test_without_its_tick_index_a_log_replays_from_its_timestamps(
     assert summary.can_log is not None
     log_path = Path(summary.can_log)
     tick_index_path(log_path).unlink()
-    result = replay_can_log(log_path, run.daemon.cfg, CONFIG_DIR, 1.0)
+    result = replay_can_log(log_path, build_core(run.daemon.cfg, CONFIG_DIR, 1.0))
     assert result.matched == result.compared == len(run.ticks) - 1
     trace = result.trace()
     assert trace is not None
@@ -88,7 +89,7 @@ def test_replay_reports_where_it_diverges(run_factory: Callable[..., Run]) -> No
     assert run.live is not None
     summary = run.live.close()
     assert summary.can_log is not None
-    result = replay_can_log(Path(summary.can_log), run.daemon.cfg, CONFIG_DIR, None)
+    result = replay_can_log(Path(summary.can_log), build_core(run.daemon.cfg, CONFIG_DIR, None))
     # the request is taken at the next tick, whose stop ramp starts at full torque: the
     # commands part one tick later
     assert result.first_mismatch == stop_at + 2

@@ -101,9 +101,9 @@ def main() -> int:
 
     sc = cfg.scenario
     for name in ("antsmc", "rntsmc"):
-        t0 = time.perf_counter()
+        start_s = time.perf_counter()
         simulate(cfg, name)
-        wall = time.perf_counter() - t0
+        wall = time.perf_counter() - start_s
         _out(
             f"offline {name} paper scenario: {sc.duration_s:g} s at {sc.control_rate_hz:g} Hz, "
             f"RK4 x{sc.rk4_substeps}: {wall:.3f} s wall = {sc.duration_s / wall:.1f}x real time"

@@ -107,9 +107,9 @@ class Chromium:
             reply = self._read(deadline)
             params = reply.get("params", {})
             if reply.get("method") == "Network.requestWillBeSent":
-                self._urls[params.get("requestId")] = str(params.get("request", {}).get("url"))
+                self._urls[str(params.get("requestId"))] = str(params.get("request", {}).get("url"))
             elif reply.get("method") == "Network.loadingFailed":
-                url = self._urls.get(params.get("requestId"), "?")
+                url = self._urls.get(str(params.get("requestId")), "?")
                 reason = params.get("blockedReason") or params.get("errorText")
                 self.failed[url] = str(reason)
             if reply.get("id") == self._next_id:

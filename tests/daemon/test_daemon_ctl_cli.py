@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[2]
@@ -32,6 +33,7 @@ def _status(socket_path: Path) -> dict[str, object]:
     return status
 
 
+@pytest.mark.slow
 def test_status_estop_reset_arm_and_sigterm(tmp_path: Path) -> None:
     """status shows the mode; estop latches operator_estop with safe stop; arm is refused while
     faulted; reset (healthy) returns to ready; arm re-arms; SIGTERM ends the process with its

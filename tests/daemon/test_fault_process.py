@@ -64,6 +64,7 @@ def _assert_summary_printed(out: str) -> None:
     assert any(line.startswith("run folder: ") for line in lines), out
 
 
+@pytest.mark.slow
 def test_a_one_second_run_exits_cleanly_with_metrics_and_loop_statistics(
     tmp_path: Path,
 ) -> None:
@@ -89,6 +90,7 @@ def test_a_one_second_run_exits_cleanly_with_metrics_and_loop_statistics(
     assert (summary["mode"], summary["error"], summary["faults"]) == ("stopped", None, [])
 
 
+@pytest.mark.slow
 def test_sigterm_gives_a_controlled_stop(tmp_path: Path) -> None:
     """Fault: SIGTERM to an ``exohil run --duration 30`` half a second after it started.
 

@@ -4,6 +4,7 @@ each tick sends is a command like the RPDOs, and the log reproduces the run."""
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 from telemetry_support import CONFIG_DIR, Run, assert_same_metrics, run_metrics
 
 from exohil.metrics import compute_metrics
@@ -14,6 +15,7 @@ from exohil.telemetry.replay import replay_can_log
 CIA402 = {"extends": str(CONFIG_DIR / "emulated_cia402.yaml")}
 
 
+@pytest.mark.slow
 def test_a_cia402_log_replays_every_command_and_the_metrics(
     run_factory: Callable[..., Run],
 ) -> None:

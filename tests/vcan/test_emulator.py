@@ -37,7 +37,7 @@ def _config(tmp_path: Path) -> Path:
     path = tmp_path / "vcan-test.yaml"
     # Light for the emulated guest: physics at 200 Hz, and a 100 ms drive watchdog — a 100 Hz
     # sender there sometimes takes over 20 ms per loop, which would trip the shipped 20 ms one
-    # while it is alive (the 20 ms target is asserted in lockstep, tests/daemon).
+    # while it is alive (the 20 ms target is asserted in lockstep, tests/exohil/daemon).
     light = {
         "extends": str(CONFIG_DIR / "vcan.yaml"),
         "emulator": {"physics_rate_hz": 200, "drive": {"command_timeout_s": 0.1}},
@@ -182,7 +182,7 @@ def test_exohil_run_against_exohil_emulate(
     guest; the emulator's brakes hold the arm meanwhile): it arms, runs 2 s, tracks, stops with
     no fault, prints metrics and loop statistics; candump agrees with the daemon's frame counts.
     The supervisor's timing thresholds are relaxed for the emulated guest (TCG: ~10x slow); its
-    checks are asserted in lockstep in tests/daemon."""
+    checks are asserted in lockstep in tests/exohil/daemon."""
     config = tmp_path / "vcan-run.yaml"
     config.write_text(
         yaml.safe_dump(

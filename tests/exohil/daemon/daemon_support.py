@@ -9,7 +9,7 @@ import dataclasses
 import itertools
 import re
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,7 +31,7 @@ from exohil.modes import Event, Mode, TransitionError
 from exohil.safety import FaultKind
 from exohil.transport import from_message
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 CONFIG_DIR = REPO / "config"
 _ids = itertools.count()
 
@@ -187,29 +187,7 @@ def make_config(tmp: Path, overrides: dict[str, object] | None = None) -> Exohil
     return load_config(path)
 
 
-@pytest.fixture
-def rig_factory(tmp_path: Path) -> Iterator[Callable[..., Rig]]:
-    """Builds rigs; shuts every bus down at the end of the test."""
-    made: list[Rig] = []
-
-    def factory(overrides: dict[str, object] | None = None, duration_s: float | None = None) -> Rig:
-        cfg = make_config(tmp_path, dict(overrides or {}))
-        clock = SimClock()
-        daemon = build_daemon(cfg, CONFIG_DIR, duration_s, clock, clock.wait)
-        tap = can.Bus(interface="virtual", channel=cfg.bus.channel, ignore_config=True)
-        codec = daemon.core.session.codec
-        assert isinstance(codec, MitCodec)
-        rig = Rig(daemon, clock, tap, codec)
-        made.append(rig)
-        return rig
-
-    yield factory
-    for rig in made:
-        rig.daemon.close()
-        rig.tap.shutdown()
-
-
-# -- fault-injection helpers (tests/daemon/test_fault_*.py) ----------------------------------
+# -- fault-injection helpers (tests/exohil/daemon/test_faults_*.py) ------------------------------
 #
 # Every assertion below reads what went onto the bus (the tap's per-tick records) or the
 # emulator; targets come from docs/safety.md (TARGETS), limits from the rig's own config.
@@ -265,18 +243,6 @@ def close_rig(rig: Rig) -> None:
 
 #: Length of the shared undisturbed run the link-fault tests compare the true arm against.
 UNDISTURBED_TICKS = 1500
-
-
-@pytest.fixture(scope="session")
-def undisturbed(tmp_path_factory: pytest.TempPathFactory) -> Rig:
-    """The paper scenario with no fault for ``UNDISTURBED_TICKS`` ticks (run once, then closed)."""
-    rig = build_rig(tmp_path_factory.mktemp("undisturbed"), None, None)
-    try:
-        rig.run(UNDISTURBED_TICKS)
-    finally:
-        close_rig(rig)
-    assert rig.daemon.core.faults == []
-    return rig
 
 
 def bus_records(rig: Rig) -> dict[int, TickFrames]:

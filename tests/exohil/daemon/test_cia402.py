@@ -13,6 +13,7 @@ from pathlib import Path
 import can
 import pytest
 import yaml
+from daemon_support import TARGETS, SimClock
 
 from drives.canopen_ids import CobFunction, classify
 from drives.cia402 import Cia402Codec
@@ -24,9 +25,8 @@ from exohil.modes import Event, Mode
 from exohil.safety import FaultKind
 from exohil.transport import from_message
 from sim_bus.faults import DriveFault
-from tests.daemon.conftest import TARGETS, SimClock
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"
 _ids = itertools.count()
 
 

@@ -8,11 +8,7 @@ whole-run torque bound.
 from collections.abc import Callable
 
 import pytest
-
-from drives.mit import MitError
-from exohil.safety import FaultKind
-from sim_bus.faults import DriveFault, LinkFaults
-from tests.daemon.conftest import (
+from daemon_support import (
     Rig,
     assert_detected,
     assert_reset_and_rearm_from_zero,
@@ -25,6 +21,10 @@ from tests.daemon.conftest import (
     last_tick,
     replies,
 )
+
+from drives.mit import MitError
+from exohil.safety import FaultKind
+from sim_bus.faults import DriveFault, LinkFaults
 
 
 def _stale_latency(rig: Rig, joint: int) -> tuple[int, int]:

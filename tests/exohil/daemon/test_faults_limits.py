@@ -10,19 +10,7 @@ import math
 from collections.abc import Callable
 
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from drives.codec import JointFeedback, collect_feedback
-from drives.frame import CanFrame
-from drives.mit import MitCodec
-from exohil.config import load_config
-from exohil.controllers.base import Controller, ControllerState, ControlOutput, Pair
-from exohil.drive_setup import build_codec
-from exohil.modes import Mode
-from exohil.references import RefSample
-from exohil.safety import FaultKind
-from tests.daemon.conftest import (
+from daemon_support import (
     CONFIG_DIR,
     Rig,
     TickFrames,
@@ -37,6 +25,18 @@ from tests.daemon.conftest import (
     last_tick,
     replies,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from drives.codec import JointFeedback, collect_feedback
+from drives.frame import CanFrame
+from drives.mit import MitCodec
+from exohil.config import load_config
+from exohil.controllers.base import Controller, ControllerState, ControlOutput, Pair
+from exohil.drive_setup import build_codec
+from exohil.modes import Mode
+from exohil.references import RefSample
+from exohil.safety import FaultKind
 
 _BASE = load_config(CONFIG_DIR / "emulated.yaml")
 

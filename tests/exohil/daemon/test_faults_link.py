@@ -9,10 +9,7 @@ the bus every tick. Faults that must trip are checked against docs/safety.md (``
 
 from collections.abc import Callable
 
-from exohil.modes import Mode
-from exohil.safety import FaultKind
-from sim_bus.faults import LinkFaults
-from tests.daemon.conftest import (
+from daemon_support import (
     UNDISTURBED_TICKS,
     Rig,
     assert_detected,
@@ -28,6 +25,10 @@ from tests.daemon.conftest import (
     malformed_on_bus,
     replies,
 )
+
+from exohil.modes import Mode
+from exohil.safety import FaultKind
+from sim_bus.faults import LinkFaults
 
 
 def _longest_reply_gap(rig: Rig, joint: int) -> int:

@@ -10,11 +10,7 @@ from collections.abc import Callable
 from concurrent.futures import Future
 
 import pytest
-
-from exohil.daemon.ctl import handle
-from exohil.modes import Event, Mode
-from exohil.safety import FaultKind
-from tests.daemon.conftest import (
+from daemon_support import (
     Rig,
     assert_detected,
     assert_reset_and_rearm_from_zero,
@@ -25,6 +21,10 @@ from tests.daemon.conftest import (
     last_tick,
     request,
 )
+
+from exohil.daemon.ctl import handle
+from exohil.modes import Event, Mode
+from exohil.safety import FaultKind
 
 
 def _late_s(rig: Rig) -> float:

@@ -13,8 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-
-from tests.daemon.conftest import CONFIG_DIR, REPO
+from daemon_support import CONFIG_DIR, REPO
 
 _TIMEOUT_S = 60.0
 
@@ -124,7 +123,7 @@ def test_sigterm_gives_a_controlled_stop(tmp_path: Path) -> None:
 @pytest.mark.skip(
     reason="SIGKILL leaves the daemon nothing to observe in-process; the drive-side watchdog "
     "that covers it is tested from the emulator in "
-    "test_fault_loop.py::test_killed_daemon_drive_watchdog_zeroes_torque"
+    "test_faults_loop.py::test_killed_daemon_drive_watchdog_zeroes_torque"
 )
 def test_sigkill_of_a_running_daemon() -> None:
     """Fault: SIGKILL of ``exohil run --duration 30``. Not observable from the process itself:

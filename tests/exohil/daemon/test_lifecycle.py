@@ -3,12 +3,12 @@
 from collections.abc import Callable
 
 import pytest
+from daemon_support import TARGETS, Rig
 
 from drives.mit import MitSpecial
 from exohil.modes import Event, Mode, TransitionError
 from exohil.safety import FaultKind
 from sim_bus.faults import DriveFault
-from tests.daemon.conftest import TARGETS, Rig
 
 
 def test_a_timed_run_discovers_arms_tracks_and_stops(rig_factory: Callable[..., Rig]) -> None:

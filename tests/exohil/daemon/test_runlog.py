@@ -5,10 +5,10 @@ from collections.abc import Callable
 
 import can
 import pytest
+from daemon_support import Rig
 
 from exohil.daemon.runlog import RunLog
 from sim_bus.faults import DriveFault
-from tests.daemon.conftest import Rig
 
 
 def test_mode_changes_and_the_fault_reason_are_logged_when_they_happen(

@@ -24,7 +24,7 @@ from exohil.daemon.recorder import TraceRecorder
 from exohil.metrics import RunMetrics, compute_metrics
 from exohil.telemetry.live import LiveTelemetry
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 CONFIG_DIR = REPO / "config"
 _ids = itertools.count()
 

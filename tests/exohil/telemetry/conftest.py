@@ -9,13 +9,11 @@ import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import can
 import pytest
-from telemetry_support import CONFIG_DIR, Run, SimClock, make_config
+from telemetry_support import Run, close_run, open_run
 
-from exohil.daemon.app import build_daemon
 from exohil.telemetry.analytics import disable_rerun_analytics
-from exohil.telemetry.live import TelemetryOptions, attach
+from exohil.telemetry.live import TelemetryOptions
 
 # Rerun must record no usage analytics in tests either (CI sets CI=true anyway).
 disable_rerun_analytics()
@@ -23,7 +21,8 @@ disable_rerun_analytics()
 
 @pytest.fixture
 def run_factory(tmp_path: Path) -> Iterator[Callable[..., Run]]:
-    """Builds lockstep runs with telemetry; closes telemetry, daemons and taps at the end."""
+    """Builds lockstep runs with telemetry (:func:`telemetry_support.open_run`); closes
+    telemetry, daemons and taps at the end."""
     made: list[Run] = []
 
     def factory(
@@ -31,28 +30,13 @@ def run_factory(tmp_path: Path) -> Iterator[Callable[..., Run]]:
         duration_s: float | None = 1.0,
         overrides: dict[str, object] | None = None,
     ) -> Run:
-        cfg, _ = make_config(tmp_path, overrides)
-        clock = SimClock()
-        daemon = build_daemon(cfg, CONFIG_DIR, duration_s, clock, clock.wait)
-        tap = can.Bus(interface="virtual", channel=cfg.bus.channel, ignore_config=True)
-        folder = tmp_path / f"run{len(made)}"
-        folder.mkdir()
-        try:
-            live = attach(daemon, folder, options or TelemetryOptions())
-        except BaseException:
-            daemon.close()
-            tap.shutdown()
-            raise
-        run = Run(daemon, clock, tap, folder, live)
+        run = open_run(tmp_path, f"run{len(made)}", options, duration_s, overrides)
         made.append(run)
         return run
 
     yield factory
     for run in made:
-        run.daemon.close()
-        if run.live is not None:
-            run.live.close()
-        run.tap.shutdown()
+        close_run(run)
 
 
 @pytest.fixture(autouse=True)

@@ -17,12 +17,12 @@ import yaml
 from rerun.chunk import RrdReader
 
 from exohil.config import ExohilConfig, load_config
-from exohil.daemon.app import Daemon
+from exohil.daemon.app import Daemon, build_daemon
 from exohil.daemon.core import TickRecord
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.recorder import TraceRecorder
 from exohil.metrics import RunMetrics, compute_metrics
-from exohil.telemetry.live import LiveTelemetry
+from exohil.telemetry.live import LiveTelemetry, TelemetryOptions, attach
 
 REPO = Path(__file__).resolve().parents[3]
 CONFIG_DIR = REPO / "config"
@@ -221,3 +221,35 @@ def read_rrd(path: Path) -> Rrd:
         len(reader.blueprints()),
         recordings[0].application_id,
     )
+
+
+def open_run(
+    tmp: Path,
+    name: str,
+    options: TelemetryOptions | None = None,
+    duration_s: float | None = 1.0,
+    overrides: dict[str, object] | None = None,
+) -> Run:
+    """A lockstep run with telemetry attached as ``exohil run`` attaches it: its config file in
+    ``tmp``, its run folder ``tmp / name``; close it with :func:`close_run`."""
+    cfg, _ = make_config(tmp, overrides)
+    folder = tmp / name
+    folder.mkdir()
+    clock = SimClock()
+    daemon = build_daemon(cfg, CONFIG_DIR, duration_s, clock, clock.wait)
+    tap = can.Bus(interface="virtual", channel=cfg.bus.channel, ignore_config=True)
+    try:
+        live = attach(daemon, folder, options or TelemetryOptions())
+    except BaseException:
+        daemon.close()
+        tap.shutdown()
+        raise
+    return Run(daemon, clock, tap, folder, live)
+
+
+def close_run(run: Run) -> None:
+    """Close the run's daemon, telemetry and tap (each may already be closed)."""
+    run.daemon.close()
+    if run.live is not None:
+        run.live.close()
+    run.tap.shutdown()

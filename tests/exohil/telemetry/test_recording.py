@@ -1,10 +1,10 @@
 """The .rrd of a lockstep run, read back with Rerun's own reader: entities, lengths, times."""
 
-from collections.abc import Callable
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from telemetry_support import Run, read_rrd
+from telemetry_support import Run, close_run, open_run, read_rrd
 
 from exohil.modes import Mode
 from exohil.telemetry.columns import (
@@ -25,15 +25,19 @@ def _ns(seconds: float) -> int:
     return round(seconds * 1e9)
 
 
-@pytest.fixture
-def finished(run_factory: Callable[..., Run]) -> Run:
-    """A 1 s armed lockstep run (discovery, arm, track, stop ramp), telemetry closed."""
-    run = run_factory(duration_s=1.0)
-    run.run(max_ticks=3000)
-    assert run.live is not None
-    summary = run.live.close()
-    assert summary.samples_dropped == 0 and summary.sink_errors == 0 and not summary.stalled
-    return run
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Run]:
+    """A 1 s armed lockstep run (discovery, arm, track, stop ramp), telemetry closed; run once
+    for the module (the tests only read it)."""
+    run = open_run(tmp_path_factory.mktemp("recording"), "run0", duration_s=1.0)
+    try:
+        run.run(max_ticks=3000)
+        assert run.live is not None
+        summary = run.live.close()
+        assert summary.samples_dropped == 0 and summary.sink_errors == 0 and not summary.stalled
+        yield run
+    finally:
+        close_run(run)
 
 
 def test_every_entity_of_the_dashboard_is_recorded(finished: Run) -> None:

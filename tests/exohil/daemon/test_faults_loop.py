@@ -10,12 +10,7 @@ from collections.abc import Callable
 from concurrent.futures import Future
 
 import pytest
-
-from exohil.daemon.ctl import handle
-from exohil.modes import Event, Mode
-from exohil.safety import FaultKind
-from sim_bus.config import parse_emulator
-from tests.daemon.conftest import (
+from daemon_support import (
     Rig,
     assert_detected,
     assert_reset_and_rearm_from_zero,
@@ -26,6 +21,11 @@ from tests.daemon.conftest import (
     last_tick,
     request,
 )
+
+from exohil.daemon.ctl import handle
+from exohil.modes import Event, Mode
+from exohil.safety import FaultKind
+from sim_bus.config import parse_emulator
 
 
 def _late_s(rig: Rig) -> float:

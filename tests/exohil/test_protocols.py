@@ -5,6 +5,7 @@ import dataclasses
 import typing
 
 import pytest
+from exohil_support import CONFIG_DIR
 
 from drives.canopen_ids import CobFunction, cob_id
 from exohil.config import load_config
@@ -12,7 +13,6 @@ from exohil.daemon.session import Cia402Session, MitSession
 from exohil.drive_setup import DrivesParams
 from exohil.errors import ConfigError
 from exohil.protocols import PROTOCOLS, configure_drives
-from tests.core.conftest import CONFIG_DIR
 
 
 def test_every_configurable_protocol_has_a_row() -> None:

@@ -7,6 +7,7 @@ fold) on arbitrary frame sequences, valid and malformed, on the drives' feedback
 
 from collections.abc import Sequence
 
+from daemon_support import CONFIG_DIR
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -20,7 +21,6 @@ from drives.mit import MitCodec, MitCommand, MitSpecial, safe_stop_command
 from exohil.config import load_config
 from exohil.daemon.session import Cia402Session, DriveAction, MitSession
 from exohil.protocols import build_codec
-from tests.daemon.conftest import CONFIG_DIR
 
 _MIT = build_codec(load_config(CONFIG_DIR / "emulated.yaml").drives, CONFIG_DIR)
 _CIA = build_codec(load_config(CONFIG_DIR / "emulated_cia402.yaml").drives, CONFIG_DIR)

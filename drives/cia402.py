@@ -1,15 +1,15 @@
-"""CiA 402 cyclic synchronous torque (CST, mode 10): PDOs, scaling and the per-tick codec.
+"""CiA 402 cyclic synchronous torque (CST, mode 10): the PDO map, scaling and per-tick codec.
 
-Hand-written, pure, stdlib only: this is the per-tick path (RPDO1 + SYNC out, TPDO1 + TPDO2 in,
-plus the CiA 301 services in :mod:`drives.cia301`), with precompiled :mod:`struct` layouts and
-no threads. python-canopen's PDO machinery allocates per message and runs on its own threads,
-which a 1 kHz loop cannot afford. python-canopen *is* used, outside this module, for what runs
-once: the object dictionary the emulator serves and SDO transfers at start-up
-(:mod:`drives.cia402_od`, the only module of :mod:`drives` that imports ``canopen``). The
-start-up SDO sequence itself is data (:mod:`drives.cia402_startup`), so the daemon can run it
-with any SDO client; the power state machine is :mod:`drives.cia402_state`.
+Hand-written, pure, stdlib only: this is the per-tick path (RPDO1 + SYNC out, TPDO1 + TPDO2 in),
+compiled once per drive (COB-IDs, scale factors, :mod:`struct` layouts), with no threads.
+python-canopen's PDO machinery allocates per message and runs on its own threads, which a 1 kHz
+loop cannot afford; it is used, outside this module, for what runs once (the object dictionary
+and start-up SDO transfers, :mod:`drives.cia402_od`). The rest of CANopen is split by concern:
+COB-IDs in :mod:`drives.canopen_ids`; NMT, SYNC, heartbeat and EMCY (CiA 301) in
+:mod:`drives.cia301`; the power state machine in :mod:`drives.cia402_state`; the start-up SDO
+sequence (data, runnable with any SDO client) in :mod:`drives.cia402_startup`.
 
-PDO map (our design; research/peers.md §3.4), all little-endian, transmission type 1 (every SYNC):
+PDO map (our design), all little-endian, transmission type 1 (every SYNC):
 
 =====  ==========  ==========================================================
 PDO    COB-ID      payload
@@ -30,24 +30,13 @@ from __future__ import annotations
 import enum
 import math
 import struct
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Final
 
 from drives import _config
 from drives._checks import check_int
-from drives._fast import slot_twin
-from drives.canopen_ids import (
-    MAX_NODE_ID,
-    NMT_ID,
-    SYNC_ID,
-    CobFunction,
-    classify,
-    cob_id,
-    require_function,
-    require_length,
-)
+from drives.canopen_ids import MAX_NODE_ID, NMT_ID, SYNC_ID, CobFunction, classify, cob_id
 from drives.cia301 import (
     SYNC_FRAME,
     NmtState,
@@ -62,35 +51,27 @@ from drives.cia402_state import (
     Cia402State,
     StatusBits,
     decode_statusword,
+    statusword_for,
 )
-from drives.cia402_state import statusword_for as _statusword_for
 from drives.codec import (
-    _FUSED_COLLECT,
     NO_CLAMPS,
     NO_FLAGS,
     NO_JOINT_CLAMPS,
     Encoded,
     EncodedBatch,
-    FeedbackBatch,
     FeedbackFlag,
     FeedbackPart,
     JointCommand,
     JointFeedback,
     OutOfRange,
-    _encoded,
-    _encoded_batch,
-    _feedback_batch,
-    _feedback_part,
-    _flag,
-    _joint_command,
-    _joint_feedback,
     out_of_range_from_config,
 )
 from drives.errors import DecodeError, DriveConfigError, EncodeError
-from drives.frame import CanFrame, _is_plain_standard_id, _unchecked_frame
+from drives.frame import CanFrame
 
 __all__ = [
     "PROTOCOL",
+    "STATUS_FLAGS",
     "AbortConnectionOption",
     "Cia402Codec",
     "Cia402Drive",
@@ -100,29 +81,21 @@ __all__ = [
     "Cia402Status",
     "ObjectIndex",
     "OperationMode",
-    "Rpdo1",
-    "Tpdo1",
-    "Tpdo2",
     "cia402_drive_from_dict",
     "cia402_presets_from_dict",
     "cia402_scaling_from_dict",
     "codec_from_dict",
-    "decode_rpdo1",
-    "decode_tpdo1",
-    "decode_tpdo2",
-    "encode_rpdo1",
-    "encode_tpdo1",
-    "encode_tpdo2",
 ]
 
 PROTOCOL: Final = "cia402"
 _I16: Final = (-0x8000, 0x7FFF)
 _I32: Final = (-0x8000_0000, 0x7FFF_FFFF)
-_U16_MAX: Final = 0xFFFF
+_U16: Final = (0, 0xFFFF)
 
 _WORD_I16: Final = struct.Struct("<Hh")
 """RPDO1 and TPDO1: a u16 word and an i16 torque."""
-_TPDO2: Final = struct.Struct("<ii")
+_I32_I32: Final = struct.Struct("<ii")
+"""TPDO2: position and velocity."""
 
 
 class ObjectIndex(enum.IntEnum):
@@ -177,132 +150,6 @@ class AbortConnectionOption(enum.IntEnum):
     """Go to FAULT (fault reaction per 0x605E); re-arming needs an explicit fault reset."""
     DISABLE_VOLTAGE = 2
     QUICK_STOP = 3
-
-
-# -- PDOs (raw wire units) ---------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class Rpdo1:
-    """RPDO1 in wire units.
-
-    Attributes:
-        node_id: Addressed node.
-        controlword: 0x6040.
-        target_torque_permille: 0x6071, ‰ of the motor rated torque.
-    """
-
-    node_id: int
-    controlword: int
-    target_torque_permille: int
-
-
-@dataclass(frozen=True, slots=True)
-class Tpdo1:
-    """TPDO1 in wire units.
-
-    Attributes:
-        node_id: Producing node.
-        statusword: 0x6041.
-        torque_actual_permille: 0x6077, ‰ of the motor rated torque.
-    """
-
-    node_id: int
-    statusword: int
-    torque_actual_permille: int
-
-
-@dataclass(frozen=True, slots=True)
-class Tpdo2:
-    """TPDO2 in wire units.
-
-    Attributes:
-        node_id: Producing node.
-        position_counts: 0x6064, encoder counts.
-        velocity_counts_s: 0x606C, velocity units (counts/s unless configured otherwise).
-    """
-
-    node_id: int
-    position_counts: int
-    velocity_counts_s: int
-
-
-def encode_rpdo1(node_id: int, controlword: int, target_torque_permille: int) -> CanFrame:
-    """Return RPDO1 ``<Hh``: controlword, target torque (‰).
-
-    Raises:
-        EncodeError: Node id, controlword (u16) or torque (i16) out of range.
-    """
-    check_int("controlword", controlword, (0, _U16_MAX))
-    check_int("target_torque_permille", target_torque_permille, _I16)
-    return CanFrame(
-        cob_id(CobFunction.RPDO1, node_id), _WORD_I16.pack(controlword, target_torque_permille)
-    )
-
-
-def decode_rpdo1(frame: CanFrame) -> Rpdo1:
-    """Decode RPDO1.
-
-    Raises:
-        DecodeError: Not 0x201–0x27F, or not 4 bytes.
-    """
-    node_id = require_function(frame, CobFunction.RPDO1)
-    require_length(frame, _WORD_I16.size, "RPDO1")
-    controlword, torque = _WORD_I16.unpack(frame.data)
-    return Rpdo1(node_id, controlword, torque)
-
-
-def encode_tpdo1(node_id: int, statusword: int, torque_actual_permille: int) -> CanFrame:
-    """Return TPDO1 ``<Hh``: statusword, torque actual (‰).
-
-    Raises:
-        EncodeError: Node id, statusword (u16) or torque (i16) out of range.
-    """
-    check_int("statusword", statusword, (0, _U16_MAX))
-    check_int("torque_actual_permille", torque_actual_permille, _I16)
-    return CanFrame(
-        cob_id(CobFunction.TPDO1, node_id), _WORD_I16.pack(statusword, torque_actual_permille)
-    )
-
-
-def decode_tpdo1(frame: CanFrame) -> Tpdo1:
-    """Decode TPDO1.
-
-    Raises:
-        DecodeError: Not 0x181–0x1FF, or not 4 bytes.
-    """
-    node_id = require_function(frame, CobFunction.TPDO1)
-    require_length(frame, _WORD_I16.size, "TPDO1")
-    statusword, torque = _WORD_I16.unpack(frame.data)
-    return Tpdo1(node_id, statusword, torque)
-
-
-def encode_tpdo2(node_id: int, position_counts: int, velocity_counts_s: int) -> CanFrame:
-    """Return TPDO2 ``<ii``: position actual, velocity actual.
-
-    Raises:
-        EncodeError: Node id out of range, or a value beyond i32.
-    """
-    check_int("position_counts", position_counts, _I32)
-    check_int("velocity_counts_s", velocity_counts_s, _I32)
-    return CanFrame(
-        cob_id(CobFunction.TPDO2, node_id), _TPDO2.pack(position_counts, velocity_counts_s)
-    )
-
-
-def decode_tpdo2(frame: CanFrame) -> Tpdo2:
-    """Decode TPDO2.
-
-    Raises:
-        DecodeError: Not 0x281–0x2FF, or not 8 bytes.
-    """
-    node_id = require_function(frame, CobFunction.TPDO2)
-    require_length(frame, _TPDO2.size, "TPDO2")
-    position, velocity = _TPDO2.unpack(frame.data)
-    return Tpdo2(node_id, position, velocity)
-
-
-# -- scaling -----------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, slots=True)
@@ -399,30 +246,6 @@ class Cia402Scaling:
         return velocity_rad_s / self._rad_s_per_unit
 
 
-def _to_wire(
-    value_si: float,
-    resolution: float,
-    bounds: tuple[int, int],
-    field_name: str,
-    policy: OutOfRange,
-    clamped: list[str],
-) -> int:
-    """Return ``round(value_si / resolution)`` within ``bounds``; clamps are appended."""
-    if not math.isfinite(value_si):
-        raise EncodeError(field_name, value_si, "must be finite")
-    raw = round(value_si / resolution)
-    low, high = bounds
-    if low <= raw <= high:
-        return raw
-    if policy is OutOfRange.RAISE:
-        raise EncodeError(field_name, value_si, f"wire value {raw} outside [{low}, {high}]")
-    clamped.append(field_name)
-    return low if raw < low else high
-
-
-# -- the codec ---------------------------------------------------------------------------------
-
-
 @dataclass(frozen=True, slots=True)
 class Cia402Drive:
     """One joint's drive on the bus.
@@ -451,21 +274,35 @@ class Cia402Setpoint:
     torque_nm: float
 
 
+STATUS_FLAGS: Final = FeedbackFlag.FAULT | FeedbackFlag.NOT_ENABLED | FeedbackFlag.WARNING
+"""The feedback flags a TPDO1 reports (its ``flags_known``)."""
+
+
 @dataclass(frozen=True, slots=True)
 class Cia402Status:
-    """A decoded TPDO1 (daemon side).
+    """A decoded TPDO1 (daemon side): the drive's state and what it means as feedback.
 
     Attributes:
         joint: Joint index.
         statusword: 0x6041.
         state: The state the statusword reports.
         torque_nm: Actual joint torque, N·m.
+        flags: FAULT (FAULT, FAULT_REACTION_ACTIVE), NOT_ENABLED (any state but
+            OPERATION_ENABLED) and WARNING (statusword bit 7).
     """
 
     joint: int
     statusword: int
     state: Cia402State
     torque_nm: float
+    flags: FeedbackFlag = NO_FLAGS
+
+    @property
+    def part(self) -> FeedbackPart:
+        """This TPDO1 as feedback: what :meth:`Cia402Codec.decode_feedback` returns for it."""
+        return FeedbackPart(
+            self.joint, torque_nm=self.torque_nm, flags=self.flags, flags_known=STATUS_FLAGS
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -483,20 +320,10 @@ class Cia402Motion:
     velocity_rad_s: float
 
 
-_STATUS_FLAGS: Final = FeedbackFlag.FAULT | FeedbackFlag.NOT_ENABLED | FeedbackFlag.WARNING
-_FAULT_STATES: Final = frozenset((Cia402State.FAULT, Cia402State.FAULT_REACTION_ACTIVE))
-_FEEDBACK_FUNCTIONS: Final = (
-    CobFunction.TPDO1,
-    CobFunction.TPDO2,
-    CobFunction.EMCY,
-    CobFunction.HEARTBEAT,
-)
-
-
-def _status_feedback(state: Cia402State, warning: bool) -> FeedbackFlag:
-    """Feedback flags a TPDO1 reporting ``state`` (and the warning bit) stands for."""
+def _status_flags(state: Cia402State, warning: bool) -> FeedbackFlag:
+    """Feedback flags of a TPDO1 reporting ``state`` (and the warning bit)."""
     flags = NO_FLAGS
-    if state in _FAULT_STATES:
+    if state in (Cia402State.FAULT, Cia402State.FAULT_REACTION_ACTIVE):
         flags |= FeedbackFlag.FAULT
     if not state.applies_torque:
         flags |= FeedbackFlag.NOT_ENABLED
@@ -505,16 +332,23 @@ def _status_feedback(state: Cia402State, warning: bool) -> FeedbackFlag:
     return flags
 
 
-_STATUS_FEEDBACK: Final = MappingProxyType(
-    {
-        (state, warning): _status_feedback(state, warning)
-        for state in Cia402State
-        for warning in (False, True)
-    }
-)
-"""Feedback flags of every (state, warning bit) a TPDO1 can report (IntFlag ops are slow)."""
-_WARNING_BIT: Final = int(StatusBits.WARNING)
-_STATUS_FLAG_BITS: Final = int(_STATUS_FLAGS)
+def _status_table() -> dict[int, tuple[Cia402State, FeedbackFlag]]:
+    """(state, feedback flags) of every valid ``statusword & _STATUS_MASK``."""
+    table = {}
+    for bits in range(_STATUS_MASK + 1):
+        if bits & ~_STATUS_MASK:
+            continue
+        try:
+            state = decode_statusword(bits)
+        except DecodeError:
+            continue
+        table[bits] = (state, _status_flags(state, bool(bits & StatusBits.WARNING)))
+    return table
+
+
+_STATUS_MASK: Final = STATE_BITS_MASK | int(StatusBits.WARNING)
+"""The statusword bits that decide state and feedback flags."""
+_STATUS_BY_BITS: Final = _status_table()
 
 
 def _feedback_statusword(flags: FeedbackFlag) -> int:
@@ -529,133 +363,90 @@ def _feedback_statusword(flags: FeedbackFlag) -> int:
     else:
         state = Cia402State.OPERATION_ENABLED
         bits |= StatusBits.VOLTAGE_ENABLED
-    return _statusword_for(state, bits)
+    return statusword_for(state, bits)
 
 
-_FEEDBACK_STATUSWORD: Final = MappingProxyType(
-    {
-        bits: _feedback_statusword(FeedbackFlag(bits))
-        for bits in range(_STATUS_FLAG_BITS + 1)
-        if not bits & ~_STATUS_FLAG_BITS
-    }
-)
+_FEEDBACK_STATUSWORD: Final = {
+    int(flags): _feedback_statusword(flags)
+    for flags in (FeedbackFlag(bits) for bits in range(int(STATUS_FLAGS) + 1))
+    if not flags & ~STATUS_FLAGS
+}
 """Statusword the emulator reports for each combination of FAULT, NOT_ENABLED, WARNING."""
-
-
-# -- the per-tick path -------------------------------------------------------------------------
-#
-# Cia402Codec precomputes, per drive, the COB-IDs, the frame constructor and the scale factors;
-# the arithmetic is Cia402Scaling's and _to_wire's (same operations), so every frame, value,
-# clamp set and error is the one of the plain functions; tests/drives/test_drives_fast_paths.py
-# checks it against a straightforward reference.
-
-_MakeFrame = Callable[[int, bytes], CanFrame]
-_STATUS_BITS_MASK: Final = STATE_BITS_MASK | _WARNING_BIT
-"""Statusword bits that decide the feedback flags: the state bits and the warning bit."""
-
-
-def _status_entry(bits: int) -> tuple[Cia402State, FeedbackFlag] | None:
-    try:
-        state = decode_statusword(bits)
-    except DecodeError:
-        return None
-    return state, _STATUS_FEEDBACK[(state, bool(bits & _WARNING_BIT))]
-
-
-_STATUS_BY_BITS: Final = tuple(_status_entry(bits) for bits in range(_STATUS_BITS_MASK + 1))
-"""(state, feedback flags) by ``statusword & _STATUS_BITS_MASK``; None: no state matches."""
-_STATUS_FLAG_BITS_BY_BITS: Final = tuple(
-    -1 if entry is None else int(entry[1]) for entry in _STATUS_BY_BITS
+_FEEDBACK_FUNCTIONS: Final = (
+    CobFunction.TPDO1,
+    CobFunction.TPDO2,
+    CobFunction.EMCY,
+    CobFunction.HEARTBEAT,
 )
-"""``int`` of the feedback flags in :data:`_STATUS_BY_BITS`; −1: no state matches."""
-_ENABLE_OPERATION: Final = Cia402Command.ENABLE_OPERATION
-_RAISE: Final = OutOfRange.RAISE
-_isfinite: Final = math.isfinite
-_TPDO1_FUNCTION: Final = CobFunction.TPDO1
-_TPDO2_FUNCTION: Final = CobFunction.TPDO2
-_RPDO1_FUNCTION: Final = CobFunction.RPDO1
 
 
-def _frame_maker(arbitration_id: object) -> _MakeFrame:
-    """The unchecked constructor for an id the validating one accepts, else the validating one."""
-    return _unchecked_frame if _is_plain_standard_id(arbitration_id) else CanFrame
+class _Scale:
+    """One signed wire value of one drive, compiled once: ``raw = round(x / resolution)``."""
 
+    __slots__ = ("high", "low", "name", "resolution")
 
-_Cia402StatusSlots: Final = slot_twin(Cia402Status)
-_Cia402MotionSlots: Final = slot_twin(Cia402Motion)
-_Cia402SetpointSlots: Final = slot_twin(Cia402Setpoint)
+    def __init__(self, resolution: float, bounds: tuple[int, int], name: str) -> None:
+        self.resolution = resolution
+        self.low, self.high = bounds
+        self.name = name
 
+    def encode(self, value: float, policy: OutOfRange, clamped: list[str]) -> int:
+        """Return the wire value of ``value``; out of bounds it raises (RAISE) or is clamped.
 
-def _cia402_status(
-    joint: int, statusword: int, state: Cia402State, torque_nm: float
-) -> Cia402Status:
-    obj = _Cia402StatusSlots()
-    obj.joint = joint
-    obj.statusword = statusword
-    obj.state = state
-    obj.torque_nm = torque_nm
-    obj.__class__ = Cia402Status
-    result: Cia402Status = obj
-    return result
+        Raises:
+            EncodeError: ``value`` is NaN or infinite, or out of bounds under RAISE.
+        """
+        if not math.isfinite(value):
+            raise EncodeError(self.name, value, "must be finite")
+        raw = round(value / self.resolution)
+        if self.low <= raw <= self.high:
+            return raw
+        if policy is OutOfRange.RAISE:
+            raise EncodeError(
+                self.name, value, f"wire value {raw} outside [{self.low}, {self.high}]"
+            )
+        clamped.append(self.name)
+        return self.low if raw < self.low else self.high
 
-
-def _cia402_motion(joint: int, position_rad: float, velocity_rad_s: float) -> Cia402Motion:
-    obj = _Cia402MotionSlots()
-    obj.joint = joint
-    obj.position_rad = position_rad
-    obj.velocity_rad_s = velocity_rad_s
-    obj.__class__ = Cia402Motion
-    result: Cia402Motion = obj
-    return result
-
-
-def _cia402_setpoint(joint: int, controlword: int, torque_nm: float) -> Cia402Setpoint:
-    obj = _Cia402SetpointSlots()
-    obj.joint = joint
-    obj.controlword = controlword
-    obj.torque_nm = torque_nm
-    obj.__class__ = Cia402Setpoint
-    result: Cia402Setpoint = obj
-    return result
+    def decode(self, raw: int) -> float:
+        """Return the SI value of the wire value ``raw``."""
+        return raw * self.resolution
 
 
 class _Cia402Plan:
-    """What the per-tick path needs about one drive, computed once by :class:`Cia402Codec`."""
+    """One drive's COB-IDs and scales, compiled once by :class:`Cia402Codec`."""
 
     __slots__ = (
-        "max_permille",
-        "nm_per_permille",
-        "rad_per_count",
-        "rad_s_per_unit",
-        "rpdo1_frame",
+        "command_torque",
+        "joint",
+        "position",
         "rpdo1_id",
-        "tpdo1_frame",
+        "torque",
         "tpdo1_id",
-        "tpdo2_frame",
         "tpdo2_id",
+        "velocity",
     )
 
-    def __init__(self, drive: Cia402Drive) -> None:
+    def __init__(self, joint: int, drive: Cia402Drive) -> None:
+        scaling = drive.scaling
+        limit = scaling.max_torque_permille
+        self.joint = joint
         self.rpdo1_id = cob_id(CobFunction.RPDO1, drive.node_id)
         self.tpdo1_id = cob_id(CobFunction.TPDO1, drive.node_id)
         self.tpdo2_id = cob_id(CobFunction.TPDO2, drive.node_id)
-        self.rpdo1_frame = _frame_maker(self.rpdo1_id)
-        self.tpdo1_frame = _frame_maker(self.tpdo1_id)
-        self.tpdo2_frame = _frame_maker(self.tpdo2_id)
-        scaling = drive.scaling
-        self.nm_per_permille = scaling.torque_resolution_nm
-        self.rad_per_count = scaling.position_resolution_rad
-        self.rad_s_per_unit = scaling.velocity_resolution_rad_s
-        self.max_permille = scaling.max_torque_permille
+        self.command_torque = _Scale(scaling.torque_resolution_nm, (-limit, limit), "torque_nm")
+        self.torque = _Scale(scaling.torque_resolution_nm, _I16, "torque_nm")
+        self.position = _Scale(scaling.position_resolution_rad, _I32, "position_rad")
+        self.velocity = _Scale(scaling.velocity_resolution_rad_s, _I32, "velocity_rad_s")
 
 
 class Cia402Codec:
     """Both directions of the CST PDO set for a set of drives, one per joint.
 
-    Immutable after construction. Daemon: :meth:`encode_rpdo1`, :meth:`decode_tpdo1`,
-    :meth:`decode_tpdo2`. Emulator: :meth:`decode_rpdo1`, :meth:`encode_tpdo1`,
-    :meth:`encode_tpdo2`. SYNC, NMT, heartbeat and EMCY are in :mod:`drives.cia301`. The
-    :class:`~drives.codec.DriveCodec` methods wrap them.
+    Immutable after construction, which compiles one plan per drive. Daemon:
+    :meth:`encode_rpdo1`, :meth:`decode_tpdo1`, :meth:`decode_tpdo2`. Emulator:
+    :meth:`decode_rpdo1`, :meth:`encode_tpdo1`, :meth:`encode_tpdo2`. SYNC, NMT, heartbeat and
+    EMCY are in :mod:`drives.cia301`. The :class:`~drives.codec.DriveCodec` methods wrap them.
 
     Out-of-range policy: a target torque beyond ±``max_torque_permille`` (at most the i16
     range), and in feedback a torque beyond i16 or a position/velocity beyond i32, is clamped
@@ -672,18 +463,7 @@ class Cia402Codec:
         DriveConfigError: No drives, or a node id invalid or duplicate.
     """
 
-    __slots__ = (
-        "_by_node",
-        "_command_ids",
-        "_drive_ids",
-        "_drives",
-        "_feedback_ids",
-        "_out_of_range",
-        "_plans",
-        "_raise",
-        "_routes",
-        "_send_sync",
-    )
+    __slots__ = ("_drives", "_plans", "_policy", "_routes", "_send_sync")
 
     def __init__(
         self,
@@ -694,33 +474,25 @@ class Cia402Codec:
     ) -> None:
         if not drives:
             raise DriveConfigError("drives", drives, "at least one drive is required")
-        by_node: dict[int, int] = {}
+        nodes: set[int] = set()
         for joint, drive in enumerate(drives):
             if not 1 <= drive.node_id <= MAX_NODE_ID:
                 raise DriveConfigError(
                     f"drives[{joint}].node_id", drive.node_id, f"must be in [1, {MAX_NODE_ID}]"
                 )
-            if drive.node_id in by_node:
+            if drive.node_id in nodes:
                 raise DriveConfigError(f"drives[{joint}].node_id", drive.node_id, "duplicate")
-            by_node[drive.node_id] = joint
+            nodes.add(drive.node_id)
         self._drives = tuple(drives)
-        self._by_node = by_node
-        self._out_of_range = out_of_range
-        self._raise = out_of_range is _RAISE
+        self._plans = tuple(_Cia402Plan(joint, drive) for joint, drive in enumerate(drives))
+        self._policy = out_of_range
         self._send_sync = send_sync
-        self._drive_ids = tuple(d.node_id for d in self._drives)
-        routes: dict[int, tuple[CobFunction, int]] = {}
-        for joint, node in enumerate(self._drive_ids):
-            for function in (*_FEEDBACK_FUNCTIONS, CobFunction.RPDO1):
-                routes[cob_id(function, node)] = (function, joint)
-        self._routes = routes
-        self._feedback_ids = frozenset(
-            cob for cob, (function, _) in routes.items() if function in _FEEDBACK_FUNCTIONS
-        )
-        self._command_ids = frozenset(
-            (NMT_ID, SYNC_ID, *(cob for cob, (f, _) in routes.items() if f is CobFunction.RPDO1))
-        )
-        self._plans = tuple(_Cia402Plan(drive) for drive in self._drives)
+        self._routes = {
+            cob_id(function, drive.node_id): (function, joint)
+            for joint, drive in enumerate(drives)
+            for function in (*_FEEDBACK_FUNCTIONS, CobFunction.RPDO1)
+        }
+        """COB-ID → (object, joint) of every object of our drives."""
 
     # -- configuration ---------------------------------------------------------------------
 
@@ -737,17 +509,19 @@ class Cia402Codec:
     @property
     def drive_ids(self) -> tuple[int, ...]:
         """Node id of each joint."""
-        return self._drive_ids
+        return tuple(drive.node_id for drive in self._drives)
 
     @property
     def feedback_ids(self) -> frozenset[int]:
         """TPDO1, TPDO2, EMCY and heartbeat COB-IDs of every drive."""
-        return self._feedback_ids
+        return frozenset(
+            cob for cob, (function, _) in self._routes.items() if function in _FEEDBACK_FUNCTIONS
+        )
 
     @property
     def command_ids(self) -> frozenset[int]:
         """NMT, SYNC and the RPDO1 COB-IDs of every drive (SDO is served by canopen)."""
-        return self._command_ids
+        return frozenset((NMT_ID, SYNC_ID, *(plan.rpdo1_id for plan in self._plans)))
 
     def joint_of(self, node_id: int) -> int:
         """Return the joint index of ``node_id``.
@@ -755,38 +529,62 @@ class Cia402Codec:
         Raises:
             DecodeError: Unknown node id (field ``"node_id"``).
         """
-        joint = self._by_node.get(node_id)
-        if joint is None:
-            raise DecodeError("node_id", node_id, f"not one of {sorted(self._by_node)}")
-        return joint
+        for joint, drive in enumerate(self._drives):
+            if drive.node_id == node_id:
+                return joint
+        raise DecodeError("node_id", node_id, f"not one of {sorted(self.drive_ids)}")
 
-    def _drive(self, joint: int) -> Cia402Drive:
-        if not 0 <= joint < len(self._drives):
-            raise EncodeError("joint", joint, f"must be in [0, {len(self._drives) - 1}]")
-        return self._drives[joint]
-
-    def _joint_plan(self, joint: int) -> _Cia402Plan:
-        if not 0 <= joint < len(self._drives):
-            self._drive(joint)  # raises
+    def _plan(self, joint: int) -> _Cia402Plan:
+        if not 0 <= joint < len(self._plans):
+            raise EncodeError("joint", joint, f"must be in [0, {len(self._plans) - 1}]")
         return self._plans[joint]
 
-    def _route(self, frame: CanFrame, function: CobFunction) -> int:
-        """Return the joint of ``frame`` if it is ``function`` of one of our nodes.
+    def _route(self, frame: CanFrame) -> tuple[CobFunction, int] | None:
+        """``(object, joint)`` of a frame of one of our drives, else None."""
+        return None if frame.is_extended_id else self._routes.get(frame.arbitration_id)
 
-        Real-time: one dictionary lookup on the expected path.
+    def _not_ours(
+        self, frame: CanFrame, functions: Sequence[CobFunction], what: str
+    ) -> DecodeError:
+        """The error for a frame that is none of ``functions`` of our drives."""
+        cob = classify(frame.arbitration_id, is_extended_id=frame.is_extended_id)  # may raise
+        if cob.function in functions:
+            return DecodeError("node_id", cob.node_id, f"not one of {sorted(self.drive_ids)}")
+        return DecodeError("arbitration_id", frame.arbitration_id, f"{cob.function.name} is {what}")
+
+    def _joint(self, frame: CanFrame, function: CobFunction) -> int:
+        """The joint of ``frame``, checked to be ``function`` of one of our drives.
+
+        Raises:
+            DecodeError: Another object (``"arbitration_id"``) or node (``"node_id"``).
         """
-        route = None if frame.is_extended_id else self._routes.get(frame.arbitration_id)
-        if route is not None and route[0] is function:
-            return route[1]
-        node_id = require_function(frame, function)  # raises for another object
-        raise DecodeError("node_id", node_id, f"not one of {sorted(self._by_node)}")
+        route = self._route(frame)
+        if route is None or route[0] is not function:
+            raise self._not_ours(frame, (function,), f"not {function.name}")
+        return route[1]
+
+    def _status(self, joint: int, data: bytes) -> tuple[int, Cia402State, FeedbackFlag, float]:
+        """Statusword, state, feedback flags and joint torque, N·m, of ``joint``'s TPDO1."""
+        if len(data) != _WORD_I16.size:
+            raise DecodeError("length", len(data), f"TPDO1 is {_WORD_I16.size} bytes")
+        statusword, permille = _WORD_I16.unpack(data)
+        entry = _STATUS_BY_BITS.get(statusword & _STATUS_MASK)
+        if entry is None:
+            raise DecodeError("statusword", statusword, "state bits match no CiA 402 state")
+        return statusword, entry[0], entry[1], self._plans[joint].torque.decode(permille)
+
+    def _motion(self, joint: int, data: bytes) -> tuple[float, float]:
+        """Joint position, rad, and velocity, rad/s, of ``joint``'s TPDO2."""
+        if len(data) != _I32_I32.size:
+            raise DecodeError("length", len(data), f"TPDO2 is {_I32_I32.size} bytes")
+        counts, units = _I32_I32.unpack(data)
+        plan = self._plans[joint]
+        return plan.position.decode(counts), plan.velocity.decode(units)
 
     # -- daemon side -----------------------------------------------------------------------
 
     def encode_rpdo1(self, joint: int, controlword: int, torque_nm: float) -> Encoded:
         """Encode RPDO1 for ``joint``: controlword and target torque (joint side, N·m).
-
-        Real-time: one frame; no other allocation unless the torque is clamped.
 
         Returns:
             The frame; ``clamped`` is ``{"torque_nm"}`` if the torque was saturated at
@@ -796,36 +594,28 @@ class Cia402Codec:
             EncodeError: Unknown joint, controlword not u16, torque NaN/Inf or out of range
                 under RAISE.
         """
-        plan = self._joint_plan(joint)
-        limit = plan.max_permille
         clamped: list[str] = []
-        permille = _to_wire(
-            torque_nm,
-            plan.nm_per_permille,
-            (-limit, limit),
-            "torque_nm",
-            self._out_of_range,
-            clamped,
-        )
-        check_int("controlword", controlword, (0, _U16_MAX))
-        # |permille| <= limit <= 0x7FFF: the i16 check of encode_rpdo1 cannot fail.
-        frame = plan.rpdo1_frame(plan.rpdo1_id, _WORD_I16.pack(controlword, permille))
-        return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+        frame = self._rpdo1(self._plan(joint), controlword, torque_nm, clamped)
+        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+
+    def _rpdo1(
+        self, plan: _Cia402Plan, controlword: int, torque_nm: float, clamped: list[str]
+    ) -> CanFrame:
+        permille = plan.command_torque.encode(torque_nm, self._policy, clamped)
+        check_int("controlword", controlword, _U16)
+        return CanFrame(plan.rpdo1_id, _WORD_I16.pack(controlword, permille))
 
     def decode_tpdo1(self, frame: CanFrame) -> Cia402Status:
-        """Decode TPDO1 into statusword, state and joint torque.
+        """Decode TPDO1 into statusword, state, joint torque and feedback flags.
+
+        Real-time: one dictionary lookup, one unpack, the result.
 
         Raises:
             DecodeError: Wrong id or length, unknown node, statusword matching no state.
         """
-        joint = self._route(frame, CobFunction.TPDO1)
-        require_length(frame, _WORD_I16.size, "TPDO1")
-        statusword, permille = _WORD_I16.unpack(frame.data)
-        entry = _STATUS_BY_BITS[statusword & _STATUS_BITS_MASK]
-        state = decode_statusword(statusword) if entry is None else entry[0]  # None: it raises
-        return _cia402_status(
-            joint, statusword, state, permille * self._plans[joint].nm_per_permille
-        )
+        joint = self._joint(frame, CobFunction.TPDO1)
+        statusword, state, flags, torque_nm = self._status(joint, frame.data)
+        return Cia402Status(joint, statusword, state, torque_nm, flags)
 
     def decode_tpdo2(self, frame: CanFrame) -> Cia402Motion:
         """Decode TPDO2 into joint position and velocity.
@@ -833,11 +623,8 @@ class Cia402Codec:
         Raises:
             DecodeError: Wrong id or length, unknown node.
         """
-        joint = self._route(frame, CobFunction.TPDO2)
-        require_length(frame, _TPDO2.size, "TPDO2")
-        counts, units = _TPDO2.unpack(frame.data)
-        plan = self._plans[joint]
-        return _cia402_motion(joint, counts * plan.rad_per_count, units * plan.rad_s_per_unit)
+        joint = self._joint(frame, CobFunction.TPDO2)
+        return Cia402Motion(joint, *self._motion(joint, frame.data))
 
     # -- emulator side ---------------------------------------------------------------------
 
@@ -847,10 +634,11 @@ class Cia402Codec:
         Raises:
             DecodeError: Wrong id or length, unknown node.
         """
-        joint = self._route(frame, CobFunction.RPDO1)
-        require_length(frame, _WORD_I16.size, "RPDO1")
+        joint = self._joint(frame, CobFunction.RPDO1)
+        if len(frame.data) != _WORD_I16.size:
+            raise DecodeError("length", len(frame.data), f"RPDO1 is {_WORD_I16.size} bytes")
         controlword, permille = _WORD_I16.unpack(frame.data)
-        return _cia402_setpoint(joint, controlword, permille * self._plans[joint].nm_per_permille)
+        return Cia402Setpoint(joint, controlword, self._plans[joint].torque.decode(permille))
 
     def encode_tpdo1(self, joint: int, statusword: int, torque_nm: float) -> Encoded:
         """Encode TPDO1 for ``joint``: statusword and actual joint torque, N·m.
@@ -859,16 +647,12 @@ class Cia402Codec:
             EncodeError: Unknown joint, statusword not u16, torque NaN/Inf or beyond i16 under
                 RAISE.
         """
-        plan = self._joint_plan(joint)
+        plan = self._plan(joint)
         clamped: list[str] = []
-        permille = _to_wire(
-            torque_nm, plan.nm_per_permille, _I16, "torque_nm", self._out_of_range, clamped
-        )
-        check_int("statusword", statusword, (0, _U16_MAX))
-        frame = plan.tpdo1_frame(
-            plan.tpdo1_id, _WORD_I16.pack(statusword, permille)
-        )  # permille is an i16
-        return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+        permille = plan.torque.encode(torque_nm, self._policy, clamped)
+        check_int("statusword", statusword, _U16)
+        frame = CanFrame(plan.tpdo1_id, _WORD_I16.pack(statusword, permille))
+        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     def encode_tpdo2(self, joint: int, position_rad: float, velocity_rad_s: float) -> Encoded:
         """Encode TPDO2 for ``joint``: joint position, rad, and velocity, rad/s.
@@ -876,15 +660,12 @@ class Cia402Codec:
         Raises:
             EncodeError: Unknown joint, NaN/Inf, beyond i32 under RAISE.
         """
-        plan = self._joint_plan(joint)
-        policy = self._out_of_range
+        plan = self._plan(joint)
         clamped: list[str] = []
-        counts = _to_wire(position_rad, plan.rad_per_count, _I32, "position_rad", policy, clamped)
-        units = _to_wire(
-            velocity_rad_s, plan.rad_s_per_unit, _I32, "velocity_rad_s", policy, clamped
-        )
-        frame = plan.tpdo2_frame(plan.tpdo2_id, _TPDO2.pack(counts, units))  # both are i32
-        return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+        counts = plan.position.encode(position_rad, self._policy, clamped)
+        units = plan.velocity.encode(velocity_rad_s, self._policy, clamped)
+        frame = CanFrame(plan.tpdo2_id, _I32_I32.pack(counts, units))
+        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     # -- DriveCodec ------------------------------------------------------------------------
 
@@ -892,6 +673,8 @@ class Cia402Codec:
         self, torques_nm: Sequence[float], controlwords: Sequence[int] | None = None
     ) -> EncodedBatch:
         """Encode one tick: RPDO1 per joint (in joint order), then SYNC if ``send_sync``.
+
+        Real-time: one frame per joint, one clamp list, the result.
 
         Args:
             torques_nm: Joint torque per joint, N·m.
@@ -902,46 +685,29 @@ class Cia402Codec:
         Raises:
             EncodeError: Not one torque (or controlword) per joint; as :meth:`encode_rpdo1`.
         """
-        plans = self._plans
-        count = len(plans)
+        count = len(self._plans)
         if len(torques_nm) != count:
             raise EncodeError("torques_nm", len(torques_nm), f"expected {count}")
-        if controlwords is not None and len(controlwords) != count:
+        if controlwords is None:
+            controlwords = (Cia402Command.ENABLE_OPERATION,) * count
+        elif len(controlwords) != count:
             raise EncodeError("controlwords", len(controlwords), f"expected {count}")
-        frames: list[CanFrame] = []
-        clamps: list[tuple[int, str]] | None = None
-        raise_ = self._raise
-        pack = _WORD_I16.pack
-        for joint, torque in enumerate(torques_nm):
-            word = _ENABLE_OPERATION if controlwords is None else controlwords[joint]
-            plan = self._joint_plan(joint) if joint >= count else plans[joint]
-            limit = plan.max_permille
-            # _to_wire, inline
-            if not _isfinite(torque):
-                raise EncodeError("torque_nm", torque, "must be finite")
-            permille = round(torque / plan.nm_per_permille)
-            if not -limit <= permille <= limit:
-                if raise_:
-                    raise EncodeError(
-                        "torque_nm", torque, f"wire value {permille} outside [{-limit}, {limit}]"
-                    )
-                clamps = [] if clamps is None else clamps
-                clamps.append((joint, "torque_nm"))
-                permille = -limit if permille < -limit else limit
-            if word is not _ENABLE_OPERATION:
-                check_int("controlword", word, (0, _U16_MAX))
-            # |permille| <= limit <= 0x7FFF: the i16 check of encode_rpdo1 cannot fail.
-            frames.append(plan.rpdo1_frame(plan.rpdo1_id, pack(word, permille)))
+        frames = []
+        clamps: list[tuple[int, str]] = []
+        for plan, word, torque_nm in zip(self._plans, controlwords, torques_nm, strict=True):
+            clamped: list[str] = []
+            frames.append(self._rpdo1(plan, word, torque_nm, clamped))
+            if clamped:
+                clamps.append((plan.joint, "torque_nm"))
         if self._send_sync:
             frames.append(SYNC_FRAME)
-        return _encoded_batch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
+        return EncodedBatch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
 
     def decode_feedback(self, frame: CanFrame) -> FeedbackPart:
         """Decode TPDO1, TPDO2, EMCY or heartbeat of one of the drives.
 
-        TPDO1 reports FAULT (FAULT, FAULT_REACTION_ACTIVE), NOT_ENABLED (any state but
-        OPERATION_ENABLED) and WARNING (bit 7); EMCY reports EMERGENCY and the error code;
-        a heartbeat reports NMT_NOT_OPERATIONAL.
+        TPDO1 reports FAULT, NOT_ENABLED and WARNING (see :class:`Cia402Status`); EMCY reports
+        EMERGENCY and the error code; a heartbeat reports NMT_NOT_OPERATIONAL.
 
         Real-time: one dictionary lookup, one unpack, the result.
 
@@ -949,140 +715,28 @@ class Cia402Codec:
             DecodeError: Another COB-ID, unknown node, wrong length, invalid statusword or NMT
                 state.
         """
-        route = None if frame.is_extended_id else self._routes.get(frame.arbitration_id)
+        route = self._route(frame)
         if route is None or route[0] is CobFunction.RPDO1:
-            cob = classify(frame.arbitration_id, is_extended_id=frame.is_extended_id)
-            if cob.function in _FEEDBACK_FUNCTIONS:
-                raise DecodeError("node_id", cob.node_id, f"not one of {sorted(self._by_node)}")
-            raise DecodeError(
-                "arbitration_id", frame.arbitration_id, f"{cob.function.name} is not drive feedback"
-            )
+            raise self._not_ours(frame, _FEEDBACK_FUNCTIONS, "not drive feedback")
         function, joint = route
-        if function is _TPDO1_FUNCTION:
-            data = frame.data
-            if len(data) != 4:
-                raise DecodeError("length", len(data), "TPDO1 is 4 bytes")
-            statusword, permille = _WORD_I16.unpack(data)
-            entry = _STATUS_BY_BITS[statusword & _STATUS_BITS_MASK]
-            if entry is None:  # no state matches: decode_statusword raises
-                warning = bool(statusword & _WARNING_BIT)
-                flags = _STATUS_FEEDBACK[(decode_statusword(statusword), warning)]
-            else:
-                flags = entry[1]
-            torque = permille * self._plans[joint].nm_per_permille
-            return _feedback_part(joint, None, None, torque, None, None, flags, _STATUS_FLAGS)
-        if function is _TPDO2_FUNCTION:
-            data = frame.data
-            if len(data) != 8:
-                raise DecodeError("length", len(data), "TPDO2 is 8 bytes")
-            counts, units = _TPDO2.unpack(data)
-            plan = self._plans[joint]
-            return _feedback_part(
-                joint,
-                counts * plan.rad_per_count,
-                units * plan.rad_s_per_unit,
-                None,
-                None,
-                None,
-                NO_FLAGS,
-                NO_FLAGS,
-            )
+        if function is CobFunction.TPDO1:
+            _, _, flags, torque_nm = self._status(joint, frame.data)
+            return FeedbackPart(joint, torque_nm=torque_nm, flags=flags, flags_known=STATUS_FLAGS)
+        if function is CobFunction.TPDO2:
+            position_rad, velocity_rad_s = self._motion(joint, frame.data)
+            return FeedbackPart(joint, position_rad=position_rad, velocity_rad_s=velocity_rad_s)
         if function is CobFunction.EMCY:
-            emcy = decode_emcy(frame)
+            code = decode_emcy(frame).error_code
+            flags = FeedbackFlag.EMERGENCY if code else NO_FLAGS
             return FeedbackPart(
-                joint,
-                fault_code=emcy.error_code,
-                flags=FeedbackFlag.EMERGENCY if emcy.error_code else NO_FLAGS,
-                flags_known=FeedbackFlag.EMERGENCY,
+                joint, fault_code=code, flags=flags, flags_known=FeedbackFlag.EMERGENCY
             )
-        heartbeat = decode_heartbeat(frame)
-        operational = heartbeat.state is NmtState.OPERATIONAL
+        operational = decode_heartbeat(frame).state is NmtState.OPERATIONAL
         return FeedbackPart(
             joint,
             flags=NO_FLAGS if operational else FeedbackFlag.NMT_NOT_OPERATIONAL,
             flags_known=FeedbackFlag.NMT_NOT_OPERATIONAL,
         )
-
-    def _collect_feedback(
-        self, frames: Iterable[CanFrame], previous: Sequence[JointFeedback]
-    ) -> FeedbackBatch:
-        """:func:`~drives.codec.collect_feedback` fused for CiA 402 feedback (registered below).
-
-        TPDO1 (torque; FAULT, NOT_ENABLED, WARNING), TPDO2 (position, velocity), EMCY (fault
-        code; EMERGENCY) and heartbeat (NMT_NOT_OPERATIONAL) set disjoint fields and flags, so
-        a joint's merge is the last frame of each kind: valid TPDOs are kept raw and converted
-        once; EMCY, heartbeat and malformed frames go through :meth:`decode_feedback`.
-        """
-        count = len(self._plans)
-        status: list[tuple[int, int] | None] = [None] * count
-        motion: list[tuple[int, int] | None] = [None] * count
-        events: list[list[FeedbackPart]] | None = None
-        errors: list[DecodeError] | None = None
-        routes = self._routes
-        for frame in frames:
-            route = None if frame.is_extended_id else routes.get(frame.arbitration_id)
-            if route is not None:
-                function, joint = route
-                if function is _TPDO1_FUNCTION:
-                    data = frame.data
-                    if len(data) == 4:
-                        statusword, permille = _WORD_I16.unpack(data)
-                        bits = _STATUS_FLAG_BITS_BY_BITS[statusword & _STATUS_BITS_MASK]
-                        if bits >= 0:
-                            status[joint] = (bits, permille)
-                            continue
-                elif function is _TPDO2_FUNCTION:
-                    data = frame.data
-                    if len(data) == 8:
-                        motion[joint] = _TPDO2.unpack(data)
-                        continue
-            try:  # EMCY, heartbeat, or an error
-                part = self.decode_feedback(frame)
-            except DecodeError as exc:
-                if errors is None:
-                    errors = []
-                errors.append(exc)
-                continue
-            if events is None:
-                events = [[] for _ in range(count)]
-            events[part.joint].append(part)
-        joints: list[JointFeedback] = []
-        for joint, before in enumerate(previous):
-            position, velocity = before.position_rad, before.velocity_rad_s
-            torque, fault_code = before.torque_nm, before.fault_code
-            flags = int(before.flags)
-            plan = self._plans[joint]
-            updated = False
-            raw_status = status[joint]
-            if raw_status is not None:
-                bits, permille = raw_status
-                torque = permille * plan.nm_per_permille
-                flags = (flags & ~_STATUS_FLAG_BITS) | bits
-            raw_motion = motion[joint]
-            if raw_motion is not None:
-                position, velocity = (
-                    raw_motion[0] * plan.rad_per_count,
-                    raw_motion[1] * plan.rad_s_per_unit,
-                )
-                updated = raw_status is not None
-            if events is not None:
-                for part in events[joint]:
-                    if part.fault_code is not None:
-                        fault_code = part.fault_code
-                    known = int(part.flags_known)
-                    flags = (flags & ~known) | (int(part.flags) & known)
-            joints.append(
-                _joint_feedback(
-                    position,
-                    velocity,
-                    torque,
-                    _flag(flags),
-                    fault_code,
-                    before.temperature_c,
-                    updated,
-                )
-            )
-        return _feedback_batch(tuple(joints), () if errors is None else tuple(errors))
 
     def encode_feedback(self, joint: int, feedback: JointFeedback) -> EncodedBatch:
         """Encode ``feedback`` as ``joint``'s TPDO1 and TPDO2.
@@ -1096,23 +750,17 @@ class Cia402Codec:
             EncodeError: As :meth:`encode_tpdo1` / :meth:`encode_tpdo2`; EMERGENCY or
                 NMT_NOT_OPERATIONAL flags, or a non-zero ``fault_code`` (field names them).
         """
-        flags = int(feedback.flags)
-        if flags & ~_STATUS_FLAG_BITS:
-            raise EncodeError(
-                "flags",
-                feedback.flags,
-                "EMERGENCY/NMT flags are events: use encode_emcy/encode_heartbeat",
-            )
+        statusword = _FEEDBACK_STATUSWORD.get(int(feedback.flags))
+        if statusword is None:
+            reason = "EMERGENCY/NMT flags are events: use encode_emcy/encode_heartbeat"
+            raise EncodeError("flags", feedback.flags, reason)
         if feedback.fault_code:
-            raise EncodeError(
-                "fault_code", feedback.fault_code, "EMCY codes are events: use encode_emcy"
-            )
-        status = self.encode_tpdo1(joint, _FEEDBACK_STATUSWORD[flags], feedback.torque_nm)
+            reason = "EMCY codes are events: use encode_emcy"
+            raise EncodeError("fault_code", feedback.fault_code, reason)
+        status = self.encode_tpdo1(joint, statusword, feedback.torque_nm)
         motion = self.encode_tpdo2(joint, feedback.position_rad, feedback.velocity_rad_s)
-        if not (status.clamped or motion.clamped):
-            return _encoded_batch((status.frame, motion.frame), NO_JOINT_CLAMPS)
         clamps = frozenset((joint, name) for name in status.clamped | motion.clamped)
-        return _encoded_batch((status.frame, motion.frame), clamps)
+        return EncodedBatch((status.frame, motion.frame), clamps or NO_JOINT_CLAMPS)
 
     def decode_command(self, frame: CanFrame) -> JointCommand | None:
         """Decode RPDO1 into a torque command; valid NMT and SYNC frames return None.
@@ -1120,36 +768,17 @@ class Cia402Codec:
         Raises:
             DecodeError: Another COB-ID, unknown node, wrong length, invalid NMT/SYNC.
         """
-        if not frame.is_extended_id:
-            arbitration_id = frame.arbitration_id
-            route = self._routes.get(arbitration_id)
-            if route is not None and route[0] is _RPDO1_FUNCTION:
-                joint = route[1]
-                data = frame.data
-                if len(data) != 4:
-                    raise DecodeError("length", len(data), "RPDO1 is 4 bytes")
-                _, permille = _WORD_I16.unpack(data)
-                return _joint_command(
-                    joint, permille * self._plans[joint].nm_per_permille, 0.0, 0.0, 0.0, 0.0
-                )
-            if arbitration_id == SYNC_ID and not frame.data:
-                return None  # the empty SYNC
-        cob = classify(frame.arbitration_id, is_extended_id=frame.is_extended_id)
-        if cob.function is CobFunction.RPDO1:
+        route = self._route(frame)
+        if route is not None and route[0] is CobFunction.RPDO1:
             setpoint = self.decode_rpdo1(frame)
             return JointCommand(setpoint.joint, setpoint.torque_nm)
-        if cob.function is CobFunction.SYNC:
+        if not frame.is_extended_id and frame.arbitration_id == SYNC_ID:
             decode_sync(frame)
             return None
-        if cob.function is CobFunction.NMT:
+        if not frame.is_extended_id and frame.arbitration_id == NMT_ID:
             decode_nmt(frame)
             return None
-        raise DecodeError(
-            "arbitration_id", frame.arbitration_id, f"{cob.function.name} is not a drive command"
-        )
-
-
-_FUSED_COLLECT[Cia402Codec] = Cia402Codec._collect_feedback
+        raise self._not_ours(frame, (CobFunction.RPDO1,), "not a drive command")
 
 
 # -- plain-dict configuration ----------------------------------------------------------------

@@ -22,11 +22,9 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from itertools import repeat
-from typing import Any, Final, Protocol, runtime_checkable
+from typing import Final, Protocol, runtime_checkable
 
 from drives import _config
-from drives._fast import slot_twin
 from drives.errors import DecodeError, DriveConfigError
 from drives.frame import CanFrame
 
@@ -292,24 +290,12 @@ class FeedbackBatch:
     errors: tuple[DecodeError, ...] = ()
 
 
-_MOTION_COMPLETE: Final = 0b111
-_FLAG_BY_VALUE: Final = tuple(FeedbackFlag(value) for value in range(1 << len(FeedbackFlag)))
-"""``FeedbackFlag(value)`` of every combination of the defined bits (the call is slow)."""
-
-
-def _flag(value: int) -> FeedbackFlag:
-    """Return ``FeedbackFlag(value)``, from the table for the defined bits."""
-    if 0 <= value < len(_FLAG_BY_VALUE):
-        return _FLAG_BY_VALUE[value]
-    return FeedbackFlag(value)
-
-
 def merge_feedback(previous: JointFeedback, parts: Iterable[FeedbackPart]) -> JointFeedback:
     """Fold frame parts (in arrival order) into the previous feedback of the same joint.
 
     Later parts win; status bits are replaced only where a part reports them (``flags_known``).
 
-    Real-time: no allocation beyond the result.
+    Real-time: no allocation beyond the result (and its flags when they changed).
 
     Args:
         previous: Feedback of the joint after the previous batch.
@@ -318,54 +304,33 @@ def merge_feedback(previous: JointFeedback, parts: Iterable[FeedbackPart]) -> Jo
     Returns:
         The new feedback; ``fresh`` is True iff position, velocity and torque were all updated.
     """
-    return _fold(previous, parts, repeat(0), 0)
-
-
-def _fold(
-    previous: JointFeedback, parts: Iterable[FeedbackPart], owners: Iterable[int], joint: int
-) -> JointFeedback:
-    """:func:`merge_feedback` of those ``parts`` whose owner (in ``owners``) is ``joint``."""
     position, velocity, torque = previous.position_rad, previous.velocity_rad_s, previous.torque_nm
     fault_code, temperature = previous.fault_code, previous.temperature_c
-    flags = int(previous.flags)  # plain int arithmetic: IntFlag operators are slow
-    updated = 0
-    for part, owner in zip(parts, owners, strict=False):  # owners may be endless
-        if owner != joint:
-            continue
+    flags = int(previous.flags)  # int arithmetic: IntFlag operators build a member per call
+    has_position = has_velocity = has_torque = False
+    for part in parts:
         if part.position_rad is not None:
-            position = part.position_rad
-            updated |= 0b001
+            position, has_position = part.position_rad, True
         if part.velocity_rad_s is not None:
-            velocity = part.velocity_rad_s
-            updated |= 0b010
+            velocity, has_velocity = part.velocity_rad_s, True
         if part.torque_nm is not None:
-            torque = part.torque_nm
-            updated |= 0b100
+            torque, has_torque = part.torque_nm, True
         if part.temperature_c is not None:
             temperature = part.temperature_c
         if part.fault_code is not None:
             fault_code = part.fault_code
-        known = part.flags_known
-        if known is not NO_FLAGS and known:  # the identity test skips the slow Flag.__bool__
-            bits = int(known)
-            flags = (flags & ~bits) | (int(part.flags) & bits)
-    fresh = updated == _MOTION_COMPLETE
-    return _joint_feedback(position, velocity, torque, _flag(flags), fault_code, temperature, fresh)
-
-
-_FusedCollect = Callable[[Any, Iterable[CanFrame], Sequence[JointFeedback]], FeedbackBatch]
-_FUSED_COLLECT: Final[dict[type, _FusedCollect]] = {}
-"""Exact codec type → its fused :func:`collect_feedback` (private to drives).
-
-A built-in codec registers one when its module is imported: it decodes and folds in one pass,
-without building a :class:`FeedbackPart` per frame, and returns exactly what the general path
-(``decode_feedback`` per frame, then :func:`merge_feedback` per joint) returns; it is called
-after the ``previous`` length check. Keyed by exact type, so a subclass that overrides
-``decode_feedback`` takes the general path."""
-
-_JOINT_PROBES: Final = tuple(list(range(count)) for count in range(9))
-"""``list(range(n))`` for small ``n``, never mutated: indexing one checks a joint index exactly
-as indexing a list of ``n`` per-joint lists would (negative indices wrap, others raise)."""
+        known = int(part.flags_known)
+        if known:
+            flags = (flags & ~known) | (int(part.flags) & known)
+    return JointFeedback(
+        position_rad=position,
+        velocity_rad_s=velocity,
+        torque_nm=torque,
+        flags=previous.flags if flags == previous.flags else FeedbackFlag(flags),
+        fault_code=fault_code,
+        temperature_c=temperature,
+        fresh=has_position and has_velocity and has_torque,
+    )
 
 
 def collect_feedback(
@@ -373,12 +338,11 @@ def collect_feedback(
 ) -> FeedbackBatch:
     """Decode one tick's received frames and fold them into per-joint feedback.
 
-    A malformed frame does not stop the batch: its :class:`DecodeError` is returned in
-    ``errors`` for the caller to count and act on.
+    Each frame is decoded once with ``codec.decode_feedback``; the parts of each joint are
+    folded by :func:`merge_feedback`. A malformed frame does not stop the batch: its
+    :class:`DecodeError` is returned in ``errors`` for the caller to count and act on.
 
-    Real-time: allocates two lists (the parts and their joints) plus the result tuples. The
-    built-in codecs (:class:`~drives.mit.MitCodec`, :class:`~drives.cia402.Cia402Codec`)
-    take a fused path with the same result that builds no :class:`FeedbackPart` per frame.
+    Real-time: one part per frame, one list per joint, the results.
 
     Args:
         codec: The protocol codec.
@@ -388,142 +352,16 @@ def collect_feedback(
     Raises:
         DecodeError: ``previous`` does not have one entry per joint (field ``"previous"``).
     """
-    count = len(codec.drive_ids)
-    if len(previous) != count:
+    if len(previous) != len(codec.drive_ids):
         raise DecodeError("previous", len(previous), f"expected {len(codec.drive_ids)} joints")
-    fused = _FUSED_COLLECT.get(type(codec))
-    if fused is not None:
-        return fused(codec, frames, previous)
-    decode = codec.decode_feedback
-    parts: list[FeedbackPart] = []
-    owners: list[int] = []
-    errors: list[DecodeError] | None = None
+    parts: list[list[FeedbackPart]] = [[] for _ in previous]
+    errors: list[DecodeError] = []
     for frame in frames:
         try:
-            part = decode(frame)
+            part = codec.decode_feedback(frame)
         except DecodeError as exc:
-            if errors is None:
-                errors = []
             errors.append(exc)
             continue
-        joint = part.joint
-        if type(joint) is not int or not 0 <= joint < count:
-            probe = _JOINT_PROBES[count] if count < len(_JOINT_PROBES) else list(range(count))
-            joint = probe[joint]  # wraps or raises as the per-joint list would
-        parts.append(part)
-        owners.append(joint)
-    joints = tuple([_fold(p, parts, owners, joint) for joint, p in enumerate(previous)])
-    return _feedback_batch(joints, () if errors is None else tuple(errors))
-
-
-# -- fast constructors of the per-tick types (see drives._fast) --------------------------------
-
-_EncodedSlots: Final = slot_twin(Encoded)
-_EncodedBatchSlots: Final = slot_twin(EncodedBatch)
-_JointFeedbackSlots: Final = slot_twin(JointFeedback)
-_FeedbackPartSlots: Final = slot_twin(FeedbackPart)
-_JointCommandSlots: Final = slot_twin(JointCommand)
-_FeedbackBatchSlots: Final = slot_twin(FeedbackBatch)
-
-
-def _encoded(frame: CanFrame, clamped: frozenset[str]) -> Encoded:
-    """``Encoded(frame, clamped)``."""
-    obj = _EncodedSlots()
-    obj.frame = frame
-    obj.clamped = clamped
-    obj.__class__ = Encoded
-    result: Encoded = obj
-    return result
-
-
-def _encoded_batch(
-    frames: tuple[CanFrame, ...], clamped: frozenset[tuple[int, str]]
-) -> EncodedBatch:
-    """``EncodedBatch(frames, clamped)``."""
-    obj = _EncodedBatchSlots()
-    obj.frames = frames
-    obj.clamped = clamped
-    obj.__class__ = EncodedBatch
-    result: EncodedBatch = obj
-    return result
-
-
-def _joint_feedback(
-    position_rad: float,
-    velocity_rad_s: float,
-    torque_nm: float,
-    flags: FeedbackFlag,
-    fault_code: int,
-    temperature_c: float | None,
-    fresh: bool,
-) -> JointFeedback:
-    """``JointFeedback(...)``, all fields positional."""
-    obj = _JointFeedbackSlots()
-    obj.position_rad = position_rad
-    obj.velocity_rad_s = velocity_rad_s
-    obj.torque_nm = torque_nm
-    obj.flags = flags
-    obj.fault_code = fault_code
-    obj.temperature_c = temperature_c
-    obj.fresh = fresh
-    obj.__class__ = JointFeedback
-    result: JointFeedback = obj
-    return result
-
-
-def _feedback_part(
-    joint: int,
-    position_rad: float | None,
-    velocity_rad_s: float | None,
-    torque_nm: float | None,
-    temperature_c: float | None,
-    fault_code: int | None,
-    flags: FeedbackFlag,
-    flags_known: FeedbackFlag,
-) -> FeedbackPart:
-    """``FeedbackPart(...)``, all fields positional."""
-    obj = _FeedbackPartSlots()
-    obj.joint = joint
-    obj.position_rad = position_rad
-    obj.velocity_rad_s = velocity_rad_s
-    obj.torque_nm = torque_nm
-    obj.temperature_c = temperature_c
-    obj.fault_code = fault_code
-    obj.flags = flags
-    obj.flags_known = flags_known
-    obj.__class__ = FeedbackPart
-    result: FeedbackPart = obj
-    return result
-
-
-def _joint_command(
-    joint: int,
-    torque_nm: float,
-    position_rad: float,
-    velocity_rad_s: float,
-    kp_nm_per_rad: float,
-    kd_nm_s_per_rad: float,
-) -> JointCommand:
-    """``JointCommand(...)``, all fields positional."""
-    obj = _JointCommandSlots()
-    obj.joint = joint
-    obj.torque_nm = torque_nm
-    obj.position_rad = position_rad
-    obj.velocity_rad_s = velocity_rad_s
-    obj.kp_nm_per_rad = kp_nm_per_rad
-    obj.kd_nm_s_per_rad = kd_nm_s_per_rad
-    obj.__class__ = JointCommand
-    result: JointCommand = obj
-    return result
-
-
-def _feedback_batch(
-    joints: tuple[JointFeedback, ...], errors: tuple[DecodeError, ...]
-) -> FeedbackBatch:
-    """``FeedbackBatch(joints, errors)``."""
-    obj = _FeedbackBatchSlots()
-    obj.joints = joints
-    obj.errors = errors
-    obj.__class__ = FeedbackBatch
-    result: FeedbackBatch = obj
-    return result
+        parts[part.joint].append(part)
+    joints = tuple(map(merge_feedback, previous, parts))
+    return FeedbackBatch(joints, tuple(errors))

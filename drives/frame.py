@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Final
 
-from drives._fast import slot_twin
 from drives.errors import FrameError
 
 __all__ = ["CLASSIC_MAX_LENGTH", "FD_LENGTHS", "MAX_EXTENDED_ID", "MAX_STANDARD_ID", "CanFrame"]
@@ -62,33 +61,3 @@ class CanFrame:
                 raise FrameError("data", self.data.hex(" "), f"{length} bytes is no CAN FD length")
         elif length > CLASSIC_MAX_LENGTH:
             raise FrameError("data", self.data.hex(" "), f"{length} bytes exceed classic CAN's 8")
-
-
-_CanFrameSlots: Final = slot_twin(CanFrame)
-
-
-def _unchecked_frame(arbitration_id: int, data: bytes) -> CanFrame:
-    """Return ``CanFrame(arbitration_id, data)`` without validating it (private to drives).
-
-    For the codecs' per-tick path only, where the identifier was validated when the codec was
-    built (:func:`_is_plain_standard_id`) and ``data`` is ``bytes`` of a fixed length of at most
-    8 from a :mod:`struct` layout. Anything else must use the validating constructor.
-    """
-    frame = _CanFrameSlots()
-    frame.arbitration_id = arbitration_id
-    frame.data = data
-    frame.is_extended_id = False
-    frame.is_fd = False
-    frame.__class__ = CanFrame
-    result: CanFrame = frame
-    return result
-
-
-def _is_plain_standard_id(arbitration_id: object) -> bool:
-    """True if ``CanFrame(arbitration_id, data)`` accepts the identifier (an ``int``, 11 bits).
-
-    Codecs use it at construction to decide whether their frames may be built with
-    :func:`_unchecked_frame`; an identifier it rejects keeps the validating constructor,
-    so the same :class:`~drives.errors.FrameError` is raised when a frame is encoded.
-    """
-    return type(arbitration_id) is int and 0 <= arbitration_id <= MAX_STANDARD_ID

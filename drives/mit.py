@@ -2,7 +2,7 @@
 
 Classic CAN 2.0A, 1 Mbit/s. Sources: bgkatz/motorcontrol ``Core/Src/can.c`` (``pack_reply``,
 ``unpack_cmd``) and ``Core/Src/math_ops.c``; CubeMars "AK Series Actuator Driver Manual" V1.0.8
-§5.3 pp. 48–49; neurobionics/TMotorCANControl ``mit_can.py`` (research/peers.md §2.6, §3.1).
+§5.3 pp. 48–49; neurobionics/TMotorCANControl ``mit_can.py``.
 
 Wire layout (all fields unsigned, most significant bits first):
 
@@ -43,37 +43,26 @@ from __future__ import annotations
 import enum
 import math
 import struct
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from types import MappingProxyType
-from typing import Any, Final
+from typing import Final
 
 from drives import _config
-from drives._fast import slot_twin
 from drives.codec import (
-    _FUSED_COLLECT,
     NO_CLAMPS,
     NO_FLAGS,
     NO_JOINT_CLAMPS,
     Encoded,
     EncodedBatch,
-    FeedbackBatch,
     FeedbackFlag,
     FeedbackPart,
     JointCommand,
     JointFeedback,
     OutOfRange,
-    _encoded,
-    _encoded_batch,
-    _feedback_batch,
-    _feedback_part,
-    _flag,
-    _joint_command,
-    _joint_feedback,
     out_of_range_from_config,
 )
 from drives.errors import DecodeError, DriveConfigError, EncodeError
-from drives.frame import MAX_STANDARD_ID, CanFrame, _is_plain_standard_id, _unchecked_frame
+from drives.frame import MAX_STANDARD_ID, CanFrame
 
 __all__ = [
     "COMMAND_LENGTH",
@@ -103,7 +92,6 @@ __all__ = [
     "mit_ranges_from_dict",
     "recognise_special",
     "safe_stop_command",
-    "torque_command",
     "uint_to_float",
 ]
 
@@ -119,8 +107,17 @@ REPLY_LENGTHS: Final = (6, 7, 8)
 """Reply DLCs firmwares send: 6 (no temperature, no error), 7 (+ temperature), 8 (+ error)."""
 MAX_DRIVER_ID: Final = 0xFF
 """The reply carries the driver id in one byte."""
-_TEMPERATURE_BYTE_MAX: Final = 0xFF
 _SPECIAL_PREFIX: Final = b"\xff" * 7
+_SPECIAL_HIGH: Final = (1 << 56) - 1
+"""A command word ``w`` may be a special frame only if ``w >> 8`` is this (seven ``FF``)."""
+
+_COMMAND: Final = struct.Struct(">Q")
+"""A command or special frame as one big-endian 64-bit word."""
+_REPLY_LAYOUTS: Final = {
+    6: struct.Struct(">BHHB"),  # id, p, v << 4 | t[11:8], t[7:0]
+    7: struct.Struct(">BHHBB"),  # ... temperature
+    8: struct.Struct(">BHHBBB"),  # ... temperature, error code
+}
 
 
 class MitError(enum.IntEnum):
@@ -142,6 +139,11 @@ class MitSpecial(enum.IntEnum):
     EXIT_MOTOR_MODE = 0xFD
     SET_ZERO = 0xFE
     """Set the current position as zero; the drive does not communicate for about 1 s."""
+
+
+_ERROR_BY_CODE: Final = {int(e): e for e in MitError}
+_SPECIAL_BY_CODE: Final = {int(s): s for s in MitSpecial}
+_FAULT: Final = FeedbackFlag.FAULT
 
 
 @dataclass(frozen=True, slots=True)
@@ -281,17 +283,6 @@ class MitRequest:
     payload: MitCommand | MitSpecial
 
 
-_SPECIAL_VALUES: Final = frozenset(int(s) for s in MitSpecial)
-_FAULT_BIT: Final = int(FeedbackFlag.FAULT)
-_TEMPERATURE_RANGE: Final = ValueRange(0.0, float(_TEMPERATURE_BYTE_MAX))
-"""Byte 6 read as whole °C with no offset (TMotorCANControl, opensourceleg; unverified)."""
-
-
-def torque_command(torque_nm: float) -> MitCommand:
-    """Return a pure torque command: Kp = Kd = 0 and feed-forward ``torque_nm`` (N·m)."""
-    return MitCommand(torque_nm=torque_nm)
-
-
 def safe_stop_command(kd_nm_s_per_rad: float = 0.0) -> MitCommand:
     """Return zero torque with optional damping towards zero velocity.
 
@@ -306,45 +297,6 @@ def safe_stop_command(kd_nm_s_per_rad: float = 0.0) -> MitCommand:
     return MitCommand(kd_nm_s_per_rad=kd_nm_s_per_rad)
 
 
-def float_to_uint(
-    value: float, value_range: ValueRange, bits: int, *, field: str
-) -> tuple[int, bool]:
-    """Quantise ``value`` into a ``bits``-wide unsigned field spanning ``value_range``.
-
-    Values outside the range are clamped to its bounds first; the flag says so.
-
-    Args:
-        value: Value in the range's unit.
-        value_range: Range the field spans.
-        bits: Field width.
-        field: Field name for errors.
-
-    Returns:
-        ``(round((value − min)·(2^bits − 1)/span), clamped)``.
-
-    Raises:
-        EncodeError: ``value`` is NaN or infinite.
-    """
-    if not math.isfinite(value):
-        raise EncodeError(field, value, "must be finite")
-    low, high = value_range.minimum, value_range.maximum
-    clamped = False
-    if value < low:
-        value, clamped = low, True
-    elif value > high:
-        value, clamped = high, True
-    full_scale = (1 << bits) - 1
-    return min(round((value - low) * full_scale / (high - low)), full_scale), clamped
-
-
-def uint_to_float(raw: int, value_range: ValueRange, bits: int) -> float:
-    """Return the value of a ``bits``-wide unsigned field spanning ``value_range``.
-
-    ``raw`` must be in ``[0, 2^bits − 1]`` (the decoder masks it out of the frame).
-    """
-    return raw * value_range.span / ((1 << bits) - 1) + value_range.minimum
-
-
 def encode_special(driver_id: int, special: MitSpecial) -> CanFrame:
     """Return the special frame ``FF ×7, special`` addressed to ``driver_id``."""
     return CanFrame(driver_id, _SPECIAL_PREFIX + bytes((special,)))
@@ -352,232 +304,132 @@ def encode_special(driver_id: int, special: MitSpecial) -> CanFrame:
 
 def recognise_special(data: bytes) -> MitSpecial | None:
     """Return the special frame ``data`` is, or None if it is not one."""
-    if len(data) == COMMAND_LENGTH and data[:7] == _SPECIAL_PREFIX and data[7] in _SPECIAL_VALUES:
-        return MitSpecial(data[7])
+    if len(data) == COMMAND_LENGTH and data[:7] == _SPECIAL_PREFIX:
+        return _SPECIAL_BY_CODE.get(data[7])
     return None
 
 
-def _quantise(
-    value: float,
-    value_range: ValueRange,
-    bits: int,
-    field: str,
-    policy: OutOfRange,
-    clamped: list[str],
-) -> int:
-    """:func:`float_to_uint` under ``policy``: a clamp raises or is appended to ``clamped``."""
-    raw, was_clamped = float_to_uint(value, value_range, bits, field=field)
-    if was_clamped:
-        if policy is OutOfRange.RAISE:
-            raise EncodeError(
-                field, value, f"outside [{value_range.minimum}, {value_range.maximum}]"
-            )
-        clamped.append(field)
-    return raw
-
-
-# -- the per-tick path -------------------------------------------------------------------------
-#
-# MitCodec precomputes, per drive, everything that depends on configuration only (_MitPlan):
-# each field's bounds and span, the frame constructors and, for encode_torques, the bits of a
-# pure torque command other than the torque. The arithmetic is float_to_uint's and
-# uint_to_float's (the same operations in the same order), so every frame, value, clamp set and
-# error is the one of the plain functions; tests/drives/test_drives_fast_paths.py checks it
-# against a straightforward reference.
-
-_MakeFrame = Callable[[int, bytes], CanFrame]
-
-_U64: Final = struct.Struct(">Q")
-"""A command or special frame as one big-endian word."""
-_REPLY_6: Final = struct.Struct(">BHHB")
-"""A 6-byte reply: id, p, v[11:0]<<4 | t[11:8], t[7:0]."""
-_REPLY_7: Final = struct.Struct(">BHHBB")
-"""A 7-byte reply: a 6-byte one, temperature."""
-_REPLY_8: Final = struct.Struct(">BHHBBB")
-"""An 8-byte reply: a 7-byte one, error code."""
-_REPLY_LAYOUTS: Final = MappingProxyType({6: _REPLY_6, 7: _REPLY_7, 8: _REPLY_8})
-_SPECIAL_HIGH: Final = (1 << 56) - 1
-"""A command word ``w`` is a special frame iff ``w >> 8`` is this (and the low byte a special)."""
-_SPECIAL_BY_VALUE: Final = MappingProxyType({int(s): s for s in MitSpecial})
-_ERROR_BY_BYTE: Final = tuple({int(e): e for e in MitError}.get(code) for code in range(256))
-"""``MitError(b)`` for every byte value, None where no error code has it."""
-_FAULT: Final = FeedbackFlag.FAULT
-_RAISE: Final = OutOfRange.RAISE
-_isfinite: Final = math.isfinite
-_P_FULL: Final = (1 << POSITION_BITS) - 1
-_V_FULL: Final = (1 << VELOCITY_BITS) - 1
-_KP_FULL: Final = (1 << KP_BITS) - 1
-_KD_FULL: Final = (1 << KD_BITS) - 1
-_T_FULL: Final = (1 << TORQUE_BITS) - 1
-
-
 class _Field:
-    """One wire field for :func:`_quantise_field`: its range, full scale, name, clamp reason."""
+    """One unsigned wire field of one drive, compiled once: ``[low, high]`` ↔ ``[0, 2^bits − 1]``.
+
+    The scaling of the reference ``math_ops.c``, rounding instead of truncating (see the
+    module docstring): ``u = round((x − low)·full/span)``, ``x = u·span/full + low``.
+    """
 
     __slots__ = ("full", "high", "low", "name", "reason", "span")
 
     def __init__(self, value_range: ValueRange, bits: int, name: str) -> None:
+        self.name = name
         self.low = value_range.minimum
         self.high = value_range.maximum
+        self.span = value_range.span
         self.full = (1 << bits) - 1
-        self.span = self.high - self.low
-        self.name = name
         self.reason = f"outside [{self.low}, {self.high}]"
 
+    def encode(self, value: float, policy: OutOfRange, clamped: list[str]) -> int:
+        """Quantise ``value``; a value out of range raises (RAISE) or is clamped and noted.
 
-_TEMPERATURE_FIELD: Final = _Field(_TEMPERATURE_RANGE, 8, "temperature_c")
+        Raises:
+            EncodeError: ``value`` is NaN or infinite, or out of range under RAISE.
+        """
+        if not math.isfinite(value):
+            raise EncodeError(self.name, value, "must be finite")
+        if not self.low <= value <= self.high:
+            if policy is OutOfRange.RAISE:
+                raise EncodeError(self.name, value, self.reason)
+            clamped.append(self.name)
+            value = self.low if value < self.low else self.high
+        return min(round((value - self.low) * self.full / self.span), self.full)
+
+    def decode(self, raw: int) -> float:
+        """Return the value of ``raw`` (in ``[0, full]``), in the range's unit."""
+        return raw * self.span / self.full + self.low
 
 
-def _quantise_field(value: float, spec: _Field, raise_: bool, clamped: list[str]) -> int:
-    """:func:`_quantise` with a precomputed field (identical results and errors)."""
-    low, high, full = spec.low, spec.high, spec.full
-    if not _isfinite(value):
-        raise EncodeError(spec.name, value, "must be finite")
-    if low <= value <= high:
-        raw: int = round((value - low) * full / spec.span)
-        return raw if raw < full else full
-    if raise_:
-        raise EncodeError(spec.name, value, spec.reason)
-    clamped.append(spec.name)
-    raw = round(((low if value < low else high) - low) * full / spec.span)
-    return raw if raw < full else full
+_TEMPERATURE: Final = _Field(ValueRange(0.0, 255.0), 8, "temperature_c")
+"""Byte 6 read as whole °C with no offset (TMotorCANControl, opensourceleg; unverified)."""
 
 
-def _frame_maker(arbitration_id: object) -> _MakeFrame:
-    """The unchecked constructor for an id the validating one accepts, else the validating one."""
-    return _unchecked_frame if _is_plain_standard_id(arbitration_id) else CanFrame
+def float_to_uint(
+    value: float, value_range: ValueRange, bits: int, *, field: str
+) -> tuple[int, bool]:
+    """Quantise ``value`` into a ``bits``-wide unsigned field spanning ``value_range``.
+
+    Returns:
+        ``(round((value − min)·(2^bits − 1)/span), clamped)``: values outside the range are
+        clamped to its bounds first, and ``clamped`` says so.
+
+    Raises:
+        EncodeError: ``value`` is NaN or infinite (``field`` names it).
+    """
+    clamped: list[str] = []
+    raw = _Field(value_range, bits, field).encode(value, OutOfRange.CLAMP, clamped)
+    return raw, bool(clamped)
+
+
+def uint_to_float(raw: int, value_range: ValueRange, bits: int) -> float:
+    """Return the value of a ``bits``-wide unsigned field spanning ``value_range``."""
+    return _Field(value_range, bits, "").decode(raw)
+
+
+_PASSIVE_FIELDS: Final = (
+    "position_rad",
+    "velocity_rad_s",
+    "kp_nm_per_rad",
+    "kd_nm_s_per_rad",
+    "command_torque_nm",
+)
+"""The command ranges, which must all contain the passive command's zero."""
 
 
 class _MitPlan:
-    """What the per-tick path needs about one drive, computed once by :class:`MitCodec`.
-
-    ``torque_word`` is the command word of ``MitCommand(torque_nm=τ)`` without the torque bits,
-    or None where the zero position, velocity or gains would clamp (or raise) or the word could
-    form a special frame: :meth:`MitCodec.encode_torques` then takes the general path.
-    """
+    """One drive's fields, ids and reply layout, compiled once by :class:`MitCodec`."""
 
     __slots__ = (
-        "command_frame",
-        "drive",
         "driver_id",
-        "int_id",
         "joint",
         "kd",
         "kp",
         "position",
-        "reply_frame",
+        "reply_bytes",
         "reply_id",
-        "reply_length",
-        "reply_position",
+        "reply_layout",
         "reply_torque",
-        "reply_velocity",
         "torque",
-        "torque_word",
+        "torque_only_word",
         "velocity",
     )
 
-    def __init__(
-        self, joint: int, drive: MitDrive, reply_id: int | None, policy: OutOfRange
-    ) -> None:
+    def __init__(self, joint: int, drive: MitDrive, reply_id: int | None) -> None:
         r = drive.ranges
         self.joint = joint
-        self.drive = drive
         self.driver_id = drive.driver_id
-        self.int_id = type(drive.driver_id) is int
-        self.command_frame = _frame_maker(drive.driver_id)
         self.position = _Field(r.position_rad, POSITION_BITS, "position_rad")
         self.velocity = _Field(r.velocity_rad_s, VELOCITY_BITS, "velocity_rad_s")
         self.kp = _Field(r.kp_nm_per_rad, KP_BITS, "kp_nm_per_rad")
         self.kd = _Field(r.kd_nm_s_per_rad, KD_BITS, "kd_nm_s_per_rad")
         self.torque = _Field(r.command_torque_nm, TORQUE_BITS, "torque_nm")
-        self.torque_word = self._torque_word(policy)
-        self.reply_length = int(drive.reply_bytes)
-        self.reply_id = drive.driver_id if reply_id is None else reply_id
-        self.reply_frame = _frame_maker(self.reply_id)
-        self.reply_position = self.position
-        self.reply_velocity = self.velocity
         self.reply_torque = _Field(r.reply_torque_nm, TORQUE_BITS, "torque_nm")
-
-    def _torque_word(self, policy: OutOfRange) -> int | None:
-        ranges = self.drive.ranges
-        clamped: list[str] = []
-        try:
-            p = _quantise(0.0, ranges.position_rad, POSITION_BITS, "position_rad", policy, clamped)
-            v = _quantise(
-                0.0, ranges.velocity_rad_s, VELOCITY_BITS, "velocity_rad_s", policy, clamped
-            )
-            kp = _quantise(0.0, ranges.kp_nm_per_rad, KP_BITS, "kp_nm_per_rad", policy, clamped)
-            kd = _quantise(0.0, ranges.kd_nm_s_per_rad, KD_BITS, "kd_nm_s_per_rad", policy, clamped)
-        except EncodeError:
-            return None
-        word = (p << 48) | (v << 36) | (kp << 24) | (kd << 12)
-        if clamped or word >> 12 == (1 << 52) - 1:  # clamps, or a special frame is possible
-            return None
-        return word
-
-
-_MitCommandSlots: Final = slot_twin(MitCommand)
-_MitReplySlots: Final = slot_twin(MitReply)
-_MitRequestSlots: Final = slot_twin(MitRequest)
-
-
-def _mit_command(p: float, v: float, kp: float, kd: float, t: float) -> MitCommand:
-    obj = _MitCommandSlots()
-    obj.position_rad = p
-    obj.velocity_rad_s = v
-    obj.kp_nm_per_rad = kp
-    obj.kd_nm_s_per_rad = kd
-    obj.torque_nm = t
-    obj.__class__ = MitCommand
-    result: MitCommand = obj
-    return result
-
-
-def _mit_reply(
-    driver_id: int,
-    p: float,
-    v: float,
-    t: float,
-    temperature: float | None,
-    error: MitError | None,
-) -> MitReply:
-    obj = _MitReplySlots()
-    obj.driver_id = driver_id
-    obj.position_rad = p
-    obj.velocity_rad_s = v
-    obj.torque_nm = t
-    obj.temperature_c = temperature
-    obj.error = error
-    obj.__class__ = MitReply
-    result: MitReply = obj
-    return result
-
-
-def _mit_request(joint: int, payload: MitCommand | MitSpecial) -> MitRequest:
-    obj = _MitRequestSlots()
-    obj.joint = joint
-    obj.payload = payload
-    obj.__class__ = MitRequest
-    result: MitRequest = obj
-    return result
-
-
-def _reply_values(plan: _MitPlan, fields: tuple[int, ...]) -> tuple[float, float, float]:
-    """Position, velocity and torque of a reply's raw fields (as :func:`uint_to_float`)."""
-    p, v, t = plan.reply_position, plan.reply_velocity, plan.reply_torque
-    return (
-        fields[1] * p.span / _P_FULL + p.low,
-        (fields[2] >> 4) * v.span / _V_FULL + v.low,
-        (((fields[2] & 0xF) << 8) | fields[3]) * t.span / _T_FULL + t.low,
-    )
+        self.reply_bytes = drive.reply_bytes
+        self.reply_layout = _REPLY_LAYOUTS[drive.reply_bytes]
+        self.reply_id = drive.driver_id if reply_id is None else reply_id
+        unused: list[str] = []  # zero is in every range (MitCodec checks it): nothing clamps
+        self.torque_only_word = (
+            self.position.encode(0.0, OutOfRange.RAISE, unused) << 48
+            | self.velocity.encode(0.0, OutOfRange.RAISE, unused) << 36
+            | self.kp.encode(0.0, OutOfRange.RAISE, unused) << 24
+            | self.kd.encode(0.0, OutOfRange.RAISE, unused) << 12
+        )
+        """The command word of ``MitCommand(torque_nm=τ)`` without the torque bits."""
 
 
 class MitCodec:
     """Both directions of the MIT protocol for a set of drives, one per joint.
 
-    Immutable after construction. The daemon uses :meth:`encode_special`,
-    :meth:`encode_command` and :meth:`decode_reply`; the emulator uses :meth:`decode_request`
-    and :meth:`encode_reply`; the :class:`~drives.codec.DriveCodec` methods wrap them.
+    Immutable after construction, which compiles one plan per drive (field scales, ids,
+    reply layout). The daemon uses :meth:`encode_special`, :meth:`encode_command` and
+    :meth:`decode_reply`; the emulator uses :meth:`decode_request` and :meth:`encode_reply`;
+    the :class:`~drives.codec.DriveCodec` methods wrap them.
 
     Args:
         drives: One drive per joint, in joint order.
@@ -590,19 +442,7 @@ class MitCodec:
             ``reply_id`` invalid or equal to a driver id.
     """
 
-    __slots__ = (
-        "_by_id",
-        "_command_ids",
-        "_drive_ids",
-        "_drives",
-        "_feedback_ids",
-        "_out_of_range",
-        "_plans",
-        "_plans_by_id",
-        "_raise",
-        "_reply_id",
-        "_special_frames",
-    )
+    __slots__ = ("_drives", "_feedback_ids", "_plans", "_plans_by_id", "_policy", "_reply_id")
 
     def __init__(
         self,
@@ -613,43 +453,39 @@ class MitCodec:
     ) -> None:
         if not drives:
             raise DriveConfigError("drives", drives, "at least one drive is required")
-        by_id: dict[int, int] = {}
+        plans: dict[int, _MitPlan] = {}
         for joint, drive in enumerate(drives):
-            if not 1 <= drive.driver_id <= MAX_DRIVER_ID:
+            where = f"drives[{joint}]"
+            driver_id = drive.driver_id
+            if isinstance(driver_id, bool) or not isinstance(driver_id, int):
+                raise DriveConfigError(f"{where}.driver_id", driver_id, "must be an integer")
+            if not 1 <= driver_id <= MAX_DRIVER_ID:
                 raise DriveConfigError(
-                    f"drives[{joint}].driver_id",
-                    drive.driver_id,
-                    f"must be in [1, {MAX_DRIVER_ID}]",
+                    f"{where}.driver_id", driver_id, f"must be in [1, {MAX_DRIVER_ID}]"
                 )
-            if drive.driver_id in by_id:
-                raise DriveConfigError(f"drives[{joint}].driver_id", drive.driver_id, "duplicate")
+            if driver_id in plans:
+                raise DriveConfigError(f"{where}.driver_id", driver_id, "duplicate")
             if drive.reply_bytes not in REPLY_LENGTHS:
                 raise DriveConfigError(
-                    f"drives[{joint}].reply_bytes", drive.reply_bytes, "must be 6, 7 or 8"
+                    f"{where}.reply_bytes", drive.reply_bytes, "must be 6, 7 or 8"
                 )
-            by_id[drive.driver_id] = joint
-        if reply_id is not None and (not 0 <= reply_id <= MAX_STANDARD_ID or reply_id in by_id):
+            for name in _PASSIVE_FIELDS:
+                bounds: ValueRange = getattr(drive.ranges, name)
+                if not bounds.minimum <= 0.0 <= bounds.maximum:
+                    reason = "must contain 0 (the passive command, sent while disabled)"
+                    raise DriveConfigError(f"{where}.ranges.{name}", bounds, reason)
+            plans[driver_id] = _MitPlan(joint, drive, reply_id)
+        if reply_id is not None and (not 0 <= reply_id <= MAX_STANDARD_ID or reply_id in plans):
             raise DriveConfigError(
                 "reply_id", reply_id, "must be an 11-bit id that is no driver id, or None"
             )
         self._drives = tuple(drives)
-        self._by_id = by_id
+        self._plans = tuple(plans.values())
+        self._plans_by_id = plans
         self._reply_id = reply_id
-        self._out_of_range = out_of_range
-        self._raise = out_of_range is _RAISE
-        self._drive_ids = tuple(d.driver_id for d in self._drives)
-        self._command_ids = frozenset(self._drive_ids)
-        self._feedback_ids = self._command_ids if reply_id is None else frozenset((reply_id,))
-        self._plans = tuple(
-            _MitPlan(joint, drive, reply_id, out_of_range) for joint, drive in enumerate(drives)
-        )
-        self._plans_by_id = {plan.driver_id: plan for plan in self._plans}
-        self._special_frames = tuple(
-            {s: encode_special(d.driver_id, s) for s in MitSpecial}
-            if _is_plain_standard_id(d.driver_id)
-            else {}
-            for d in self._drives
-        )
+        self._policy = out_of_range
+        ids = frozenset(plans)
+        self._feedback_ids = ids if reply_id is None else frozenset((reply_id,))
 
     # -- configuration ---------------------------------------------------------------------
 
@@ -666,7 +502,7 @@ class MitCodec:
     @property
     def drive_ids(self) -> tuple[int, ...]:
         """Driver id of each joint."""
-        return self._drive_ids
+        return tuple(plan.driver_id for plan in self._plans)
 
     @property
     def reply_id(self) -> int | None:
@@ -681,7 +517,7 @@ class MitCodec:
     @property
     def command_ids(self) -> frozenset[int]:
         """Arbitration ids of commands and special frames: the driver ids."""
-        return self._command_ids
+        return frozenset(self._plans_by_id)
 
     def joint_of(self, driver_id: int) -> int:
         """Return the joint index of ``driver_id``.
@@ -689,15 +525,18 @@ class MitCodec:
         Raises:
             DecodeError: Unknown driver id (field ``"driver_id"``).
         """
-        joint = self._by_id.get(driver_id)
-        if joint is None:
-            raise DecodeError("driver_id", driver_id, f"not one of {sorted(self._by_id)}")
-        return joint
+        return self._plan_of(driver_id, DecodeError).joint
 
-    def _drive(self, joint: int) -> MitDrive:
-        if not 0 <= joint < len(self._drives):
-            raise EncodeError("joint", joint, f"must be in [0, {len(self._drives) - 1}]")
-        return self._drives[joint]
+    def _plan_of(self, driver_id: int, error: type[DecodeError | EncodeError]) -> _MitPlan:
+        plan = self._plans_by_id.get(driver_id)
+        if plan is None:
+            raise error("driver_id", driver_id, f"not one of {sorted(self._plans_by_id)}")
+        return plan
+
+    def _plan(self, joint: int) -> _MitPlan:
+        if not 0 <= joint < len(self._plans):
+            raise EncodeError("joint", joint, f"must be in [0, {len(self._plans) - 1}]")
+        return self._plans[joint]
 
     # -- daemon side -----------------------------------------------------------------------
 
@@ -707,17 +546,10 @@ class MitCodec:
         Raises:
             EncodeError: Unknown joint.
         """
-        driver_id = self._drive(joint).driver_id
-        if type(special) is MitSpecial:
-            frame = self._special_frames[joint].get(special)
-            if frame is not None:
-                return frame
-        return encode_special(driver_id, special)
+        return encode_special(self._plan(joint).driver_id, special)
 
     def encode_command(self, joint: int, command: MitCommand) -> Encoded:
         """Encode an impedance command for ``joint``.
-
-        Real-time: one frame, one small list; no other allocation unless a field is clamped.
 
         Returns:
             The frame and the names of the :class:`MitCommand` fields that were clamped.
@@ -727,75 +559,83 @@ class MitCodec:
                 to a special frame (all fields at their maximum, torque within 3 LSB of it),
                 which the drive would take for enter/exit motor mode or set zero.
         """
-        if not 0 <= joint < len(self._drives):
-            self._drive(joint)  # raises
-        plan = self._plans[joint]
-        raise_ = self._raise
         clamped: list[str] = []
-        word = (
-            (_quantise_field(command.position_rad, plan.position, raise_, clamped) << 48)
-            | (_quantise_field(command.velocity_rad_s, plan.velocity, raise_, clamped) << 36)
-            | (_quantise_field(command.kp_nm_per_rad, plan.kp, raise_, clamped) << 24)
-            | (_quantise_field(command.kd_nm_s_per_rad, plan.kd, raise_, clamped) << 12)
-            | _quantise_field(command.torque_nm, plan.torque, raise_, clamped)
+        frame = self._command_frame(
+            self._plan(joint),
+            command.position_rad,
+            command.velocity_rad_s,
+            command.kp_nm_per_rad,
+            command.kd_nm_s_per_rad,
+            command.torque_nm,
+            clamped,
         )
-        if word >> 8 == _SPECIAL_HIGH:
-            special = _SPECIAL_BY_VALUE.get(word & 0xFF)
-            if special is not None:
-                raise EncodeError(
-                    "command", command, f"encodes to the {special.name} special frame"
-                )
-        frame = plan.command_frame(plan.driver_id, _U64.pack(word))
-        return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+
+    def _command_frame(
+        self,
+        plan: _MitPlan,
+        position_rad: float,
+        velocity_rad_s: float,
+        kp_nm_per_rad: float,
+        kd_nm_s_per_rad: float,
+        torque_nm: float,
+        clamped: list[str],
+    ) -> CanFrame:
+        """The command frame of these fields; the names of clamped fields go to ``clamped``."""
+        policy = self._policy
+        word = (
+            plan.position.encode(position_rad, policy, clamped) << 48
+            | plan.velocity.encode(velocity_rad_s, policy, clamped) << 36
+            | plan.kp.encode(kp_nm_per_rad, policy, clamped) << 24
+            | plan.kd.encode(kd_nm_s_per_rad, policy, clamped) << 12
+            | plan.torque.encode(torque_nm, policy, clamped)
+        )
+        if word >> 8 == _SPECIAL_HIGH and word & 0xFF in _SPECIAL_BY_CODE:
+            command = MitCommand(
+                position_rad, velocity_rad_s, kp_nm_per_rad, kd_nm_s_per_rad, torque_nm
+            )
+            raise _special_error(command, word)
+        return CanFrame(plan.driver_id, _COMMAND.pack(word))
 
     def decode_reply(self, frame: CanFrame) -> MitReply:
         """Decode a drive's reply.
-
-        Real-time: allocates the result only.
 
         Raises:
             DecodeError: Extended id; arbitration id not the reply id; unknown driver id in
                 byte 0; length not the drive's ``reply_bytes``; unknown error code.
         """
         plan, fields = self._reply_fields(frame)
-        length = plan.reply_length
-        position, velocity, torque = _reply_values(plan, fields)
-        return _mit_reply(
-            fields[0],
-            position,
-            velocity,
-            torque,
-            None if length < 7 else float(fields[4]),
-            None if length < 8 else _ERROR_BY_BYTE[fields[5]],
+        position, velocity, torque = _reply_motion(plan, fields)
+        length = len(fields)
+        return MitReply(
+            driver_id=plan.driver_id,
+            position_rad=position,
+            velocity_rad_s=velocity,
+            torque_nm=torque,
+            temperature_c=float(fields[4]) if length > 4 else None,
+            error=_ERROR_BY_CODE[fields[5]] if length > 5 else None,
         )
 
     def _reply_fields(self, frame: CanFrame) -> tuple[_MitPlan, tuple[int, ...]]:
-        """Check a reply as :meth:`decode_reply` does; return its drive's plan and raw fields."""
+        """Check a reply; return its drive's plan and its raw fields (id, p, v|t, t, …)."""
         data = frame.data
         if frame.is_extended_id:
             raise DecodeError("is_extended_id", True, "MIT replies use 11-bit ids")
         if not data:
             raise DecodeError("length", 0, "empty reply")
         driver_id = data[0]
-        if self._reply_id is None:
-            if frame.arbitration_id != driver_id:
-                raise DecodeError(
-                    "arbitration_id", frame.arbitration_id, f"reply of driver {driver_id}"
-                )
-        elif frame.arbitration_id != self._reply_id:
-            raise DecodeError("arbitration_id", frame.arbitration_id, f"not {self._reply_id}")
+        expected_id = driver_id if self._reply_id is None else self._reply_id
+        if frame.arbitration_id != expected_id:
+            reason = f"not {self._reply_id}" if self._reply_id is not None else "not byte 0"
+            raise DecodeError("arbitration_id", frame.arbitration_id, reason)
         plan = self._plans_by_id.get(driver_id)
-        if plan is None:  # as joint_of
-            raise DecodeError("driver_id", driver_id, f"not one of {sorted(self._by_id)}")
-        length = plan.reply_length
-        if len(data) != length:
-            raise DecodeError(
-                "length",
-                len(data),
-                f"driver {driver_id} sends {plan.drive.reply_bytes}-byte replies",
-            )
-        fields: tuple[int, ...] = _REPLY_LAYOUTS[length].unpack(data)
-        if length == 8 and _ERROR_BY_BYTE[fields[5]] is None:
+        if plan is None:
+            raise DecodeError("driver_id", driver_id, f"not one of {sorted(self._plans_by_id)}")
+        if len(data) != plan.reply_layout.size:
+            reason = f"driver {driver_id} sends {plan.reply_bytes}-byte replies"
+            raise DecodeError("length", len(data), reason)
+        fields: tuple[int, ...] = plan.reply_layout.unpack(data)
+        if len(fields) > 5 and fields[5] not in _ERROR_BY_CODE:
             raise DecodeError("error", fields[5], "unknown MIT error code")
         return plan, fields
 
@@ -811,26 +651,21 @@ class MitCodec:
             raise DecodeError("is_extended_id", True, "MIT commands use 11-bit ids")
         plan = self._plans_by_id.get(frame.arbitration_id)
         if plan is None:
-            raise DecodeError(
-                "arbitration_id", frame.arbitration_id, f"not one of {sorted(self._by_id)}"
-            )
-        data = frame.data
-        if len(data) != COMMAND_LENGTH:
-            raise DecodeError("length", len(data), "MIT commands are 8 bytes")
-        (word,) = _U64.unpack(data)
-        if word >> 8 == _SPECIAL_HIGH:
-            special = _SPECIAL_BY_VALUE.get(word & 0xFF)
-            if special is not None:
-                return _mit_request(plan.joint, special)
-        p, v, kp, kd, t = plan.position, plan.velocity, plan.kp, plan.kd, plan.torque
-        command = _mit_command(
-            (word >> 48) * p.span / _P_FULL + p.low,
-            ((word >> 36) & _V_FULL) * v.span / _V_FULL + v.low,
-            ((word >> 24) & _KP_FULL) * kp.span / _KP_FULL + kp.low,
-            ((word >> 12) & _KD_FULL) * kd.span / _KD_FULL + kd.low,
-            (word & _T_FULL) * t.span / _T_FULL + t.low,
+            ids = sorted(self._plans_by_id)
+            raise DecodeError("arbitration_id", frame.arbitration_id, f"not one of {ids}")
+        if len(frame.data) != COMMAND_LENGTH:
+            raise DecodeError("length", len(frame.data), "MIT commands are 8 bytes")
+        (word,) = _COMMAND.unpack(frame.data)
+        if word >> 8 == _SPECIAL_HIGH and word & 0xFF in _SPECIAL_BY_CODE:
+            return MitRequest(plan.joint, _SPECIAL_BY_CODE[word & 0xFF])
+        command = MitCommand(
+            position_rad=plan.position.decode(word >> 48),
+            velocity_rad_s=plan.velocity.decode((word >> 36) & 0xFFF),
+            kp_nm_per_rad=plan.kp.decode((word >> 24) & 0xFFF),
+            kd_nm_s_per_rad=plan.kd.decode((word >> 12) & 0xFFF),
+            torque_nm=plan.torque.decode(word & 0xFFF),
         )
-        return _mit_request(plan.joint, command)
+        return MitRequest(plan.joint, command)
 
     def encode_reply(self, reply: MitReply) -> Encoded:
         """Encode a drive's reply in the length its firmware sends.
@@ -846,179 +681,78 @@ class MitCodec:
                 error the reply length needs is None; a non-zero error a 6/7-byte reply
                 cannot carry.
         """
-        plan = self._plans_by_id.get(reply.driver_id)
-        if plan is None:
-            raise EncodeError("driver_id", reply.driver_id, f"not one of {sorted(self._by_id)}")
-        raise_ = self._raise
+        plan = self._plan_of(reply.driver_id, EncodeError)
+        policy = self._policy
         clamped: list[str] = []
-        fp, fv, ft = plan.reply_position, plan.reply_velocity, plan.reply_torque
-        x, y, z = reply.position_rad, reply.velocity_rad_s, reply.torque_nm
-        if (
-            _isfinite(x)
-            and fp.low <= x <= fp.high
-            and _isfinite(y)
-            and fv.low <= y <= fv.high
-            and _isfinite(z)
-            and ft.low <= z <= ft.high
-        ):  # all in range: _quantise_field's arithmetic, inline
-            p: int = round((x - fp.low) * _P_FULL / fp.span)
-            v: int = round((y - fv.low) * _V_FULL / fv.span)
-            t: int = round((z - ft.low) * _T_FULL / ft.span)
-            p = p if p < _P_FULL else _P_FULL
-            v = v if v < _V_FULL else _V_FULL
-            t = t if t < _T_FULL else _T_FULL
-        else:
-            p = _quantise_field(x, fp, raise_, clamped)
-            v = _quantise_field(y, fv, raise_, clamped)
-            t = _quantise_field(z, ft, raise_, clamped)
-        length = plan.reply_length
-        temperature_byte = 0
-        if length >= 7:
-            temperature = reply.temperature_c
-            if temperature is None:
-                raise EncodeError(
-                    "temperature_c", None, "7- and 8-byte replies carry a temperature"
-                )
-            if _isfinite(temperature) and 0.0 <= temperature <= _TEMPERATURE_BYTE_MAX:
-                raw: int = round((temperature - 0.0) * _TEMPERATURE_BYTE_MAX / 255.0)
-                temperature_byte = raw if raw < _TEMPERATURE_BYTE_MAX else _TEMPERATURE_BYTE_MAX
-            else:
-                temperature_byte = _quantise_field(temperature, _TEMPERATURE_FIELD, raise_, clamped)
-        error = reply.error
-        if length == 8:
-            if error is None:
+        p = plan.position.encode(reply.position_rad, policy, clamped)
+        v = plan.velocity.encode(reply.velocity_rad_s, policy, clamped)
+        t = plan.reply_torque.encode(reply.torque_nm, policy, clamped)
+        fields = [plan.driver_id, p, v << 4 | t >> 8, t & 0xFF]
+        if plan.reply_bytes >= 7:
+            if reply.temperature_c is None:
+                raise EncodeError("temperature_c", None, "7- and 8-byte replies carry one")
+            fields.append(_TEMPERATURE.encode(reply.temperature_c, policy, clamped))
+        if plan.reply_bytes == 8:
+            if reply.error is None:
                 raise EncodeError("error", None, "8-byte replies carry an error code")
-            if type(error) is not MitError:
-                try:
-                    error = MitError(error)
-                except ValueError:
-                    raise EncodeError("error", reply.error, "not an MIT error code") from None
-        elif error not in (None, MitError.NONE):
-            raise EncodeError("error", error, f"{plan.drive.reply_bytes}-byte replies have none")
-        vt = (v << 4) | (t >> 8)
-        if not plan.int_id:  # the reference's bytes(list), for its TypeError on a non-int id
-            payload: list[Any] = [plan.driver_id, p >> 8, p & 0xFF, vt >> 8, vt & 0xFF, t & 0xFF]
-            if length >= 7:
-                payload.append(temperature_byte)
-            if length == 8:
-                payload.append(error)
-            data = bytes(payload)
-        elif length == 8:
-            data = _REPLY_8.pack(plan.driver_id, p, vt, t & 0xFF, temperature_byte, error)
-        elif length == 7:
-            data = _REPLY_7.pack(plan.driver_id, p, vt, t & 0xFF, temperature_byte)
-        else:
-            data = _REPLY_6.pack(plan.driver_id, p, vt, t & 0xFF)
-        frame = plan.reply_frame(plan.reply_id, data)
-        return _encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+            if reply.error not in _ERROR_BY_CODE:
+                raise EncodeError("error", reply.error, "not an MIT error code")
+            fields.append(reply.error)
+        elif reply.error not in (None, MitError.NONE):
+            raise EncodeError("error", reply.error, f"{plan.reply_bytes}-byte replies have none")
+        frame = CanFrame(plan.reply_id, plan.reply_layout.pack(*fields))
+        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     # -- DriveCodec ------------------------------------------------------------------------
 
     def encode_torques(self, torques_nm: Sequence[float]) -> EncodedBatch:
         """Encode one pure torque command (Kp = Kd = 0) per joint, in joint order.
 
+        Real-time: one frame per joint, one clamp list, the result.
+
         Raises:
             EncodeError: Not one torque per joint; NaN/Inf; out of range under RAISE.
         """
-        plans = self._plans
-        count = len(plans)
-        if len(torques_nm) != count:
-            raise EncodeError("torques_nm", len(torques_nm), f"expected {len(self._drives)}")
-        frames: list[CanFrame] = []
-        clamps: list[tuple[int, str]] | None = None
-        for joint, torque in enumerate(torques_nm):
-            plan = plans[joint] if joint < count else None
-            word = None if plan is None else plan.torque_word
-            if plan is None or word is None:  # the general path
-                encoded = self.encode_command(joint, MitCommand(torque_nm=torque))
-                frames.append(encoded.frame)
-                if encoded.clamped:
-                    clamps = [] if clamps is None else clamps
-                    clamps.extend((joint, name) for name in encoded.clamped)
-                continue
-            f = plan.torque  # _quantise_field, inline
-            if not _isfinite(torque):
-                raise EncodeError("torque_nm", torque, "must be finite")
-            if f.low <= torque <= f.high:
-                raw: int = round((torque - f.low) * _T_FULL / f.span)
-            else:
-                if self._raise:
-                    raise EncodeError("torque_nm", torque, f.reason)
-                clamps = [] if clamps is None else clamps
-                clamps.append((joint, "torque_nm"))
-                raw = round(((f.low if torque < f.low else f.high) - f.low) * _T_FULL / f.span)
-            word |= raw if raw < _T_FULL else _T_FULL
-            frames.append(plan.command_frame(plan.driver_id, _U64.pack(word)))
-        return _encoded_batch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
+        if len(torques_nm) != len(self._plans):
+            raise EncodeError("torques_nm", len(torques_nm), f"expected {len(self._plans)}")
+        frames = []
+        clamps: list[tuple[int, str]] = []
+        for plan, torque_nm in zip(self._plans, torques_nm, strict=True):
+            clamped: list[str] = []
+            word = plan.torque_only_word | plan.torque.encode(torque_nm, self._policy, clamped)
+            if word >> 8 == _SPECIAL_HIGH and word & 0xFF in _SPECIAL_BY_CODE:
+                raise _special_error(MitCommand(torque_nm=torque_nm), word)
+            frames.append(CanFrame(plan.driver_id, _COMMAND.pack(word)))
+            if clamped:
+                clamps.append((plan.joint, "torque_nm"))
+        return EncodedBatch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
 
     def decode_feedback(self, frame: CanFrame) -> FeedbackPart:
-        """Decode a reply; reports FAULT (error ≠ 0) only for 8-byte replies."""
-        plan, fields = self._reply_fields(frame)
-        position, velocity, torque = _reply_values(plan, fields)
-        length = plan.reply_length
-        if length < 8:
-            temperature = None if length < 7 else float(fields[4])
-            return _feedback_part(
-                plan.joint, position, velocity, torque, temperature, None, NO_FLAGS, NO_FLAGS
-            )
-        code = fields[5]
-        flags = _FAULT if code else NO_FLAGS
-        return _feedback_part(
-            plan.joint, position, velocity, torque, float(fields[4]), code, flags, _FAULT
-        )
+        """Decode a reply; reports FAULT (error ≠ 0) only for 8-byte replies.
 
-    def _collect_feedback(
-        self, frames: Iterable[CanFrame], previous: Sequence[JointFeedback]
-    ) -> FeedbackBatch:
-        """:func:`~drives.codec.collect_feedback` fused for MIT replies (registered below).
-
-        Every reply carries position, velocity and torque, and a drive's replies all have its
-        one length, hence the same fields: the last valid reply of a joint sets everything
-        the merge would take from its replies, so only that one is converted.
+        Real-time: one unpack, the result.
         """
-        last: list[tuple[_MitPlan, tuple[int, ...]] | None] = [None] * len(self._drives)
-        errors: list[DecodeError] | None = None
-        for frame in frames:
-            try:
-                plan, fields = self._reply_fields(frame)
-            except DecodeError as exc:
-                if errors is None:
-                    errors = []
-                errors.append(exc)
-                continue
-            last[plan.joint] = (plan, fields)
-        joints: list[JointFeedback] = []
-        for before, entry in zip(previous, last, strict=False):
-            flags = int(before.flags)
-            if entry is None:
-                joints.append(
-                    _joint_feedback(
-                        before.position_rad,
-                        before.velocity_rad_s,
-                        before.torque_nm,
-                        _flag(flags),
-                        before.fault_code,
-                        before.temperature_c,
-                        False,
-                    )
-                )
-                continue
-            plan, fields = entry
-            length = plan.reply_length
-            if length == 8:
-                fault_code = fields[5]
-                flags = (flags & ~_FAULT_BIT) | (_FAULT_BIT if fault_code else 0)
-                temperature: float | None = float(fields[4])
-            else:
-                fault_code = before.fault_code
-                temperature = before.temperature_c if length == 6 else float(fields[4])
-            position, velocity, torque = _reply_values(plan, fields)
-            joints.append(
-                _joint_feedback(
-                    position, velocity, torque, _flag(flags), fault_code, temperature, True
-                )
+        plan, fields = self._reply_fields(frame)
+        position, velocity, torque = _reply_motion(plan, fields)
+        length = len(fields)
+        if length <= 5:
+            return FeedbackPart(
+                plan.joint,
+                position_rad=position,
+                velocity_rad_s=velocity,
+                torque_nm=torque,
+                temperature_c=float(fields[4]) if length > 4 else None,
             )
-        return _feedback_batch(tuple(joints), () if errors is None else tuple(errors))
+        return FeedbackPart(
+            plan.joint,
+            position_rad=position,
+            velocity_rad_s=velocity,
+            torque_nm=torque,
+            temperature_c=float(fields[4]),
+            fault_code=fields[5],
+            flags=_FAULT if fields[5] else NO_FLAGS,
+            flags_known=_FAULT,
+        )
 
     def encode_feedback(self, joint: int, feedback: JointFeedback) -> EncodedBatch:
         """Encode ``feedback`` as ``joint``'s reply.
@@ -1029,34 +763,26 @@ class MitCodec:
         Raises:
             EncodeError: As :meth:`encode_reply`, or flags/fault code the reply cannot carry.
         """
-        drive = self._drive(joint)
-        flags = int(feedback.flags)  # plain int arithmetic: IntFlag operators are slow
-        if flags & ~_FAULT_BIT:
+        plan = self._plan(joint)
+        flags = int(feedback.flags)
+        if flags & ~_FAULT:
             raise EncodeError("flags", feedback.flags, "MIT replies carry only FAULT")
-        if bool(flags & _FAULT_BIT) != (feedback.fault_code != 0):
+        if bool(flags & _FAULT) != (feedback.fault_code != 0):
             raise EncodeError("flags", feedback.flags, "FAULT must be set iff fault_code != 0")
-        code = feedback.fault_code
-        known = _ERROR_BY_BYTE[code] if type(code) is int and 0 <= code <= 0xFF else None
-        if known is not None:
-            error = known
-        else:  # the enum call, for its exact result or error on any other value
-            try:
-                error = MitError(code)
-            except ValueError:
-                raise EncodeError("fault_code", code, "not an MIT error code") from None
-        reply = _mit_reply(
-            drive.driver_id,
-            feedback.position_rad,
-            feedback.velocity_rad_s,
-            feedback.torque_nm,
-            feedback.temperature_c,
-            error if drive.reply_bytes == 8 or error else None,
+        error = _ERROR_BY_CODE.get(feedback.fault_code)
+        if error is None:
+            raise EncodeError("fault_code", feedback.fault_code, "not an MIT error code")
+        reply = MitReply(
+            driver_id=plan.driver_id,
+            position_rad=feedback.position_rad,
+            velocity_rad_s=feedback.velocity_rad_s,
+            torque_nm=feedback.torque_nm,
+            temperature_c=feedback.temperature_c,
+            error=error if plan.reply_bytes == 8 or error else None,
         )
         encoded = self.encode_reply(reply)
-        if not encoded.clamped:
-            return _encoded_batch((encoded.frame,), NO_JOINT_CLAMPS)
         clamps = frozenset((joint, name) for name in encoded.clamped)
-        return _encoded_batch((encoded.frame,), clamps)
+        return EncodedBatch((encoded.frame,), clamps or NO_JOINT_CLAMPS)
 
     def decode_command(self, frame: CanFrame) -> JointCommand | None:
         """Decode a command frame; special frames return None (see :meth:`decode_request`)."""
@@ -1064,17 +790,29 @@ class MitCodec:
         command = request.payload
         if isinstance(command, MitSpecial):
             return None
-        return _joint_command(
-            request.joint,
-            command.torque_nm,
-            command.position_rad,
-            command.velocity_rad_s,
-            command.kp_nm_per_rad,
-            command.kd_nm_s_per_rad,
+        return JointCommand(
+            joint=request.joint,
+            torque_nm=command.torque_nm,
+            position_rad=command.position_rad,
+            velocity_rad_s=command.velocity_rad_s,
+            kp_nm_per_rad=command.kp_nm_per_rad,
+            kd_nm_s_per_rad=command.kd_nm_s_per_rad,
         )
 
 
-_FUSED_COLLECT[MitCodec] = MitCodec._collect_feedback
+def _special_error(command: MitCommand, word: int) -> EncodeError:
+    """The error for a command whose word is a special frame's."""
+    special = _SPECIAL_BY_CODE[word & 0xFF]
+    return EncodeError("command", command, f"encodes to the {special.name} special frame")
+
+
+def _reply_motion(plan: _MitPlan, fields: tuple[int, ...]) -> tuple[float, float, float]:
+    """Position, velocity and torque of a reply's raw fields ``(id, p, v << 4 | t >> 8, t)``."""
+    return (
+        plan.position.decode(fields[1]),
+        plan.velocity.decode(fields[2] >> 4),
+        plan.reply_torque.decode((fields[2] & 0xF) << 8 | fields[3]),
+    )
 
 
 # -- plain-dict configuration ----------------------------------------------------------------

@@ -41,19 +41,17 @@ REPO = Path(__file__).resolve().parent.parent
 MIN_CALLS = 20_000
 WARMUP = 2_000
 
-MIT_RANGES = {
-    "position_rad": [-12.5, 12.5],
-    "velocity_rad_s": [-50.0, 50.0],
-    "torque_nm": [-18.0, 18.0],
-    "kp_nm_per_rad": [0.0, 500.0],
-    "kd_nm_s_per_rad": [0.0, 5.0],
-}
-CIA402_SCALING = {
-    "rated_torque_nm": 1.0,
-    "counts_per_rev": 4096,
-    "gear_ratio": 50.0,
-    "max_torque_permille": 1000,
-}
+MIT_RANGES = mit.MitRanges(
+    position_rad=mit.ValueRange(-12.5, 12.5),
+    velocity_rad_s=mit.ValueRange(-50.0, 50.0),
+    kp_nm_per_rad=mit.ValueRange(0.0, 500.0),
+    kd_nm_s_per_rad=mit.ValueRange(0.0, 5.0),
+    command_torque_nm=mit.ValueRange(-18.0, 18.0),
+    reply_torque_nm=mit.ValueRange(-18.0, 18.0),
+)
+CIA402_SCALING = cia402.Cia402Scaling(
+    rated_torque_nm=1.0, counts_per_rev=4096, gear_ratio=50.0, max_torque_permille=1000
+)
 TARGETS_US = {
     "mit encode_torques (2 joints)": 12.0,
     "mit collect_feedback (2 replies)": 15.0,
@@ -70,16 +68,9 @@ def _out(text: str) -> None:
 
 def _operations() -> list[tuple[str, Callable[[], object]]]:
     """Build the codecs and the ``(name, zero-argument call)`` pairs to time."""
-    mit_codec = mit.codec_from_dict(
-        {"drives": [{"driver_id": 1, "ranges": MIT_RANGES}, {"driver_id": 2, "ranges": MIT_RANGES}]}
-    )
-    cia_codec = cia402.codec_from_dict(
-        {
-            "drives": [
-                {"node_id": 1, "scaling": CIA402_SCALING},
-                {"node_id": 2, "scaling": dict(CIA402_SCALING)},
-            ]
-        }
+    mit_codec = mit.MitCodec([mit.MitDrive(1, MIT_RANGES), mit.MitDrive(2, MIT_RANGES)])
+    cia_codec = cia402.Cia402Codec(
+        [cia402.Cia402Drive(1, CIA402_SCALING), cia402.Cia402Drive(2, CIA402_SCALING)]
     )
     start = (JointFeedback(), JointFeedback())
     reply = mit.MitReply(1, 0.5, -1.25, 2.0, temperature_c=31.0, error=mit.MitError.NONE)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any
 
 import pytest
@@ -14,22 +15,15 @@ from drives.cia402 import (
     Cia402Codec,
     Cia402Drive,
     Cia402Scaling,
-    Rpdo1,
-    Tpdo1,
-    Tpdo2,
     cia402_presets_from_dict,
     codec_from_dict,
-    decode_rpdo1,
-    decode_tpdo1,
-    decode_tpdo2,
-    encode_rpdo1,
-    encode_tpdo1,
-    encode_tpdo2,
 )
 from drives.cia402_state import Cia402State
 from drives.codec import FeedbackFlag, JointFeedback, OutOfRange
 from drives.errors import DecodeError, DriveConfigError, EncodeError
 from drives.frame import CanFrame
+
+F = FeedbackFlag
 
 NO_DEADLINE = settings(deadline=None)
 """Examples take microseconds; a deadline would only make a loaded CI host flaky."""
@@ -37,84 +31,6 @@ NO_DEADLINE = settings(deadline=None)
 
 def frame(arbitration_id: int, data: str) -> CanFrame:
     return CanFrame(arbitration_id, bytes.fromhex(data))
-
-
-# Raw PDOs, little-endian. RPDO1 <Hh, TPDO1 <Hh, TPDO2 <ii.
-RPDO1_VECTORS = [
-    # controlword 0x000F → 0F 00; 100 ‰ → 64 00.
-    (Rpdo1(1, 0x000F, 100), frame(0x201, "0F 00 64 00")),
-    # −100 ‰ = 0xFF9C → 9C FF.
-    (Rpdo1(1, 0x000F, -100), frame(0x201, "0F 00 9C FF")),
-    # fault reset 0x0080, i16 extremes.
-    (Rpdo1(2, 0x0080, -32768), frame(0x202, "80 00 00 80")),
-    (Rpdo1(127, 0xFFFF, 32767), frame(0x27F, "FF FF FF 7F")),
-]
-TPDO1_VECTORS = [
-    # statusword 0x0237 (operation enabled, voltage enabled, remote) → 37 02; −250 = 0xFF06.
-    (Tpdo1(1, 0x0237, -250), frame(0x181, "37 02 06 FF")),
-    (Tpdo1(3, 0x0008, 0), frame(0x183, "08 00 00 00")),
-]
-TPDO2_VECTORS = [
-    # 4096 = 0x00001000 → 00 10 00 00; −2048 = 0xFFFFF800 → 00 F8 FF FF.
-    (Tpdo2(1, 4096, -2048), frame(0x281, "00 10 00 00 00 F8 FF FF")),
-    (Tpdo2(2, -(2**31), 2**31 - 1), frame(0x282, "00 00 00 80 FF FF FF 7F")),
-]
-
-
-@pytest.mark.parametrize(("pdo", "expected"), RPDO1_VECTORS)
-def test_rpdo1_golden(pdo: Rpdo1, expected: CanFrame) -> None:
-    assert encode_rpdo1(pdo.node_id, pdo.controlword, pdo.target_torque_permille) == expected
-    assert decode_rpdo1(expected) == pdo
-
-
-@pytest.mark.parametrize(("pdo", "expected"), TPDO1_VECTORS)
-def test_tpdo1_golden(pdo: Tpdo1, expected: CanFrame) -> None:
-    assert encode_tpdo1(pdo.node_id, pdo.statusword, pdo.torque_actual_permille) == expected
-    assert decode_tpdo1(expected) == pdo
-
-
-@pytest.mark.parametrize(("pdo", "expected"), TPDO2_VECTORS)
-def test_tpdo2_golden(pdo: Tpdo2, expected: CanFrame) -> None:
-    assert encode_tpdo2(pdo.node_id, pdo.position_counts, pdo.velocity_counts_s) == expected
-    assert decode_tpdo2(expected) == pdo
-
-
-@pytest.mark.parametrize(
-    ("decoder", "bad", "field"),
-    [
-        (decode_rpdo1, frame(0x201, "0F 00 64"), "length"),
-        (decode_rpdo1, frame(0x201, "0F 00 64 00 00"), "length"),
-        (decode_rpdo1, frame(0x181, "0F 00 64 00"), "arbitration_id"),
-        (decode_tpdo1, frame(0x181, ""), "length"),
-        (decode_tpdo1, frame(0x201, "37 02 06 FF"), "arbitration_id"),
-        (decode_tpdo2, frame(0x281, "00 10 00 00"), "length"),
-        (decode_tpdo2, frame(0x280, "00 10 00 00 00 F8 FF FF"), "arbitration_id"),
-        (decode_tpdo2, CanFrame(0x281, bytes(8), is_extended_id=True), "arbitration_id"),
-    ],
-)
-def test_raw_pdo_malformed(decoder: Any, bad: CanFrame, field: str) -> None:
-    with pytest.raises(DecodeError) as info:
-        decoder(bad)
-    assert info.value.field == field
-
-
-@pytest.mark.parametrize(
-    ("call", "field"),
-    [
-        (lambda: encode_rpdo1(1, 0x10000, 0), "controlword"),
-        (lambda: encode_rpdo1(1, 0, 32768), "target_torque_permille"),
-        (lambda: encode_rpdo1(0, 0, 0), "node_id"),
-        (lambda: encode_tpdo1(1, -1, 0), "statusword"),
-        (lambda: encode_tpdo1(1, 0, -32769), "torque_actual_permille"),
-        (lambda: encode_tpdo2(1, 2**31, 0), "position_counts"),
-        (lambda: encode_tpdo2(128, 0, 0), "node_id"),
-        (lambda: encode_tpdo2(1, 0, -(2**31) - 1), "velocity_counts_s"),
-    ],
-)
-def test_raw_pdo_encode_rejects(call: Any, field: str) -> None:
-    with pytest.raises(EncodeError) as info:
-        call()
-    assert info.value.field == field
 
 
 # Scaling: rated 0.5 N·m, 4096 counts/rev, 10:1 gear, max 2000 ‰.
@@ -129,13 +45,19 @@ def codec(**kwargs: Any) -> Cia402Codec:
     return Cia402Codec([Cia402Drive(1, SCALING), Cia402Drive(2, RPM_SCALING)], **kwargs)
 
 
-# (joint, controlword, torque N·m, frame): joint 0: 1.0 N·m / 5 mN·m = 200 ‰ = C8 00;
-# −2.5 N·m → −500 = 0xFE0C; joint 1 (rated 2 N·m, gear 1): 1 N·m → 500 ‰ = F4 01.
+# Golden frames, little-endian: RPDO1 <Hh (controlword, target torque ‰), TPDO1 <Hh
+# (statusword, torque actual ‰), TPDO2 <ii (position counts, velocity units).
+# (joint, controlword, torque N·m, frame): joint 0: 1 ‰ = 5 mN·m, so 1.0 N·m = 200 ‰ = C8 00,
+# −2.5 N·m → −500 = 0xFE0C, −10 N·m = −2000 ‰ (its limit) = 0xF830; joint 1 (rated 2 N·m, gear
+# 1: 1 ‰ = 2 mN·m): 1 N·m → 500 ‰ = F4 01, ±32767 ‰ = ±65.534 N·m = FF 7F / 01 80.
 SCALED_RPDO1 = [
     (0, 0x000F, 1.0, frame(0x201, "0F 00 C8 00")),
     (0, 0x000F, -2.5, frame(0x201, "0F 00 0C FE")),
     (0, 0x0006, 0.0, frame(0x201, "06 00 00 00")),
+    (0, 0x0080, -10.0, frame(0x201, "80 00 30 F8")),
     (1, 0x000F, 1.0, frame(0x202, "0F 00 F4 01")),
+    (1, 0xFFFF, 32767 * 0.002, frame(0x202, "FF FF FF 7F")),
+    (1, 0x0000, -32767 * 0.002, frame(0x202, "00 00 01 80")),
 ]
 
 
@@ -147,6 +69,78 @@ def test_scaled_rpdo1(joint: int, word: int, torque: float, expected: CanFrame) 
     setpoint = codec().decode_rpdo1(expected)
     assert (setpoint.joint, setpoint.controlword) == (joint, word)
     assert setpoint.torque_nm == pytest.approx(torque)
+
+
+# (frame, statusword, state, torque N·m, flags): 0x0237 = operation enabled + voltage enabled +
+# remote; −250 ‰ = 0xFF06 → −1.25 N·m; 0x0208 fault; 0x02B7 warning (bit 7); joint 1: 2 mN·m/‰.
+TPDO1_VECTORS = [
+    (frame(0x181, "37 02 06 FF"), 0x0237, Cia402State.OPERATION_ENABLED, -1.25, F(0)),
+    (frame(0x181, "B7 02 00 00"), 0x02B7, Cia402State.OPERATION_ENABLED, 0.0, F.WARNING),
+    (
+        frame(0x182, "08 02 E8 03"),
+        0x0208,
+        Cia402State.FAULT,
+        2.0,
+        F.FAULT | F.NOT_ENABLED,
+    ),
+    (frame(0x181, "40 02 00 80"), 0x0240, Cia402State.SWITCH_ON_DISABLED, -163.84, F.NOT_ENABLED),
+]
+
+
+@pytest.mark.parametrize(("incoming", "word", "state", "torque", "flags"), TPDO1_VECTORS)
+def test_tpdo1_golden(
+    incoming: CanFrame, word: int, state: Cia402State, torque: float, flags: FeedbackFlag
+) -> None:
+    status = codec().decode_tpdo1(incoming)
+    joint = incoming.arbitration_id - 0x181
+    assert (status.joint, status.statusword, status.state, status.flags) == (
+        joint,
+        word,
+        state,
+        flags,
+    )
+    assert status.torque_nm == pytest.approx(torque)
+    assert status.part == codec().decode_feedback(incoming)
+    assert codec().encode_tpdo1(joint, word, torque).frame == incoming
+
+
+@pytest.mark.parametrize(
+    ("decoder", "bad", "field"),
+    [
+        ("decode_rpdo1", frame(0x201, "0F 00 64"), "length"),
+        ("decode_rpdo1", frame(0x201, "0F 00 64 00 00"), "length"),
+        ("decode_rpdo1", frame(0x181, "0F 00 64 00"), "arbitration_id"),
+        ("decode_rpdo1", frame(0x203, "0F 00 64 00"), "node_id"),
+        ("decode_tpdo1", frame(0x181, ""), "length"),
+        ("decode_tpdo1", frame(0x201, "37 02 06 FF"), "arbitration_id"),
+        ("decode_tpdo1", frame(0x181, "01 00 00 00"), "statusword"),
+        ("decode_tpdo2", frame(0x281, "00 10 00 00"), "length"),
+        ("decode_tpdo2", frame(0x280, "00 10 00 00 00 F8 FF FF"), "arbitration_id"),
+        ("decode_tpdo2", CanFrame(0x281, bytes(8), is_extended_id=True), "arbitration_id"),
+    ],
+)
+def test_pdo_malformed(decoder: str, bad: CanFrame, field: str) -> None:
+    with pytest.raises(DecodeError) as info:
+        getattr(codec(), decoder)(bad)
+    assert info.value.field == field
+
+
+@pytest.mark.parametrize(
+    ("call", "field"),
+    [
+        (lambda c: c.encode_rpdo1(0, 0x10000, 0.0), "controlword"),
+        (lambda c: c.encode_rpdo1(0, -1, 0.0), "controlword"),
+        (lambda c: c.encode_torques([0.0, 0.0], [0x000F, 0x10000]), "controlword"),
+        (lambda c: c.encode_tpdo1(0, -1, 0.0), "statusword"),
+        (lambda c: c.encode_tpdo1(0, 0x10000, 0.0), "statusword"),
+        (lambda c: c.encode_tpdo1(2, 0, 0.0), "joint"),
+        (lambda c: c.encode_tpdo2(-1, 0.0, 0.0), "joint"),
+    ],
+)
+def test_pdo_encode_rejects(call: Any, field: str) -> None:
+    with pytest.raises(EncodeError) as info:
+        call(codec())
+    assert info.value.field == field
 
 
 def test_scaled_tpdos() -> None:
@@ -469,15 +463,14 @@ def test_scaling_round_trip_within_half_a_step(
 @example(bytes.fromhex("FF FF 01 80"), bytes.fromhex("00 00 00 80 FF FF FF 7F"))
 def test_pdo_bytes_round_trip_exactly(short: bytes, long: bytes) -> None:
     c = codec()
-    rpdo = CanFrame(0x202, short)  # joint 1: max torque 32767 ‰
+    word, permille = struct.unpack("<Hh", short)
     # −32768 ‰ is the one i16 value beyond the symmetric ±32767 limit: it is clamped.
-    assume(decode_rpdo1(rpdo).target_torque_permille != -32768)
+    assume(permille != -32768)
+    rpdo = CanFrame(0x202, short)  # joint 1: max torque 32767 ‰
     setpoint = c.decode_rpdo1(rpdo)
     assert c.encode_rpdo1(1, setpoint.controlword, setpoint.torque_nm).frame == rpdo
-    raw1 = decode_tpdo1(CanFrame(0x181, short))
-    assert encode_tpdo1(1, raw1.statusword, raw1.torque_actual_permille).data == short
+    torque = permille * SCALING.torque_resolution_nm
+    assert c.encode_tpdo1(0, word, torque).frame == CanFrame(0x181, short)
     tpdo2 = CanFrame(0x281, long)
     motion = c.decode_tpdo2(tpdo2)
     assert c.encode_tpdo2(0, motion.position_rad, motion.velocity_rad_s).frame == tpdo2
-    raw2 = decode_tpdo2(CanFrame(0x282, long))
-    assert encode_tpdo2(2, raw2.position_counts, raw2.velocity_counts_s).data == long

@@ -30,7 +30,6 @@ from drives.mit import (
     encode_special,
     recognise_special,
     safe_stop_command,
-    torque_command,
 )
 
 
@@ -50,6 +49,14 @@ def ranges(
 
 AK80_9 = ranges()
 AK70_10 = ranges(torque=25.0)
+STIFF = MitRanges(
+    AK80_9.position_rad,
+    AK80_9.velocity_rad_s,
+    ValueRange(1.0, 500.0),
+    AK80_9.kd_nm_s_per_rad,
+    AK80_9.command_torque_nm,
+    AK80_9.reply_torque_nm,
+)
 
 
 def codec(reply_bytes: int = 8, **kwargs: object) -> MitCodec:
@@ -79,10 +86,10 @@ COMMAND_VECTORS = [
     # b2 = 0x7A; b3 = 0xE0 | 0x0 = 0xE0; b4 = 0xA4; b5 = 0x33; b6 = 0x30 | 0x9 = 0x39; b7 = 0x55.
     (0, MitCommand(1.0, -2.0, 20.0, 1.0, 3.0), "8A 3D 7A E0 A4 33 39 55"),
     # Torque mode, −5 N·m: t = 13·4095/36 = 1478.75 → 1479 = 0x5C7; rest as the zero row.
-    (0, torque_command(-5.0), "80 00 80 00 00 00 05 C7"),
+    (0, MitCommand(torque_nm=-5.0), "80 00 80 00 00 00 05 C7"),
     # AK70-10 (±25 N·m), 10 N·m: 35·4095/50 = 2866.5, an exact tie → round() gives the even
     # 2866 = 0xB32 (round-half-even, documented in drives.mit).
-    (1, torque_command(10.0), "80 00 80 00 00 00 0B 32"),
+    (1, MitCommand(torque_nm=10.0), "80 00 80 00 00 00 0B 32"),
     # Safe stop with Kd = 2.5: kd = round(2.5·4095/5) = round(2047.5) = 2048 = 0x800;
     # b5 = 0x80, b6 = 0x00 | t>>8 = 0x08.
     (0, safe_stop_command(2.5), "80 00 80 00 00 80 08 00"),
@@ -346,7 +353,7 @@ def test_reply_torque_range_is_separate() -> None:
     """Katz firmware: the reply range includes a sense buffer (here ±20 vs command ±18)."""
     mit = MitCodec([MitDrive(1, ranges(torque=18.0, reply_torque=20.0), 6)])
     assert mit.decode_reply(CanFrame(0, hexbytes("01 80 00 80 0F FF"))).torque_nm == 20.0
-    assert mit.encode_command(0, torque_command(20.0)).clamped == frozenset({"torque_nm"})
+    assert mit.encode_command(0, MitCommand(torque_nm=20.0)).clamped == frozenset({"torque_nm"})
 
 
 def test_unknown_joint() -> None:
@@ -377,6 +384,8 @@ def test_safe_stop_rejects_bad_damping(bad: float) -> None:
         ([MitDrive(1, AK80_9, 5)], {}, "drives[0].reply_bytes"),
         ([MitDrive(1, AK80_9)], {"reply_id": 1}, "reply_id"),
         ([MitDrive(1, AK80_9)], {"reply_id": 0x800}, "reply_id"),
+        # The passive command (all zero, sent while disabled) must encode without a clamp.
+        ([MitDrive(1, STIFF)], {}, "drives[0].ranges.kp_nm_per_rad"),
     ],
 )
 def test_codec_config_errors(drives: list[MitDrive], kwargs: dict[str, Any], field: str) -> None:

@@ -31,8 +31,8 @@ import enum
 import math
 import struct
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Final
+from dataclasses import dataclass
+from typing import Final, NamedTuple
 
 from drives import _config
 from drives._checks import check_int
@@ -178,9 +178,6 @@ class Cia402Scaling:
     gear_ratio: float = 1.0
     velocity_counts_per_rev: float | None = None
     max_torque_permille: int = _I16[1]
-    _nm_per_permille: float = field(init=False, repr=False, compare=False)
-    _rad_per_count: float = field(init=False, repr=False, compare=False)
-    _rad_s_per_unit: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("rated_torque_nm", "gear_ratio"):
@@ -190,9 +187,9 @@ class Cia402Scaling:
         if self.counts_per_rev <= 0:
             raise DriveConfigError("counts_per_rev", self.counts_per_rev, "must be > 0")
         velocity_units = self.velocity_counts_per_rev
-        if velocity_units is None:
-            velocity_units = float(self.counts_per_rev)
-        elif not (math.isfinite(velocity_units) and velocity_units > 0.0):
+        if velocity_units is not None and not (
+            math.isfinite(velocity_units) and velocity_units > 0.0
+        ):
             raise DriveConfigError(
                 "velocity_counts_per_rev", velocity_units, "must be finite and > 0"
             )
@@ -200,50 +197,22 @@ class Cia402Scaling:
             raise DriveConfigError(
                 "max_torque_permille", self.max_torque_permille, f"must be in [1, {_I16[1]}]"
             )
-        object.__setattr__(self, "_nm_per_permille", self.rated_torque_nm * self.gear_ratio / 1000)
-        object.__setattr__(
-            self, "_rad_per_count", math.tau / (self.counts_per_rev * self.gear_ratio)
-        )
-        object.__setattr__(self, "_rad_s_per_unit", math.tau / (velocity_units * self.gear_ratio))
 
     @property
     def torque_resolution_nm(self) -> float:
-        """Joint torque of 1 ‰, N·m."""
-        return self._nm_per_permille
+        """Joint torque of 1 ‰, N·m: ``rated_torque_nm · gear_ratio / 1000``."""
+        return self.rated_torque_nm * self.gear_ratio / 1000
 
     @property
     def position_resolution_rad(self) -> float:
-        """Joint angle of one count, rad."""
-        return self._rad_per_count
+        """Joint angle of one count, rad: ``2π / (counts_per_rev · gear_ratio)``."""
+        return math.tau / (self.counts_per_rev * self.gear_ratio)
 
     @property
     def velocity_resolution_rad_s(self) -> float:
-        """Joint velocity of one velocity unit, rad/s."""
-        return self._rad_s_per_unit
-
-    def permille_to_torque_nm(self, permille: int) -> float:
-        """Joint torque, N·m, of a torque value in ‰ of the rated torque."""
-        return permille * self._nm_per_permille
-
-    def counts_to_position_rad(self, counts: int) -> float:
-        """Joint angle, rad, of a position in counts."""
-        return counts * self._rad_per_count
-
-    def units_to_velocity_rad_s(self, units: int) -> float:
-        """Joint velocity, rad/s, of a velocity in drive units."""
-        return units * self._rad_s_per_unit
-
-    def torque_nm_to_permille(self, torque_nm: float) -> float:
-        """Unrounded ‰ of the rated torque for a joint torque, N·m."""
-        return torque_nm / self._nm_per_permille
-
-    def position_rad_to_counts(self, position_rad: float) -> float:
-        """Unrounded counts for a joint angle, rad."""
-        return position_rad / self._rad_per_count
-
-    def velocity_rad_s_to_units(self, velocity_rad_s: float) -> float:
-        """Unrounded drive velocity units for a joint velocity, rad/s."""
-        return velocity_rad_s / self._rad_s_per_unit
+        """Joint velocity of one velocity unit, rad/s: ``2π / (units per rev · gear_ratio)``."""
+        units = self.velocity_counts_per_rev
+        return math.tau / ((self.counts_per_rev if units is None else units) * self.gear_ratio)
 
 
 @dataclass(frozen=True, slots=True)
@@ -278,9 +247,10 @@ STATUS_FLAGS: Final = FeedbackFlag.FAULT | FeedbackFlag.NOT_ENABLED | FeedbackFl
 """The feedback flags a TPDO1 reports (its ``flags_known``)."""
 
 
-@dataclass(frozen=True, slots=True)
-class Cia402Status:
+class Cia402Status(NamedTuple):
     """A decoded TPDO1 (daemon side): the drive's state and what it means as feedback.
+
+    A named tuple, like :class:`~drives.codec.FeedbackPart`: one is built per received TPDO1.
 
     Attributes:
         joint: Joint index.
@@ -463,7 +433,7 @@ class Cia402Codec:
         DriveConfigError: No drives, or a node id invalid or duplicate.
     """
 
-    __slots__ = ("_drives", "_plans", "_policy", "_routes", "_send_sync")
+    __slots__ = ("_drive_ids", "_drives", "_plans", "_policy", "_routes", "_send_sync")
 
     def __init__(
         self,
@@ -484,6 +454,7 @@ class Cia402Codec:
                 raise DriveConfigError(f"drives[{joint}].node_id", drive.node_id, "duplicate")
             nodes.add(drive.node_id)
         self._drives = tuple(drives)
+        self._drive_ids = tuple(drive.node_id for drive in drives)
         self._plans = tuple(_Cia402Plan(joint, drive) for joint, drive in enumerate(drives))
         self._policy = out_of_range
         self._send_sync = send_sync
@@ -509,7 +480,7 @@ class Cia402Codec:
     @property
     def drive_ids(self) -> tuple[int, ...]:
         """Node id of each joint."""
-        return tuple(drive.node_id for drive in self._drives)
+        return self._drive_ids
 
     @property
     def feedback_ids(self) -> frozenset[int]:

@@ -35,7 +35,10 @@ low; the decoder cannot know and does not correct for it.
 Ranges are firmware dependent and not discoverable on the bus, so they are configuration
 (:class:`MitRanges`, presets in ``config/motors/mit.yaml``), never constants here. Command and
 reply torque ranges are separate because the Katz firmware's reply range includes a current-sense
-buffer. Pure: no I/O, no clock, no logging.
+buffer. Every command range must contain 0: the passive command (all zero) is what the daemon
+sends while a drive is disabled, and a pure torque command is it with the torque bits set
+(:class:`MitCodec` encodes those other fields once, per drive). Pure: no I/O, no clock, no
+logging.
 """
 
 from __future__ import annotations
@@ -442,7 +445,15 @@ class MitCodec:
             ``reply_id`` invalid or equal to a driver id.
     """
 
-    __slots__ = ("_drives", "_feedback_ids", "_plans", "_plans_by_id", "_policy", "_reply_id")
+    __slots__ = (
+        "_drive_ids",
+        "_drives",
+        "_feedback_ids",
+        "_plans",
+        "_plans_by_id",
+        "_policy",
+        "_reply_id",
+    )
 
     def __init__(
         self,
@@ -482,6 +493,7 @@ class MitCodec:
         self._drives = tuple(drives)
         self._plans = tuple(plans.values())
         self._plans_by_id = plans
+        self._drive_ids = tuple(plans)
         self._reply_id = reply_id
         self._policy = out_of_range
         ids = frozenset(plans)
@@ -502,7 +514,7 @@ class MitCodec:
     @property
     def drive_ids(self) -> tuple[int, ...]:
         """Driver id of each joint."""
-        return tuple(plan.driver_id for plan in self._plans)
+        return self._drive_ids
 
     @property
     def reply_id(self) -> int | None:

@@ -9,7 +9,9 @@ field under either policy, malformed frames raise :class:`DecodeError` naming th
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -248,18 +250,8 @@ def test_non_finite_feedback_raises_naming_the_field(
     codec, _ = built
     field = data.draw(st.sampled_from(("position_rad", "velocity_rad_s", "torque_nm")))
     feedback = data.draw(feedback_for(codec, 0))
-    values = {
-        "position_rad": feedback.position_rad,
-        "velocity_rad_s": feedback.velocity_rad_s,
-        "torque_nm": feedback.torque_nm,
-        field: bad,
-    }
-    broken = JointFeedback(
-        **values,
-        flags=feedback.flags,
-        fault_code=feedback.fault_code,
-        temperature_c=feedback.temperature_c,
-    )
+    replacement: dict[str, Any] = {field: bad}
+    broken = dataclasses.replace(feedback, **replacement)
     with pytest.raises(EncodeError) as info:
         codec.encode_feedback(0, broken)
     assert info.value.field == field

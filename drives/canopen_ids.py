@@ -2,7 +2,7 @@
 
 An 11-bit COB-ID is ``function code (4 bits) << 7 | node id (7 bits)``. SYNC and EMCY share
 function code 0b0001 and are told apart by the node id (0 is SYNC). Sources: CANopenNode
-``CO_Default_CAN_ID_t``; python-canopen (research/peers.md §3.4). Pure, stdlib only.
+``CO_Default_CAN_ID_t``; python-canopen. Pure, stdlib only.
 """
 
 from __future__ import annotations

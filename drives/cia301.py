@@ -1,8 +1,8 @@
 """CANopen CiA 301 services the per-tick path needs: NMT, SYNC, heartbeat, EMCY.
 
 Hand-written, pure, stdlib only, allocation-light (precompiled :mod:`struct` layouts), because
-python-canopen runs these services on its own threads (research/peers.md §3.4; CANopenNode
-``CO_NMT_Heartbeat.h``, ``CO_Emergency.h``; python-canopen ``nmt.py``, ``emcy.py``).
+python-canopen runs these services on its own threads (CANopenNode ``CO_NMT_Heartbeat.h``,
+``CO_Emergency.h``; python-canopen ``nmt.py``, ``emcy.py``).
 
 * NMT: COB-ID 0x000, ``[command, node_id]``, node 0 = all nodes.
 * SYNC: COB-ID 0x080, empty or one counter byte 1–240.
@@ -33,9 +33,7 @@ __all__ = [
     "SYNC_COUNTER_MAX",
     "SYNC_FRAME",
     "Emcy",
-    "EmcyClass",
     "EmcyCode",
-    "ErrorRegister",
     "Heartbeat",
     "NmtCommand",
     "NmtFrame",
@@ -44,7 +42,6 @@ __all__ = [
     "decode_heartbeat",
     "decode_nmt",
     "decode_sync",
-    "emcy_class",
     "encode_emcy",
     "encode_heartbeat",
     "encode_nmt",
@@ -195,8 +192,7 @@ def decode_heartbeat(frame: CanFrame) -> Heartbeat:
 class EmcyCode(enum.IntEnum):
     """EMCY error codes (CiA 301; CANopenNode ``CO_Emergency.h``).
 
-    Drives send more specific codes within these classes (e.g. 0x2310); classify any code with
-    :func:`emcy_class`.
+    Drives send more specific codes within these classes (e.g. 0x2310).
     """
 
     NO_ERROR = 0x0000
@@ -234,68 +230,6 @@ class EmcyCode(enum.IntEnum):
     DEVICE_SPECIFIC = 0xFF00
 
 
-class EmcyClass(enum.Enum):
-    """Error code classes of CiA 301 (by the code's top bits)."""
-
-    NO_ERROR = "no_error"
-    GENERIC = "generic"
-    CURRENT = "current"
-    VOLTAGE = "voltage"
-    TEMPERATURE = "temperature"
-    DEVICE_HARDWARE = "device_hardware"
-    DEVICE_SOFTWARE = "device_software"
-    ADDITIONAL_MODULES = "additional_modules"
-    MONITORING = "monitoring"
-    EXTERNAL = "external"
-    ADDITIONAL_FUNCTIONS = "additional_functions"
-    DEVICE_SPECIFIC = "device_specific"
-    RESERVED = "reserved"
-
-
-_EMCY_CLASS_BY_NIBBLE: Final = (
-    EmcyClass.NO_ERROR,
-    EmcyClass.GENERIC,
-    EmcyClass.CURRENT,
-    EmcyClass.VOLTAGE,
-    EmcyClass.TEMPERATURE,
-    EmcyClass.DEVICE_HARDWARE,
-    EmcyClass.DEVICE_SOFTWARE,
-    EmcyClass.ADDITIONAL_MODULES,
-    EmcyClass.MONITORING,
-    EmcyClass.EXTERNAL,
-)
-
-
-def emcy_class(error_code: int) -> EmcyClass:
-    """Return the CiA 301 class of an EMCY error code (0x00xx, 0x10xx, 0x2xxx … 0xFFxx)."""
-    high_byte = (error_code >> 8) & 0xFF
-    nibble = high_byte >> 4
-    if nibble == 0:
-        return EmcyClass.NO_ERROR if high_byte == 0 else EmcyClass.RESERVED
-    if nibble == 1:
-        return EmcyClass.GENERIC if high_byte == 0x10 else EmcyClass.RESERVED
-    if nibble < len(_EMCY_CLASS_BY_NIBBLE):
-        return _EMCY_CLASS_BY_NIBBLE[nibble]
-    if high_byte == 0xF0:
-        return EmcyClass.ADDITIONAL_FUNCTIONS
-    if high_byte == 0xFF:
-        return EmcyClass.DEVICE_SPECIFIC
-    return EmcyClass.RESERVED
-
-
-class ErrorRegister(enum.IntFlag):
-    """Error register, 0x1001 (CiA 301); sent in every EMCY."""
-
-    GENERIC = 0x01
-    CURRENT = 0x02
-    VOLTAGE = 0x04
-    TEMPERATURE = 0x08
-    COMMUNICATION = 0x10
-    DEVICE_PROFILE = 0x20
-    RESERVED = 0x40
-    MANUFACTURER = 0x80
-
-
 @dataclass(frozen=True, slots=True)
 class Emcy:
     """An emergency message.
@@ -303,7 +237,8 @@ class Emcy:
     Attributes:
         node_id: Producing node, 1–127.
         error_code: CiA 301 error code (:class:`EmcyCode` or drive specific), 0 = error reset.
-        error_register: Value of 0x1001 (:class:`ErrorRegister` bits).
+        error_register: Value of 0x1001 (bit 0 generic, 1 current, 2 voltage, 3 temperature,
+            4 communication, 5 device profile, 7 manufacturer).
         manufacturer_data: The 5 manufacturer-specific bytes.
     """
 

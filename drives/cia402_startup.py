@@ -184,9 +184,9 @@ def cst_startup_sequence(
     """Return the SDO transfers that configure a drive for CST with our PDO map, in order.
 
     Run them in NMT PRE-OPERATIONAL, then send NMT START. The drive's own watchdogs are the
-    last line of defence when the host dies (research/reliability_perf.md A2, A3): heartbeat
-    consumer (0x1016) on the master's heartbeat, RPDO timeout (0x1400:05 event timer → EMCY
-    0x8250), SYNC timeout (1.5 × 0x1006), and what to do then (0x6007).
+    last line of defence when the host dies: heartbeat consumer (0x1016) on the master's
+    heartbeat, RPDO timeout (0x1400:05 event timer → EMCY 0x8250), SYNC timeout
+    (1.5 × 0x1006), and what to do then (0x6007).
 
     Args:
         node_id: Drive node id, 1–127.

@@ -9,7 +9,7 @@ One set of tables serves both sides:
   reports :func:`statusword_for` its state.
 
 Rules (CiA 402-2 / IEC 61800-7-201; python-canopen ``canopen/profiles/p402.py``; ros2_canopen
-``canopen_402_driver``; research/peers.md §3.4):
+``canopen_402_driver``):
 
 * The statusword bits 0, 1, 2, 3, 5, 6 encode the state (:data:`STATUSWORD_STATES`); the
   other bits are flags (:class:`StatusBits`).

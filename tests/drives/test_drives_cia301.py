@@ -6,9 +6,7 @@ import pytest
 
 from drives.cia301 import (
     Emcy,
-    EmcyClass,
     EmcyCode,
-    ErrorRegister,
     Heartbeat,
     NmtCommand,
     NmtFrame,
@@ -17,7 +15,6 @@ from drives.cia301 import (
     decode_heartbeat,
     decode_nmt,
     decode_sync,
-    emcy_class,
     encode_emcy,
     encode_heartbeat,
     encode_nmt,
@@ -183,34 +180,3 @@ def test_emcy_encode_rejects(emcy: Emcy, field: str) -> None:
     with pytest.raises(EncodeError) as info:
         encode_emcy(emcy)
     assert info.value.field == field
-
-
-@pytest.mark.parametrize(
-    ("code", "expected"),
-    [
-        (0x0000, EmcyClass.NO_ERROR),
-        (0x00FF, EmcyClass.NO_ERROR),
-        (0x0100, EmcyClass.RESERVED),
-        (0x1000, EmcyClass.GENERIC),
-        (0x1100, EmcyClass.RESERVED),
-        (0x2310, EmcyClass.CURRENT),
-        (0x3210, EmcyClass.VOLTAGE),
-        (0x4310, EmcyClass.TEMPERATURE),
-        (0x5000, EmcyClass.DEVICE_HARDWARE),
-        (0x6100, EmcyClass.DEVICE_SOFTWARE),
-        (0x7305, EmcyClass.ADDITIONAL_MODULES),
-        (0x8130, EmcyClass.MONITORING),
-        (0x8250, EmcyClass.MONITORING),
-        (0x9000, EmcyClass.EXTERNAL),
-        (0xA000, EmcyClass.RESERVED),
-        (0xF000, EmcyClass.ADDITIONAL_FUNCTIONS),
-        (0xFF01, EmcyClass.DEVICE_SPECIFIC),
-        (0xF100, EmcyClass.RESERVED),
-    ],
-)
-def test_emcy_class(code: int, expected: EmcyClass) -> None:
-    assert emcy_class(code) is expected
-
-
-def test_error_register_bits() -> None:
-    assert ErrorRegister(0x11) == ErrorRegister.GENERIC | ErrorRegister.COMMUNICATION

@@ -1,6 +1,6 @@
 """MIT protocol: golden byte vectors, worked out by hand from the wire layout, and malformed input.
 
-Layout (research/peers.md §3.1): command ``p[15:8] p[7:0] v[11:4] v[3:0]|kp[11:8] kp[7:0]
+Layout (see drives.mit): command ``p[15:8] p[7:0] v[11:4] v[3:0]|kp[11:8] kp[7:0]
 kd[11:4] kd[3:0]|t[11:8] t[7:0]``; reply ``id p[15:8] p[7:0] v[11:4] v[3:0]|t[11:8] t[7:0]
 [temperature] [error]``. Scaling ``u = round((x − min)·(2^bits − 1)/(max − min))``.
 

@@ -27,7 +27,7 @@ def load() -> Any:
     return yaml.safe_load(PRESETS_FILE.read_text(encoding="utf-8"))
 
 
-# (model, position, velocity, torque) from the research/peers.md §3.1 range table.
+# (model, position, velocity, torque) from the vendors' range tables (config/motors/mit.yaml).
 TABLE = [
     ("AK80-9", 12.5, 50.0, 18.0),
     ("AK80-9-v1.1", 12.5, 22.5, 18.0),

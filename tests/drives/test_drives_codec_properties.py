@@ -170,6 +170,31 @@ def test_wrong_number_of_torques_raises(built: tuple[DriveCodec, OutOfRange]) ->
     assert info.value.field == "torques_nm"
 
 
+@SETTINGS
+@given(st.data(), codecs())
+def test_malformed_command_frames_raise_naming_the_field(
+    data: st.DataObject, built: tuple[DriveCodec, OutOfRange]
+) -> None:
+    codec, _ = built
+    good = codec.encode_torques([0.0] * len(codec.drive_ids)).frames[0]
+    cut = data.draw(st.integers(0, len(good.data) - 1))
+    unused = next(n for n in range(1, 128) if n not in codec.drive_ids)
+    stranger = good.arbitration_id - codec.drive_ids[0] + unused  # the same object, another node
+    mit = isinstance(codec, MitCodec)
+    cases = [
+        (CanFrame(good.arbitration_id, good.data[:cut]), "length"),
+        (
+            CanFrame(good.arbitration_id, good.data, is_extended_id=True),
+            "is_extended_id" if mit else "arbitration_id",
+        ),
+        (CanFrame(stranger, good.data), "arbitration_id" if mit else "node_id"),
+    ]
+    for frame, field in cases:
+        with pytest.raises(DecodeError) as info:
+            codec.decode_command(frame)
+        assert info.value.field == field
+
+
 # -- feedback: encode_feedback → collect_feedback ----------------------------------------------
 
 

@@ -302,6 +302,10 @@ def _status_flags(state: Cia402State, warning: bool) -> FeedbackFlag:
     return flags
 
 
+_STATUS_MASK: Final = STATE_BITS_MASK | int(StatusBits.WARNING)
+"""The statusword bits that decide state and feedback flags."""
+
+
 def _status_table() -> dict[int, tuple[Cia402State, FeedbackFlag]]:
     """(state, feedback flags) of every valid ``statusword & _STATUS_MASK``."""
     table = {}
@@ -316,8 +320,6 @@ def _status_table() -> dict[int, tuple[Cia402State, FeedbackFlag]]:
     return table
 
 
-_STATUS_MASK: Final = STATE_BITS_MASK | int(StatusBits.WARNING)
-"""The statusword bits that decide state and feedback flags."""
 _STATUS_BY_BITS: Final = _status_table()
 
 

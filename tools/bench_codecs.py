@@ -13,6 +13,7 @@ shows, per operation, the best median (and its round's p99) of each version side
 Targets (2-core benchmark machine, median): MIT encode_torques (2 joints) ≤ 12 µs; MIT
 collect_feedback (2 replies) ≤ 15 µs; MIT decode_request and encode_reply ≤ 4 µs each; CiA 402
 encode_torques (2 RPDO1 + SYNC) ≤ 12 µs; CiA 402 collect_feedback (2 × TPDO1 + TPDO2) ≤ 25 µs.
+The two "tick" rows are one daemon tick's codec work (encode, then fold the replies).
 
 Usage: python tools/bench_codecs.py [--calls N] [--baseline REV [--rounds K]]
 """
@@ -89,6 +90,12 @@ def _operations() -> list[tuple[str, Callable[[], object]]]:
     rpdo = cia_codec.encode_torques((1.0, 2.0)).frames[0]
     torques = (1.0, 2.0)
 
+    def mit_tick() -> object:
+        return mit_codec.encode_torques(torques), collect_feedback(mit_codec, replies, start)
+
+    def cia_tick() -> object:
+        return cia_codec.encode_torques(torques), collect_feedback(cia_codec, tpdos, start)
+
     return [
         ("CanFrame(1, b'12345678')", lambda: CanFrame(1, b"12345678")),
         ("mit encode_torques (2 joints)", lambda: mit_codec.encode_torques(torques)),
@@ -103,8 +110,11 @@ def _operations() -> list[tuple[str, Callable[[], object]]]:
             "cia402 collect_feedback (2 x TPDO1+TPDO2)",
             lambda: collect_feedback(cia_codec, tpdos, start),
         ),
+        ("cia402 decode_tpdo1 (state + torque)", lambda: cia_codec.decode_tpdo1(tpdos[0])),
         ("cia402 decode_command (RPDO1)", lambda: cia_codec.decode_command(rpdo)),
         ("cia402 encode_feedback (1 joint)", lambda: cia_codec.encode_feedback(0, cia_feedback)),
+        ("mit tick (encode_torques + collect_feedback)", mit_tick),
+        ("cia402 tick (encode_torques + collect_feedback)", cia_tick),
     ]
 
 

@@ -13,6 +13,7 @@ shows, per operation, the best median (and its round's p99) of each version side
 Targets (2-core benchmark machine, median): MIT encode_torques (2 joints) ≤ 12 µs; MIT
 collect_feedback (2 replies) ≤ 15 µs; MIT decode_request and encode_reply ≤ 4 µs each; CiA 402
 encode_torques (2 RPDO1 + SYNC) ≤ 12 µs; CiA 402 collect_feedback (2 × TPDO1 + TPDO2) ≤ 25 µs.
+The two "tick" rows are one daemon tick's codec work (encode, then fold the replies).
 
 Usage: python tools/bench_codecs.py [--calls N] [--baseline REV [--rounds K]]
 """
@@ -41,19 +42,17 @@ REPO = Path(__file__).resolve().parent.parent
 MIN_CALLS = 20_000
 WARMUP = 2_000
 
-MIT_RANGES = {
-    "position_rad": [-12.5, 12.5],
-    "velocity_rad_s": [-50.0, 50.0],
-    "torque_nm": [-18.0, 18.0],
-    "kp_nm_per_rad": [0.0, 500.0],
-    "kd_nm_s_per_rad": [0.0, 5.0],
-}
-CIA402_SCALING = {
-    "rated_torque_nm": 1.0,
-    "counts_per_rev": 4096,
-    "gear_ratio": 50.0,
-    "max_torque_permille": 1000,
-}
+MIT_RANGES = mit.MitRanges(
+    position_rad=mit.ValueRange(-12.5, 12.5),
+    velocity_rad_s=mit.ValueRange(-50.0, 50.0),
+    kp_nm_per_rad=mit.ValueRange(0.0, 500.0),
+    kd_nm_s_per_rad=mit.ValueRange(0.0, 5.0),
+    command_torque_nm=mit.ValueRange(-18.0, 18.0),
+    reply_torque_nm=mit.ValueRange(-18.0, 18.0),
+)
+CIA402_SCALING = cia402.Cia402Scaling(
+    rated_torque_nm=1.0, counts_per_rev=4096, gear_ratio=50.0, max_torque_permille=1000
+)
 TARGETS_US = {
     "mit encode_torques (2 joints)": 12.0,
     "mit collect_feedback (2 replies)": 15.0,
@@ -70,16 +69,9 @@ def _out(text: str) -> None:
 
 def _operations() -> list[tuple[str, Callable[[], object]]]:
     """Build the codecs and the ``(name, zero-argument call)`` pairs to time."""
-    mit_codec = mit.codec_from_dict(
-        {"drives": [{"driver_id": 1, "ranges": MIT_RANGES}, {"driver_id": 2, "ranges": MIT_RANGES}]}
-    )
-    cia_codec = cia402.codec_from_dict(
-        {
-            "drives": [
-                {"node_id": 1, "scaling": CIA402_SCALING},
-                {"node_id": 2, "scaling": dict(CIA402_SCALING)},
-            ]
-        }
+    mit_codec = mit.MitCodec([mit.MitDrive(1, MIT_RANGES), mit.MitDrive(2, MIT_RANGES)])
+    cia_codec = cia402.Cia402Codec(
+        [cia402.Cia402Drive(1, CIA402_SCALING), cia402.Cia402Drive(2, CIA402_SCALING)]
     )
     start = (JointFeedback(), JointFeedback())
     reply = mit.MitReply(1, 0.5, -1.25, 2.0, temperature_c=31.0, error=mit.MitError.NONE)
@@ -98,6 +90,12 @@ def _operations() -> list[tuple[str, Callable[[], object]]]:
     rpdo = cia_codec.encode_torques((1.0, 2.0)).frames[0]
     torques = (1.0, 2.0)
 
+    def mit_tick() -> object:
+        return mit_codec.encode_torques(torques), collect_feedback(mit_codec, replies, start)
+
+    def cia_tick() -> object:
+        return cia_codec.encode_torques(torques), collect_feedback(cia_codec, tpdos, start)
+
     return [
         ("CanFrame(1, b'12345678')", lambda: CanFrame(1, b"12345678")),
         ("mit encode_torques (2 joints)", lambda: mit_codec.encode_torques(torques)),
@@ -112,8 +110,11 @@ def _operations() -> list[tuple[str, Callable[[], object]]]:
             "cia402 collect_feedback (2 x TPDO1+TPDO2)",
             lambda: collect_feedback(cia_codec, tpdos, start),
         ),
+        ("cia402 decode_tpdo1 (state + torque)", lambda: cia_codec.decode_tpdo1(tpdos[0])),
         ("cia402 decode_command (RPDO1)", lambda: cia_codec.decode_command(rpdo)),
         ("cia402 encode_feedback (1 joint)", lambda: cia_codec.encode_feedback(0, cia_feedback)),
+        ("mit tick (encode_torques + collect_feedback)", mit_tick),
+        ("cia402 tick (encode_torques + collect_feedback)", cia_tick),
     ]
 
 

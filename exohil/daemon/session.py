@@ -20,8 +20,8 @@ from types import MappingProxyType
 from typing import Final, NamedTuple, Protocol
 
 from drives.canopen_ids import CobFunction, cob_id
-from drives.cia402 import Cia402Codec, Cia402Status
-from drives.cia402_state import Cia402Command, Cia402State, StatusBits, next_controlword
+from drives.cia402 import Cia402Codec
+from drives.cia402_state import Cia402Command, Cia402State, next_controlword
 from drives.codec import (
     DriveCodec,
     EncodedBatch,
@@ -171,38 +171,6 @@ class MitSession:
         """MIT drives have no latched fault to reset (they report the condition)."""
 
 
-_FAULT_STATES: Final = frozenset((Cia402State.FAULT, Cia402State.FAULT_REACTION_ACTIVE))
-_STATUS_FLAGS: Final = FeedbackFlag.FAULT | FeedbackFlag.NOT_ENABLED | FeedbackFlag.WARNING
-_WARNING_BIT: Final = int(StatusBits.WARNING)
-
-
-def _status_flags(state: Cia402State, warning: bool) -> FeedbackFlag:
-    """The common flags a TPDO1 reports: FAULT, NOT_ENABLED (any state but OPERATION
-    ENABLED), WARNING (statusword bit 7)."""
-    flags = FeedbackFlag(0)
-    if state in _FAULT_STATES:
-        flags |= FeedbackFlag.FAULT
-    if not state.applies_torque:
-        flags |= FeedbackFlag.NOT_ENABLED
-    if warning:
-        flags |= FeedbackFlag.WARNING
-    return flags
-
-
-_FLAGS_OF_STATUS: Final = MappingProxyType(
-    {(s, w): _status_flags(s, w) for s in Cia402State for w in (False, True)}
-)
-"""Flags of every (state, warning bit) (IntFlag operators are slow: computed once)."""
-
-
-def _status_part(status: Cia402Status) -> FeedbackPart:
-    """The feedback a decoded TPDO1 carries: joint torque and the status flags."""
-    flags = _FLAGS_OF_STATUS[(status.state, bool(status.statusword & _WARNING_BIT))]
-    return FeedbackPart(
-        status.joint, torque_nm=status.torque_nm, flags=flags, flags_known=_STATUS_FLAGS
-    )
-
-
 @dataclass
 class Cia402Session:
     """CiA 402 CST frames for every action; tracks each drive's power state from TPDO1.
@@ -260,7 +228,7 @@ class Cia402Session:
                 if frame.arbitration_id in self._tpdo1_ids and not frame.is_extended_id:
                     status = cia.decode_tpdo1(frame)
                     self._states[status.joint] = status.state
-                    part = _status_part(status)
+                    part = status.part
                 else:
                     part = cia.decode_feedback(frame)
             except DecodeError:

@@ -8,7 +8,7 @@ its own path and report exactly which key is wrong.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 
 from drives.errors import DriveConfigError
 
@@ -27,13 +27,6 @@ def as_mapping(value: object, path: str) -> Mapping[str, object]:
     for key in value:
         if not isinstance(key, str):
             raise DriveConfigError(join(path, str(key)), key, "keys must be strings")
-    return value
-
-
-def as_list(value: object, path: str) -> Sequence[object]:
-    """Return ``value`` as a non-empty list or tuple, or raise naming ``path``."""
-    if not isinstance(value, list | tuple) or not value:
-        raise DriveConfigError(path, value, "must be a non-empty list")
     return value
 
 
@@ -85,13 +78,6 @@ def as_str(value: object, path: str) -> str:
     """Return a string."""
     if not isinstance(value, str):
         raise DriveConfigError(path, value, "must be a string")
-    return value
-
-
-def as_bool(value: object, path: str) -> bool:
-    """Return a boolean (YAML ``true``/``false``, not 0/1)."""
-    if not isinstance(value, bool):
-        raise DriveConfigError(path, value, "must be true or false")
     return value
 
 

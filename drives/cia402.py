@@ -30,7 +30,7 @@ from __future__ import annotations
 import enum
 import math
 import struct
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final, NamedTuple
 
@@ -64,7 +64,6 @@ from drives.codec import (
     JointCommand,
     JointFeedback,
     OutOfRange,
-    out_of_range_from_config,
 )
 from drives.errors import DecodeError, DriveConfigError, EncodeError
 from drives.frame import CanFrame
@@ -81,10 +80,8 @@ __all__ = [
     "Cia402Status",
     "ObjectIndex",
     "OperationMode",
-    "cia402_drive_from_dict",
     "cia402_presets_from_dict",
     "cia402_scaling_from_dict",
-    "codec_from_dict",
 ]
 
 PROTOCOL: Final = "cia402"
@@ -818,47 +815,3 @@ def cia402_presets_from_dict(document: object) -> dict[str, Cia402Scaling]:
         _config.as_str(preset.get("notes", ""), _config.join(name, "notes"))
         result[name] = cia402_scaling_from_dict(preset["scaling"], _config.join(name, "scaling"))
     return result
-
-
-def cia402_drive_from_dict(mapping: object, path: str = "") -> Cia402Drive:
-    """Build a :class:`Cia402Drive` from ``{node_id, scaling}``.
-
-    Raises:
-        DriveConfigError: Naming the dotted key path.
-    """
-    drive = _config.as_mapping(mapping, path)
-    _config.check_keys(drive, path, required=frozenset(("node_id", "scaling")))
-    return Cia402Drive(
-        node_id=_config.as_int(
-            drive["node_id"], _config.join(path, "node_id"), minimum=1, maximum=MAX_NODE_ID
-        ),
-        scaling=cia402_scaling_from_dict(drive["scaling"], _config.join(path, "scaling")),
-    )
-
-
-def codec_from_dict(config: Mapping[str, object]) -> Cia402Codec:
-    """Build a :class:`Cia402Codec` from a plain mapping (the registry factory for ``"cia402"``).
-
-    Keys: ``drives`` (list of :func:`cia402_drive_from_dict` mappings, in joint order),
-    optional ``on_out_of_range`` (``"clamp"`` default, or ``"raise"``) and ``send_sync``
-    (default true).
-
-    Raises:
-        DriveConfigError: Naming the dotted key path.
-    """
-    root = _config.as_mapping(config, "")
-    _config.check_keys(
-        root,
-        "",
-        required=frozenset(("drives",)),
-        optional=frozenset(("on_out_of_range", "send_sync")),
-    )
-    entries = _config.as_list(root["drives"], "drives")
-    drives = [cia402_drive_from_dict(entry, f"drives[{i}]") for i, entry in enumerate(entries)]
-    return Cia402Codec(
-        drives,
-        out_of_range=out_of_range_from_config(
-            root.get("on_out_of_range", "clamp"), "on_out_of_range"
-        ),
-        send_sync=_config.as_bool(root.get("send_sync", True), "send_sync"),
-    )

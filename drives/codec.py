@@ -20,19 +20,17 @@ joint and field.
 from __future__ import annotations
 
 import enum
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Final, NamedTuple, Protocol, runtime_checkable
 
-from drives import _config
-from drives.errors import DecodeError, DriveConfigError
+from drives.errors import DecodeError
 from drives.frame import CanFrame
 
 __all__ = [
     "NO_CLAMPS",
     "NO_FLAGS",
     "NO_JOINT_CLAMPS",
-    "CodecFactory",
     "DriveCodec",
     "Encoded",
     "EncodedBatch",
@@ -44,7 +42,6 @@ __all__ = [
     "OutOfRange",
     "collect_feedback",
     "merge_feedback",
-    "out_of_range_from_config",
 ]
 
 NO_CLAMPS: Final[frozenset[str]] = frozenset()
@@ -63,19 +60,6 @@ class OutOfRange(enum.Enum):
     """Saturate at the bound and report the field name in the result's ``clamped`` set."""
     RAISE = "raise"
     """Raise :class:`~drives.errors.EncodeError` naming the field."""
-
-
-def out_of_range_from_config(value: object, path: str) -> OutOfRange:
-    """Parse ``"clamp"`` / ``"raise"`` from a config dict.
-
-    Raises:
-        DriveConfigError: ``value`` is not one of the two strings; ``field`` is ``path``.
-    """
-    text = _config.as_str(value, path)
-    try:
-        return OutOfRange(text)
-    except ValueError:
-        raise DriveConfigError(path, value, "must be 'clamp' or 'raise'") from None
 
 
 @dataclass(frozen=True, slots=True)
@@ -273,10 +257,6 @@ class DriveCodec(Protocol):
             DecodeError: Unknown id, wrong length, invalid field; ``field`` names it.
         """
         ...
-
-
-CodecFactory = Callable[[Mapping[str, object]], DriveCodec]
-"""Builds a codec from a plain config mapping (what a registry entry or entry point provides)."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -4,17 +4,14 @@ Every error that concerns a value names the offending ``field`` and carries the 
 caller can count errors per field and a log line says exactly what was wrong::
 
     DriveError
-    ├── FieldError            (field, value, reason)
-    │   ├── EncodeError       a command or feedback value cannot be put on the wire
-    │   ├── DecodeError       received bytes are malformed, unexpected or out of range
-    │   ├── FrameError        a CanFrame would not be a valid CAN frame
-    │   └── DriveConfigError  a plain config dict is wrong; ``field`` is the dotted key path
-    └── UnknownCodecError     no codec is registered under a name (also a LookupError)
+    └── FieldError            (field, value, reason)
+        ├── EncodeError       a command or feedback value cannot be put on the wire
+        ├── DecodeError       received bytes are malformed, unexpected or out of range
+        ├── FrameError        a CanFrame would not be a valid CAN frame
+        └── DriveConfigError  a plain config dict is wrong; ``field`` is the dotted key path
 """
 
 from __future__ import annotations
-
-from collections.abc import Sequence
 
 __all__ = [
     "DecodeError",
@@ -23,7 +20,6 @@ __all__ = [
     "EncodeError",
     "FieldError",
     "FrameError",
-    "UnknownCodecError",
 ]
 
 
@@ -67,22 +63,3 @@ class FrameError(FieldError):
 
 class DriveConfigError(FieldError):
     """A plain configuration mapping is invalid; ``field`` is the dotted key path."""
-
-
-class UnknownCodecError(DriveError, LookupError):
-    """No drive codec is registered under the requested name.
-
-    Attributes:
-        name: The name that was looked up.
-        known: Every name that is registered (built-ins and entry points), sorted.
-    """
-
-    def __init__(self, name: str, known: Sequence[str]) -> None:
-        self.name = name
-        self.known = tuple(known)
-        listing = ", ".join(self.known) if self.known else "(none)"
-        super().__init__(f"no drive codec named {name!r}; known codecs: {listing}")
-
-    def __reduce__(self) -> tuple[type[UnknownCodecError], tuple[str, tuple[str, ...]]]:
-        """Keep the error picklable."""
-        return (type(self), (self.name, self.known))

@@ -62,7 +62,6 @@ from drives.codec import (
     JointCommand,
     JointFeedback,
     OutOfRange,
-    out_of_range_from_config,
 )
 from drives.errors import DecodeError, DriveConfigError, EncodeError
 from drives.frame import MAX_STANDARD_ID, CanFrame
@@ -86,10 +85,8 @@ __all__ = [
     "MitRequest",
     "MitSpecial",
     "ValueRange",
-    "codec_from_dict",
     "encode_special",
     "float_to_uint",
-    "mit_drive_from_dict",
     "mit_preset_from_dict",
     "mit_presets_from_dict",
     "mit_ranges_from_dict",
@@ -928,55 +925,3 @@ def mit_presets_from_dict(document: object) -> dict[str, MitPreset]:
     if not presets:
         raise DriveConfigError("<root>", document, "no presets")
     return {model: mit_preset_from_dict(model, entry, model) for model, entry in presets.items()}
-
-
-def mit_drive_from_dict(mapping: object, path: str = "") -> MitDrive:
-    """Build a :class:`MitDrive` from ``{driver_id, ranges, reply_bytes?}``.
-
-    Raises:
-        DriveConfigError: Naming the dotted key path.
-    """
-    drive = _config.as_mapping(mapping, path)
-    _config.check_keys(
-        drive,
-        path,
-        required=frozenset(("driver_id", "ranges")),
-        optional=frozenset(("reply_bytes",)),
-    )
-    return MitDrive(
-        driver_id=_config.as_int(
-            drive["driver_id"], _config.join(path, "driver_id"), minimum=1, maximum=MAX_DRIVER_ID
-        ),
-        ranges=mit_ranges_from_dict(drive["ranges"], _config.join(path, "ranges")),
-        reply_bytes=_reply_bytes(drive.get("reply_bytes", 8), _config.join(path, "reply_bytes")),
-    )
-
-
-def codec_from_dict(config: Mapping[str, object]) -> MitCodec:
-    """Build a :class:`MitCodec` from a plain mapping (the registry factory for ``"mit"``).
-
-    Keys: ``drives`` (list of :func:`mit_drive_from_dict` mappings, in joint order), optional
-    ``reply_id`` (int or null; default 0) and ``on_out_of_range`` (``"clamp"`` default, or
-    ``"raise"``). Presets are resolved by the caller: merge ``driver_id`` into a preset's
-    ``ranges``/``reply_bytes``.
-
-    Raises:
-        DriveConfigError: Naming the dotted key path.
-    """
-    root = _config.as_mapping(config, "")
-    _config.check_keys(
-        root,
-        "",
-        required=frozenset(("drives",)),
-        optional=frozenset(("reply_id", "on_out_of_range")),
-    )
-    entries = _config.as_list(root["drives"], "drives")
-    drives = [mit_drive_from_dict(entry, f"drives[{i}]") for i, entry in enumerate(entries)]
-    reply_id_value = root.get("reply_id", 0)
-    reply_id = (
-        None
-        if reply_id_value is None
-        else _config.as_int(reply_id_value, "reply_id", minimum=0, maximum=MAX_STANDARD_ID)
-    )
-    policy = out_of_range_from_config(root.get("on_out_of_range", "clamp"), "on_out_of_range")
-    return MitCodec(drives, reply_id=reply_id, out_of_range=policy)

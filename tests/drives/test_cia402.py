@@ -16,7 +16,6 @@ from drives.cia402 import (
     Cia402Drive,
     Cia402Scaling,
     cia402_presets_from_dict,
-    codec_from_dict,
 )
 from drives.cia402_state import Cia402State
 from drives.codec import FeedbackFlag, JointFeedback, OutOfRange
@@ -368,64 +367,49 @@ def test_scaling_rejects(kwargs: dict[str, Any], field: str) -> None:
     assert info.value.field == field
 
 
-def set_scaling(joint: int, **values: Any) -> Any:
-    return lambda document: document["drives"][joint]["scaling"].update(values)
+@pytest.mark.parametrize(
+    ("drives", "field"),
+    [
+        ([], "drives"),
+        ([Cia402Drive(0, SCALING)], "drives[0].node_id"),
+        ([Cia402Drive(128, SCALING)], "drives[0].node_id"),
+        ([Cia402Drive(1, SCALING), Cia402Drive(1, RPM_SCALING)], "drives[1].node_id"),
+    ],
+)
+def test_codec_rejects_node_ids(drives: list[Cia402Drive], field: str) -> None:
+    with pytest.raises(DriveConfigError) as info:
+        Cia402Codec(drives)
+    assert info.value.field == field
 
 
-def config() -> dict[str, Any]:
-    return {
-        "drives": [
-            {
-                "node_id": 1,
-                "scaling": {
-                    "rated_torque_nm": 0.5,
-                    "counts_per_rev": 4096,
-                    "gear_ratio": 10,
-                    "max_torque_permille": 2000,
-                },
-            },
-            {
-                "node_id": 2,
-                "scaling": {
-                    "rated_torque_nm": 2,
-                    "counts_per_rev": 1000,
-                    "velocity_counts_per_rev": 60,
-                },
-            },
-        ],
-        "on_out_of_range": "clamp",
-        "send_sync": True,
-    }
+def presets(**scaling: Any) -> dict[str, Any]:
+    """A presets document with one entry, ``p``, its scaling updated with ``scaling``."""
+    values = {"rated_torque_nm": 0.5, "counts_per_rev": 4096, "gear_ratio": 10, **scaling}
+    return {"p": {"source": "test", "scaling": values}}
 
 
-def test_codec_from_dict() -> None:
-    built = codec_from_dict(config())
-    assert built.drives == codec().drives
-    assert built.encode_torques([1.0, 1.0]) == codec().encode_torques([1.0, 1.0])
+def test_preset_scaling_from_dict() -> None:
+    built = cia402_presets_from_dict(presets(max_torque_permille=2000))["p"]
+    assert built == SCALING
+    rpm = presets(rated_torque_nm=2, counts_per_rev=1000, velocity_counts_per_rev=60)
+    del rpm["p"]["scaling"]["gear_ratio"]
+    assert cia402_presets_from_dict(rpm)["p"] == RPM_SCALING
 
 
 @pytest.mark.parametrize(
-    ("edit", "field"),
+    ("scaling", "field"),
     [
-        (lambda d: d.update(send_sync=1), "send_sync"),
-        (lambda d: d.update(bitrate=1000000), "bitrate"),
-        (lambda d: d.update(on_out_of_range="ignore"), "on_out_of_range"),
-        (lambda d: d["drives"][0].update(node_id=128), "drives[0].node_id"),
-        (lambda d: d["drives"][1].update(node_id=1), "drives[1].node_id"),
-        (lambda d: d["drives"][0].pop("scaling"), "drives[0].scaling"),
-        (set_scaling(0, rated_torque_nm=-1), "drives[0].scaling.rated_torque_nm"),
-        (set_scaling(0, counts_per_rev=4096.0), "drives[0].scaling.counts_per_rev"),
-        (set_scaling(0, gear_ratio="10"), "drives[0].scaling.gear_ratio"),
-        (set_scaling(0, max_torque_permille=40000), "drives[0].scaling.max_torque_permille"),
-        (set_scaling(1, velocity_counts_per_rev=0), "drives[1].scaling.velocity_counts_per_rev"),
-        (set_scaling(1, encoder="abs"), "drives[1].scaling.encoder"),
+        ({"rated_torque_nm": -1}, "p.scaling.rated_torque_nm"),
+        ({"counts_per_rev": 4096.0}, "p.scaling.counts_per_rev"),
+        ({"gear_ratio": "10"}, "p.scaling.gear_ratio"),
+        ({"max_torque_permille": 40000}, "p.scaling.max_torque_permille"),
+        ({"velocity_counts_per_rev": 0}, "p.scaling.velocity_counts_per_rev"),
+        ({"encoder": "abs"}, "p.scaling.encoder"),
     ],
 )
-def test_codec_dict_errors_name_the_key(edit: Any, field: str) -> None:
-    document = config()
-    edit(document)
+def test_preset_scaling_errors_name_the_key(scaling: dict[str, Any], field: str) -> None:
     with pytest.raises(DriveConfigError) as info:
-        codec_from_dict(document)
+        cia402_presets_from_dict(presets(**scaling))
     assert info.value.field == field
 
 

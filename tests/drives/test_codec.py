@@ -12,12 +12,10 @@ from drives.codec import (
     FeedbackPart,
     JointCommand,
     JointFeedback,
-    OutOfRange,
     collect_feedback,
     merge_feedback,
-    out_of_range_from_config,
 )
-from drives.errors import DecodeError, DriveConfigError
+from drives.errors import DecodeError
 from drives.frame import CanFrame
 from drives.mit import MitCodec, MitDrive, MitRanges, ValueRange
 
@@ -107,12 +105,3 @@ def test_joint_command_impedance_law() -> None:
     )
     # τ = 1 + 10·(0.5 − 0.4) + 2·(0 − 1) = 0
     assert command.torque_at(0.4, 1.0) == pytest.approx(0.0)
-
-
-def test_out_of_range_from_config() -> None:
-    assert out_of_range_from_config("clamp", "p") is OutOfRange.CLAMP
-    assert out_of_range_from_config("raise", "p") is OutOfRange.RAISE
-    for bad in ("CLAMP", None, 1):
-        with pytest.raises(DriveConfigError) as info:
-            out_of_range_from_config(bad, "drive.on_out_of_range")
-        assert info.value.field == "drive.on_out_of_range"

@@ -14,7 +14,6 @@ from drives.errors import (
     EncodeError,
     FieldError,
     FrameError,
-    UnknownCodecError,
 )
 from drives.frame import CanFrame
 
@@ -71,12 +70,3 @@ def test_field_errors(cls: type[FieldError]) -> None:
     copy = pickle.loads(pickle.dumps(error))
     assert type(copy) is cls
     assert (copy.field, copy.reason) == ("torque_nm", "must be finite")
-
-
-def test_unknown_codec_error() -> None:
-    error = UnknownCodecError("x", ["b", "a"])
-    assert isinstance(error, LookupError)
-    assert isinstance(error, DriveError)
-    copy = pickle.loads(pickle.dumps(error))
-    assert (copy.name, copy.known) == ("x", ("b", "a"))
-    assert "(none)" in str(UnknownCodecError("x", []))

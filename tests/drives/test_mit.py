@@ -379,6 +379,7 @@ def test_safe_stop_rejects_bad_damping(bad: float) -> None:
     [
         ([], {}, "drives"),
         ([MitDrive(0, AK80_9)], {}, "drives[0].driver_id"),
+        ([MitDrive("2", AK80_9)], {}, "drives[0].driver_id"),  # type: ignore[arg-type]
         ([MitDrive(256, AK80_9)], {}, "drives[0].driver_id"),
         ([MitDrive(1, AK80_9), MitDrive(1, AK80_9)], {}, "drives[1].driver_id"),
         ([MitDrive(1, AK80_9, 5)], {}, "drives[0].reply_bytes"),

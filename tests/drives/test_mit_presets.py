@@ -1,4 +1,4 @@
-"""MIT presets (config/motors/mit.yaml) and plain-dict validation naming the bad key."""
+"""MIT presets (config/motors/mit.yaml) and their validation naming the bad key."""
 
 from __future__ import annotations
 
@@ -11,14 +11,7 @@ import pytest
 import yaml
 
 from drives.errors import DriveConfigError
-from drives.mit import (
-    MitCodec,
-    ValueRange,
-    codec_from_dict,
-    mit_drive_from_dict,
-    mit_presets_from_dict,
-    mit_ranges_from_dict,
-)
+from drives.mit import ValueRange, mit_presets_from_dict, mit_ranges_from_dict
 
 PRESETS_FILE = Path(__file__).resolve().parents[2] / "config" / "motors" / "mit.yaml"
 
@@ -132,65 +125,3 @@ def test_presets_dict_errors_name_the_key(edit: Any, field: str) -> None:
 def test_presets_document_must_be_a_mapping_of_presets(document: Any) -> None:
     with pytest.raises(DriveConfigError):
         mit_presets_from_dict(document)
-
-
-def codec_config() -> dict[str, Any]:
-    ranges = good_ranges()
-    return {
-        "drives": [
-            {"driver_id": 1, "ranges": ranges, "reply_bytes": 8},
-            {"driver_id": 2, "ranges": ranges},
-        ],
-        "reply_id": 0,
-        "on_out_of_range": "raise",
-    }
-
-
-def test_codec_from_dict() -> None:
-    codec = codec_from_dict(codec_config())
-    assert isinstance(codec, MitCodec)
-    assert codec.drive_ids == (1, 2)
-    assert codec.drives[1].reply_bytes == 8
-    config = codec_config()
-    config["reply_id"] = None
-    del config["on_out_of_range"]
-    assert codec_from_dict(config).reply_id is None
-
-
-@pytest.mark.parametrize(
-    ("edit", "field"),
-    [
-        (lambda d: d.pop("drives"), "drives"),
-        (lambda d: d.update(drives=[]), "drives"),
-        (lambda d: d.update(drives={}), "drives"),
-        (lambda d: d.update(bus="can0"), "bus"),
-        (lambda d: d.update(reply_id=True), "reply_id"),
-        (lambda d: d.update(reply_id=0x800), "reply_id"),
-        (lambda d: d.update(on_out_of_range="saturate"), "on_out_of_range"),
-        (lambda d: d.update(on_out_of_range=1), "on_out_of_range"),
-        (lambda d: d["drives"][1].update(driver_id=0), "drives[1].driver_id"),
-        (lambda d: d["drives"][1].update(driver_id="2"), "drives[1].driver_id"),
-        (lambda d: d["drives"][1].update(driver_id=1), "drives[1].driver_id"),
-        (lambda d: d["drives"][0].update(reply_bytes=5), "drives[0].reply_bytes"),
-        (lambda d: d["drives"][0].update(model="AK80-9"), "drives[0].model"),
-        (lambda d: d["drives"][0]["ranges"].pop("kp_nm_per_rad"), "drives[0].ranges.kp_nm_per_rad"),
-        (lambda d: d["drives"].append("x"), "drives[2]"),
-    ],
-)
-def test_codec_dict_errors_name_the_key(edit: Any, field: str) -> None:
-    config = codec_config()
-    config["drives"][1]["ranges"] = good_ranges()
-    edit(config)
-    with pytest.raises(DriveConfigError) as info:
-        codec_from_dict(config)
-    assert info.value.field == field
-
-
-def test_drive_from_preset() -> None:
-    """The composition root merges a driver id into a preset."""
-    preset = load()["AK70-10"]
-    drive = mit_drive_from_dict(
-        {"driver_id": 3, "ranges": preset["ranges"], "reply_bytes": preset["reply_bytes"]}
-    )
-    assert drive.driver_id == 3
-    assert drive.ranges.command_torque_nm == ValueRange(-25.0, 25.0)

@@ -9,8 +9,15 @@ from exohil_support import CONFIG_DIR
 
 from drives.canopen_ids import CobFunction, cob_id
 from exohil.config import load_config
+from exohil.config_loader import build
 from exohil.daemon.session import Cia402Session, MitSession
-from exohil.drive_setup import DrivesParams
+from exohil.drive_setup import (
+    Cia402BusParams,
+    Cia402Joint,
+    DrivesParams,
+    MitBusParams,
+    MitJoint,
+)
 from exohil.errors import ConfigError
 from exohil.protocols import PROTOCOLS, configure_drives
 
@@ -46,3 +53,60 @@ def test_a_protocol_without_a_row_is_a_config_error() -> None:
     with pytest.raises(ConfigError) as info:
         configure_drives(params, CONFIG_DIR)
     assert info.value.key == "drives.protocol"
+
+
+_MIT = "AK10-9-v1.1"
+_CST = "emulated-cst"
+
+
+@pytest.mark.parametrize(
+    ("params", "key"),
+    [
+        (
+            DrivesParams(mit=MitBusParams(joints=(MitJoint(1, _MIT), MitJoint(0, _MIT)))),
+            "drives.mit.joints[1].driver_id",
+        ),
+        (
+            DrivesParams(mit=MitBusParams(joints=(MitJoint(256, _MIT), MitJoint(2, _MIT)))),
+            "drives.mit.joints[0].driver_id",
+        ),
+        (
+            DrivesParams(mit=MitBusParams(joints=(MitJoint(1, _MIT), MitJoint(1, _MIT)))),
+            "drives.mit.joints[1].driver_id",
+        ),
+        (DrivesParams(mit=MitBusParams(reply_id=2)), "drives.mit.reply_id"),
+        (DrivesParams(mit=MitBusParams(reply_id=0x800)), "drives.mit.reply_id"),
+        (
+            DrivesParams(
+                protocol="cia402",
+                cia402=Cia402BusParams(joints=(Cia402Joint(1, _CST), Cia402Joint(128, _CST))),
+            ),
+            "drives.cia402.joints[1].node_id",
+        ),
+        (
+            DrivesParams(
+                protocol="cia402",
+                cia402=Cia402BusParams(joints=(Cia402Joint(3, _CST), Cia402Joint(3, _CST))),
+            ),
+            "drives.cia402.joints[1].node_id",
+        ),
+    ],
+)
+def test_an_invalid_drive_id_is_a_config_error_naming_the_joint(
+    params: DrivesParams, key: str
+) -> None:
+    """The codecs' own id checks reach the user as the dotted key of the joint."""
+    with pytest.raises(ConfigError) as info:
+        configure_drives(params, CONFIG_DIR)
+    assert info.value.key == key
+
+
+@pytest.mark.parametrize("section", ["mit", "cia402"])
+@pytest.mark.parametrize("bad", ["saturate", "CLAMP", 1, None])
+def test_on_out_of_range_is_clamp_or_raise(section: str, bad: object) -> None:
+    with pytest.raises(ConfigError) as info:
+        build(DrivesParams, {section: {"on_out_of_range": bad}}, "drives")
+    assert info.value.key == f"drives.{section}.on_out_of_range"
+    for policy in ("clamp", "raise"):
+        built = build(DrivesParams, {section: {"on_out_of_range": policy}}, "drives")
+        assert getattr(built, section).on_out_of_range == policy

@@ -1,6 +1,6 @@
 """Properties of both codecs through the common DriveCodec surface, and of the feedback fold.
 
-Golden byte tables live beside each protocol (``test_drives_mit.py``, ``test_drives_cia402.py``);
+Golden byte tables live beside each protocol (``test_mit.py``, ``test_cia402.py``);
 here, for codecs of random ranges and scalings: decode(encode(x)) is within one quantisation step,
 clamps are reported exactly when a value is out of range, NaN/Inf raise a typed error naming the
 field under either policy, malformed frames raise :class:`DecodeError` naming the field, and

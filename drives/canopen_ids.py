@@ -57,11 +57,6 @@ class CobFunction(enum.Enum):
     """NMT error control (heartbeat, boot-up), 0x700 + node."""
 
     @property
-    def base_id(self) -> int:
-        """COB-ID for node 0 (the full COB-ID of NMT, SYNC and TIME)."""
-        return _BASE_IDS[self]
-
-    @property
     def broadcast(self) -> bool:
         """True for the objects without a node id (NMT, SYNC, TIME)."""
         return self in _BROADCAST

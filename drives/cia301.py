@@ -33,7 +33,6 @@ __all__ = [
     "SYNC_COUNTER_MAX",
     "SYNC_FRAME",
     "Emcy",
-    "EmcyCode",
     "Heartbeat",
     "NmtCommand",
     "NmtFrame",
@@ -45,7 +44,6 @@ __all__ = [
     "encode_emcy",
     "encode_heartbeat",
     "encode_nmt",
-    "encode_sync",
 ]
 
 SYNC_COUNTER_MAX: Final = 240
@@ -135,19 +133,6 @@ SYNC_FRAME: Final = CanFrame(SYNC_ID, b"")
 """The empty SYNC frame (shared, immutable)."""
 
 
-def encode_sync(counter: int | None = None) -> CanFrame:
-    """Return a SYNC frame: empty, or carrying the counter 1–240.
-
-    Raises:
-        EncodeError: ``counter`` not in 1–240.
-    """
-    if counter is None:
-        return SYNC_FRAME
-    if not 1 <= counter <= SYNC_COUNTER_MAX:
-        raise EncodeError("sync_counter", counter, f"must be in [1, {SYNC_COUNTER_MAX}]")
-    return CanFrame(SYNC_ID, bytes((counter,)))
-
-
 def decode_sync(frame: CanFrame) -> int | None:
     """Decode a SYNC frame; returns its counter, or None for an empty SYNC.
 
@@ -189,54 +174,14 @@ def decode_heartbeat(frame: CanFrame) -> Heartbeat:
         raise DecodeError("nmt_state", frame.data[0], "unknown NMT state") from None
 
 
-class EmcyCode(enum.IntEnum):
-    """EMCY error codes (CiA 301; CANopenNode ``CO_Emergency.h``).
-
-    Drives send more specific codes within these classes (e.g. 0x2310).
-    """
-
-    NO_ERROR = 0x0000
-    """Error reset or no error: all errors of the node are gone."""
-    GENERIC = 0x1000
-    CURRENT = 0x2000
-    CURRENT_DEVICE_INPUT = 0x2100
-    CURRENT_INSIDE_DEVICE = 0x2200
-    CURRENT_DEVICE_OUTPUT = 0x2300
-    VOLTAGE = 0x3000
-    MAINS_VOLTAGE = 0x3100
-    VOLTAGE_INSIDE_DEVICE = 0x3200
-    OUTPUT_VOLTAGE = 0x3300
-    TEMPERATURE = 0x4000
-    AMBIENT_TEMPERATURE = 0x4100
-    DEVICE_TEMPERATURE = 0x4200
-    DEVICE_HARDWARE = 0x5000
-    DEVICE_SOFTWARE = 0x6000
-    ADDITIONAL_MODULES = 0x7000
-    MONITORING = 0x8000
-    COMMUNICATION = 0x8100
-    CAN_OVERRUN = 0x8110
-    CAN_ERROR_PASSIVE = 0x8120
-    HEARTBEAT_ERROR = 0x8130
-    """Life guard or heartbeat consumer timeout: the drive lost the master."""
-    RECOVERED_FROM_BUS_OFF = 0x8140
-    CAN_ID_COLLISION = 0x8150
-    PROTOCOL_ERROR = 0x8200
-    PDO_LENGTH_ERROR = 0x8210
-    PDO_LENGTH_EXCEEDED = 0x8220
-    UNEXPECTED_SYNC_LENGTH = 0x8240
-    RPDO_TIMEOUT = 0x8250
-    EXTERNAL = 0x9000
-    ADDITIONAL_FUNCTIONS = 0xF000
-    DEVICE_SPECIFIC = 0xFF00
-
-
 @dataclass(frozen=True, slots=True)
 class Emcy:
     """An emergency message.
 
     Attributes:
         node_id: Producing node, 1–127.
-        error_code: CiA 301 error code (:class:`EmcyCode` or drive specific), 0 = error reset.
+        error_code: CiA 301 error code (e.g. 0x8130 heartbeat error, 0x2310 over-current;
+            CANopenNode ``CO_Emergency.h``), 0 = error reset.
         error_register: Value of 0x1001 (bit 0 generic, 1 current, 2 voltage, 3 temperature,
             4 communication, 5 device profile, 7 manufacturer).
         manufacturer_data: The 5 manufacturer-specific bytes.

@@ -74,7 +74,6 @@ __all__ = [
     "AbortConnectionOption",
     "Cia402Codec",
     "Cia402Drive",
-    "Cia402Motion",
     "Cia402Scaling",
     "Cia402Setpoint",
     "Cia402Status",
@@ -98,12 +97,9 @@ _I32_I32: Final = struct.Struct("<ii")
 class ObjectIndex(enum.IntEnum):
     """Object dictionary indices of the CST drive (:mod:`drives.cia402_startup`, EDS file)."""
 
-    DEVICE_TYPE = 0x1000
-    ERROR_REGISTER = 0x1001
     COMMUNICATION_CYCLE_PERIOD = 0x1006
     CONSUMER_HEARTBEAT_TIME = 0x1016
     PRODUCER_HEARTBEAT_TIME = 0x1017
-    IDENTITY = 0x1018
     RPDO1_COMMUNICATION = 0x1400
     RPDO1_MAPPING = 0x1600
     TPDO1_COMMUNICATION = 0x1800
@@ -113,7 +109,6 @@ class ObjectIndex(enum.IntEnum):
     ABORT_CONNECTION_OPTION_CODE = 0x6007
     CONTROLWORD = 0x6040
     STATUSWORD = 0x6041
-    QUICK_STOP_OPTION_CODE = 0x605A
     MODES_OF_OPERATION = 0x6060
     MODES_OF_OPERATION_DISPLAY = 0x6061
     POSITION_ACTUAL_VALUE = 0x6064
@@ -126,16 +121,12 @@ class ObjectIndex(enum.IntEnum):
 
 
 class OperationMode(enum.IntEnum):
-    """Modes of operation, 0x6060 / 0x6061 (INTEGER8)."""
+    """Modes of operation, 0x6060 / 0x6061 (INTEGER8): the one this codec speaks.
 
-    PROFILE_POSITION = 1
-    VELOCITY = 2
-    PROFILE_VELOCITY = 3
-    PROFILE_TORQUE = 4
-    HOMING = 6
-    INTERPOLATED_POSITION = 7
-    CYCLIC_SYNCHRONOUS_POSITION = 8
-    CYCLIC_SYNCHRONOUS_VELOCITY = 9
+    CiA 402 also defines 1 profile position, 2 velocity, 3 profile velocity, 4 profile torque,
+    6 homing, 7 interpolated position, 8 and 9 cyclic synchronous position and velocity.
+    """
+
     CYCLIC_SYNCHRONOUS_TORQUE = 10
 
 
@@ -272,21 +263,6 @@ class Cia402Status(NamedTuple):
         )
 
 
-@dataclass(frozen=True, slots=True)
-class Cia402Motion:
-    """A decoded TPDO2 (daemon side).
-
-    Attributes:
-        joint: Joint index.
-        position_rad: Joint position, rad.
-        velocity_rad_s: Joint velocity, rad/s.
-    """
-
-    joint: int
-    position_rad: float
-    velocity_rad_s: float
-
-
 def _status_flags(state: Cia402State, warning: bool) -> FeedbackFlag:
     """Feedback flags of a TPDO1 reporting ``state`` (and the warning bit)."""
     flags = NO_FLAGS
@@ -413,7 +389,7 @@ class Cia402Codec:
     """Both directions of the CST PDO set for a set of drives, one per joint.
 
     Immutable after construction, which compiles one plan per drive. Daemon:
-    :meth:`encode_rpdo1`, :meth:`decode_tpdo1`, :meth:`decode_tpdo2`. Emulator:
+    :meth:`encode_rpdo1`, :meth:`decode_tpdo1`, :meth:`decode_feedback` (TPDO2). Emulator:
     :meth:`decode_rpdo1`, :meth:`encode_tpdo1`, :meth:`encode_tpdo2`. SYNC, NMT, heartbeat and
     EMCY are in :mod:`drives.cia301`. The :class:`~drives.codec.DriveCodec` methods wrap them.
 
@@ -492,17 +468,6 @@ class Cia402Codec:
     def command_ids(self) -> frozenset[int]:
         """NMT, SYNC and the RPDO1 COB-IDs of every drive (SDO is served by canopen)."""
         return frozenset((NMT_ID, SYNC_ID, *(plan.rpdo1_id for plan in self._plans)))
-
-    def joint_of(self, node_id: int) -> int:
-        """Return the joint index of ``node_id``.
-
-        Raises:
-            DecodeError: Unknown node id (field ``"node_id"``).
-        """
-        for joint, drive in enumerate(self._drives):
-            if drive.node_id == node_id:
-                return joint
-        raise DecodeError("node_id", node_id, f"not one of {sorted(self.drive_ids)}")
 
     def _plan(self, joint: int) -> _Cia402Plan:
         if not 0 <= joint < len(self._plans):
@@ -586,15 +551,6 @@ class Cia402Codec:
         joint = self._joint(frame, CobFunction.TPDO1)
         statusword, state, flags, torque_nm = self._status(joint, frame.data)
         return Cia402Status(joint, statusword, state, torque_nm, flags)
-
-    def decode_tpdo2(self, frame: CanFrame) -> Cia402Motion:
-        """Decode TPDO2 into joint position and velocity.
-
-        Raises:
-            DecodeError: Wrong id or length, unknown node.
-        """
-        joint = self._joint(frame, CobFunction.TPDO2)
-        return Cia402Motion(joint, *self._motion(joint, frame.data))
 
     # -- emulator side ---------------------------------------------------------------------
 

@@ -3,7 +3,7 @@
 One set of tables serves both sides:
 
 * the daemon decodes the statusword (:func:`decode_statusword`) and asks which controlword to
-  send next to reach a target state (:func:`next_controlword`, :func:`command_towards`);
+  send next to reach a target state (:func:`next_controlword`);
 * the emulator applies a received controlword to its state (:func:`apply_controlword`), runs the
   drive-internal transitions (:data:`AUTOMATIC_TRANSITIONS`, :func:`on_internal_fault`) and
   reports :func:`statusword_for` its state.
@@ -52,7 +52,6 @@ __all__ = [
     "StatusBits",
     "Transition",
     "apply_controlword",
-    "command_towards",
     "decode_controlword",
     "decode_statusword",
     "next_controlword",
@@ -309,18 +308,6 @@ def on_internal_fault(state: Cia402State) -> Cia402State:
     if state in (_S.FAULT, _S.FAULT_REACTION_ACTIVE):
         return state
     return _S.FAULT_REACTION_ACTIVE
-
-
-def command_towards(
-    state: Cia402State, target: Cia402State, *, allow_fault_reset: bool = False
-) -> Cia402Command | None:
-    """Return the first command on a shortest path from ``state`` to ``target``.
-
-    Returns:
-        None when ``state`` is ``target`` or no command leads there (NOT_READY_TO_SWITCH_ON and
-        FAULT_REACTION_ACTIVE wait for the drive; FAULT needs ``allow_fault_reset``).
-    """
-    return _ROUTES[(state, target, allow_fault_reset)]
 
 
 def next_controlword(

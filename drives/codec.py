@@ -182,14 +182,6 @@ class JointCommand:
     kp_nm_per_rad: float = 0.0
     kd_nm_s_per_rad: float = 0.0
 
-    def torque_at(self, position_rad: float, velocity_rad_s: float) -> float:
-        """Return the torque the drive applies at the given joint state, N·m."""
-        return (
-            self.torque_nm
-            + self.kp_nm_per_rad * (self.position_rad - position_rad)
-            + self.kd_nm_s_per_rad * (self.velocity_rad_s - velocity_rad_s)
-        )
-
 
 @runtime_checkable
 class DriveCodec(Protocol):

@@ -85,14 +85,11 @@ __all__ = [
     "MitRequest",
     "MitSpecial",
     "ValueRange",
-    "encode_special",
-    "float_to_uint",
     "mit_preset_from_dict",
     "mit_presets_from_dict",
     "mit_ranges_from_dict",
     "recognise_special",
     "safe_stop_command",
-    "uint_to_float",
 ]
 
 PROTOCOL: Final = "mit"
@@ -297,11 +294,6 @@ def safe_stop_command(kd_nm_s_per_rad: float = 0.0) -> MitCommand:
     return MitCommand(kd_nm_s_per_rad=kd_nm_s_per_rad)
 
 
-def encode_special(driver_id: int, special: MitSpecial) -> CanFrame:
-    """Return the special frame ``FF ×7, special`` addressed to ``driver_id``."""
-    return CanFrame(driver_id, _SPECIAL_PREFIX + bytes((special,)))
-
-
 def recognise_special(data: bytes) -> MitSpecial | None:
     """Return the special frame ``data`` is, or None if it is not one."""
     if len(data) == COMMAND_LENGTH and data[:7] == _SPECIAL_PREFIX:
@@ -348,28 +340,6 @@ class _Field:
 
 _TEMPERATURE: Final = _Field(ValueRange(0.0, 255.0), 8, "temperature_c")
 """Byte 6 read as whole °C with no offset (TMotorCANControl, opensourceleg; unverified)."""
-
-
-def float_to_uint(
-    value: float, value_range: ValueRange, bits: int, *, field: str
-) -> tuple[int, bool]:
-    """Quantise ``value`` into a ``bits``-wide unsigned field spanning ``value_range``.
-
-    Returns:
-        ``(round((value − min)·(2^bits − 1)/span), clamped)``: values outside the range are
-        clamped to its bounds first, and ``clamped`` says so.
-
-    Raises:
-        EncodeError: ``value`` is NaN or infinite (``field`` names it).
-    """
-    clamped: list[str] = []
-    raw = _Field(value_range, bits, field).encode(value, OutOfRange.CLAMP, clamped)
-    return raw, bool(clamped)
-
-
-def uint_to_float(raw: int, value_range: ValueRange, bits: int) -> float:
-    """Return the value of a ``bits``-wide unsigned field spanning ``value_range``."""
-    return _Field(value_range, bits, "").decode(raw)
 
 
 _PASSIVE_FIELDS: Final = (
@@ -550,12 +520,12 @@ class MitCodec:
     # -- daemon side -----------------------------------------------------------------------
 
     def encode_special(self, joint: int, special: MitSpecial) -> CanFrame:
-        """Return the special frame for ``joint``'s drive.
+        """Return the special frame ``FF ×7, special`` for ``joint``'s drive.
 
         Raises:
             EncodeError: Unknown joint.
         """
-        return encode_special(self._plan(joint).driver_id, special)
+        return CanFrame(self._plan(joint).driver_id, _SPECIAL_PREFIX + bytes((special,)))
 
     def encode_command(self, joint: int, command: MitCommand) -> Encoded:
         """Encode an impedance command for ``joint``.

@@ -6,7 +6,6 @@ import pytest
 
 from drives.cia301 import (
     Emcy,
-    EmcyCode,
     Heartbeat,
     NmtCommand,
     NmtFrame,
@@ -18,7 +17,6 @@ from drives.cia301 import (
     encode_emcy,
     encode_heartbeat,
     encode_nmt,
-    encode_sync,
 )
 from drives.errors import DecodeError, EncodeError
 from drives.frame import CanFrame
@@ -73,7 +71,6 @@ def test_nmt_encode_rejects_node() -> None:
     [(None, frame(0x080, "")), (1, frame(0x080, "01")), (240, frame(0x080, "F0"))],
 )
 def test_sync_golden(counter: int | None, expected: CanFrame) -> None:
-    assert encode_sync(counter) == expected
     assert decode_sync(expected) == counter
 
 
@@ -90,13 +87,6 @@ def test_sync_malformed(bad: CanFrame, field: str) -> None:
     with pytest.raises(DecodeError) as info:
         decode_sync(bad)
     assert info.value.field == field
-
-
-@pytest.mark.parametrize("counter", [0, 241])
-def test_sync_encode_rejects_counter(counter: int) -> None:
-    with pytest.raises(EncodeError) as info:
-        encode_sync(counter)
-    assert info.value.field == "sync_counter"
 
 
 # Heartbeat: COB-ID 0x700 + node, one state byte; 0x00 is boot-up.
@@ -134,15 +124,15 @@ def test_heartbeat_malformed(bad: CanFrame, field: str) -> None:
 # EMCY: COB-ID 0x080 + node, <HB5s: code LE, error register, 5 manufacturer bytes.
 EMCY_VECTORS = [
     # 0x8130 heartbeat error → 30 81; register generic|communication = 0x11.
-    (Emcy(2, EmcyCode.HEARTBEAT_ERROR, 0x11), frame(0x082, "30 81 11 00 00 00 00 00")),
+    (Emcy(2, 0x8130, 0x11), frame(0x082, "30 81 11 00 00 00 00 00")),
     # 0x8250 RPDO timeout.
-    (Emcy(1, EmcyCode.RPDO_TIMEOUT, 0x11), frame(0x081, "50 82 11 00 00 00 00 00")),
+    (Emcy(1, 0x8250, 0x11), frame(0x081, "50 82 11 00 00 00 00 00")),
     # 0x2310 (continuous over-current, drive specific within 0x23xx), register current|generic.
     (Emcy(3, 0x2310, 0x03, b"\x01\x02\x03\x04\x05"), frame(0x083, "10 23 03 01 02 03 04 05")),
     # 0x4210 device over-temperature.
     (Emcy(4, 0x4210, 0x09), frame(0x084, "10 42 09 00 00 00 00 00")),
     # 0x0000 error reset.
-    (Emcy(127, EmcyCode.NO_ERROR, 0x00), frame(0x0FF, "00 00 00 00 00 00 00 00")),
+    (Emcy(127, 0x0000, 0x00), frame(0x0FF, "00 00 00 00 00 00 00 00")),
 ]
 
 

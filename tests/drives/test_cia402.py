@@ -113,9 +113,9 @@ def test_tpdo1_golden(
         ("decode_tpdo1", frame(0x181, ""), "length"),
         ("decode_tpdo1", frame(0x201, "37 02 06 FF"), "arbitration_id"),
         ("decode_tpdo1", frame(0x181, "01 00 00 00"), "statusword"),
-        ("decode_tpdo2", frame(0x281, "00 10 00 00"), "length"),
-        ("decode_tpdo2", frame(0x280, "00 10 00 00 00 F8 FF FF"), "arbitration_id"),
-        ("decode_tpdo2", CanFrame(0x281, bytes(8), is_extended_id=True), "arbitration_id"),
+        ("decode_feedback", frame(0x281, "00 10 00 00"), "length"),
+        ("decode_feedback", frame(0x280, "00 10 00 00 00 F8 FF FF"), "arbitration_id"),
+        ("decode_feedback", CanFrame(0x281, bytes(8), is_extended_id=True), "arbitration_id"),
     ],
 )
 def test_pdo_malformed(decoder: str, bad: CanFrame, field: str) -> None:
@@ -147,7 +147,7 @@ def test_scaled_tpdos() -> None:
     # −π rad/s = −20480 counts/s = 0xFFFFB000.
     encoded = codec().encode_tpdo2(0, 2 * math.pi, -math.pi)
     assert encoded.frame == frame(0x281, "00 A0 00 00 00 B0 FF FF")
-    motion = codec().decode_tpdo2(encoded.frame)
+    motion = codec().decode_feedback(encoded.frame)
     assert motion.position_rad == pytest.approx(2 * math.pi)
     assert motion.velocity_rad_s == pytest.approx(-math.pi)
     # rpm drive: 1 motor rev/s = 60 units; 2π rad/s → 60 = 3C 00 00 00; 0 counts.
@@ -329,7 +329,6 @@ def test_decode_command() -> None:
     assert command is not None
     assert (command.joint, command.kp_nm_per_rad, command.kd_nm_s_per_rad) == (1, 0.0, 0.0)
     assert command.torque_nm == pytest.approx(1.0)
-    assert command.torque_at(5.0, 5.0) == pytest.approx(1.0)
     assert codec().decode_command(frame(0x080, "")) is None
     assert codec().decode_command(encode_nmt(NmtCommand.START_REMOTE_NODE, 1)) is None
     for bad, field in (
@@ -437,7 +436,7 @@ def test_scaling_round_trip_within_half_a_step(
     c = codec()
     setpoint = c.decode_rpdo1(c.encode_rpdo1(0, 0x000F, torque).frame)
     assert abs(setpoint.torque_nm - torque) <= SCALING.torque_resolution_nm / 2 + 1e-12
-    motion = c.decode_tpdo2(c.encode_tpdo2(0, position, speed).frame)
+    motion = c.decode_feedback(c.encode_tpdo2(0, position, speed).frame)
     assert abs(motion.position_rad - position) <= SCALING.position_resolution_rad / 2 + 1e-9
     assert abs(motion.velocity_rad_s - speed) <= SCALING.velocity_resolution_rad_s / 2 + 1e-9
 
@@ -456,5 +455,5 @@ def test_pdo_bytes_round_trip_exactly(short: bytes, long: bytes) -> None:
     torque = permille * SCALING.torque_resolution_nm
     assert c.encode_tpdo1(0, word, torque).frame == CanFrame(0x181, short)
     tpdo2 = CanFrame(0x281, long)
-    motion = c.decode_tpdo2(tpdo2)
+    motion = c.decode_feedback(tpdo2)
     assert c.encode_tpdo2(0, motion.position_rad, motion.velocity_rad_s).frame == tpdo2

@@ -14,7 +14,6 @@ from drives.cia402_state import (
     Cia402State,
     StatusBits,
     apply_controlword,
-    command_towards,
     decode_controlword,
     decode_statusword,
     next_controlword,
@@ -188,10 +187,12 @@ def test_automatic_and_fault_transitions() -> None:
         (S.OPERATION_ENABLED, S.QUICK_STOP_ACTIVE, False, C.QUICK_STOP),
     ],
 )
-def test_command_towards(
+def test_next_controlword_takes_a_shortest_path(
     state: Cia402State, target: Cia402State, allow_reset: bool, expected: C | None
 ) -> None:
-    assert command_towards(state, target, allow_fault_reset=allow_reset) is expected
+    """The first command of a shortest path; None (target reached, or waiting) holds."""
+    word = HOLD_CONTROLWORD[state] if expected is None else int(expected)
+    assert next_controlword(state, target, 0, allow_fault_reset=allow_reset) == word
 
 
 def test_daemon_and_emulator_reach_operation_enabled_from_fault() -> None:

@@ -10,7 +10,6 @@ from drives.cia402 import Cia402Codec, Cia402Drive, Cia402Scaling
 from drives.codec import (
     FeedbackFlag,
     FeedbackPart,
-    JointCommand,
     JointFeedback,
     collect_feedback,
     merge_feedback,
@@ -97,11 +96,3 @@ def test_collect_needs_one_previous_per_joint() -> None:
     with pytest.raises(DecodeError) as info:
         collect_feedback(cia402_codec(), [], [JointFeedback()])
     assert info.value.field == "previous"
-
-
-def test_joint_command_impedance_law() -> None:
-    command = JointCommand(
-        0, 1.0, position_rad=0.5, velocity_rad_s=0.0, kp_nm_per_rad=10.0, kd_nm_s_per_rad=2.0
-    )
-    # τ = 1 + 10·(0.5 − 0.4) + 2·(0 − 1) = 0
-    assert command.torque_at(0.4, 1.0) == pytest.approx(0.0)

@@ -27,7 +27,6 @@ from drives.mit import (
     MitReply,
     MitSpecial,
     ValueRange,
-    encode_special,
     recognise_special,
     safe_stop_command,
 )
@@ -135,7 +134,6 @@ SPECIAL_VECTORS = [
 
 @pytest.mark.parametrize(("special", "expected"), SPECIAL_VECTORS)
 def test_special_frames(special: MitSpecial, expected: str) -> None:
-    assert encode_special(7, special) == CanFrame(7, hexbytes(expected))
     assert codec().encode_special(1, special) == CanFrame(2, hexbytes(expected))
     assert recognise_special(hexbytes(expected)) is special
     request = codec().decode_request(CanFrame(1, hexbytes(expected)))
@@ -477,11 +475,13 @@ def test_encode_feedback_rejects_what_the_reply_cannot_carry(
 
 
 def test_decode_command() -> None:
-    command = codec().decode_command(CanFrame(1, hexbytes("8A 3D 7A E0 A4 33 39 55")))
+    frame = CanFrame(1, hexbytes("8A 3D 7A E0 A4 33 39 55"))
+    command = codec().decode_command(frame)
     assert command is not None
     assert command.joint == 0
     assert command.kp_nm_per_rad == pytest.approx(164 * 500 / 4095)
     assert command.kd_nm_s_per_rad == pytest.approx(819 * 5 / 4095)
-    expected = command.torque_nm + command.kp_nm_per_rad * (command.position_rad - 0.5)
-    expected += command.kd_nm_s_per_rad * (command.velocity_rad_s - 1.0)
-    assert command.torque_at(0.5, 1.0) == pytest.approx(expected)
+    request = codec().decode_request(frame).payload
+    assert isinstance(request, MitCommand)
+    fields = (request.position_rad, request.velocity_rad_s, request.torque_nm)
+    assert (command.position_rad, command.velocity_rad_s, command.torque_nm) == fields

@@ -6,6 +6,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from drives.codec import OutOfRange
 from drives.errors import EncodeError
 from drives.frame import CanFrame
 from drives.mit import (
@@ -21,9 +22,8 @@ from drives.mit import (
     MitRanges,
     MitReply,
     ValueRange,
-    float_to_uint,
+    _Field,
     recognise_special,
-    uint_to_float,
 )
 
 NO_DEADLINE = settings(deadline=None)
@@ -135,22 +135,21 @@ def test_reply_bytes_round_trip_exactly(body: bytes, temperature: int, error: Mi
 )
 def test_every_raw_value_round_trips(value_range: ValueRange, bits: int) -> None:
     """Exhaustive: encode(decode(u)) == u for every u of the field."""
+    field = _Field(value_range, bits, "x")
+    clamped: list[str] = []
     for raw in range(1 << bits):
-        assert float_to_uint(
-            uint_to_float(raw, value_range, bits), value_range, bits, field="x"
-        ) == (
-            raw,
-            False,
-        )
+        assert field.encode(field.decode(raw), OutOfRange.RAISE, clamped) == raw
+    assert clamped == []
 
 
 @NO_DEADLINE
 @given(st.floats(allow_nan=False, allow_infinity=False), st.sampled_from([12, 16]))
 def test_quantiser_clamps_exactly_when_out_of_range(value: float, bits: int) -> None:
     value_range = AK80_9.velocity_rad_s
-    raw, clamped = float_to_uint(value, value_range, bits, field="x")
+    clamped: list[str] = []
+    raw = _Field(value_range, bits, "x").encode(value, OutOfRange.CLAMP, clamped)
     assert 0 <= raw <= (1 << bits) - 1
-    assert clamped == (not value_range.minimum <= value <= value_range.maximum)
+    assert bool(clamped) == (not value_range.minimum <= value <= value_range.maximum)
     if value < value_range.minimum:
         assert raw == 0
     if value > value_range.maximum:

@@ -30,6 +30,14 @@ def as_mapping(value: object, path: str) -> Mapping[str, object]:
     return value
 
 
+def as_presets(document: object) -> Mapping[str, object]:
+    """Return a ``config/motors/*.yaml`` document (preset name → entry); it must not be empty."""
+    presets = as_mapping(document, "")
+    if not presets:
+        raise DriveConfigError("<root>", document, "no presets")
+    return presets
+
+
 def check_keys(
     mapping: Mapping[str, object],
     path: str,

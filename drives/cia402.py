@@ -3,11 +3,7 @@
 Hand-written, pure, stdlib only: this is the per-tick path (RPDO1 + SYNC out, TPDO1 + TPDO2 in),
 compiled once per drive (COB-IDs, scale factors, :mod:`struct` layouts), with no threads.
 python-canopen's PDO machinery allocates per message and runs on its own threads, which a 1 kHz
-loop cannot afford; it is used, outside this module, for what runs once (the object dictionary
-and start-up SDO transfers, :mod:`drives.cia402_od`). The rest of CANopen is split by concern:
-COB-IDs in :mod:`drives.canopen_ids`; NMT, SYNC, heartbeat and EMCY (CiA 301) in
-:mod:`drives.cia301`; the power state machine in :mod:`drives.cia402_state`; the start-up SDO
-sequence (data, runnable with any SDO client) in :mod:`drives.cia402_startup`.
+loop cannot afford; it serves only what runs once (:mod:`drives.cia402_od`).
 
 PDO map (our design), all little-endian, transmission type 1 (every SYNC):
 
@@ -389,9 +385,9 @@ class Cia402Codec:
     """Both directions of the CST PDO set for a set of drives, one per joint.
 
     Immutable after construction, which compiles one plan per drive. Daemon:
-    :meth:`encode_rpdo1`, :meth:`decode_tpdo1`, :meth:`decode_feedback` (TPDO2). Emulator:
-    :meth:`decode_rpdo1`, :meth:`encode_tpdo1`, :meth:`encode_tpdo2`. SYNC, NMT, heartbeat and
-    EMCY are in :mod:`drives.cia301`. The :class:`~drives.codec.DriveCodec` methods wrap them.
+    :meth:`encode_torques` (RPDO1s, then SYNC), :meth:`decode_tpdo1`, :meth:`decode_feedback`.
+    Emulator: :meth:`decode_rpdo1`, :meth:`encode_tpdo1`, :meth:`encode_tpdo2`. NMT, heartbeat
+    and EMCY are in :mod:`drives.cia301`.
 
     Out-of-range policy: a target torque beyond ±``max_torque_permille`` (at most the i16
     range), and in feedback a torque beyond i16 or a position/velocity beyond i32, is clamped
@@ -518,24 +514,10 @@ class Cia402Codec:
 
     # -- daemon side -----------------------------------------------------------------------
 
-    def encode_rpdo1(self, joint: int, controlword: int, torque_nm: float) -> Encoded:
-        """Encode RPDO1 for ``joint``: controlword and target torque (joint side, N·m).
-
-        Returns:
-            The frame; ``clamped`` is ``{"torque_nm"}`` if the torque was saturated at
-            ±``max_torque_permille``.
-
-        Raises:
-            EncodeError: Unknown joint, controlword not u16, torque NaN/Inf or out of range
-                under RAISE.
-        """
-        clamped: list[str] = []
-        frame = self._rpdo1(self._plan(joint), controlword, torque_nm, clamped)
-        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
-
     def _rpdo1(
         self, plan: _Cia402Plan, controlword: int, torque_nm: float, clamped: list[str]
     ) -> CanFrame:
+        """RPDO1 of a controlword and a target joint torque, N·m; a clamp goes to ``clamped``."""
         permille = plan.command_torque.encode(torque_nm, self._policy, clamped)
         check_int("controlword", controlword, _U16)
         return CanFrame(plan.rpdo1_id, _WORD_I16.pack(controlword, permille))
@@ -609,7 +591,8 @@ class Cia402Codec:
                 bringing a drive up or down.
 
         Raises:
-            EncodeError: Not one torque (or controlword) per joint; as :meth:`encode_rpdo1`.
+            EncodeError: Not one torque (or controlword) per joint; controlword not u16;
+                torque NaN/Inf or out of range under RAISE.
         """
         count = len(self._plans)
         if len(torques_nm) != count:
@@ -758,9 +741,7 @@ def cia402_presets_from_dict(document: object) -> dict[str, Cia402Scaling]:
     Raises:
         DriveConfigError: Naming the dotted key path, starting with the preset name.
     """
-    presets = _config.as_mapping(document, "")
-    if not presets:
-        raise DriveConfigError("<root>", document, "no presets")
+    presets = _config.as_presets(document)
     result: dict[str, Cia402Scaling] = {}
     for name, entry in presets.items():
         preset = _config.as_mapping(entry, name)

@@ -13,8 +13,7 @@ it, so the rest of the package stays stdlib only. What uses canopen, and why:
   or a real drive's vendor EDS — before it is sent.
 
 The per-tick path (PDOs, SYNC, NMT, heartbeat, EMCY) is hand-written in :mod:`drives.cia402`
-and :mod:`drives.cia301`: canopen's PDO machinery allocates per message and runs on its own
-threads, which a 1 kHz loop cannot afford.
+and :mod:`drives.cia301` (why: :mod:`drives.cia402`).
 """
 
 from __future__ import annotations

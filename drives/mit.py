@@ -538,43 +538,20 @@ class MitCodec:
                 to a special frame (all fields at their maximum, torque within 3 LSB of it),
                 which the drive would take for enter/exit motor mode or set zero.
         """
-        clamped: list[str] = []
-        frame = self._command_frame(
-            self._plan(joint),
-            command.position_rad,
-            command.velocity_rad_s,
-            command.kp_nm_per_rad,
-            command.kd_nm_s_per_rad,
-            command.torque_nm,
-            clamped,
-        )
-        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
-
-    def _command_frame(
-        self,
-        plan: _MitPlan,
-        position_rad: float,
-        velocity_rad_s: float,
-        kp_nm_per_rad: float,
-        kd_nm_s_per_rad: float,
-        torque_nm: float,
-        clamped: list[str],
-    ) -> CanFrame:
-        """The command frame of these fields; the names of clamped fields go to ``clamped``."""
+        plan = self._plan(joint)
         policy = self._policy
+        clamped: list[str] = []
         word = (
-            plan.position.encode(position_rad, policy, clamped) << 48
-            | plan.velocity.encode(velocity_rad_s, policy, clamped) << 36
-            | plan.kp.encode(kp_nm_per_rad, policy, clamped) << 24
-            | plan.kd.encode(kd_nm_s_per_rad, policy, clamped) << 12
-            | plan.torque.encode(torque_nm, policy, clamped)
+            plan.position.encode(command.position_rad, policy, clamped) << 48
+            | plan.velocity.encode(command.velocity_rad_s, policy, clamped) << 36
+            | plan.kp.encode(command.kp_nm_per_rad, policy, clamped) << 24
+            | plan.kd.encode(command.kd_nm_s_per_rad, policy, clamped) << 12
+            | plan.torque.encode(command.torque_nm, policy, clamped)
         )
         if word >> 8 == _SPECIAL_HIGH and word & 0xFF in _SPECIAL_BY_CODE:
-            command = MitCommand(
-                position_rad, velocity_rad_s, kp_nm_per_rad, kd_nm_s_per_rad, torque_nm
-            )
             raise _special_error(command, word)
-        return CanFrame(plan.driver_id, _COMMAND.pack(word))
+        frame = CanFrame(plan.driver_id, _COMMAND.pack(word))
+        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
     def decode_reply(self, frame: CanFrame) -> MitReply:
         """Decode a drive's reply.
@@ -891,7 +868,5 @@ def mit_presets_from_dict(document: object) -> dict[str, MitPreset]:
     Raises:
         DriveConfigError: Naming the dotted key path, starting with the model name.
     """
-    presets = _config.as_mapping(document, "")
-    if not presets:
-        raise DriveConfigError("<root>", document, "no presets")
+    presets = _config.as_presets(document)
     return {model: mit_preset_from_dict(model, entry, model) for model, entry in presets.items()}

@@ -18,7 +18,7 @@ from drives.cia402 import (
     cia402_presets_from_dict,
 )
 from drives.cia402_state import Cia402State
-from drives.codec import FeedbackFlag, JointFeedback, OutOfRange
+from drives.codec import Encoded, FeedbackFlag, JointFeedback, OutOfRange
 from drives.errors import DecodeError, DriveConfigError, EncodeError
 from drives.frame import CanFrame
 
@@ -44,6 +44,14 @@ def codec(**kwargs: Any) -> Cia402Codec:
     return Cia402Codec([Cia402Drive(1, SCALING), Cia402Drive(2, RPM_SCALING)], **kwargs)
 
 
+def rpdo1(c: Cia402Codec, joint: int, word: int, torque: float) -> Encoded:
+    """``joint``'s RPDO1 in a tick that sends it ``word`` and ``torque`` (the other joint 0)."""
+    words, torques = [0, 0], [0.0, 0.0]
+    words[joint], torques[joint] = word, torque
+    batch = c.encode_torques(torques, words)
+    return Encoded(batch.frames[joint], frozenset(f for j, f in batch.clamped if j == joint))
+
+
 # Golden frames, little-endian: RPDO1 <Hh (controlword, target torque ‰), TPDO1 <Hh
 # (statusword, torque actual ‰), TPDO2 <ii (position counts, velocity units).
 # (joint, controlword, torque N·m, frame): joint 0: 1 ‰ = 5 mN·m, so 1.0 N·m = 200 ‰ = C8 00,
@@ -62,7 +70,7 @@ SCALED_RPDO1 = [
 
 @pytest.mark.parametrize(("joint", "word", "torque", "expected"), SCALED_RPDO1)
 def test_scaled_rpdo1(joint: int, word: int, torque: float, expected: CanFrame) -> None:
-    encoded = codec().encode_rpdo1(joint, word, torque)
+    encoded = rpdo1(codec(), joint, word, torque)
     assert encoded.frame == expected
     assert encoded.clamped == frozenset()
     setpoint = codec().decode_rpdo1(expected)
@@ -127,8 +135,8 @@ def test_pdo_malformed(decoder: str, bad: CanFrame, field: str) -> None:
 @pytest.mark.parametrize(
     ("call", "field"),
     [
-        (lambda c: c.encode_rpdo1(0, 0x10000, 0.0), "controlword"),
-        (lambda c: c.encode_rpdo1(0, -1, 0.0), "controlword"),
+        (lambda c: rpdo1(c, 0, 0x10000, 0.0), "controlword"),
+        (lambda c: rpdo1(c, 0, -1, 0.0), "controlword"),
         (lambda c: c.encode_torques([0.0, 0.0], [0x000F, 0x10000]), "controlword"),
         (lambda c: c.encode_tpdo1(0, -1, 0.0), "statusword"),
         (lambda c: c.encode_tpdo1(0, 0x10000, 0.0), "statusword"),
@@ -161,19 +169,19 @@ def test_scaled_tpdos() -> None:
 
 
 def test_i16_minimum_is_beyond_the_symmetric_limit() -> None:
-    encoded = codec().encode_rpdo1(1, 0x000F, -32768 * 0.002)
+    encoded = rpdo1(codec(), 1, 0x000F, -32768 * 0.002)
     assert encoded.frame == frame(0x202, "0F 00 01 80")
     assert encoded.clamped == frozenset({"torque_nm"})
 
 
 def test_target_torque_beyond_configured_max_is_clamped_and_reported() -> None:
     # 20 N·m = 4000 ‰ > 2000 ‰ → 2000 = D0 07.
-    encoded = codec().encode_rpdo1(0, 0x000F, 20.0)
+    encoded = rpdo1(codec(), 0, 0x000F, 20.0)
     assert encoded.frame == frame(0x201, "0F 00 D0 07")
     assert encoded.clamped == frozenset({"torque_nm"})
-    assert codec().encode_rpdo1(0, 0x000F, -20.0).frame == frame(0x201, "0F 00 30 F8")
+    assert rpdo1(codec(), 0, 0x000F, -20.0).frame == frame(0x201, "0F 00 30 F8")
     with pytest.raises(EncodeError) as info:
-        codec(out_of_range=OutOfRange.RAISE).encode_rpdo1(0, 0x000F, 20.0)
+        rpdo1(codec(out_of_range=OutOfRange.RAISE), 0, 0x000F, 20.0)
     assert info.value.field == "torque_nm"
     assert info.value.value == 20.0
 
@@ -188,7 +196,7 @@ def test_feedback_beyond_wire_range_is_clamped_and_reported() -> None:
 
 
 NON_FINITE_CALLS = [
-    (lambda c, bad: c.encode_rpdo1(0, 0x000F, bad), "torque_nm"),
+    (lambda c, bad: rpdo1(c, 0, 0x000F, bad), "torque_nm"),
     (lambda c, bad: c.encode_tpdo1(0, 0x0237, bad), "torque_nm"),
     (lambda c, bad: c.encode_tpdo2(0, bad, 0.0), "position_rad"),
     (lambda c, bad: c.encode_tpdo2(0, 0.0, bad), "velocity_rad_s"),
@@ -209,9 +217,6 @@ def test_unknown_node_and_joint() -> None:
     with pytest.raises(DecodeError) as info:
         codec().decode_tpdo1(frame(0x185, "37 02 06 FF"))
     assert info.value.field == "node_id"
-    with pytest.raises(EncodeError) as einfo:
-        codec().encode_rpdo1(2, 0x000F, 0.0)
-    assert einfo.value.field == "joint"
 
 
 def test_ids() -> None:
@@ -434,7 +439,7 @@ def test_scaling_round_trip_within_half_a_step(
     torque: float, position: float, speed: float
 ) -> None:
     c = codec()
-    setpoint = c.decode_rpdo1(c.encode_rpdo1(0, 0x000F, torque).frame)
+    setpoint = c.decode_rpdo1(rpdo1(c, 0, 0x000F, torque).frame)
     assert abs(setpoint.torque_nm - torque) <= SCALING.torque_resolution_nm / 2 + 1e-12
     motion = c.decode_feedback(c.encode_tpdo2(0, position, speed).frame)
     assert abs(motion.position_rad - position) <= SCALING.position_resolution_rad / 2 + 1e-9
@@ -451,7 +456,7 @@ def test_pdo_bytes_round_trip_exactly(short: bytes, long: bytes) -> None:
     assume(permille != -32768)
     rpdo = CanFrame(0x202, short)  # joint 1: max torque 32767 ‰
     setpoint = c.decode_rpdo1(rpdo)
-    assert c.encode_rpdo1(1, setpoint.controlword, setpoint.torque_nm).frame == rpdo
+    assert rpdo1(c, 1, setpoint.controlword, setpoint.torque_nm).frame == rpdo
     torque = permille * SCALING.torque_resolution_nm
     assert c.encode_tpdo1(0, word, torque).frame == CanFrame(0x181, short)
     tpdo2 = CanFrame(0x281, long)

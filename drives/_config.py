@@ -38,6 +38,12 @@ def as_presets(document: object) -> Mapping[str, object]:
     return presets
 
 
+def check_text(entry: Mapping[str, object], path: str) -> None:
+    """Check a preset entry's ``source`` (required) and ``notes`` (optional) are strings."""
+    as_str(entry["source"], join(path, "source"))
+    as_str(entry.get("notes", ""), join(path, "notes"))
+
+
 def check_keys(
     mapping: Mapping[str, object],
     path: str,

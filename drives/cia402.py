@@ -748,7 +748,6 @@ def cia402_presets_from_dict(document: object) -> dict[str, Cia402Scaling]:
         _config.check_keys(
             preset, name, required=frozenset(("source", "scaling")), optional=frozenset(("notes",))
         )
-        _config.as_str(preset["source"], _config.join(name, "source"))
-        _config.as_str(preset.get("notes", ""), _config.join(name, "notes"))
+        _config.check_text(preset, name)
         result[name] = cia402_scaling_from_dict(preset["scaling"], _config.join(name, "scaling"))
     return result

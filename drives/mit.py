@@ -85,7 +85,6 @@ __all__ = [
     "MitRequest",
     "MitSpecial",
     "ValueRange",
-    "mit_preset_from_dict",
     "mit_presets_from_dict",
     "mit_ranges_from_dict",
     "recognise_special",
@@ -193,21 +192,15 @@ class MitRanges:
 
 @dataclass(frozen=True, slots=True)
 class MitPreset:
-    """A motor preset from ``config/motors/mit.yaml``.
+    """A motor preset from ``config/motors/mit.yaml`` (its ``source`` and ``notes`` are text).
 
     Attributes:
-        model: Preset name (``"AK80-9"``).
         ranges: Field ranges.
         reply_bytes: Reply DLC the firmware sends (6, 7 or 8).
-        source: Where the ranges come from.
-        notes: Free text (firmware caveats).
     """
 
-    model: str
     ranges: MitRanges
     reply_bytes: int
-    source: str
-    notes: str = ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -833,18 +826,11 @@ def mit_ranges_from_dict(mapping: object, path: str = "") -> MitRanges:
     return result
 
 
-def _reply_bytes(value: object, path: str) -> int:
-    return _config.as_int(value, path, minimum=REPLY_LENGTHS[0], maximum=REPLY_LENGTHS[-1])
-
-
-def mit_preset_from_dict(model: str, mapping: object, path: str = "") -> MitPreset:
+def _preset(mapping: object, path: str) -> MitPreset:
     """Build a :class:`MitPreset` from one entry of ``config/motors/mit.yaml``.
 
     Keys: ``source`` (str), ``ranges`` (see :func:`mit_ranges_from_dict`), optional
     ``reply_bytes`` (6, 7 or 8; default 8) and ``notes`` (str).
-
-    Raises:
-        DriveConfigError: Naming the dotted key path.
     """
     preset = _config.as_mapping(mapping, path)
     _config.check_keys(
@@ -853,13 +839,17 @@ def mit_preset_from_dict(model: str, mapping: object, path: str = "") -> MitPres
         required=frozenset(("source", "ranges")),
         optional=frozenset(("reply_bytes", "notes")),
     )
-    return MitPreset(
-        model=model,
+    result = MitPreset(
         ranges=mit_ranges_from_dict(preset["ranges"], _config.join(path, "ranges")),
-        reply_bytes=_reply_bytes(preset.get("reply_bytes", 8), _config.join(path, "reply_bytes")),
-        source=_config.as_str(preset["source"], _config.join(path, "source")),
-        notes=_config.as_str(preset.get("notes", ""), _config.join(path, "notes")),
+        reply_bytes=_config.as_int(
+            preset.get("reply_bytes", 8),
+            _config.join(path, "reply_bytes"),
+            minimum=REPLY_LENGTHS[0],
+            maximum=REPLY_LENGTHS[-1],
+        ),
     )
+    _config.check_text(preset, path)
+    return result
 
 
 def mit_presets_from_dict(document: object) -> dict[str, MitPreset]:
@@ -869,4 +859,4 @@ def mit_presets_from_dict(document: object) -> dict[str, MitPreset]:
         DriveConfigError: Naming the dotted key path, starting with the model name.
     """
     presets = _config.as_presets(document)
-    return {model: mit_preset_from_dict(model, entry, model) for model, entry in presets.items()}
+    return {model: _preset(entry, model) for model, entry in presets.items()}

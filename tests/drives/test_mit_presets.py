@@ -40,8 +40,6 @@ def test_presets_match_the_reference_table(
     model: str, position: float, velocity: float, torque: float
 ) -> None:
     preset = mit_presets_from_dict(load())[model]
-    assert preset.model == model
-    assert preset.source
     assert preset.ranges.position_rad == ValueRange(-position, position)
     assert preset.ranges.velocity_rad_s == ValueRange(-velocity, velocity)
     assert preset.ranges.command_torque_nm == ValueRange(-torque, torque)

@@ -2,8 +2,8 @@
 # from a human arm). Base for the hardware templates and config/emulated_human_arm.yaml.
 #
 # Human segments: 80 kg male, Plagenhoef (1983) fractions: upper arm 3.25 % (2.6 kg, COM at
-# 43.6 % of 0.30 m), forearm 1.87 % (1.5 kg, COM 43 % of 0.26 m), hand 0.65 % (0.52 kg)
-# (../shared/research/reliability_perf.md A8). The model's point masses sit at the link ends,
+# 43.6 % of 0.30 m), forearm 1.87 % (1.5 kg, COM 43 % of 0.26 m), hand 0.65 % (0.52 kg).
+# The model's point masses sit at the link ends,
 # so each is the gravity-equivalent mass (first moment / length), plus the exoskeleton links:
 #   link1: 2.6 kg × 0.436 = 1.13 kg human + 1.1 kg exo link and elbow motor ≈ 2.2 kg at 0.30 m
 #   link2: forearm + hand first moment 0.35 kg·m about the elbow → 1.0 kg at 0.35 m + 0.6 kg exo
@@ -61,7 +61,7 @@ safety:
     - position_hard_rad: [-2.37, 0.54]
       position_soft_rad: [-2.25, 0.40]
       soft_stiffness_nm_per_rad: 40.0
-      velocity_max_rad_s: 2.0              # conservative rehab limit (A8: no ADL source; justify per user)
+      velocity_max_rad_s: 2.0              # conservative rehab limit (no ADL source: justify per user)
       torque_max_nm: 25.0
       torque_slew_nm_per_s: 2000.0
     # elbow: anatomical 0–150°, functional 30–130° (Morrey 1981), contemporary 23–142°

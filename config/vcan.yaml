@@ -15,6 +15,9 @@ drives:
       - {driver_id: 1, model: AK10-9-v1.1}
       - {driver_id: 2, model: AK10-9-v1.1}
     reply_id: 0
+    # The drives' own watchdog: the emulator's command_timeout_s below (`exohil emulate` reads
+    # this file). MIT cannot set it on the bus, so a config that drives motors declares it.
+    command_timeout_s: 0.02
 emulator:
   physics_rate_hz: 2000
   seed: 1

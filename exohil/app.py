@@ -2,7 +2,8 @@
 
 ``exohil run`` gets its :class:`Daemon` from :func:`build_daemon` (with the in-process
 emulator when configured), ``exohil emulate`` its :class:`~sim_bus.service.EmulatorProcess`
-from :func:`build_emulator_process`. This module and the CLI are the only product modules that
+from :func:`build_emulator_process`; ``exohil check`` (and ``run``, before it opens anything)
+calls :func:`check_config`, which builds everything ``run`` builds but the bus. This module and the CLI are the only product modules that
 import ``sim_bus`` (a test of the import graph holds that line); the emulator's config section
 is validated here by sim_bus's own parser (:func:`sim_bus.config.parse_emulator`).
 """
@@ -22,6 +23,7 @@ from exohil.daemon.core import DaemonCore
 from exohil.daemon.loop import ControlLoop, sleep_until
 from exohil.errors import ConfigError
 from exohil.jsonline import JsonLineServer
+from exohil.limits_check import SafetyVerdict, check_safety
 from exohil.protocols import ConfiguredDrives, configure_drives
 from exohil.references import build_reference
 from exohil.transport import Transport, open_bus
@@ -89,6 +91,52 @@ def build_core(
     )
 
 
+def _check_in_process_bus(cfg: ExohilConfig) -> None:
+    if cfg.daemon.in_process_emulator and cfg.bus.interface != "virtual":
+        raise ConfigError(
+            "daemon.in_process_emulator",
+            f"the in-process emulator needs bus.interface: virtual, not {cfg.bus.interface!r}"
+            " (run `exohil emulate` in another process for a real bus)",
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class CheckedConfig:
+    """What :func:`check_config` found: the config resolved and its safety verdict.
+
+    Attributes:
+        resolved: :func:`resolved_config` (what ``exohil check`` prints).
+        safety: The relaxations the config uses (:mod:`exohil.limits_check`).
+    """
+
+    resolved: dict[str, object]
+    safety: SafetyVerdict
+
+
+def check_config(cfg: ExohilConfig, config_dir: Path) -> CheckedConfig:
+    """Build everything ``exohil run`` builds for ``cfg`` except the bus, then hold the safety
+    settings to the drives (:func:`exohil.limits_check.check_safety`): ``check`` and ``run``
+    both call this, so a config one refuses the other refuses with the same key.
+
+    Builds the emulator section (sim_bus's parser), the drives through the protocol table, the
+    daemon core (controller, reference, session) and, with ``in_process_emulator``, the
+    emulator; nothing is opened and no thread started.
+
+    Raises:
+        ConfigError: the first problem, with its dotted key.
+    """
+    emulator = parse_emulator(cfg.emulator)
+    _check_in_process_bus(cfg)
+    drives = configure_drives(cfg.drives, config_dir)
+    build_core(cfg, config_dir, None, drives)
+    if cfg.daemon.in_process_emulator:
+        drives.emulator(cfg)
+    verdict = check_safety(
+        cfg, drives.drive_ranges, drives.drive_watchdog, emulator.drive.command_timeout_s
+    )
+    return CheckedConfig(resolved_config(cfg), verdict)
+
+
 def build_daemon(
     cfg: ExohilConfig,
     config_dir: Path,
@@ -102,12 +150,7 @@ def build_daemon(
         ConfigError: an inconsistent config (e.g. the in-process emulator on a real bus).
         TransportError: the bus cannot be opened.
     """
-    if cfg.daemon.in_process_emulator and cfg.bus.interface != "virtual":
-        raise ConfigError(
-            "daemon.in_process_emulator",
-            f"the in-process emulator needs bus.interface: virtual, not {cfg.bus.interface!r}"
-            " (run `exohil emulate` in another process for a real bus)",
-        )
+    _check_in_process_bus(cfg)
     if abs(cfg.daemon.rate_hz - cfg.scenario.control_rate_hz) > 1e-9:
         log.info(
             "daemon.rate_hz %g Hz overrides scenario.control_rate_hz %g Hz",

@@ -51,11 +51,25 @@ def _load(path: Path) -> ExohilConfig:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from exohil.app import resolved_config  # noqa: PLC0415 - keeps `exohil sim` light
+    """Everything ``run`` builds but the bus; one line on stderr per error, or OK + the JSON.
 
-    resolved = resolved_config(load_config(args.config))
-    _out(f"{args.config}: OK")
-    _out(json.dumps(resolved, indent=2))
+    Errors start with their dotted key (``safety.jump_margin: ...``) or, for YAML syntax,
+    ``file:line:col:``; the safety overrides the config uses go to stderr, one line each.
+    """
+    from exohil.app import check_config  # noqa: PLC0415 - keeps `exohil sim` light
+
+    path: Path = args.config
+    try:
+        checked = check_config(load_config(path), path.parent)
+    except ConfigError as exc:
+        sys.stderr.write(f"{exc}\n")
+        return EXIT_BAD_INPUT
+    for applied in checked.safety.applied:
+        sys.stderr.write(f"{path}: {applied}\n")
+    for name in checked.safety.unused:
+        sys.stderr.write(f"{path}: safety override {name} is listed but nothing needs it\n")
+    _out(f"{path}: OK")
+    _out(json.dumps(checked.resolved, indent=2))
     return EXIT_OK
 
 
@@ -105,7 +119,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         can_log=args.can_log,
         write_can_log=not args.no_can_log,
     )
+    from exohil.app import check_config  # noqa: PLC0415
+
     cfg = load_config(args.config)
+    # the verdict of `exohil check`, before anything is opened
+    for applied in check_config(cfg, args.config.parent).safety.applied:
+        log.warning("%s", applied)
     return run_daemon(cfg, args.config, args.duration, args.out, _out, options)
 
 

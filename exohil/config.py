@@ -13,11 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-import yaml
-
 from exohil.arm_model import ArmParams
 from exohil.bus_params import BusParams
-from exohil.config_loader import build, check_positive
+from exohil.config_loader import build, check_positive, show
 from exohil.controllers.params import ControllersParams
 from exohil.daemon.params import DaemonParams
 from exohil.drive_setup import DrivesParams
@@ -25,6 +23,7 @@ from exohil.errors import ConfigError
 from exohil.plant import PlantParams, true_arm
 from exohil.references import ReferenceParams
 from exohil.safety import SafetyParams
+from exohil.yaml_source import read_yaml
 
 Pair = tuple[float, float]
 ControllerName = Literal["antsmc", "rntsmc", "mobayen", "ctc", "gravity"]
@@ -128,18 +127,9 @@ def parse_config(data: object, source: str = "<config>") -> ExohilConfig:
     """Build an :class:`ExohilConfig` from already-parsed YAML data."""
     if data is None:
         raise ConfigError("", f"{source}: the file is empty")
+    if not isinstance(data, Mapping):
+        raise ConfigError("", f"{source}: expected a mapping of sections, got {type(data).__name__}")
     return build(ExohilConfig, data)
-
-
-def _read_yaml(path: Path) -> object:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError("", f"cannot read {path}: {exc.strerror}") from exc
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError("", f"{path}: invalid YAML: {exc}") from exc
 
 
 def _merge(base: object, override: object) -> object:
@@ -153,15 +143,18 @@ def _merge(base: object, override: object) -> object:
 
 
 def _resolve(path: Path, seen: tuple[Path, ...]) -> object:
-    data = _read_yaml(path)
+    data = read_yaml(path)
     if data is None:
         raise ConfigError("", f"{path}: the file is empty")
     if not isinstance(data, dict) or "extends" not in data:
         return data
     base_name = data.pop("extends")
     if not isinstance(base_name, str):
-        raise ConfigError("extends", f"{path}: must be a file name, got {base_name!r}")
-    base_path = (path.parent / base_name).resolve()
+        raise ConfigError("extends", f"{path}: must be a file name, got {show(base_name)}")
+    try:
+        base_path = (path.parent / base_name).resolve()
+    except (OSError, ValueError) as exc:  # ValueError: a NUL in the name
+        raise ConfigError("extends", f"{path}: cannot resolve {show(base_name)}") from exc
     if base_path in seen:
         raise ConfigError("extends", f"{path}: circular extends through {base_path}")
     return _merge(_resolve(base_path, (*seen, base_path)), data)

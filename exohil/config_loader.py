@@ -14,6 +14,8 @@ it with the path.
 
 import dataclasses
 import math
+import re
+import reprlib
 import types
 import typing
 from collections.abc import Mapping
@@ -22,6 +24,21 @@ from typing import Any, TypeVar
 from exohil.errors import ConfigError
 
 T = TypeVar("T")
+
+INT64_MAX = (1 << 63) - 1
+"""Largest integer a config accepts (any count, id or seed fits in 64 bits; larger ones
+overflow float arithmetic)."""
+
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_REPR = reprlib.Repr()
+_REPR.maxstring = _REPR.maxother = _REPR.maxlong = 40
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 4
+_REPR.maxlevel = 2
+
+
+def show(value: object) -> str:
+    """A short one-line repr of a config value for an error message (long values elided)."""
+    return _REPR.repr(value)
 
 
 def build(cls: type[T], data: object, path: str = "") -> T:
@@ -42,7 +59,7 @@ def build(cls: type[T], data: object, path: str = "") -> T:
         raise ConfigError(path, f"expected a mapping, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
-    unknown = sorted(str(k) for k in data if k not in fields)
+    unknown = sorted((k for k in data if k not in fields), key=str)
     if unknown:
         known = ", ".join(sorted(fields))
         raise ConfigError(_join(path, unknown[0]), f"unknown key (known keys: {known})")
@@ -59,8 +76,11 @@ def build(cls: type[T], data: object, path: str = "") -> T:
         raise exc.under(path) if path else exc from None
 
 
-def _join(path: str, name: str) -> str:
-    return f"{path}.{name}" if path else name
+def _join(path: str, name: object) -> str:
+    """``path.name``; a name that is no identifier (YAML allows any key) as ``path[repr]``."""
+    if isinstance(name, str) and _IDENTIFIER.match(name):
+        return f"{path}.{name}" if path else name
+    return f"{path}[{show(name)}]"
 
 
 def _convert(tp: Any, value: object, key: str) -> Any:
@@ -74,7 +94,7 @@ def _convert(tp: Any, value: object, key: str) -> Any:
     if origin is typing.Literal:
         if value not in args:
             choices = ", ".join(repr(a) for a in args)
-            raise ConfigError(key, f"must be one of {choices}, got {value!r}")
+            raise ConfigError(key, f"must be one of {choices}, got {show(value)}")
         return value
     if origin is Mapping:
         if value is None:
@@ -96,22 +116,27 @@ def _convert(tp: Any, value: object, key: str) -> Any:
         return build(tp, value, key)
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(key, f"expected true/false, got {value!r}")
+            raise ConfigError(key, f"expected true/false, got {show(value)}")
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(key, f"expected an integer, got {value!r}")
+            raise ConfigError(key, f"expected an integer, got {show(value)}")
+        if abs(value) > INT64_MAX:
+            raise ConfigError(key, f"must fit in 64 bits, got {show(value)}")
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(key, f"expected a number, got {value!r}")
-        number = float(value)
+            raise ConfigError(key, f"expected a number, got {show(value)}")
+        try:
+            number = float(value)
+        except OverflowError:
+            raise ConfigError(key, f"must be finite, got {show(value)}") from None
         if not math.isfinite(number):
-            raise ConfigError(key, f"must be finite, got {value!r}")
+            raise ConfigError(key, f"must be finite, got {show(value)}")
         return number
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(key, f"expected a string, got {value!r}")
+            raise ConfigError(key, f"expected a string, got {show(value)}")
         return value
     raise TypeError(f"config_loader: unsupported field type {tp!r} at {key}")
 

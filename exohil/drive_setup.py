@@ -14,13 +14,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, TypeVar
 
-import yaml
-
 from drives.cia402 import Cia402Codec, Cia402Drive, cia402_presets_from_dict
 from drives.codec import OutOfRange
 from drives.errors import DriveConfigError
 from drives.mit import MitCodec, MitDrive, mit_presets_from_dict
+from exohil.config_loader import check_positive
 from exohil.errors import ConfigError
+from exohil.yaml_source import read_yaml
 
 T = TypeVar("T")
 
@@ -43,12 +43,21 @@ class MitBusParams:
         on_out_of_range: ``clamp`` (counted) or ``raise`` for finite out-of-range commands.
         presets_file: Motor presets: an absolute path, or relative to the config file's
             folder, or else to the shipped ``config/`` folder.
+        command_timeout_s: The drives' own command watchdog (no command for this long → the
+            drive stops applying torque), as set in each drive with the vendor's tool: the MIT
+            protocol can neither set nor read it, so the config declares it (None: not
+            declared). Required on a real bus (:mod:`exohil.limits_check`).
     """
 
     joints: tuple[MitJoint, MitJoint] = (MitJoint(1, "AK10-9-v1.1"), MitJoint(2, "AK10-9-v1.1"))
     reply_id: int | None = 0
     on_out_of_range: Literal["clamp", "raise"] = "clamp"
     presets_file: str = "motors/mit.yaml"
+    command_timeout_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.command_timeout_s is not None:
+            check_positive("command_timeout_s", self.command_timeout_s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,15 +113,6 @@ class DrivesParams:
     cia402: Cia402BusParams = field(default_factory=Cia402BusParams)
 
 
-def _load_yaml(path: Path, key: str) -> object:
-    try:
-        return yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(key, f"cannot read {path}: {exc.strerror}") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(key, f"{path}: invalid YAML: {exc}") from exc
-
-
 def _presets_path(name: str, config_dir: Path) -> Path:
     """``name`` if absolute, else beside the config file, else in the shipped ``config/``."""
     candidate = config_dir / name
@@ -129,7 +129,7 @@ def _presets(
     path = _presets_path(name, config_dir)
     key = f"drives.{section}.presets_file"
     try:
-        return path, parse(_load_yaml(path, key))
+        return path, parse(read_yaml(path, key))
     except DriveConfigError as exc:
         raise ConfigError(key, f"{path}: {exc}") from exc
 
@@ -185,3 +185,95 @@ def build_cia402_codec(params: Cia402BusParams, config_dir: Path) -> Cia402Codec
     except DriveConfigError as exc:
         key = exc.field.replace("drives[", "joints[")
         raise ConfigError(f"drives.cia402.{key}", exc.reason) from exc
+
+
+@dataclass(frozen=True, slots=True)
+class DriveRanges:
+    """What one joint's drive carries on the wire, in joint units: the codec's ranges.
+
+    Attributes:
+        source: Where they come from (``drives.mit.joints[0].model AK10-9-v1.1``), for messages.
+        position_rad: The position reading's range; readings saturate at its ends.
+        velocity_rad_s: Largest |velocity| a reading carries.
+        torque_nm: Largest |torque| a command carries.
+        damping_nm_s_per_rad: The drive-side damping (MIT Kd) field's range; None: commands
+            carry no damping (CiA 402 cyclic synchronous torque).
+    """
+
+    source: str
+    position_rad: tuple[float, float]
+    velocity_rad_s: float
+    torque_nm: float
+    damping_nm_s_per_rad: tuple[float, float] | None
+
+
+@dataclass(frozen=True, slots=True)
+class DriveWatchdog:
+    """The drives' own command watchdog, as the ``drives:`` section sets or declares it.
+
+    Attributes:
+        key: The dotted key that holds it.
+        timeout_s: No command for this long → the drive stops applying torque (None: not set).
+        written: True when the daemon writes it into every drive at start-up (CiA 402), so it
+            also holds for an emulated drive; False when it is only declared (MIT).
+    """
+
+    key: str
+    timeout_s: float | None
+    written: bool
+
+
+def _symmetric(low: float, high: float) -> float:
+    """Largest magnitude inside [low, high] in both directions."""
+    return min(-low, high)
+
+
+def mit_drive_ranges(codec: MitCodec, params: DrivesParams) -> tuple[DriveRanges, ...]:
+    """Each joint's ranges from its MIT preset (``config/motors/mit.yaml``)."""
+    ranges = []
+    for i, (drive, joint) in enumerate(zip(codec.drives, params.mit.joints, strict=True)):
+        r = drive.ranges
+        ranges.append(
+            DriveRanges(
+                source=f"drives.mit.joints[{i}].model {joint.model}",
+                position_rad=(r.position_rad.minimum, r.position_rad.maximum),
+                velocity_rad_s=_symmetric(r.velocity_rad_s.minimum, r.velocity_rad_s.maximum),
+                torque_nm=_symmetric(r.command_torque_nm.minimum, r.command_torque_nm.maximum),
+                damping_nm_s_per_rad=(r.kd_nm_s_per_rad.minimum, r.kd_nm_s_per_rad.maximum),
+            )
+        )
+    return tuple(ranges)
+
+
+_I32_MAX = (1 << 31) - 1
+"""0x6064 position actual and 0x606C velocity actual are INTEGER32 (CiA 402)."""
+
+
+def cia402_drive_ranges(codec: Cia402Codec, params: DrivesParams) -> tuple[DriveRanges, ...]:
+    """Each joint's ranges from its CiA 402 scaling preset: INTEGER32 position and velocity
+    in drive units, torque up to ``max_torque_permille`` (0x6072) of the rated torque."""
+    ranges = []
+    for i, (drive, joint) in enumerate(zip(codec.drives, params.cia402.joints, strict=True)):
+        sc = drive.scaling
+        position = _I32_MAX * sc.position_resolution_rad
+        ranges.append(
+            DriveRanges(
+                source=f"drives.cia402.joints[{i}].preset {joint.preset}",
+                position_rad=(-position, position),
+                velocity_rad_s=_I32_MAX * sc.velocity_resolution_rad_s,
+                torque_nm=sc.max_torque_permille * sc.torque_resolution_nm,
+                damping_nm_s_per_rad=None,
+            )
+        )
+    return tuple(ranges)
+
+
+def mit_drive_watchdog(params: DrivesParams) -> DriveWatchdog:
+    """The declared ``drives.mit.command_timeout_s`` (MIT cannot set it on the bus)."""
+    return DriveWatchdog("drives.mit.command_timeout_s", params.mit.command_timeout_s, False)
+
+
+def cia402_drive_watchdog(params: DrivesParams) -> DriveWatchdog:
+    """The RPDO1 event timer (0x1400:05) the start-up writes: ``rpdo_timeout_ms``."""
+    timeout_s = params.cia402.rpdo_timeout_ms / 1000.0
+    return DriveWatchdog("drives.cia402.rpdo_timeout_ms", timeout_s, True)

@@ -33,7 +33,17 @@ from drives.mit import MitCodec
 from exohil.config import ExohilConfig
 from exohil.daemon.session import Cia402Session, DriveSession, MitSession
 from exohil.daemon.startup import configure_cia402
-from exohil.drive_setup import DrivesParams, build_cia402_codec, build_mit_codec
+from exohil.drive_setup import (
+    DriveRanges,
+    DrivesParams,
+    DriveWatchdog,
+    build_cia402_codec,
+    build_mit_codec,
+    cia402_drive_ranges,
+    cia402_drive_watchdog,
+    mit_drive_ranges,
+    mit_drive_watchdog,
+)
 from exohil.errors import ConfigError
 from exohil.safety import SafetyParams
 from sim_bus.cia402_drive import Cia402EmulatedDrive
@@ -61,6 +71,9 @@ class DriveProtocol(Generic[C]):
         start_up: Run once on the daemon's bus before the loop (report lines), or None.
         daemon_ids: Arbitration ids the daemon listens to.
         emulator_ids: Arbitration ids the emulator listens to.
+        drive_ranges: Each joint's ranges from the codec (``exohil check`` holds the safety
+            limits to them: :mod:`exohil.limits_check`).
+        drive_watchdog: The drives' own command watchdog as the ``drives:`` section sets it.
     """
 
     name: str
@@ -70,6 +83,8 @@ class DriveProtocol(Generic[C]):
     start_up: Callable[[can.BusABC, C, DrivesParams, WhileConfiguring | None], list[str]] | None
     daemon_ids: Callable[[C], frozenset[int]]
     emulator_ids: Callable[[C], frozenset[int]]
+    drive_ranges: Callable[[C, DrivesParams], tuple[DriveRanges, ...]]
+    drive_watchdog: Callable[[DrivesParams], DriveWatchdog]
 
 
 def _sdo_ids(codec: Cia402Codec, function: CobFunction) -> frozenset[int]:
@@ -93,6 +108,8 @@ MIT: Final[DriveProtocol[MitCodec]] = DriveProtocol(
     start_up=None,
     daemon_ids=lambda codec: codec.feedback_ids,
     emulator_ids=lambda codec: codec.command_ids,
+    drive_ranges=mit_drive_ranges,
+    drive_watchdog=mit_drive_watchdog,
 )
 
 CIA402: Final[DriveProtocol[Cia402Codec]] = DriveProtocol(
@@ -103,6 +120,8 @@ CIA402: Final[DriveProtocol[Cia402Codec]] = DriveProtocol(
     start_up=_cia402_start_up,
     daemon_ids=lambda codec: codec.feedback_ids | _sdo_ids(codec, CobFunction.SDO_TX),
     emulator_ids=lambda codec: codec.command_ids | _sdo_ids(codec, CobFunction.SDO_RX),
+    drive_ranges=cia402_drive_ranges,
+    drive_watchdog=cia402_drive_watchdog,
 )
 
 PROTOCOLS: Final[Mapping[str, DriveProtocol[Any]]] = MappingProxyType(
@@ -134,6 +153,16 @@ class ConfiguredDrives(Generic[C]):
     def emulator_ids(self) -> frozenset[int]:
         """Arbitration ids the emulator's bus filters pass."""
         return self.protocol.emulator_ids(self.codec)
+
+    @property
+    def drive_ranges(self) -> tuple[DriveRanges, ...]:
+        """Each joint's ranges as the codec carries them."""
+        return self.protocol.drive_ranges(self.codec, self.params)
+
+    @property
+    def drive_watchdog(self) -> DriveWatchdog:
+        """The drives' own command watchdog as the ``drives:`` section sets or declares it."""
+        return self.protocol.drive_watchdog(self.params)
 
     def session(self, safety: SafetyParams) -> DriveSession:
         """A fresh daemon session (sessions hold the drives' state: one per daemon core)."""

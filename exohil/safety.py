@@ -83,6 +83,8 @@ class SafetyParams:
 
     Attributes:
         joints: Limits of the shoulder and the elbow.
+        overrides: Named, deliberate relaxations of the config rules (``exohil.limits_check``
+            documents each; ``exohil run`` logs every one it applies at WARNING).
         stale_ticks: No fresh feedback from a drive for more than this many ticks is a fault.
         overrun_streak: This many consecutive late ticks is a fault.
         malformed_per_window: More malformed/undecodable frames than this within
@@ -111,6 +113,7 @@ class SafetyParams:
     """
 
     joints: tuple[JointLimits, JointLimits] = (JointLimits(), JointLimits())
+    overrides: tuple[str, ...] = ()
     stale_ticks: int = 5
     overrun_streak: int = 3
     malformed_per_window: int = 5

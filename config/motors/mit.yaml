@@ -10,7 +10,7 @@
 # reply_bytes: 8 = temperature (byte 6, whole degC, no offset — unverified) and error code
 # (byte 7); TMotorCANControl reads both. The dfki sources decode bytes 0-5 only, so their
 # firmware's DLC is unverified: a mismatch is reported as DecodeError(field="length").
-# Sources: research/peers.md section 3.1 (range table).
+# Sources: each preset's `source` (the open-source drivers that publish the ranges).
 
 AK80-9:
   source: neurobionics/TMotorCANControl src/TMotorCANControl/mit_can.py

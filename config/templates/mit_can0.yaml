@@ -18,8 +18,10 @@ drives:
       - {driver_id: 2, model: AK80-9}        # config/motors/mit.yaml lists the presets
     reply_id: 0                              # the "master" id your firmware replies to
     on_out_of_range: raise                   # on hardware, refuse rather than clamp
-# MIT has no protocol message for the drive-side command timeout: set it to <= 20 ms with the
-# vendor's tool (CubeMars "CAN timeout"), and test it with `exohil ctl` + kill -9 before use.
+    # MIT has no protocol message for the drive-side command timeout: set it to <= 20 ms with
+    # the vendor's tool (CubeMars "CAN timeout"), test it with `exohil ctl` + kill -9 before
+    # use, and declare it here. CHECK: `exohil check` refuses more than 100 ms, or none.
+    command_timeout_s: 0.02
 daemon:
   rate_hz: 1000
   in_process_emulator: false

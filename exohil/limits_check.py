@@ -1,0 +1,313 @@
+"""Configs that cannot switch safety off: the safety settings held to the drives and to physics.
+
+Each section validates its own values when it is read (:mod:`exohil.config`); this module
+checks them *across* sections, against what the drives can carry (the codec's ranges,
+:class:`~exohil.drive_setup.DriveRanges`) and against bounds beyond which a check can never
+trip. ``exohil check`` and ``exohil run`` call :func:`check_safety` through the composition
+root (:func:`exohil.app.check_config`), so they agree.
+
+The rules, in the order they are checked (the first broken one is the error):
+
+=================================  ========================================================
+rule                               why
+=================================  ========================================================
+hard limits inside the position    a reading saturates at the field's ends, so a limit at or
+range                              beyond them never trips
+velocity limit below the velocity  the same for the velocity reading
+range
+torque limit within the command    a larger limit is clamped (or refused) by the codec
+torque range
+safe-stop damping within the Kd    the MIT Kd field is 12 bits over the preset's range: more
+field                              is clamped or refused at the moment of a fault
+slew ≤ torque limit × rate         a faster slew limit never binds: full torque in one tick
+feedback checks ≤ 0.1 rad hidden   at the velocity limit, a joint moves no more than 0.1 rad
+motion                             before stale, stuck or jumping feedback trips (0.1 rad:
+                                   the hidden-motion target of ``docs/safety.md``)
+overrun streak ≤ 100 ms            a loop late for longer than any drive watchdog allowed
+divergence thresholds below what   d̂ beyond 10× the value at which ANTSMC's switching term
+the controller can reach           alone saturates the torque limit, ‖S‖ beyond its largest
+                                   value inside the limits: neither check could trip
+drive watchdog set, ≤ 100 ms       the drives' own last line when the daemon stops
+=================================  ========================================================
+
+A deliberate relaxation is a name in ``safety.overrides`` (:data:`OVERRIDES`): only the
+judgement bounds can be relaxed; a limit the drive cannot even represent cannot.
+"""
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Final
+
+from exohil.config import ExohilConfig
+from exohil.drive_setup import DriveRanges, DriveWatchdog
+from exohil.errors import ConfigError
+
+MAX_DRIVE_WATCHDOG_S: Final = 0.1
+"""Longest drive-side command watchdog accepted, s: the drive stops applying torque this long
+after the daemon stops sending. CiA 402 drives take it as the RPDO event timer (CiA 301
+0x1400:05, UNSIGNED16 ms) written at start-up; MIT drives (T-Motor AK series) only in the
+vendor's configuration tool. In 100 ms an unbraked elbow starting from rest falls
+½·(m g l / J)·t² ≈ 0.11 rad (config/human_arm.yaml's forearm: m g l / J ≈ 21 rad/s²), about the
+hidden-motion bound below."""
+
+MAX_HIDDEN_MOTION_RAD: Final = 0.1
+"""Most motion a feedback check lets through unseen at the joint's velocity limit, rad (the
+hidden-motion target of docs/safety.md: a fault that hides motion is caught before the joint is
+0.1 rad away from what the daemon believes)."""
+
+MAX_OVERRUN_S: Final = MAX_DRIVE_WATCHDOG_S
+"""Longest streak of late ticks before a fault, s: no longer than the longest drive watchdog."""
+
+D_HAT_SATURATION_FACTOR: Final = 10.0
+"""d̂ may reach this multiple of the value at which ANTSMC's switching term alone reaches the
+torque limit, (α1/α2)·τ_max (eq. 30): beyond, adaptation cannot change the command."""
+
+OVERRIDES: Final[Mapping[str, str]] = MappingProxyType(
+    {
+        "drive_watchdog_above_100ms": "a drive watchdog longer than 100 ms (it must still be set)",
+        "no_drive_watchdog": (
+            "no drive watchdog: the in-process emulator's emulator.drive.command_timeout_s null,"
+            " or a real MIT drive's drives.mit.command_timeout_s not declared"
+        ),
+        "slow_feedback_checks": (
+            "stale_ticks, stuck_encoder_ticks, jump_margin or stuck_error_growth_rad letting a"
+            " joint at its velocity limit move more than 0.1 rad unseen"
+        ),
+        "long_overrun_streak": "an overrun streak longer than 100 ms",
+        "unbounded_torque_slew": "a torque slew limit above the torque limit per tick",
+        "loose_divergence_thresholds": "d_hat_max or surface_max above what the controller reaches",
+    }
+)
+"""Every relaxation ``safety.overrides`` may name, with what it allows."""
+
+
+@dataclass(frozen=True, slots=True)
+class AppliedOverride:
+    """One relaxation a config used.
+
+    Attributes:
+        name: The override (a key of :data:`OVERRIDES`).
+        key: The dotted key whose value needed it.
+        detail: The value against its bound.
+    """
+
+    name: str
+    key: str
+    detail: str
+
+    def __str__(self) -> str:
+        return f"safety override {self.name}: {self.key}: {self.detail}"
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyVerdict:
+    """What :func:`check_safety` found in a valid config.
+
+    Attributes:
+        applied: Relaxations the config used (``exohil run`` logs each at WARNING).
+        unused: Names listed in ``safety.overrides`` that nothing needed.
+    """
+
+    applied: tuple[AppliedOverride, ...]
+    unused: tuple[str, ...]
+
+
+class _Rules:
+    """Collects relaxable findings; a hard one, or a relaxable one not overridden, raises."""
+
+    def __init__(self, overrides: Sequence[str]) -> None:
+        for i, name in enumerate(overrides):
+            if name not in OVERRIDES:
+                known = ", ".join(OVERRIDES)
+                raise ConfigError(
+                    f"safety.overrides[{i}]", f"unknown override {name!r} (known: {known})"
+                )
+        self.listed = tuple(overrides)
+        self.applied: list[AppliedOverride] = []
+
+    def relax(self, override: str, key: str, detail: str) -> None:
+        if override not in self.listed:
+            raise ConfigError(
+                key, f"{detail} (to relax this deliberately: safety.overrides: [{override}])"
+            )
+        self.applied.append(AppliedOverride(override, key, detail))
+
+    def verdict(self) -> SafetyVerdict:
+        used = {a.name for a in self.applied}
+        return SafetyVerdict(tuple(self.applied), tuple(n for n in self.listed if n not in used))
+
+
+def _check_joint_ranges(cfg: ExohilConfig, ranges: Sequence[DriveRanges], rules: _Rules) -> None:
+    rate_hz = cfg.daemon.rate_hz
+    for j, (lim, r) in enumerate(zip(cfg.safety.joints, ranges, strict=True)):
+        key = f"safety.joints[{j}]"
+        lo, hi = lim.position_hard_rad
+        if not r.position_rad[0] < lo or not hi < r.position_rad[1]:
+            raise ConfigError(
+                f"{key}.position_hard_rad",
+                f"[{lo:g}, {hi:g}] rad must lie inside the drive's position range "
+                f"({r.position_rad[0]:g}, {r.position_rad[1]:g}) rad ({r.source}): readings "
+                "saturate there, so a limit at or beyond it never trips",
+            )
+        if not lim.velocity_max_rad_s < r.velocity_rad_s:
+            raise ConfigError(
+                f"{key}.velocity_max_rad_s",
+                f"{lim.velocity_max_rad_s:g} rad/s must be below the drive's velocity range "
+                f"±{r.velocity_rad_s:g} rad/s ({r.source}): readings saturate there",
+            )
+        if not lim.torque_max_nm <= r.torque_nm:
+            raise ConfigError(
+                f"{key}.torque_max_nm",
+                f"{lim.torque_max_nm:g} N·m exceeds the drive's command torque range "
+                f"±{r.torque_nm:g} N·m ({r.source})",
+            )
+        damping = cfg.safety.fault_damping_nm_s_per_rad
+        kd = r.damping_nm_s_per_rad
+        if kd is not None and not kd[0] <= damping <= kd[1]:
+            raise ConfigError(
+                "safety.fault_damping_nm_s_per_rad",
+                f"{damping:g} N·m·s/rad is outside the drive's Kd field [{kd[0]:g}, {kd[1]:g}] "
+                f"({r.source}): the safe-stop frame could not carry it",
+            )
+        slew_bound = lim.torque_max_nm * rate_hz
+        if lim.torque_slew_nm_per_s > slew_bound:
+            rules.relax(
+                "unbounded_torque_slew",
+                f"{key}.torque_slew_nm_per_s",
+                f"{lim.torque_slew_nm_per_s:g} N·m/s is above torque_max_nm × daemon.rate_hz = "
+                f"{slew_bound:g} N·m/s, a slew limit that never binds",
+            )
+
+
+def _check_feedback_bounds(cfg: ExohilConfig, rules: _Rules) -> None:
+    s = cfg.safety
+    dt_s = 1.0 / cfg.daemon.rate_hz
+    v_max = max(lim.velocity_max_rad_s for lim in s.joints)
+    bound = MAX_HIDDEN_MOTION_RAD
+    unseen = (
+        ("stale_ticks", (s.stale_ticks + 1) * dt_s * v_max, f"{s.stale_ticks} + 1 ticks"),
+        ("stuck_encoder_ticks", s.stuck_encoder_ticks * dt_s * v_max, "ticks frozen"),
+        ("jump_margin", s.jump_margin * dt_s * v_max, "a tick's allowed step"),
+    )
+    for name, motion_rad, what in unseen:
+        if motion_rad > bound:
+            rules.relax(
+                "slow_feedback_checks",
+                f"safety.{name}",
+                f"lets a joint at {v_max:g} rad/s move {motion_rad:.3g} rad unseen ({what} at "
+                f"{cfg.daemon.rate_hz:g} Hz), more than {bound:g} rad",
+            )
+    if s.stuck_error_growth_rad > bound:
+        rules.relax(
+            "slow_feedback_checks",
+            "safety.stuck_error_growth_rad",
+            f"{s.stuck_error_growth_rad:g} rad is more than {bound:g} rad of unseen motion",
+        )
+    overrun_s = s.overrun_streak * dt_s
+    if overrun_s > MAX_OVERRUN_S:
+        rules.relax(
+            "long_overrun_streak",
+            "safety.overrun_streak",
+            f"{s.overrun_streak} late ticks are {overrun_s * 1000:g} ms at "
+            f"{cfg.daemon.rate_hz:g} Hz, more than {MAX_OVERRUN_S * 1000:g} ms",
+        )
+
+
+def _surface_bound(cfg: ExohilConfig) -> float | None:
+    """Largest ‖S‖ (eq. 15, S = e1 + β sig(e2)^(a/b)) with every joint inside its hard limits
+    and below its velocity limit (|e1| ≤ the hard span, |e2| ≤ 2·v_max); None: the scenario's
+    controller has no surface."""
+    name = cfg.scenario.controller
+    c = cfg.controllers
+    params = {"antsmc": c.antsmc, "rntsmc": c.rntsmc, "mobayen": c.mobayen}.get(name)
+    if params is None:
+        return None
+    ratio = params.a / params.b
+    per_joint = [
+        (lim.position_hard_rad[1] - lim.position_hard_rad[0])
+        + beta * (2.0 * lim.velocity_max_rad_s) ** ratio
+        for lim, beta in zip(cfg.safety.joints, params.beta, strict=True)
+    ]
+    return math.hypot(*per_joint)
+
+
+def _check_divergence(cfg: ExohilConfig, rules: _Rules) -> None:
+    s = cfg.safety
+    antsmc = cfg.controllers.antsmc
+    tau_max = max(lim.torque_max_nm for lim in s.joints)
+    d_hat_bound = D_HAT_SATURATION_FACTOR * antsmc.alpha1 / antsmc.alpha2 * tau_max
+    if s.d_hat_max > d_hat_bound:
+        rules.relax(
+            "loose_divergence_thresholds",
+            "safety.d_hat_max",
+            f"{s.d_hat_max:g} is above {D_HAT_SATURATION_FACTOR:g} × (α1/α2) × "
+            f"torque_max_nm = {d_hat_bound:g}, where the switching term alone saturates",
+        )
+    surface_bound = _surface_bound(cfg)
+    if surface_bound is not None and s.surface_max > surface_bound:
+        rules.relax(
+            "loose_divergence_thresholds",
+            "safety.surface_max",
+            f"{s.surface_max:g} is above {surface_bound:.3g}, the largest ‖S‖ of "
+            f"{cfg.scenario.controller} inside the position and velocity limits",
+        )
+
+
+def drives_motors(cfg: ExohilConfig) -> bool:
+    """Whether ``exohil run`` with ``cfg`` can apply torque to a motor: the in-process emulator's,
+    or any on a bus other than python-can's ``virtual`` (which only reaches this process)."""
+    return cfg.daemon.in_process_emulator or cfg.bus.interface != "virtual"
+
+
+def _check_watchdog(key: str, timeout_s: float | None, rules: _Rules) -> None:
+    if timeout_s is None:
+        rules.relax(
+            "no_drive_watchdog",
+            key,
+            f"must be set: the drives' own command watchdog, at most "
+            f"{MAX_DRIVE_WATCHDOG_S * 1000:g} ms, on a config that drives motors",
+        )
+    elif timeout_s > MAX_DRIVE_WATCHDOG_S:
+        rules.relax(
+            "drive_watchdog_above_100ms",
+            key,
+            f"the drive watchdog {timeout_s * 1000:g} ms is longer than "
+            f"{MAX_DRIVE_WATCHDOG_S * 1000:g} ms",
+        )
+
+
+def check_safety(
+    cfg: ExohilConfig,
+    ranges: Sequence[DriveRanges],
+    watchdog: DriveWatchdog,
+    emulated_timeout_s: float | None,
+) -> SafetyVerdict:
+    """Hold ``cfg``'s safety settings to the drives' ranges and to the bounds above.
+
+    Args:
+        cfg: A config whose sections are each valid.
+        ranges: Each joint's drive ranges (the protocol row's ``drive_ranges``).
+        watchdog: The drives' watchdog as the ``drives:`` section sets or declares it.
+        emulated_timeout_s: ``emulator.drive.command_timeout_s`` (used with the in-process
+            emulator, whose drives obey it where the daemon does not write its own).
+
+    Returns:
+        The relaxations used and the listed ones nothing needed.
+
+    Raises:
+        ConfigError: the first broken rule, its dotted key and its bound in the message.
+    """
+    rules = _Rules(cfg.safety.overrides)
+    _check_joint_ranges(cfg, ranges, rules)
+    _check_feedback_bounds(cfg, rules)
+    _check_divergence(cfg, rules)
+    if drives_motors(cfg):
+        if cfg.daemon.in_process_emulator and not watchdog.written:
+            _check_watchdog("emulator.drive.command_timeout_s", emulated_timeout_s, rules)
+            if watchdog.timeout_s is not None:
+                _check_watchdog(watchdog.key, watchdog.timeout_s, rules)
+        else:
+            _check_watchdog(watchdog.key, watchdog.timeout_s, rules)
+    return rules.verdict()

@@ -126,9 +126,11 @@ class ExohilConfig:
 def parse_config(data: object, source: str = "<config>") -> ExohilConfig:
     """Build an :class:`ExohilConfig` from already-parsed YAML data."""
     if data is None:
-        raise ConfigError("", f"{source}: the file is empty")
+        raise ConfigError("", f"{source}:1:1: the file is empty")
     if not isinstance(data, Mapping):
-        raise ConfigError("", f"{source}: expected a mapping of sections, got {type(data).__name__}")
+        raise ConfigError(
+            "", f"{source}:1:1: expected a mapping of sections, got {type(data).__name__}"
+        )
     return build(ExohilConfig, data)
 
 
@@ -142,10 +144,11 @@ def _merge(base: object, override: object) -> object:
     return override
 
 
-def _resolve(path: Path, seen: tuple[Path, ...]) -> object:
-    data = read_yaml(path)
+def _resolve(path: Path, seen: tuple[Path, ...], key: str = "") -> object:
+    """``path`` with its ``extends`` chain merged in; ``key``: who named it (errors)."""
+    data = read_yaml(path, key)
     if data is None:
-        raise ConfigError("", f"{path}: the file is empty")
+        raise ConfigError(key, f"{path}:1:1: the file is empty")
     if not isinstance(data, dict) or "extends" not in data:
         return data
     base_name = data.pop("extends")
@@ -157,7 +160,7 @@ def _resolve(path: Path, seen: tuple[Path, ...]) -> object:
         raise ConfigError("extends", f"{path}: cannot resolve {show(base_name)}") from exc
     if base_path in seen:
         raise ConfigError("extends", f"{path}: circular extends through {base_path}")
-    return _merge(_resolve(base_path, (*seen, base_path)), data)
+    return _merge(_resolve(base_path, (*seen, base_path), "extends"), data)
 
 
 def load_config(path: Path) -> ExohilConfig:

@@ -3,6 +3,7 @@
 import contextlib
 import io
 import json
+import logging
 import struct
 import subprocess
 import sys
@@ -144,6 +145,165 @@ def test_python_m_exohil_propagates_the_exit_code(
     assert proc.returncode == 2
     assert "controllers.antsmc.delta" in proc.stderr
     assert proc.stdout == ""
+
+
+#: Configs ``run`` refuses, each as (id, base config, YAML added to it, the key named).
+#: ``check`` must refuse every one the same way (before this, it said OK to the first six).
+REFUSED: list[tuple[str, str, str, str]] = [
+    (
+        "unknown motor model",
+        "emulated.yaml",
+        "drives: {mit: {joints: [{driver_id: 1, model: AK99}, {driver_id: 2, model: AK80-9}]}}",
+        "drives.mit.joints[0].model",
+    ),
+    (
+        "driver id 0",
+        "emulated.yaml",
+        "drives: {mit: {joints: [{driver_id: 0, model: AK80-9}, {driver_id: 2, model: AK80-9}]}}",
+        "drives.mit.joints[0].driver_id",
+    ),
+    (
+        "driver id 256",
+        "emulated.yaml",
+        "drives: {mit: {joints: [{driver_id: 1, model: AK80-9}, {driver_id: 256, model: AK80-9}]}}",
+        "drives.mit.joints[1].driver_id",
+    ),
+    (
+        "duplicate driver ids",
+        "emulated.yaml",
+        "drives: {mit: {joints: [{driver_id: 3, model: AK80-9}, {driver_id: 3, model: AK80-9}]}}",
+        "drives.mit.joints[1].driver_id",
+    ),
+    ("reply id out of range", "emulated.yaml", "drives: {mit: {reply_id: 2048}}", "drives.mit.reply_id"),
+    (
+        "missing presets file",
+        "emulated.yaml",
+        "drives: {mit: {presets_file: no_such_presets.yaml}}",
+        "drives.mit.presets_file",
+    ),
+    (
+        "hard limit beyond the encoder range",
+        "emulated.yaml",
+        "safety: {joints: [{position_hard_rad: [-0.5, 13.0], position_soft_rad: [-0.3, 2.3]}, {}]}",
+        "safety.joints[0].position_hard_rad",
+    ),
+    (
+        "velocity limit above the drive's",
+        "emulated.yaml",
+        "safety: {joints: [{}, {velocity_max_rad_s: 50.0}]}",
+        "safety.joints[1].velocity_max_rad_s",
+    ),
+    (
+        "torque limit above the drive's",
+        "emulated_cia402.yaml",
+        "safety: {joints: [{torque_max_nm: 66.0}, {}]}",
+        "safety.joints[0].torque_max_nm",
+    ),
+    (
+        "slew 1e300",
+        "emulated.yaml",
+        "safety: {joints: [{torque_slew_nm_per_s: 1.0e+300}, {}]}",
+        "safety.joints[0].torque_slew_nm_per_s",
+    ),
+    (
+        "drive watchdog 0.5 s",
+        "emulated.yaml",
+        "emulator: {drive: {command_timeout_s: 0.5}}",
+        "emulator.drive.command_timeout_s",
+    ),
+    (
+        "drive watchdog off",
+        "emulated.yaml",
+        "emulator: {drive: {command_timeout_s: null}}",
+        "emulator.drive.command_timeout_s",
+    ),
+    (
+        "CiA 402 RPDO watchdog 0.5 s",
+        "emulated_cia402.yaml",
+        "drives: {cia402: {rpdo_timeout_ms: 500}}",
+        "drives.cia402.rpdo_timeout_ms",
+    ),
+    ("stale_ticks 1e12", "emulated.yaml", "safety: {stale_ticks: 1000000000000}", "safety.stale_ticks"),
+    ("jump_margin 1e12", "emulated.yaml", "safety: {jump_margin: 1.0e+12}", "safety.jump_margin"),
+    ("jump_margin inf", "emulated.yaml", "safety: {jump_margin: .inf}", "safety.jump_margin"),
+    ("d_hat_max 1e300", "emulated.yaml", "safety: {d_hat_max: 1.0e+300}", "safety.d_hat_max"),
+    ("surface_max 1e300", "emulated.yaml", "safety: {surface_max: 1.0e+300}", "safety.surface_max"),
+    (
+        "damping above the Kd field",
+        "emulated.yaml",
+        "safety: {fault_damping_nm_s_per_rad: 5.5}",
+        "safety.fault_damping_nm_s_per_rad",
+    ),
+    (
+        "a 400-digit integer",
+        "emulated.yaml",
+        "safety: {d_hat_max: " + "9" * 400 + "}",
+        "safety.d_hat_max",
+    ),
+    ("unknown override", "emulated.yaml", "safety: {overrides: [no_limits]}", "safety.overrides[0]"),
+]
+
+
+def _refused_config(tmp_path: Path, repo_root: Path, base: str, added: str) -> Path:
+    path = tmp_path / "refused.yaml"
+    path.write_text(f"extends: {repo_root / 'config' / base}\n{added}\n", encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("base", "added", "key"), [c[1:] for c in REFUSED], ids=[c[0] for c in REFUSED]
+)
+def test_check_and_run_refuse_the_same_configs_with_the_same_key(
+    tmp_path: Path, repo_root: Path, base: str, added: str, key: str
+) -> None:
+    """``check`` builds everything ``run`` builds but the bus: on each broken config both exit 2
+    naming the same key, ``check`` in one line starting with it, ``run`` before opening
+    anything (no run folder)."""
+    config = _refused_config(tmp_path, repo_root, base, added)
+    check = _run(["check", str(config)])
+    assert (check.code, check.stdout) == (2, "")
+    assert check.stderr.count("\n") == 1 and check.stderr.startswith(f"{key}: "), check.stderr
+    out = tmp_path / "runs"
+    run = _run(["run", "--config", str(config), "--duration", "0.1", "--out", str(out)])
+    assert (run.code, run.stdout) == (2, "")
+    assert run.stderr == f"exohil: config error: {check.stderr}"
+    assert not out.exists()
+
+
+def test_a_relaxation_is_named_printed_by_check_and_logged_by_run(
+    tmp_path: Path, repo_root: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A drive watchdog of 0.2 s passes only with ``safety.overrides:
+    [drive_watchdog_above_100ms]``; ``check`` prints the override on stderr (one line, the
+    key and the value) and exits 0, ``run`` logs it at WARNING."""
+    added = (
+        "emulator: {drive: {command_timeout_s: 0.2}}\n"
+        "safety: {overrides: [drive_watchdog_above_100ms, long_overrun_streak]}"
+    )
+    config = _refused_config(tmp_path, repo_root, "emulated.yaml", added)
+    check = _run(["check", str(config)])
+    assert check.code == 0
+    lines = check.stderr.splitlines()
+    assert lines == [
+        f"{config}: safety override drive_watchdog_above_100ms: emulator.drive.command_timeout_s:"
+        " the drive watchdog 200 ms is longer than 100 ms",
+        f"{config}: safety override long_overrun_streak is listed but nothing needs it",
+    ]
+    with caplog.at_level(logging.WARNING, logger="exohil.cli"):
+        run = _run(["run", "--config", str(config), "--duration", "0.05", "--out", str(tmp_path)])
+    assert run.code == 0
+    warnings = [r for r in caplog.records if r.levelno == logging.WARNING and r.name == "exohil"]
+    assert [r.getMessage() for r in warnings][:1] == [lines[0].removeprefix(f"{config}: ")]
+
+
+def test_check_reports_a_yaml_syntax_error_as_file_line_col(tmp_path: Path) -> None:
+    """A YAML syntax error is one line, ``file:line:col: invalid YAML: ...`` (1-based)."""
+    path = tmp_path / "syntax.yaml"
+    path.write_text("safety:\n  joints: [\n    {a: 1\n", encoding="utf-8")
+    check = _run(["check", str(path)])
+    assert check.code == 2
+    assert check.stderr.startswith(f"{path}:4:1: invalid YAML: ")
+    assert check.stderr.count("\n") == 1
 
 
 # ---------------------------------------------------------------- sim

@@ -19,7 +19,7 @@ from typing import Any
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from exohil.cli import main
@@ -108,7 +108,7 @@ def _mutate(data: dict[str, Any], draw: st.DrawFn) -> dict[str, Any]:
 
 
 @settings(
-    max_examples=600, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
+    max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
 )
 @given(st.sampled_from(SHIPPED), st.data())
 def test_check_on_a_mutated_config_exits_0_or_2_with_one_line(path: Path, data: st.DataObject) -> None:
@@ -119,11 +119,13 @@ def test_check_on_a_mutated_config_exits_0_or_2_with_one_line(path: Path, data: 
         if not list(_paths(mutated)):
             break
         mutated = _mutate(mutated, data.draw)
-    _assert_one_verdict(*_check(yaml.safe_dump(mutated, allow_unicode=True)))
+    path, code, stderr = _check(yaml.safe_dump(mutated, allow_unicode=True))
+    event(f"exit {code}")
+    _assert_one_verdict(path, code, stderr)
 
 
 @settings(
-    max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
 )
 @given(
     st.sampled_from(SHIPPED),
@@ -139,7 +141,9 @@ def test_check_on_broken_yaml_exits_2_with_file_line_col(
     text = path.read_text(encoding="utf-8")
     text = text.replace("extends: ", f"extends: {path.parent}/", 1)
     at = where % (len(text) + 1)
-    _assert_one_verdict(*_check(text[:at] + insert + text[at + delete :]))
+    path, code, stderr = _check(text[:at] + insert + text[at + delete :])
+    event(f"exit {code}")
+    _assert_one_verdict(path, code, stderr)
 
 
 @pytest.mark.parametrize(

@@ -3,9 +3,10 @@
 ``exohil run`` gets its :class:`Daemon` from :func:`build_daemon` (with the in-process
 emulator when configured), ``exohil emulate`` its :class:`~sim_bus.service.EmulatorProcess`
 from :func:`build_emulator_process`; ``exohil check`` (and ``run``, before it opens anything)
-calls :func:`check_config`, which builds everything ``run`` builds but the bus. This module and the CLI are the only product modules that
-import ``sim_bus`` (a test of the import graph holds that line); the emulator's config section
-is validated here by sim_bus's own parser (:func:`sim_bus.config.parse_emulator`).
+calls :func:`check_config`, which builds everything ``run`` builds but the bus. This module
+and the CLI are the only product modules that import ``sim_bus`` (a test of the import graph
+holds that line); the emulator's config section is validated here by sim_bus's own parser
+(:func:`sim_bus.config.parse_emulator`).
 """
 
 import logging

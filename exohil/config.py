@@ -15,7 +15,7 @@ from typing import Literal
 
 from exohil.arm_model import ArmParams
 from exohil.bus_params import BusParams
-from exohil.config_loader import build, check_positive, show
+from exohil.config_loader import build, check_positive, show, show_path
 from exohil.controllers.params import ControllersParams
 from exohil.daemon.params import DaemonParams
 from exohil.drive_setup import DrivesParams
@@ -115,6 +115,8 @@ class ExohilConfig:
     def __post_init__(self) -> None:
         try:
             true_arm(self.arm, self.plant)
+        except ArithmeticError as exc:
+            raise ConfigError("plant", f"values too large to compute with ({exc})") from exc
         except ConfigError as exc:
             if exc.key.startswith("payload."):
                 raise ConfigError("payload_distance_from_elbow_m", exc.message).under(
@@ -126,10 +128,11 @@ class ExohilConfig:
 def parse_config(data: object, source: str = "<config>") -> ExohilConfig:
     """Build an :class:`ExohilConfig` from already-parsed YAML data."""
     if data is None:
-        raise ConfigError("", f"{source}:1:1: the file is empty")
+        raise ConfigError("", f"{show_path(source)}:1:1: the file is empty")
     if not isinstance(data, Mapping):
         raise ConfigError(
-            "", f"{source}:1:1: expected a mapping of sections, got {type(data).__name__}"
+            "",
+            f"{show_path(source)}:1:1: expected a mapping of sections, got {type(data).__name__}",
         )
     return build(ExohilConfig, data)
 
@@ -148,18 +151,24 @@ def _resolve(path: Path, seen: tuple[Path, ...], key: str = "") -> object:
     """``path`` with its ``extends`` chain merged in; ``key``: who named it (errors)."""
     data = read_yaml(path, key)
     if data is None:
-        raise ConfigError(key, f"{path}:1:1: the file is empty")
+        raise ConfigError(key, f"{show_path(path)}:1:1: the file is empty")
     if not isinstance(data, dict) or "extends" not in data:
         return data
     base_name = data.pop("extends")
     if not isinstance(base_name, str):
-        raise ConfigError("extends", f"{path}: must be a file name, got {show(base_name)}")
+        raise ConfigError(
+            "extends", f"{show_path(path)}: must be a file name, got {show(base_name)}"
+        )
     try:
         base_path = (path.parent / base_name).resolve()
     except (OSError, ValueError) as exc:  # ValueError: a NUL in the name
-        raise ConfigError("extends", f"{path}: cannot resolve {show(base_name)}") from exc
+        raise ConfigError(
+            "extends", f"{show_path(path)}: cannot resolve {show(base_name)}"
+        ) from exc
     if base_path in seen:
-        raise ConfigError("extends", f"{path}: circular extends through {base_path}")
+        raise ConfigError(
+            "extends", f"{show_path(path)}: circular extends through {show_path(base_path)}"
+        )
     return _merge(_resolve(base_path, (*seen, base_path), "extends"), data)
 
 

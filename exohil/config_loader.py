@@ -41,6 +41,13 @@ def show(value: object) -> str:
     return _REPR.repr(value)
 
 
+def show_path(path: object) -> str:
+    """A file name for an error message: as it is, or its repr if it holds a line break or
+    another unprintable character (so the message stays one line)."""
+    text = str(path)
+    return text if text.isprintable() else repr(text)
+
+
 def build(cls: type[T], data: object, path: str = "") -> T:
     """Build dataclass ``cls`` from a mapping, checking keys and types recursively.
 
@@ -50,8 +57,9 @@ def build(cls: type[T], data: object, path: str = "") -> T:
         path: Dotted path of ``data`` within the whole file, for error messages.
 
     Raises:
-        ConfigError: unknown key, missing required key, wrong type, NaN/Inf, or a value
-            rejected by the dataclass's own validation; ``key`` is the dotted path.
+        ConfigError: unknown key, missing required key, wrong type, NaN/Inf, an integer beyond
+            64 bits, or a value rejected by the dataclass's own validation (or overflowing
+            it); ``key`` is the dotted path.
     """
     if data is None:
         data = {}
@@ -74,6 +82,8 @@ def build(cls: type[T], data: object, path: str = "") -> T:
         return cls(**kwargs)
     except ConfigError as exc:
         raise exc.under(path) if path else exc from None
+    except ArithmeticError as exc:  # a validation computing with absurd (finite) values
+        raise ConfigError(path, f"values too large to compute with ({exc})") from exc
 
 
 def _join(path: str, name: object) -> str:

@@ -18,7 +18,7 @@ from drives.cia402 import Cia402Codec, Cia402Drive, cia402_presets_from_dict
 from drives.codec import OutOfRange
 from drives.errors import DriveConfigError
 from drives.mit import MitCodec, MitDrive, mit_presets_from_dict
-from exohil.config_loader import check_positive
+from exohil.config_loader import check_positive, show_path
 from exohil.errors import ConfigError
 from exohil.yaml_source import read_yaml
 
@@ -131,14 +131,14 @@ def _presets(
     try:
         return path, parse(read_yaml(path, key))
     except DriveConfigError as exc:
-        raise ConfigError(key, f"{path}: {exc}") from exc
+        raise ConfigError(key, f"{show_path(path)}: {exc}") from exc
 
 
 def _unknown(
     key: str, what: str, name: str, path: Path, presets: Mapping[str, object]
 ) -> ConfigError:
     known = ", ".join(sorted(presets))
-    return ConfigError(key, f"unknown {what} {name!r} (presets in {path}: {known})")
+    return ConfigError(key, f"unknown {what} {name!r} (presets in {show_path(path)}: {known})")
 
 
 def build_mit_codec(params: MitBusParams, config_dir: Path) -> MitCodec:

@@ -219,16 +219,20 @@ def _surface_bound(cfg: ExohilConfig) -> float | None:
     """Largest ‖S‖ (eq. 15, S = e1 + β sig(e2)^(a/b)) with every joint inside its hard limits
     and below its velocity limit (|e1| ≤ the hard span, |e2| ≤ 2·v_max); None: the scenario's
     controller has no surface."""
-    name = cfg.scenario.controller
     c = cfg.controllers
-    params = {"antsmc": c.antsmc, "rntsmc": c.rntsmc, "mobayen": c.mobayen}.get(name)
-    if params is None:
+    surfaces = {
+        "antsmc": (c.antsmc.a, c.antsmc.b, c.antsmc.beta),
+        "rntsmc": (c.rntsmc.a, c.rntsmc.b, c.rntsmc.beta),
+        "mobayen": (c.mobayen.a, c.mobayen.b, c.mobayen.beta),
+    }
+    surface = surfaces.get(cfg.scenario.controller)
+    if surface is None:
         return None
-    ratio = params.a / params.b
+    a, b, betas = surface
     per_joint = [
         (lim.position_hard_rad[1] - lim.position_hard_rad[0])
-        + beta * (2.0 * lim.velocity_max_rad_s) ** ratio
-        for lim, beta in zip(cfg.safety.joints, params.beta, strict=True)
+        + beta * (2.0 * lim.velocity_max_rad_s) ** (a / b)
+        for lim, beta in zip(cfg.safety.joints, betas, strict=True)
     ]
     return math.hypot(*per_joint)
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import yaml
 
+from exohil.config_loader import show_path
 from exohil.errors import ConfigError
 
 
@@ -34,7 +35,7 @@ def _syntax_error(path: Path, text: str, exc: yaml.YAMLError) -> str:
         what = f"{_one_line(str(exc.reason))}: character {exc.character!r}"
     else:
         line, column, what = 1, 1, _one_line(str(exc))
-    return f"{path}:{line}:{column}: invalid YAML: {what}"
+    return f"{show_path(path)}:{line}:{column}: invalid YAML: {what}"
 
 
 def read_yaml(path: Path, key: str = "") -> object:
@@ -52,12 +53,14 @@ def read_yaml(path: Path, key: str = "") -> object:
         text = path.read_text(encoding="utf-8")
     except (OSError, ValueError) as exc:  # ValueError: a NUL in the name, or not UTF-8
         reason = exc.strerror if isinstance(exc, OSError) else _one_line(str(exc))
-        raise ConfigError(key, f"{path}: cannot read: {reason}") from exc
+        raise ConfigError(key, f"{show_path(path)}: cannot read: {reason}") from exc
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(key, _syntax_error(path, text, exc)) from exc
     except ValueError as exc:  # an integer of more than 4300 digits (int() refuses it)
-        raise ConfigError(key, f"{path}:1:1: invalid YAML: {_one_line(str(exc))}") from exc
+        raise ConfigError(
+            key, f"{show_path(path)}:1:1: invalid YAML: {_one_line(str(exc))}"
+        ) from exc
     except RecursionError as exc:
-        raise ConfigError(key, f"{path}:1:1: invalid YAML: nested too deeply") from exc
+        raise ConfigError(key, f"{show_path(path)}:1:1: invalid YAML: nested too deeply") from exc

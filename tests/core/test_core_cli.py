@@ -174,7 +174,12 @@ REFUSED: list[tuple[str, str, str, str]] = [
         "drives: {mit: {joints: [{driver_id: 3, model: AK80-9}, {driver_id: 3, model: AK80-9}]}}",
         "drives.mit.joints[1].driver_id",
     ),
-    ("reply id out of range", "emulated.yaml", "drives: {mit: {reply_id: 2048}}", "drives.mit.reply_id"),
+    (
+        "reply id out of range",
+        "emulated.yaml",
+        "drives: {mit: {reply_id: 2048}}",
+        "drives.mit.reply_id",
+    ),
     (
         "missing presets file",
         "emulated.yaml",
@@ -223,7 +228,12 @@ REFUSED: list[tuple[str, str, str, str]] = [
         "drives: {cia402: {rpdo_timeout_ms: 500}}",
         "drives.cia402.rpdo_timeout_ms",
     ),
-    ("stale_ticks 1e12", "emulated.yaml", "safety: {stale_ticks: 1000000000000}", "safety.stale_ticks"),
+    (
+        "stale_ticks 1e12",
+        "emulated.yaml",
+        "safety: {stale_ticks: 1000000000000}",
+        "safety.stale_ticks",
+    ),
     ("jump_margin 1e12", "emulated.yaml", "safety: {jump_margin: 1.0e+12}", "safety.jump_margin"),
     ("jump_margin inf", "emulated.yaml", "safety: {jump_margin: .inf}", "safety.jump_margin"),
     ("d_hat_max 1e300", "emulated.yaml", "safety: {d_hat_max: 1.0e+300}", "safety.d_hat_max"),
@@ -240,7 +250,12 @@ REFUSED: list[tuple[str, str, str, str]] = [
         "safety: {d_hat_max: " + "9" * 400 + "}",
         "safety.d_hat_max",
     ),
-    ("unknown override", "emulated.yaml", "safety: {overrides: [no_limits]}", "safety.overrides[0]"),
+    (
+        "unknown override",
+        "emulated.yaml",
+        "safety: {overrides: [no_limits]}",
+        "safety.overrides[0]",
+    ),
 ]
 
 

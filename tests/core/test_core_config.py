@@ -3,6 +3,7 @@
 import copy
 import dataclasses
 import math
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -10,11 +11,14 @@ from typing import Any
 import pytest
 import yaml
 
+from exohil.app import CheckedConfig, check_config
 from exohil.config import ExohilConfig, load_config, parse_config
 from exohil.controllers.params import AntsmcParams, MobayenParams, RntsmcParams
 from exohil.errors import ConfigError, ExohilError
+from exohil.limits_check import OVERRIDES, SafetyVerdict
 from exohil.signals import SineTerm
 from sim_bus.config import EmulatorParams, parse_emulator
+from tests.core.conftest import CONFIG_DIR
 
 Mutation = Callable[[dict[str, Any]], None]
 
@@ -419,3 +423,191 @@ def test_circular_extends_is_a_config_error(tmp_path: Path) -> None:
         load_config(tmp_path / "a.yaml")
     assert info.value.key == "extends"
     assert "circular" in info.value.message
+
+
+# ---------------------------------------------------------------- the safety rules (check_config)
+
+SHIPPED = sorted((CONFIG_DIR).glob("*.yaml")) + sorted((CONFIG_DIR / "templates").glob("*.yaml"))
+
+
+def _checked(tmp_path: Path, base: str, added: str) -> CheckedConfig:
+    path = tmp_path / "changed.yaml"
+    path.write_text(f"extends: {CONFIG_DIR / base}\n{added}\n", encoding="utf-8")
+    return check_config(load_config(path), path.parent)
+
+
+@pytest.mark.parametrize(
+    "path", SHIPPED, ids=[p.relative_to(CONFIG_DIR).as_posix() for p in SHIPPED]
+)
+def test_every_shipped_config_passes_the_safety_rules_without_an_override(path: Path) -> None:
+    """Every shipped config and template is valid as it stands: no relaxation listed or used."""
+    checked = check_config(load_config(path), path.parent)
+    assert checked.safety == SafetyVerdict((), ())
+
+
+#: (override, base config, YAML that needs it, the key it relaxes).
+RELAXABLE: list[tuple[str, str, str, str]] = [
+    (
+        "drive_watchdog_above_100ms",
+        "templates/cia402_can0.yaml",
+        "drives: {cia402: {rpdo_timeout_ms: 101}}",
+        "drives.cia402.rpdo_timeout_ms",
+    ),
+    (
+        "drive_watchdog_above_100ms",
+        "templates/mit_can0.yaml",
+        "drives: {mit: {command_timeout_s: 0.25}}",
+        "drives.mit.command_timeout_s",
+    ),
+    (
+        "no_drive_watchdog",
+        "templates/mit_can0.yaml",
+        "drives: {mit: {command_timeout_s: null}}",
+        "drives.mit.command_timeout_s",
+    ),
+    (
+        "no_drive_watchdog",
+        "emulated_human_arm.yaml",
+        "emulator: {drive: {command_timeout_s: null}}",
+        "emulator.drive.command_timeout_s",
+    ),
+    ("slow_feedback_checks", "emulated.yaml", "safety: {stale_ticks: 25}", "safety.stale_ticks"),
+    (
+        "slow_feedback_checks",
+        "emulated.yaml",
+        "safety: {stuck_encoder_ticks: 26}",
+        "safety.stuck_encoder_ticks",
+    ),
+    ("slow_feedback_checks", "emulated.yaml", "safety: {jump_margin: 26.0}", "safety.jump_margin"),
+    (
+        "slow_feedback_checks",
+        "emulated.yaml",
+        "safety: {stuck_error_growth_rad: 0.2}",
+        "safety.stuck_error_growth_rad",
+    ),
+    (
+        "long_overrun_streak",
+        "emulated.yaml",
+        "safety: {overrun_streak: 101}",
+        "safety.overrun_streak",
+    ),
+    (
+        "unbounded_torque_slew",
+        "emulated.yaml",
+        "safety: {joints: [{}, {torque_slew_nm_per_s: 60001.0}]}",
+        "safety.joints[1].torque_slew_nm_per_s",
+    ),
+    (
+        "loose_divergence_thresholds",
+        "emulated.yaml",
+        "safety: {d_hat_max: 1201.0}",
+        "safety.d_hat_max",
+    ),
+    (
+        "loose_divergence_thresholds",
+        "emulated.yaml",
+        "safety: {surface_max: 18.0}",
+        "safety.surface_max",
+    ),
+]
+
+
+def _with_override(added: str, name: str) -> str:
+    """``added`` with ``safety.overrides: [name]`` (inside its own ``safety:`` mapping if any)."""
+    if added.startswith("safety: {"):
+        return added.replace("safety: {", f"safety: {{overrides: [{name}], ", 1)
+    return f"{added}\nsafety: {{overrides: [{name}]}}"
+
+
+@pytest.mark.parametrize(
+    ("override", "base", "added", "key"),
+    RELAXABLE,
+    ids=[f"{c[0]}-{c[3]}" for c in RELAXABLE],
+)
+def test_a_bound_is_relaxed_only_by_its_named_override(
+    tmp_path: Path, override: str, base: str, added: str, key: str
+) -> None:
+    """Just past its bound a setting is an error naming the key, the bound and the override to
+    list; with that override listed the config passes and the verdict names it; another
+    override does not help."""
+    with pytest.raises(ConfigError) as info:
+        _checked(tmp_path, base, added)
+    assert info.value.key == key
+    assert f"safety.overrides: [{override}]" in info.value.message
+    other = next(name for name in OVERRIDES if name != override)
+    with pytest.raises(ConfigError):
+        _checked(tmp_path, base, _with_override(added, other))
+    relaxed = _with_override(added, override)
+    verdict = _checked(tmp_path, base, relaxed).safety
+    assert [(a.name, a.key) for a in verdict.applied] == [(override, key)]
+    assert verdict.unused == ()
+
+
+def test_just_inside_each_bound_passes(tmp_path: Path) -> None:
+    """The bounds are inclusive where a setting stays effective: 100 ms watchdogs, 100 ms of
+    overrun, full torque per tick, exactly 0.1 rad of hidden motion, the Kd field's maximum."""
+    _checked(tmp_path, "templates/cia402_can0.yaml", "drives: {cia402: {rpdo_timeout_ms: 100}}")
+    added = (
+        "safety: {overrun_streak: 100, jump_margin: 25.0, stuck_encoder_ticks: 25,"
+        " fault_damping_nm_s_per_rad: 5.0}\nemulator: {drive: {command_timeout_s: 0.1}}"
+    )
+    assert _checked(tmp_path, "emulated.yaml", added).safety == SafetyVerdict((), ())
+
+
+def test_a_config_that_cannot_drive_a_motor_needs_no_watchdog(tmp_path: Path) -> None:
+    """The offline paper config (virtual bus, no in-process emulator: nothing to drive) needs
+    no drive watchdog; the same on can0 does."""
+    assert _checked(tmp_path, "paper.yaml", "").safety.applied == ()
+    with pytest.raises(ConfigError) as info:
+        _checked(tmp_path, "paper.yaml", "bus: {interface: socketcan, channel: can0}")
+    assert info.value.key == "drives.mit.command_timeout_s"
+
+
+def test_the_overrides_in_the_docs_are_the_overrides_in_the_code(repo_root: Path) -> None:
+    """docs/safety.md documents every override name, and no other."""
+    text = (repo_root / "docs" / "safety.md").read_text(encoding="utf-8")
+    section = text.partition("| override | allows |")[2]
+    documented = re.findall(r"^\| `([a-z0-9_]+)` \| ", section, flags=re.MULTILINE)
+    assert documented == list(OVERRIDES)
+
+
+@pytest.mark.parametrize(
+    ("added", "key", "words"),
+    [
+        ("safety: {d_hat_max: " + "9" * 400 + "}", "safety.d_hat_max", "finite"),
+        (
+            "arm: {link2: {mass_kg: 1.2, length_m: 1.0e+77, inertia_kg_m2: 5.0}}",
+            "arm",
+            "too large to compute with",
+        ),
+        ("safety: {stale_ticks: " + str(2**63) + "}", "safety.stale_ticks", "64 bits"),
+        ("safety: {'stale ticks': 5}", "safety['stale ticks']", "unknown key"),
+        ("safety: {7: 5}", "safety[7]", "unknown key"),
+        ('safety: {"a\\nb": 5}', "safety['a\\nb']", "unknown key"),
+    ],
+)
+def test_odd_numbers_and_keys_are_one_line_errors(
+    tmp_path: Path, added: str, key: str, words: str
+) -> None:
+    """A number float cannot hold, an integer beyond 64 bits, a value whose validation
+    overflows (found by the fuzz test), a key that is no identifier (shown as its repr, so the
+    message stays on one line): ConfigError at the key."""
+    with pytest.raises(ConfigError) as info:
+        _checked(tmp_path, "emulated.yaml", added)
+    assert info.value.key == key
+    assert words in info.value.message
+    assert "\n" not in str(info.value)
+
+
+def test_a_broken_presets_file_names_the_key_and_the_place(tmp_path: Path) -> None:
+    """A YAML syntax error in the motor presets file: ``drives.mit.presets_file:
+    file:line:col: invalid YAML``."""
+    (tmp_path / "presets.yaml").write_text("AK80-9: {ranges: [\n", encoding="utf-8")
+    with pytest.raises(ConfigError) as info:
+        _checked(
+            tmp_path, "emulated.yaml", f"drives: {{mit: {{presets_file: {tmp_path}/presets.yaml}}}}"
+        )
+    assert info.value.key == "drives.mit.presets_file"
+    assert re.match(
+        rf"{re.escape(str(tmp_path))}/presets.yaml:2:1: invalid YAML: ", info.value.message
+    )

@@ -9,6 +9,7 @@ exactly one line on stderr starting with the dotted key or ``file:line:col:`` (e
 """
 
 import contextlib
+import copy
 import io
 import math
 import re
@@ -29,19 +30,46 @@ SHIPPED = sorted((REPO_ROOT / "config").glob("*.yaml")) + sorted(
     (REPO_ROOT / "config" / "templates").glob("*.yaml")
 )
 
-_SEGMENT = r"(?:\[(?:[^\]\n]|\](?!\.|\[|:))*\])"
-#: ``key.path[0].sub: `` (a key that is no identifier is written ``[repr]``).
+_QUOTED = "|".join((r"'(?:[^'\\\n]|\\.)*'", r'"(?:[^"\\\n]|\\.)*"'))
+"""A Python string literal as ``repr`` writes it (a key that is no identifier)."""
+_SEGMENT = rf"\[(?:{_QUOTED}|[^\]'\"\n]*)\]"
 KEY_LINE = re.compile(rf"(?:[A-Za-z_]\w*|{_SEGMENT})(?:\.[A-Za-z_]\w*|{_SEGMENT})*: \S")
 
 #: Values a mutation puts in place of another: other types, extremes, long integers.
 ODD_VALUES = st.one_of(
     st.sampled_from(
         [
-            None, True, 0, -1, 1, 255, 256, 2**63, -(2**63) - 1, 10**400, -(10**400), 0.0,
-            -0.0, 1e-300, -1e300, 1e300, 1e12, -1e12, math.nan, math.inf, -math.inf, "", "x",
-            "1e300", [], [1], [1.0, 2.0, 3.0], {}, {"x": 1},
+            None,
+            True,
+            0,
+            -1,
+            1,
+            255,
+            256,
+            2**63,
+            -(2**63) - 1,
+            10**400,
+            -(10**400),
+            0.0,
+            -0.0,
+            1e-300,
+            -1e300,
+            1e300,
+            1e12,
+            -1e12,
+            math.nan,
+            math.inf,
+            -math.inf,
+            "",
+            "x",
+            "1e300",
+            [],
+            [1],
+            [1.0, 2.0, 3.0],
+            {},
+            {"x": 1},
         ]
-    ),  # fmt: skip
+    ),
     st.integers(),
     st.floats(),
     st.text(max_size=8),
@@ -103,7 +131,7 @@ def _mutate(data: dict[str, Any], draw: st.DrawFn) -> dict[str, Any]:
     if draw(st.booleans()):
         del node[last]  # drop the key (or list item)
     else:
-        node[last] = draw(ODD_VALUES)
+        node[last] = copy.deepcopy(draw(ODD_VALUES))  # the pool's lists are shared
     return data
 
 
@@ -111,7 +139,9 @@ def _mutate(data: dict[str, Any], draw: st.DrawFn) -> dict[str, Any]:
     max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
 )
 @given(st.sampled_from(SHIPPED), st.data())
-def test_check_on_a_mutated_config_exits_0_or_2_with_one_line(path: Path, data: st.DataObject) -> None:
+def test_check_on_a_mutated_config_exits_0_or_2_with_one_line(
+    path: Path, data: st.DataObject
+) -> None:
     """One to three mutations of a shipped config's values (drop a key, another type, an
     extreme number): exit 0, or exit 2 with one line naming the key."""
     mutated = yaml.safe_load(yaml.safe_dump(SHIPPED_DATA[path]))
@@ -131,7 +161,7 @@ def test_check_on_a_mutated_config_exits_0_or_2_with_one_line(path: Path, data: 
     st.sampled_from(SHIPPED),
     st.integers(0, 10**6),
     st.integers(0, 40),
-    st.text(alphabet=st.sampled_from(list("[]{}:,-&*!|>'\"#%@` \t\n\\?") + ["\x00", "ä"]), max_size=6),
+    st.text(alphabet=st.sampled_from([*"[]{}:,-&*!|>'\"#%@` \t\n\\?", "\x00", "ä"]), max_size=6),
 )
 def test_check_on_broken_yaml_exits_2_with_file_line_col(
     path: Path, where: int, delete: int, insert: str

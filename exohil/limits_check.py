@@ -259,7 +259,7 @@ def _check_divergence(cfg: ExohilConfig, rules: _Rules) -> None:
         )
 
 
-def drives_motors(cfg: ExohilConfig) -> bool:
+def _drives_motors(cfg: ExohilConfig) -> bool:
     """Whether ``exohil run`` with ``cfg`` can apply torque to a motor: the in-process emulator's,
     or any on a bus other than python-can's ``virtual`` (which only reaches this process)."""
     return cfg.daemon.in_process_emulator or cfg.bus.interface != "virtual"
@@ -307,7 +307,7 @@ def check_safety(
     _check_joint_ranges(cfg, ranges, rules)
     _check_feedback_bounds(cfg, rules)
     _check_divergence(cfg, rules)
-    if drives_motors(cfg):
+    if _drives_motors(cfg):
         if cfg.daemon.in_process_emulator and not watchdog.written:
             _check_watchdog("emulator.drive.command_timeout_s", emulated_timeout_s, rules)
             if watchdog.timeout_s is not None:

@@ -576,7 +576,7 @@ def test_the_overrides_in_the_docs_are_the_overrides_in_the_code(repo_root: Path
     [
         ("safety: {d_hat_max: " + "9" * 400 + "}", "safety.d_hat_max", "finite"),
         (
-            "arm: {link2: {mass_kg: 1.2, length_m: 1.0e+77, inertia_kg_m2: 5.0}}",
+            "arm: {link2: {mass_kg: 1.6, length_m: 9.2e+76, inertia_kg_m2: 0.06}}",
             "arm",
             "too large to compute with",
         ),

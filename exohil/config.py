@@ -179,7 +179,9 @@ def load_config(path: Path) -> ExohilConfig:
     two are deep-merged, this file's values winning, lists replaced whole.
 
     Raises:
-        ConfigError: unreadable file, YAML syntax error, circular ``extends``, or any invalid
-            key (dotted path) outside the ``emulator:`` section.
+        ConfigError: unreadable file, YAML syntax error (``file:line:col: ...``), circular
+            ``extends``, or any invalid key (dotted path) outside the ``emulator:`` section;
+            the message is one line. The checks across sections and against the drives are
+            :func:`exohil.app.check_config`'s.
     """
     return parse_config(_resolve(path.resolve(), (path.resolve(),)), str(path))

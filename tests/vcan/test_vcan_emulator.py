@@ -41,6 +41,7 @@ def _config(tmp_path: Path) -> Path:
     light = {
         "extends": str(CONFIG_DIR / "vcan.yaml"),
         "emulator": {"physics_rate_hz": 200, "drive": {"command_timeout_s": 0.1}},
+        "drives": {"mit": {"command_timeout_s": 0.1}},  # declared, as the daemon must
     }
     path.write_text(yaml.safe_dump(light), encoding="utf-8")
     return path
@@ -181,15 +182,25 @@ def test_exohil_run_against_exohil_emulate(
     `exohil emulate`, started before it (the daemon process takes seconds to start in the
     guest; the emulator's brakes hold the arm meanwhile): it arms, runs 2 s, tracks, stops with
     no fault, prints metrics and loop statistics; candump agrees with the daemon's frame counts.
-    The supervisor's timing thresholds are relaxed for the emulated guest (TCG: ~10x slow); its
-    checks are asserted in lockstep in tests/daemon."""
+    The supervisor's timing thresholds are relaxed for the emulated guest (TCG: ~10x slow), by
+    the named overrides that allows; its checks are asserted in lockstep in tests/daemon."""
     config = tmp_path / "vcan-run.yaml"
     config.write_text(
         yaml.safe_dump(
             {
                 "extends": str(_config(tmp_path)),
                 "daemon": {"rate_hz": 100, "control_socket": None, "discovery_timeout_s": 60.0},
-                "safety": {"overrun_streak": 1000, "stale_ticks": 50, "stuck_encoder_ticks": 1000},
+                "safety": {
+                    "overrun_streak": 1000,
+                    "stale_ticks": 50,
+                    "stuck_encoder_ticks": 1000,
+                    # 100 Hz: the shipped slew (20 N·m per ms) is more than full torque per tick
+                    "overrides": [
+                        "slow_feedback_checks",
+                        "long_overrun_streak",
+                        "unbounded_torque_slew",
+                    ],
+                },
             }
         ),
         encoding="utf-8",

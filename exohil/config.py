@@ -13,11 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-import yaml
-
 from exohil.arm_model import ArmParams
 from exohil.bus_params import BusParams
-from exohil.config_loader import build, check_positive
+from exohil.config_loader import build, check_positive, show, show_path
 from exohil.controllers.params import ControllersParams
 from exohil.daemon.params import DaemonParams
 from exohil.drive_setup import DrivesParams
@@ -25,6 +23,7 @@ from exohil.errors import ConfigError
 from exohil.plant import PlantParams, true_arm
 from exohil.references import ReferenceParams
 from exohil.safety import SafetyParams
+from exohil.yaml_source import read_yaml
 
 Pair = tuple[float, float]
 ControllerName = Literal["antsmc", "rntsmc", "mobayen", "ctc", "gravity"]
@@ -116,6 +115,8 @@ class ExohilConfig:
     def __post_init__(self) -> None:
         try:
             true_arm(self.arm, self.plant)
+        except ArithmeticError as exc:
+            raise ConfigError("plant", f"values too large to compute with ({exc})") from exc
         except ConfigError as exc:
             if exc.key.startswith("payload."):
                 raise ConfigError("payload_distance_from_elbow_m", exc.message).under(
@@ -127,19 +128,13 @@ class ExohilConfig:
 def parse_config(data: object, source: str = "<config>") -> ExohilConfig:
     """Build an :class:`ExohilConfig` from already-parsed YAML data."""
     if data is None:
-        raise ConfigError("", f"{source}: the file is empty")
+        raise ConfigError("", f"{show_path(source)}:1:1: the file is empty")
+    if not isinstance(data, Mapping):
+        raise ConfigError(
+            "",
+            f"{show_path(source)}:1:1: expected a mapping of sections, got {type(data).__name__}",
+        )
     return build(ExohilConfig, data)
-
-
-def _read_yaml(path: Path) -> object:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError("", f"cannot read {path}: {exc.strerror}") from exc
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError("", f"{path}: invalid YAML: {exc}") from exc
 
 
 def _merge(base: object, override: object) -> object:
@@ -152,19 +147,29 @@ def _merge(base: object, override: object) -> object:
     return override
 
 
-def _resolve(path: Path, seen: tuple[Path, ...]) -> object:
-    data = _read_yaml(path)
+def _resolve(path: Path, seen: tuple[Path, ...], key: str = "") -> object:
+    """``path`` with its ``extends`` chain merged in; ``key``: who named it (errors)."""
+    data = read_yaml(path, key)
     if data is None:
-        raise ConfigError("", f"{path}: the file is empty")
+        raise ConfigError(key, f"{show_path(path)}:1:1: the file is empty")
     if not isinstance(data, dict) or "extends" not in data:
         return data
     base_name = data.pop("extends")
     if not isinstance(base_name, str):
-        raise ConfigError("extends", f"{path}: must be a file name, got {base_name!r}")
-    base_path = (path.parent / base_name).resolve()
+        raise ConfigError(
+            "extends", f"{show_path(path)}: must be a file name, got {show(base_name)}"
+        )
+    try:
+        base_path = (path.parent / base_name).resolve()
+    except (OSError, ValueError) as exc:  # ValueError: a NUL in the name
+        raise ConfigError(
+            "extends", f"{show_path(path)}: cannot resolve {show(base_name)}"
+        ) from exc
     if base_path in seen:
-        raise ConfigError("extends", f"{path}: circular extends through {base_path}")
-    return _merge(_resolve(base_path, (*seen, base_path)), data)
+        raise ConfigError(
+            "extends", f"{show_path(path)}: circular extends through {show_path(base_path)}"
+        )
+    return _merge(_resolve(base_path, (*seen, base_path), "extends"), data)
 
 
 def load_config(path: Path) -> ExohilConfig:
@@ -174,7 +179,9 @@ def load_config(path: Path) -> ExohilConfig:
     two are deep-merged, this file's values winning, lists replaced whole.
 
     Raises:
-        ConfigError: unreadable file, YAML syntax error, circular ``extends``, or any invalid
-            key (dotted path) outside the ``emulator:`` section.
+        ConfigError: unreadable file, YAML syntax error (``file:line:col: ...``), circular
+            ``extends``, or any invalid key (dotted path) outside the ``emulator:`` section;
+            the message is one line. The checks across sections and against the drives are
+            :func:`exohil.app.check_config`'s.
     """
     return parse_config(_resolve(path.resolve(), (path.resolve(),)), str(path))

@@ -25,7 +25,10 @@ daemon:
   rate_hz: 1000
   in_process_emulator: true
   auto_arm: true
-  approach_s: 1.0
+  approach_s: 1.0                     # at least 1 s, longer if the limits below need it
+  approach_velocity_rad_s: 0.5
+  approach_acceleration_rad_s2: 2.0
+  rearm_adaptation: reset             # re-arm: d̂ back to d_hat_initial (keep: continue)
   control_socket: runs/exohil.sock
 safety:
   overrun_streak: 20   # as in config/emulated.yaml: the emulator shares the loop's 1 ms

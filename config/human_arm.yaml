@@ -73,6 +73,10 @@ safety:
       torque_slew_nm_per_s: 1000.0
   d_hat_max: 30.0
   surface_max: 2.0
+  # Tracking lost: |q_d − q| above 0.1 rad (5.7°) for more than 0.5 s while armed. Normal
+  # running (config/emulated_human_arm.yaml, 10 s lockstep) peaks at 0.015 rad: ~7x margin.
+  tracking_error_rad: 0.1
+  tracking_error_s: 0.5
   fault_damping_nm_s_per_rad: 1.0
 metrics:
   converge_threshold_rad: 0.01

@@ -32,12 +32,25 @@ daemon:
   rate_hz: 1000
   in_process_emulator: false   # the emulator runs as its own process: exohil emulate
   auto_arm: true               # an emulator on the other end: arm as soon as healthy
-  approach_s: 0.0              # the paper's initial error is part of its scenario
+  # Every arm and re-arm approaches the reference's start from the measured pose (no q_d jump):
+  # 0 = the shortest minimum-jerk move within the speed and acceleration below (2.25 s from the
+  # paper's q(0) = (0.8, 0.9) to q_d(0) = (0.2, 0.35)). The paper's initial error is therefore
+  # not part of the daemon's scenario; `exohil sim` keeps it.
+  approach_s: 0.0
+  approach_velocity_rad_s: 0.5        # peak approach speed, any joint
+  approach_acceleration_rad_s2: 2.0   # peak approach acceleration, any joint
+  rearm_adaptation: reset             # re-arm: d̂ back to d_hat_initial (keep: continue)
   control_socket: runs/exohil-vcan.sock
 safety:
   # The paper's arm: |q̈| <= 60 N·m / λ_min(M) ≈ 60 / 9 ≈ 7 rad/s², so a reading that stops dead
   # within 2 mrad while the joint moved faster than sqrt(2·10·0.002) = 0.2 rad/s is a stuck encoder.
   plausible_deceleration_rad_s2: 10.0
+  # Tracking lost: |q_d − q| above 0.15 rad for more than 0.5 s while armed. Normal running on
+  # this arm (10 s lockstep, every tracking controller, approach included) peaks at 0.030 rad
+  # (ANTSMC calibrated), 0.043 (RNTSMC), 0.017 (Mobayen), 0.013 (CTC-PD), never above 0.05 rad:
+  # 3.5x margin. The printed ANTSMC gains (config/paper.yaml) exceed it for over 1 s.
+  tracking_error_rad: 0.15
+  tracking_error_s: 0.5
   # The paper's arm is not a human arm (J = 5 kg·m², L1 = 1 m): limits sized for its scenario.
   joints:
     - {position_hard_rad: [-0.5, 2.5], position_soft_rad: [-0.3, 2.3], velocity_max_rad_s: 4.0,

@@ -194,17 +194,52 @@ def build_reference(params: ReferenceParams, start_rad: Pair) -> Reference:
     return PeriodicReference(params.periodic)
 
 
+#: Peak of the minimum-jerk velocity shape d/ds (10s³ − 15s⁴ + 6s⁵), at s = 1/2.
+MIN_JERK_PEAK_VELOCITY = 1.875
+#: Peak of its second derivative, at s = 1/2 − √3/6: 10√3/3.
+MIN_JERK_PEAK_ACCELERATION = 10.0 * math.sqrt(3.0) / 3.0
+
+
+def min_jerk_duration_s(
+    distance_rad: float, velocity_max_rad_s: float, acceleration_max_rad_s2: float
+) -> float:
+    """The shortest minimum-jerk move over ``distance_rad`` whose peak velocity and
+    acceleration stay within the given bounds: ``max(1.875 d / v, √(5.7735 d / a))``, s."""
+    d = abs(distance_rad)
+    return max(
+        MIN_JERK_PEAK_VELOCITY * d / velocity_max_rad_s,
+        math.sqrt(MIN_JERK_PEAK_ACCELERATION * d / acceleration_max_rad_s2),
+    )
+
+
 @dataclass(frozen=True, slots=True)
 class ApproachReference:
     """Start from the measured pose: a minimum-jerk move to ``target``'s start, then ``target``.
 
-    Used when the daemon arms, so the reference never jumps away from where the arm is. The
-    target is shifted in time by ``approach_s``.
+    Used whenever the daemon arms, so the reference never jumps away from where the arm is.
+    The target is shifted in time by ``approach_s`` (0: the target at once, for an arm that
+    already stands at its start).
     """
 
     target: Reference
     start_rad: Pair
     approach_s: float
+
+    @classmethod
+    def bounded(
+        cls,
+        target: Reference,
+        start_rad: Pair,
+        min_s: float,
+        velocity_max_rad_s: float,
+        acceleration_max_rad_s2: float,
+    ) -> "ApproachReference":
+        """The approach from ``start_rad``, at least ``min_s`` long and long enough that no
+        joint's approach exceeds ``velocity_max_rad_s`` or ``acceleration_max_rad_s2``."""
+        goal = target.sample(0.0)
+        distance = max(abs(goal.q1_rad - start_rad[0]), abs(goal.q2_rad - start_rad[1]))
+        needed = min_jerk_duration_s(distance, velocity_max_rad_s, acceleration_max_rad_s2)
+        return cls(target, start_rad, max(min_s, needed))
 
     def sample(self, t_s: float) -> RefSample:
         """Desired state at ``t_s`` since arming."""

@@ -6,7 +6,8 @@ reaction. Every trip's reaction is the same — **safe stop**: zero torque (with
 where the protocol allows it), then disable, keep reading and reporting, latched until an
 explicit reset (the daemon's mode table carries that out). Besides the trips, the supervisor
 shapes torque every tick: soft position limits push torque back toward the safe side, torque
-is clamped per joint (counted) and slew-rate limited.
+is clamped per joint (counted) and slew-rate limited against the time between command frames
+as the drive sees them (``TickInput.command_interval_s``), not per tick.
 
 Detection targets at 1 kHz are in ``docs/safety.md`` (the fault-injection tests read them from
 there).
@@ -39,6 +40,7 @@ class FaultKind(enum.Enum):
     BUS_ERROR = "bus_error"
     MALFORMED_FRAMES = "malformed_frames"
     CONTROLLER_DIVERGENCE = "controller_divergence"
+    TRACKING_LOST = "tracking_lost"
     OPERATOR_ESTOP = "operator_estop"
     DISCOVERY = "discovery"
     EXCEPTION = "exception"
@@ -55,7 +57,8 @@ class JointLimits:
         soft_stiffness_nm_per_rad: Virtual-wall stiffness beyond the soft limits.
         velocity_max_rad_s: |q̇| above this is a fault.
         torque_max_nm: Commanded |τ| is clamped here (counted).
-        torque_slew_nm_per_s: Commanded torque changes by at most this per second.
+        torque_slew_nm_per_s: Commanded torque changes by at most this per second, measured
+            between consecutive command frames as the drive receives them.
     """
 
     position_hard_rad: Pair = (-3.2, 3.2)
@@ -108,6 +111,12 @@ class SafetyParams:
         d_hat_max: Any adaptive estimate above this is controller divergence.
         surface_max: ‖S‖ above this is controller divergence.
         fault_damping_nm_s_per_rad: Drive-side damping in safe stop (protocols that allow it).
+        tracking_error_rad: While armed with a controller that tracks the reference, a joint
+            whose |q_d − q| stays above this for longer than ``tracking_error_s`` has lost
+            tracking (fault): the arm is blocked, pressed into a soft limit, or the controller
+            cannot follow (e.g. the paper's printed ANTSMC gains). Size it above the worst
+            |e| of normal running on the scenario (docs/safety.md).
+        tracking_error_s: See ``tracking_error_rad`` (elapsed time on the tick clock, s).
     """
 
     joints: tuple[JointLimits, JointLimits] = (JointLimits(), JointLimits())
@@ -124,6 +133,8 @@ class SafetyParams:
     d_hat_max: float = 1000.0
     surface_max: float = 10.0
     fault_damping_nm_s_per_rad: float = 1.0
+    tracking_error_rad: float = 0.1
+    tracking_error_s: float = 0.5
 
     def __post_init__(self) -> None:
         for name in (
@@ -143,6 +154,8 @@ class SafetyParams:
         check_positive("stuck_stop_distance_rad", self.stuck_stop_distance_rad)
         check_positive("d_hat_max", self.d_hat_max)
         check_positive("surface_max", self.surface_max)
+        check_positive("tracking_error_rad", self.tracking_error_rad)
+        check_positive("tracking_error_s", self.tracking_error_s)
         if not self.fault_damping_nm_s_per_rad >= 0:
             raise ConfigError("fault_damping_nm_s_per_rad", "must be >= 0")
 
@@ -165,6 +178,13 @@ class TickInput(NamedTuple):
         overrun_streak: Consecutive late ticks so far.
         malformed_frames: Malformed/undecodable frames received this tick.
         bus_errors: Error frames + send failures in this tick.
+        t_s: Time of the tick (s, the loop's clock): the tracking-lost check measures elapsed
+            time on it.
+        tracking: The controller follows ``reference_position_rad`` (ARMED with a controller
+            that tracks a reference): the tracking-lost check applies.
+        command_interval_s: Time from the previous command frame on the bus to the earliest
+            moment the torque decided now can reach it (s); the slew limit allows
+            ``torque_slew_nm_per_s · command_interval_s``. None: one control period.
     """
 
     tick: int
@@ -182,6 +202,9 @@ class TickInput(NamedTuple):
     overrun_streak: int
     malformed_frames: int
     bus_errors: int
+    t_s: float = 0.0
+    tracking: bool = False
+    command_interval_s: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -213,6 +236,8 @@ class SupervisorState(NamedTuple):
             velocity estimate down with it in the very reply where the position last moved).
         clamp_count: Clamped joint-ticks so far.
         soft_limit_count: Soft-limited joint-ticks so far.
+        tracking_lost_since_s: Per joint, the tick time since which |q_d − q| has stayed above
+            ``tracking_error_rad`` while tracking (None: within it, or not tracking).
     """
 
     last_torque_nm: Pair = (0.0, 0.0)
@@ -226,6 +251,7 @@ class SupervisorState(NamedTuple):
     freeze_speed_rad_s: Pair = (0.0, 0.0)
     clamp_count: int = 0
     soft_limit_count: int = 0
+    tracking_lost_since_s: tuple[float | None, float | None] = (None, None)
 
 
 class Decision(NamedTuple):
@@ -402,6 +428,44 @@ def check_controller(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[
     return trips
 
 
+def check_tracking(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """|q_d − q| above ``tracking_error_rad`` for longer than ``tracking_error_s`` (tracking
+    controllers, ARMED only)."""
+    ref = t.reference_position_rad
+    if not t.tracking or ref is None:
+        return _NO_TRIPS
+    trips = []
+    for j in range(2):
+        since = s.tracking_lost_since_s[j]
+        error = abs(ref[j] - t.position_rad[j])
+        if since is not None and error > p.tracking_error_rad and t.t_s - since > p.tracking_error_s:
+            trips.append(
+                Trip(
+                    FaultKind.TRACKING_LOST,
+                    j + 1,
+                    f"|q_d − q| = {error:.3f} rad above {p.tracking_error_rad} rad for "
+                    f"{t.t_s - since:.3f} s (limit {p.tracking_error_s} s)",
+                )
+            )
+    return trips
+
+
+def _tracking_since(
+    p: SafetyParams, s: SupervisorState, t: TickInput
+) -> tuple[float | None, float | None]:
+    """The next ``tracking_lost_since_s``: when each joint's |e| went above the bound."""
+    ref = t.reference_position_rad
+    if not t.tracking or ref is None:
+        return (None, None)
+    since0, since1 = s.tracking_lost_since_s
+    above0 = abs(ref[0] - t.position_rad[0]) > p.tracking_error_rad
+    above1 = abs(ref[1] - t.position_rad[1]) > p.tracking_error_rad
+    return (
+        (t.t_s if since0 is None else since0) if above0 else None,
+        (t.t_s if since1 is None else since1) if above1 else None,
+    )
+
+
 #: The check table: (fault kinds it can raise, check, documented reaction).
 CHECKS: tuple[tuple[tuple[FaultKind, ...], Check, str], ...] = (
     ((FaultKind.NON_FINITE,), check_non_finite, "safe stop, same tick"),
@@ -416,11 +480,12 @@ CHECKS: tuple[tuple[tuple[FaultKind, ...], Check, str], ...] = (
         "safe stop",
     ),
     ((FaultKind.CONTROLLER_DIVERGENCE,), check_controller, "safe stop, same tick"),
+    ((FaultKind.TRACKING_LOST,), check_tracking, "safe stop after tracking_error_s"),
 )
 
 
 def _shape(
-    lim: JointLimits, q: float, tau: float, last: float, dt_s: float
+    lim: JointLimits, q: float, tau: float, last: float, interval_s: float
 ) -> tuple[float, bool, bool]:
     soft = False
     lo, hi = lim.position_soft_rad
@@ -431,7 +496,7 @@ def _shape(
         tau = max(tau, 0.0) + lim.soft_stiffness_nm_per_rad * (lo - q)
         soft = True
     clamped = False
-    step = lim.torque_slew_nm_per_s * dt_s
+    step = lim.torque_slew_nm_per_s * interval_s
     if tau > last + step:
         tau, clamped = last + step, True
     elif tau < last - step:
@@ -462,9 +527,10 @@ def supervise(
     clamped: list[int] = []
     soft: list[int] = []
     if not trips:
+        interval_s = t.dt_s if t.command_interval_s is None else max(0.0, t.command_interval_s)
         for j, lim in enumerate(p.joints):
             tau, was_clamped, was_soft = _shape(
-                lim, t.position_rad[j], t.torque_request_nm[j], s.last_torque_nm[j], t.dt_s
+                lim, t.position_rad[j], t.torque_request_nm[j], s.last_torque_nm[j], interval_s
             )
             torque[j] = tau
             if was_clamped:
@@ -517,5 +583,6 @@ def supervise(
         (z0, z1),
         s.clamp_count + len(clamped),
         s.soft_limit_count + len(soft),
+        _tracking_since(p, s, t),
     )
     return Decision((torque[0], torque[1]), tuple(trips), tuple(clamped), tuple(soft)), new_state

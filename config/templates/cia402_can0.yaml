@@ -28,7 +28,10 @@ daemon:
   rate_hz: 1000
   in_process_emulator: false
   auto_arm: false
-  approach_s: 2.0
+  approach_s: 2.0               # at least 2 s, longer if 0.5 rad/s or 2 rad/s² need it
+  approach_velocity_rad_s: 0.5
+  approach_acceleration_rad_s2: 2.0
+  rearm_adaptation: reset       # a re-arm starts d̂ again from d_hat_initial (keep: continue)
   stop_ramp_s: 0.3
   fault_damping_s: 0.2          # CST has no drive damping: quick stop, then disable
   control_socket: runs/exohil.sock

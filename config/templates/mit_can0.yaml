@@ -24,7 +24,10 @@ daemon:
   rate_hz: 1000
   in_process_emulator: false
   auto_arm: false               # arm explicitly: exohil ctl arm
-  approach_s: 2.0               # the reference starts from where the arm is
+  approach_s: 2.0               # the reference starts from where the arm is, at least 2 s
+  approach_velocity_rad_s: 0.5  # and longer if needed to stay within 0.5 rad/s, 2 rad/s²
+  approach_acceleration_rad_s2: 2.0
+  rearm_adaptation: reset       # a re-arm starts d̂ again from d_hat_initial (keep: continue)
   stop_ramp_s: 0.3
   fault_damping_s: 0.5
   control_socket: runs/exohil.sock

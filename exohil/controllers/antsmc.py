@@ -33,6 +33,11 @@ class Antsmc:
         """True: ``d_hat`` is the adaptive estimate of eq. 28, which the supervisor bounds."""
         return True
 
+    @property
+    def tracks_reference(self) -> bool:
+        """True: the sliding surface drives e = q − q_d to zero."""
+        return True
+
     @classmethod
     def create(cls, arm: ArmCoefficients, p: AntsmcParams) -> "Antsmc":
         """Compile the controller for the nominal arm."""

@@ -49,6 +49,13 @@ class Controller(Protocol):
         the safety supervisor must check for divergence, rather than fixed gains or None."""
         ...
 
+    @property
+    def tracks_reference(self) -> bool:
+        """Whether the controller drives q towards the reference q_d (the safety supervisor
+        then checks the tracking error |q_d − q|); False for a controller that follows no
+        reference (gravity compensation), whose |q_d − q| means nothing."""
+        ...
+
     def initial_state(self) -> ControllerState:
         """State at the start of a run (e.g. d̂(0))."""
         ...

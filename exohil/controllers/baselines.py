@@ -26,6 +26,11 @@ class ComputedTorquePd:
         """False: nothing adapts."""
         return False
 
+    @property
+    def tracks_reference(self) -> bool:
+        """True: the PD terms drive e = q − q_d to zero."""
+        return True
+
     def initial_state(self) -> ControllerState:
         """Stateless: ()."""
         return ()
@@ -64,6 +69,11 @@ class GravityCompensation:
     @property
     def adaptive(self) -> bool:
         """False: nothing adapts."""
+        return False
+
+    @property
+    def tracks_reference(self) -> bool:
+        """False: it only holds the arm up against gravity and follows no reference."""
         return False
 
     def initial_state(self) -> ControllerState:

@@ -26,6 +26,11 @@ class Mobayen:
         """False: nothing adapts."""
         return False
 
+    @property
+    def tracks_reference(self) -> bool:
+        """True: the sliding surface drives e = q − q_d to zero."""
+        return True
+
     @classmethod
     def create(cls, arm: ArmCoefficients, p: MobayenParams) -> "Mobayen":
         """Compile the controller for the nominal arm."""

@@ -27,6 +27,11 @@ class Rntsmc:
         """False: ``d_hat`` carries the fixed gains (d0, d1, d2), not an estimate."""
         return False
 
+    @property
+    def tracks_reference(self) -> bool:
+        """True: the sliding surface drives e = q − q_d to zero."""
+        return True
+
     @classmethod
     def create(cls, arm: ArmCoefficients, p: RntsmcParams) -> "Rntsmc":
         """Compile the controller for the nominal arm."""

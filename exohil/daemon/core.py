@@ -6,7 +6,9 @@ health and the operator requests that arrived (as data), and send back the frame
 at the start of the next tick (the loop answers the requests with the returned replies). So a
 command computed from the feedback of tick k goes on the bus at tick k+1: **one tick of
 latency**, the same for MIT (each command answered by a reply carrying the state at its
-arrival) and CiA 402 (TPDOs answer the SYNC at the start of the tick).
+arrival) and CiA 402 (TPDOs answer the SYNC at the start of the tick). The loop also passes the time those frames
+went out, so the supervisor limits the torque slew per second between command frames as the
+drive receives them, whatever the tick's lateness.
 
 Each tick, in named steps: read the feedback (the session decodes and folds it), apply the
 operator's requests, discover or auto-arm, evaluate the reference and the controller (armed
@@ -150,6 +152,7 @@ class DaemonCore:
     _fault_disabled: bool = False
     _t_ref0_s: float = 0.0
     _start_s: float = 0.0
+    _sent_s: float | None = None
     _dt_s: float = field(init=False, default=0.0)
 
     @property
@@ -183,6 +186,7 @@ class DaemonCore:
         bus_errors: int = 0,
         foreign_frames: int = 0,
         requests: Sequence[Event] = (),
+        sent_s: float | None = None,
     ) -> TickResult:
         """Process one tick; return the frames to send at the start of the next one and the
         answers to ``requests``.
@@ -196,11 +200,17 @@ class DaemonCore:
             foreign_frames: Malformed frames / unknown ids the transport saw this tick.
             requests: Operator requests (ARM, STOP, ESTOP, RESET) that arrived since the
                 previous tick, in arrival order; answered in the result, in the same order.
+            sent_s: When the frames the previous tick returned went onto the bus (s, the same
+                clock; the loop sends them at the start of this tick, late if the tick is
+                late). None: at ``t_s``, on time. The torque decided now goes out at the
+                next deadline at the earliest, so its slew step is limited over
+                ``t_s + dt_s − sent_s``.
 
         Raises:
             DiscoveryError: a drive did not answer within the discovery timeout.
         """
         self.counters.ticks += 1
+        self._sent_s = sent_s
         feedback = self._read(received)
         action, replies = self._operator(requests, tick, t_s)
         if self.mode is Mode.DISCOVERING:
@@ -323,6 +333,8 @@ class DaemonCore:
         ref, out = control.reference, control.output
         overrun_streak, bus_errors, foreign_frames = health
         mode = self.mode
+        tracks = ref is not None and self.controller.tracks_reference
+        sent_s = self._sent_s
         decision, self._supervisor = supervise(
             self.safety,
             self._supervisor,
@@ -335,13 +347,18 @@ class DaemonCore:
                 drive_fault_codes=(fb0.fault_code, fb1.fault_code),
                 drive_enabled=feedback.drive_enabled,
                 expect_enabled=mode in ENABLED_MODES,
-                reference_position_rad=None if ref is None else (ref.q1_rad, ref.q2_rad),
+                # A controller that follows no reference (gravity compensation) is not held
+                # to one: neither the stuck-encoder growth nor tracking-lost looks at q_d.
+                reference_position_rad=(ref.q1_rad, ref.q2_rad) if tracks and ref else None,
                 torque_request_nm=control.torque_request_nm,
                 surface=_ZERO2 if out is None else out.surface,
                 d_hat=out.d_hat if out is not None and self.controller.adaptive else None,
                 overrun_streak=overrun_streak,
                 malformed_frames=feedback.undecodable + foreign_frames,
                 bus_errors=bus_errors,
+                t_s=t_s,
+                tracking=tracks and mode is Mode.ARMED,
+                command_interval_s=None if sent_s is None else t_s + self._dt_s - sent_s,
             ),
         )
         counters = self.counters
@@ -434,20 +451,36 @@ class DaemonCore:
         return problems
 
     def _arm(self, tick: int, t_s: float, reason: str) -> None:
-        """Enter ARMED (the caller writes the ENABLE frames), the reference and the
-        controller's state starting afresh."""
+        """Enter ARMED (the caller writes the ENABLE frames): the reference starts afresh
+        with a bounded approach from the measured pose, the controller's state as
+        ``daemon.rearm_adaptation`` says; the mode change's reason states both."""
         problems = self._pre_arm_problems()
         if problems:
             raise _RefusedError("pre-arm checks failed: " + "; ".join(problems))
-        self._go(Event.ARM, tick, t_s, reason)
-        self.armed_once = True
+        daemon = self.daemon
         measured = (self._feedback[0].position_rad, self._feedback[1].position_rad)
-        self._active_reference = (
-            ApproachReference(self.reference, measured, self.daemon.approach_s)
-            if self.daemon.approach_s > 0.0
-            else self.reference
+        approach = ApproachReference.bounded(
+            self.reference,
+            measured,
+            daemon.approach_s,
+            daemon.approach_velocity_rad_s,
+            daemon.approach_acceleration_rad_s2,
         )
-        self._cstate = self.controller.initial_state()
+        keep = self.armed_once and daemon.rearm_adaptation == "keep"
+        if not keep:
+            self._cstate = self.controller.initial_state()
+        how = "kept" if keep else ("reset" if self.armed_once else "initial")
+        state = ", ".join(f"{x:.4g}" for x in self._cstate)
+        adaptation = f"d̂ {how} ({state})" if self.controller.adaptive else f"state {how}"
+        self._go(
+            Event.ARM,
+            tick,
+            t_s,
+            f"{reason}: approach {approach.approach_s:.3f} s from q = ({measured[0]:.3f}, "
+            f"{measured[1]:.3f}) rad; rearm_adaptation {daemon.rearm_adaptation}: {adaptation}",
+        )
+        self.armed_once = True
+        self._active_reference = approach
         self._supervisor = SupervisorState()
         self._t_ref0_s = t_s + self.dt_s
 

@@ -5,7 +5,9 @@ Deadlines are absolute (``t0 + k·period``). A tick that starts later than
 periods were missed they are counted and skipped, never caught up. Each tick: send the frames
 the previous tick chose, let an in-process emulator advance one period, drain replies until
 ``deadline + drain_fraction · period`` (or until every drive answered), run the core with
-the operator requests that arrived meanwhile, and answer them with its replies.
+the operator requests that arrived meanwhile, and answer them with its replies. The core is
+told when the frames went out (the clock just before sending), so the slew limit holds per
+second between command frames as the drives receive them, also after a late tick.
 
 Operator requests come from other threads (``exohil ctl``): :meth:`ControlLoop.request` queues
 one under a lock and returns a future; the core sees requests only as data, once per tick.
@@ -159,6 +161,7 @@ class ControlLoop:
     _t0: float = 0.0
     _k: int = 0
     _streak: int = 0
+    _sent_s: float | None = None
 
     def request(self, event: Event) -> Future[str]:
         """Queue an operator request (ARM, STOP, ESTOP, RESET) for the next tick; thread-safe.
@@ -240,7 +243,9 @@ class ControlLoop:
         transport = self.transport
         stats_before = transport.stats.malformed + transport.stats.unknown_id
         errors_before = transport.stats.error_frames + transport.stats.send_errors
-        self._send(self._frames)
+        if self._frames:
+            self._sent_s = self.clock()
+            self.transport.send_batch(self._frames)
         if self.emulator is not None:
             before = self.clock()
             self.emulator.service(period)
@@ -254,7 +259,14 @@ class ControlLoop:
         taken = self.inbox.take()
         try:
             result = self.core.tick(
-                k, deadline, received, streak, bus_errors, foreign, [e for e, _ in taken]
+                k,
+                deadline,
+                received,
+                streak,
+                bus_errors,
+                foreign,
+                [e for e, _ in taken],
+                self._sent_s,
             )
         except BaseException as exc:
             for _, future in taken:

@@ -1,6 +1,7 @@
 """The ``daemon:`` config section."""
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from exohil.config_loader import check_non_negative, check_positive
 from exohil.errors import ConfigError
@@ -40,9 +41,20 @@ class DaemonParams:
             naming the drive.
         auto_arm: Arm as soon as the drives are discovered and the pre-arm checks pass (for
             the emulator; hardware templates arm with ``exohil ctl arm``).
-        approach_s: On arm, a minimum-jerk move from the measured pose to the reference's
-            start over this time, so the reference never jumps (0: start the reference at
-            once, as the paper's scenario does on purpose).
+        approach_s: Every arm and re-arm starts with a minimum-jerk move from the measured
+            pose to the reference's start, so q_d never jumps: it lasts at least this long,
+            and at least as long as ``approach_velocity_rad_s`` and
+            ``approach_acceleration_rad_s2`` need for the farthest joint (0: exactly that
+            shortest move; none when the arm already stands at the reference's start).
+        approach_velocity_rad_s: The approach's peak speed on any joint stays at or below this
+            (a minimum-jerk move over d rad in T s peaks at 1.875 d / T).
+        approach_acceleration_rad_s2: The approach's peak acceleration on any joint stays at
+            or below this (5.7735 d / T² for a minimum-jerk move).
+        rearm_adaptation: What a re-arm does with the controller's state (ANTSMC's adaptive
+            gains d̂, eq. 28): ``reset`` starts it again from its initial value
+            (``controllers.antsmc.d_hat_initial``), ``keep`` continues from where the previous
+            armed period left it. The first arm always starts from the initial value; the
+            choice and the value are in the arm's log line.
         stop_ramp_s: A normal stop ramps torque to zero over this time, then disables.
         fault_damping_s: Safe stop holds zero torque with damping this long, then disables.
         control_socket: Unix socket for ``exohil ctl`` (mode 0600); None disables it.
@@ -57,6 +69,9 @@ class DaemonParams:
     discovery_timeout_s: float = 0.5
     auto_arm: bool = False
     approach_s: float = 2.0
+    approach_velocity_rad_s: float = 0.5
+    approach_acceleration_rad_s2: float = 2.0
+    rearm_adaptation: Literal["reset", "keep"] = "reset"
     stop_ramp_s: float = 0.2
     fault_damping_s: float = 0.5
     control_socket: str | None = "runs/exohil.sock"
@@ -72,5 +87,7 @@ class DaemonParams:
             raise ConfigError("late_fraction", "must be in (0, 1]")
         check_positive("discovery_timeout_s", self.discovery_timeout_s)
         check_non_negative("approach_s", self.approach_s)
+        check_positive("approach_velocity_rad_s", self.approach_velocity_rad_s)
+        check_positive("approach_acceleration_rad_s2", self.approach_acceleration_rad_s2)
         check_non_negative("stop_ramp_s", self.stop_ramp_s)
         check_non_negative("fault_damping_s", self.fault_damping_s)

@@ -172,6 +172,16 @@ class Rig:
         raise AssertionError("safe torque never reached the bus")
 
 
+#: ``daemon`` overrides for tests that need the paper's initial transient (section 5: q_d(0)
+#: starts 0.6 rad from the arm's initial pose; large errors, high torque, clamps, the velocity
+#: limit). Every arm approaches from the measured pose at a bounded speed; this bound makes the
+#: approach 2 ms long, the paper's step spread over two ticks.
+PAPER_STEP: dict[str, object] = {
+    "approach_velocity_rad_s": 5.0,
+    "approach_acceleration_rad_s2": 100.0,
+}
+
+
 def make_config(tmp: Path, overrides: dict[str, object] | None = None) -> ExohilConfig:
     """config/emulated.yaml on a fresh virtual channel, with ``overrides`` deep-merged."""
     channel = f"daemon-{uuid.uuid4().hex[:8]}-{next(_ids)}"

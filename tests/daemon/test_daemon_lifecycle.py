@@ -8,12 +8,12 @@ from drives.mit import MitSpecial
 from exohil.modes import Event, Mode, TransitionError
 from exohil.safety import FaultKind
 from sim_bus.faults import DriveFault
-from tests.daemon.conftest import TARGETS, Rig
+from tests.daemon.conftest import PAPER_STEP, TARGETS, Rig
 
 
 def test_a_timed_run_discovers_arms_tracks_and_stops(rig_factory: Callable[..., Rig]) -> None:
     """Enter motor mode once, track the paper trajectory, ramp down, exit motor mode."""
-    rig = rig_factory(duration_s=3.0)
+    rig = rig_factory({"daemon": PAPER_STEP}, duration_s=3.0)
     rig.run(max_ticks=5000)
     core = rig.daemon.core
     assert core.faults == []
@@ -46,7 +46,9 @@ def test_commanded_torque_never_exceeds_the_limit(rig_factory: Callable[..., Rig
         "position_soft_rad": [-0.3, 2.3],
         "torque_max_nm": 20.0,
     }
-    rig = rig_factory({"safety": {"joints": [limits, limits]}}, duration_s=0.5)
+    rig = rig_factory(
+        {"daemon": PAPER_STEP, "safety": {"joints": [limits, limits]}}, duration_s=0.5
+    )
     rig.run(max_ticks=1000)
     torques = [abs(t) for rec in rig.ticks for t, _ in rec.commands.values()]
     assert max(torques) <= 20.0 + 0.032  # one MIT torque LSB at ±65 N·m

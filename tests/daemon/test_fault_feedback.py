@@ -14,6 +14,7 @@ from exohil.safety import FaultKind
 from sim_bus.config import parse_emulator
 from sim_bus.faults import DriveFault, LinkFaults
 from tests.daemon.conftest import (
+    PAPER_STEP,
     Rig,
     assert_detected,
     assert_reset_and_rearm_from_zero,
@@ -144,7 +145,7 @@ def test_stuck_encoder_while_tracking_is_detected(rig_factory: Callable[..., Rig
     Target: stuck_encoder on joint 1 ≤ TARGETS["stuck_encoder"] ticks after the first frozen
     reply on the bus; safe stop within the reaction target, latched.
     """
-    rig = rig_factory({"daemon": {"approach_s": 1.0}})
+    rig = rig_factory({"daemon": {**PAPER_STEP, "approach_s": 1.0}})
     rig.actions[300] = lambda r: r.emulator.set_stuck_encoder(0)
     rig.run(900)
     visible = _frozen_from(rig, 0, after=300)
@@ -163,7 +164,7 @@ def test_stuck_encoder_during_the_paper_transient_is_detected(
     reply on the bus; safe stop within the reaction target. (The true arm, unobserved, keeps
     moving under the controller's torque.)
     """
-    rig = rig_factory()
+    rig = rig_factory({"daemon": PAPER_STEP})
     rig.actions[300] = lambda r: r.emulator.set_stuck_encoder(0)
     rig.run(400)
     assert_torque_within_limits(rig)

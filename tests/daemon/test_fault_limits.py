@@ -23,6 +23,7 @@ from exohil.protocols import build_codec
 from exohil.references import RefSample
 from exohil.safety import FaultKind
 from tests.daemon.conftest import (
+    PAPER_STEP,
     CONFIG_DIR,
     Rig,
     TickFrames,
@@ -57,7 +58,7 @@ def test_position_hard_limit_trips_and_the_soft_limit_pushes_back(
     limits = joint_limits(
         {0: {"position_hard_rad": [lo_hard, 1.0], "position_soft_rad": [lo_soft, 0.98]}}
     )
-    rig = rig_factory({"safety": {"joints": limits}})
+    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"joints": limits}})
     rig.run(1200)
     visible = first_tick(
         rig, 0, lambda rec: 0 in (r := replies(rig, rec)) and r[0].position_rad > 1.0
@@ -103,7 +104,7 @@ def test_soft_limit_wall_holds_the_arm_without_tripping(rig_factory: Callable[..
     limits = joint_limits(
         {0: {"position_soft_rad": [_BASE.safety.joints[0].position_soft_rad[0], 1.0]}}
     )
-    rig = rig_factory({"safety": {"joints": limits}})
+    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"joints": limits}})
     rig.run(1500)
     core, records = rig.daemon.core, bus_records(rig)
     assert core.faults == [] and core.mode is Mode.ARMED
@@ -131,7 +132,7 @@ def test_velocity_limit_trips_on_the_initial_transient(rig_factory: Callable[...
     latched.
     """
     limits = joint_limits({0: {"velocity_max_rad_s": 0.3}, 1: {"velocity_max_rad_s": 0.3}})
-    rig = rig_factory({"safety": {"joints": limits}})
+    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"joints": limits}})
     rig.run(700)
 
     def too_fast(joint: int) -> Callable[[TickFrames], bool]:
@@ -167,7 +168,7 @@ def test_torque_is_clamped_per_joint_and_slew_limited_on_the_bus(
             1: {"torque_max_nm": 15.0, "torque_slew_nm_per_s": 2000.0},
         }
     )
-    rig = rig_factory({"safety": {"joints": limits}}, duration_s=0.5)
+    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"joints": limits}}, duration_s=0.5)
     rig.run(1000)
     core = rig.daemon.core
     assert core.faults == []
@@ -200,6 +201,11 @@ class PoisonedController:
     def adaptive(self) -> bool:
         """The wrapped controller's adaptivity (the core passes d̂ to the supervisor if so)."""
         return self.inner.adaptive
+
+    @property
+    def tracks_reference(self) -> bool:
+        """Whether the wrapped controller tracks the reference (the tracking-lost check)."""
+        return self.inner.tracks_reference
 
     def initial_state(self) -> ControllerState:
         """The wrapped controller's initial state."""
@@ -312,7 +318,7 @@ def test_adaptive_estimate_divergence_trips(rig_factory: Callable[..., Rig]) -> 
     is accepted, re-arming restarts d̂ below the bound and torque from zero.
     """
     d_hat_max = max(_BASE.controllers.antsmc.d_hat_initial) + 1.0
-    rig = rig_factory({"safety": {"d_hat_max": d_hat_max}})
+    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"d_hat_max": d_hat_max}})
     rig.run(900)
     visible = min(
         tick
@@ -343,7 +349,7 @@ def test_sliding_surface_divergence_trips_before_any_torque(
     with ‖S‖ above the bound (the first controlled tick), safe stop within the reaction target:
     no torque other than zero ever reaches the bus.
     """
-    rig = rig_factory({"safety": {"surface_max": 0.5}})
+    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"surface_max": 0.5}})
     rig.run(700)
     visible = min(
         tick

@@ -438,7 +438,11 @@ def check_tracking(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Tr
     for j in range(2):
         since = s.tracking_lost_since_s[j]
         error = abs(ref[j] - t.position_rad[j])
-        if since is not None and error > p.tracking_error_rad and t.t_s - since > p.tracking_error_s:
+        if (
+            since is not None
+            and error > p.tracking_error_rad
+            and t.t_s - since > p.tracking_error_s
+        ):
             trips.append(
                 Trip(
                     FaultKind.TRACKING_LOST,

@@ -172,14 +172,27 @@ class Rig:
         raise AssertionError("safe torque never reached the bus")
 
 
-#: ``daemon`` overrides for tests that need the paper's initial transient (section 5: q_d(0)
-#: starts 0.6 rad from the arm's initial pose; large errors, high torque, clamps, the velocity
-#: limit). Every arm approaches from the measured pose at a bounded speed; this bound makes the
-#: approach 2 ms long, the paper's step spread over two ticks.
-PAPER_STEP: dict[str, object] = {
-    "approach_velocity_rad_s": 5.0,
-    "approach_acceleration_rad_s2": 100.0,
-}
+#: Tracking-lost bound for tests that hold the arm off its reference on purpose (a soft-limit
+#: wall, a clamped torque, a fast approach): they test other checks.
+LOOSE_TRACKING: dict[str, object] = {"tracking_error_rad": 2.0}
+
+
+def fast_approach(overrides: dict[str, object] | None = None) -> dict[str, object]:
+    """``overrides`` with a fast approach, for tests that need a large early transient.
+
+    The paper's scenario starts with q_d(0) 0.6 rad from the arm (section 5); every arm now
+    approaches from the measured pose at a bounded speed, so these tests arm with a 0.23 s
+    approach at up to 5 rad/s (the arm, J = 5 kg·m², cannot follow: large errors, high torque,
+    clamps, the velocity limit), with ``LOOSE_TRACKING``.
+    """
+    out = dict(overrides or {})
+    out["daemon"] = {
+        "approach_velocity_rad_s": 5.0,
+        "approach_acceleration_rad_s2": 100.0,
+        **dict(out.get("daemon", {})),  # type: ignore[call-overload]
+    }
+    out["safety"] = {**LOOSE_TRACKING, **dict(out.get("safety", {}))}  # type: ignore[call-overload]
+    return out
 
 
 def make_config(tmp: Path, overrides: dict[str, object] | None = None) -> ExohilConfig:

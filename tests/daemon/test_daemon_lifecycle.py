@@ -8,13 +8,14 @@ from drives.mit import MitSpecial
 from exohil.modes import Event, Mode, TransitionError
 from exohil.safety import FaultKind
 from sim_bus.faults import DriveFault
-from tests.daemon.conftest import PAPER_STEP, TARGETS, Rig
+from tests.daemon.conftest import TARGETS, Rig, fast_approach
 
 
 def test_a_timed_run_discovers_arms_tracks_and_stops(rig_factory: Callable[..., Rig]) -> None:
-    """Enter motor mode once, track the paper trajectory, ramp down, exit motor mode."""
-    rig = rig_factory({"daemon": PAPER_STEP}, duration_s=3.0)
-    rig.run(max_ticks=5000)
+    """Enter motor mode once, approach the paper trajectory's start (2.25 s), track it, ramp
+    down, exit motor mode."""
+    rig = rig_factory(duration_s=5.25)
+    rig.run(max_ticks=7000)
     core = rig.daemon.core
     assert core.faults == []
     modes = [c.new for c in core.changes]
@@ -34,9 +35,9 @@ def test_a_timed_run_discovers_arms_tracks_and_stops(rig_factory: Callable[..., 
     assert all(abs(tau) < 60.0 for tau, _ in first_torque.commands.values())
     trace = rig.recorder.trace(core.dt_s)
     assert trace is not None
-    assert trace.t_s[-1] == pytest.approx(3.0, abs=0.002)
+    assert trace.t_s[-1] == pytest.approx(5.25, abs=0.002)
     error = abs(trace.q_rad - trace.q_ref_rad)
-    assert error[trace.t_s > 2.5].max() < 0.01
+    assert error[trace.t_s > 4.75].max() < 0.01
 
 
 def test_commanded_torque_never_exceeds_the_limit(rig_factory: Callable[..., Rig]) -> None:
@@ -46,9 +47,7 @@ def test_commanded_torque_never_exceeds_the_limit(rig_factory: Callable[..., Rig
         "position_soft_rad": [-0.3, 2.3],
         "torque_max_nm": 20.0,
     }
-    rig = rig_factory(
-        {"daemon": PAPER_STEP, "safety": {"joints": [limits, limits]}}, duration_s=0.5
-    )
+    rig = rig_factory(fast_approach({"safety": {"joints": [limits, limits]}}), duration_s=0.5)
     rig.run(max_ticks=1000)
     torques = [abs(t) for rec in rig.ticks for t, _ in rec.commands.values()]
     assert max(torques) <= 20.0 + 0.032  # one MIT torque LSB at ±65 N·m

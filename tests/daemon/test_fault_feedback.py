@@ -14,7 +14,7 @@ from exohil.safety import FaultKind
 from sim_bus.config import parse_emulator
 from sim_bus.faults import DriveFault, LinkFaults
 from tests.daemon.conftest import (
-    PAPER_STEP,
+    fast_approach,
     Rig,
     assert_detected,
     assert_reset_and_rearm_from_zero,
@@ -145,7 +145,7 @@ def test_stuck_encoder_while_tracking_is_detected(rig_factory: Callable[..., Rig
     Target: stuck_encoder on joint 1 ≤ TARGETS["stuck_encoder"] ticks after the first frozen
     reply on the bus; safe stop within the reaction target, latched.
     """
-    rig = rig_factory({"daemon": {**PAPER_STEP, "approach_s": 1.0}})
+    rig = rig_factory(fast_approach({"daemon": {"approach_s": 1.0}}))
     rig.actions[300] = lambda r: r.emulator.set_stuck_encoder(0)
     rig.run(900)
     visible = _frozen_from(rig, 0, after=300)
@@ -157,18 +157,18 @@ def test_stuck_encoder_while_tracking_is_detected(rig_factory: Callable[..., Rig
 def test_stuck_encoder_during_the_paper_transient_is_detected(
     rig_factory: Callable[..., Rig],
 ) -> None:
-    """Fault: joint 1's encoder freezes at tick 300 of the paper scenario, while the arm moves
-    at ~0.45 rad/s (the reference, 0.58 rad below, comes up towards the frozen reading).
+    """Fault: joint 1's encoder freezes at tick 1100 of the paper scenario, in the middle of the
+    approach (0.8 → 0.2 rad in 2.25 s), while the arm moves at ~0.5 rad/s.
 
     Target: stuck_encoder on joint 1 ≤ TARGETS["stuck_encoder"] ticks after the first frozen
     reply on the bus; safe stop within the reaction target. (The true arm, unobserved, keeps
     moving under the controller's torque.)
     """
-    rig = rig_factory({"daemon": PAPER_STEP})
-    rig.actions[300] = lambda r: r.emulator.set_stuck_encoder(0)
-    rig.run(400)
+    rig = rig_factory()
+    rig.actions[1100] = lambda r: r.emulator.set_stuck_encoder(0)
+    rig.run(1200)
     assert_torque_within_limits(rig)
-    visible = _frozen_from(rig, 0, after=300)
+    visible = _frozen_from(rig, 0, after=1100)
     drift = abs(rig.true_q_rad[last_tick(rig)][0] - rig.true_q_rad[visible][0])
     assert rig.daemon.core.faults, (
         f"stuck encoder not detected {last_tick(rig) - visible} ticks after the reading froze "

@@ -23,7 +23,8 @@ from exohil.protocols import build_codec
 from exohil.references import RefSample
 from exohil.safety import FaultKind
 from tests.daemon.conftest import (
-    PAPER_STEP,
+    LOOSE_TRACKING,
+    fast_approach,
     CONFIG_DIR,
     Rig,
     TickFrames,
@@ -45,23 +46,24 @@ _BASE = load_config(CONFIG_DIR / "emulated.yaml")
 def test_position_hard_limit_trips_and_the_soft_limit_pushes_back(
     rig_factory: Callable[..., Rig],
 ) -> None:
-    """Fault: the paper trajectory carries joint 1 past a hard max of 1.0 rad (soft max 0.98).
+    """Fault: the approach (0.8 → 0.2 rad, 0.5 rad/s at its middle) carries joint 1 down past a
+    hard min of 0.55 rad (soft min 0.57): the arm's momentum outruns the soft spring.
 
-    Target: detection ≤ TARGETS["position_hard_limit"] ticks after a reply beyond 1.0 rad is on
+    Target: detection ≤ TARGETS["position_hard_limit"] ticks after a reply below 0.55 rad is on
     the bus, safe stop within the reaction target. Also: every tick the daemon saw joint 1
-    beyond the soft max, the torque it put on the bus next pulled back at least as hard as the
-    virtual spring (τ ≤ −k·(q − q_soft) + 1 LSB), and ``core.counters.soft_limit_ticks`` counts
+    beyond the soft min, the torque it put on the bus next pushed back at least as hard as the
+    virtual spring (τ ≥ k·(q_soft − q) − 1 LSB), and ``core.counters.soft_limit_ticks`` counts
     exactly the ticks spent beyond a soft limit.
     """
     base = _BASE.safety.joints[0]
-    lo_hard, lo_soft = base.position_hard_rad[0], base.position_soft_rad[0]
+    hi_hard, hi_soft = base.position_hard_rad[1], base.position_soft_rad[1]
     limits = joint_limits(
-        {0: {"position_hard_rad": [lo_hard, 1.0], "position_soft_rad": [lo_soft, 0.98]}}
+        {0: {"position_hard_rad": [0.55, hi_hard], "position_soft_rad": [0.57, hi_soft]}}
     )
-    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"joints": limits}})
-    rig.run(1200)
+    rig = rig_factory({"safety": {"joints": limits, **LOOSE_TRACKING}})
+    rig.run(2000)
     visible = first_tick(
-        rig, 0, lambda rec: 0 in (r := replies(rig, rec)) and r[0].position_rad > 1.0
+        rig, 0, lambda rec: 0 in (r := replies(rig, rec)) and r[0].position_rad < 0.55
     )
     fault = assert_detected(rig, FaultKind.POSITION_HARD_LIMIT, visible, joint=1)
     assert_torque_within_limits(rig)
@@ -70,15 +72,15 @@ def test_position_hard_limit_trips_and_the_soft_limit_pushes_back(
     beyond = [
         rec
         for rec in rig.core_ticks.values()
-        if rec.mode is Mode.ARMED and rec.feedback[0].position_rad > 0.98 and not rec.decision.trips
+        if rec.mode is Mode.ARMED and rec.feedback[0].position_rad < 0.57 and not rec.decision.trips
     ]
     assert len(beyond) >= 5, "the arm must cross the soft limit before the hard one"
     for rec in beyond:
         q = rec.feedback[0].position_rad
         tau_bus = records[rec.tick + 1].commands[0][0]
         assert 1 in rec.decision.soft_limited
-        assert tau_bus <= -stiffness * (q - 0.98) + rig.torque_lsb_nm, (
-            f"tick {rec.tick + 1}: {tau_bus:.3f} N·m at q = {q:.4f} rad beyond the soft max"
+        assert tau_bus >= stiffness * (0.57 - q) - rig.torque_lsb_nm, (
+            f"tick {rec.tick + 1}: {tau_bus:.3f} N·m at q = {q:.4f} rad beyond the soft min"
         )
     outside_soft = sum(
         1
@@ -104,12 +106,19 @@ def test_soft_limit_wall_holds_the_arm_without_tripping(rig_factory: Callable[..
     limits = joint_limits(
         {0: {"position_soft_rad": [_BASE.safety.joints[0].position_soft_rad[0], 1.0]}}
     )
-    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"joints": limits}})
-    rig.run(1500)
+    # The wall holds the arm up to 0.25 rad off q_d for seconds: tracking lost, by design, were
+    # it not loosened here (this test is about the wall).
+    rig = rig_factory({"safety": {"joints": limits, **LOOSE_TRACKING}})
+    rig.run(5000)
     core, records = rig.daemon.core, bus_records(rig)
     assert core.faults == [] and core.mode is Mode.ARMED
     stiffness = core.safety.joints[0].soft_stiffness_nm_per_rad
-    beyond = [rec for rec in rig.core_ticks.values() if rec.feedback[0].position_rad > 1.0]
+    final = max(rig.core_ticks)  # its command is never sent: the loop closes with disable
+    beyond = [
+        rec
+        for rec in rig.core_ticks.values()
+        if rec.feedback[0].position_rad > 1.0 and rec.tick < final
+    ]
     assert len(beyond) > 100, "the reference must drive the arm into the soft zone"
     for rec in beyond:
         q = rec.feedback[0].position_rad
@@ -117,7 +126,9 @@ def test_soft_limit_wall_holds_the_arm_without_tripping(rig_factory: Callable[..
         assert tau_bus <= -stiffness * (q - 1.0) + rig.torque_lsb_nm, (
             f"tick {rec.tick + 1}: {tau_bus:.3f} N·m pushes out at q = {q:.4f} rad"
         )
-    assert core.counters.soft_limit_ticks == len(beyond)
+    assert core.counters.soft_limit_ticks == len(beyond) + (
+        rig.core_ticks[final].feedback[0].position_rad > 1.0
+    )
     hard_max = core.safety.joints[0].position_hard_rad[1]
     assert max(q1 for q1, _ in rig.true_q_rad.values()) < hard_max
     assert_torque_within_limits(rig)
@@ -132,7 +143,7 @@ def test_velocity_limit_trips_on_the_initial_transient(rig_factory: Callable[...
     latched.
     """
     limits = joint_limits({0: {"velocity_max_rad_s": 0.3}, 1: {"velocity_max_rad_s": 0.3}})
-    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"joints": limits}})
+    rig = rig_factory(fast_approach({"safety": {"joints": limits}}))
     rig.run(700)
 
     def too_fast(joint: int) -> Callable[[TickFrames], bool]:
@@ -155,8 +166,9 @@ def test_velocity_limit_trips_on_the_initial_transient(rig_factory: Callable[...
 def test_torque_is_clamped_per_joint_and_slew_limited_on_the_bus(
     rig_factory: Callable[..., Rig],
 ) -> None:
-    """Fault: the paper's transient asks for ~52 / 28 N·m; torque_max_nm is 20 (joint 1) and
-    15 (joint 2), torque_slew_nm_per_s 2000 (2 N·m per tick), through arm, track, stop ramp.
+    """Fault: the approach and the paper trajectory ask for up to ~16 / 7 N·m; torque_max_nm is
+    10 (joint 1) and 5 (joint 2), torque_slew_nm_per_s 2000 (2 N·m per tick), through arm,
+    track, stop ramp.
 
     Target: no command beyond its own joint's limit + 1 LSB, each limit actually reached
     (clamp acted) and counted (``supervisor_clamps`` ≥ saturated commands), and consecutive
@@ -164,19 +176,19 @@ def test_torque_is_clamped_per_joint_and_slew_limited_on_the_bus(
     """
     limits = joint_limits(
         {
-            0: {"torque_max_nm": 20.0, "torque_slew_nm_per_s": 2000.0},
-            1: {"torque_max_nm": 15.0, "torque_slew_nm_per_s": 2000.0},
+            0: {"torque_max_nm": 10.0, "torque_slew_nm_per_s": 2000.0},
+            1: {"torque_max_nm": 5.0, "torque_slew_nm_per_s": 2000.0},
         }
     )
-    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"joints": limits}}, duration_s=0.5)
-    rig.run(1000)
+    rig = rig_factory({"safety": {"joints": limits, **LOOSE_TRACKING}}, duration_s=1.5)
+    rig.run(2000)
     core = rig.daemon.core
     assert core.faults == []
     assert [c.new for c in core.changes][-3:] == [Mode.STOPPING, Mode.READY, Mode.STOPPED]
     assert_torque_within_limits(rig)
     lsb = rig.torque_lsb_nm
     saturated = 0
-    for joint, top in ((0, 20.0), (1, 15.0)):
+    for joint, top in ((0, 10.0), (1, 5.0)):
         torques = [abs(rec.commands[joint][0]) for rec in rig.ticks if joint in rec.commands]
         assert max(torques) >= top - lsb, f"joint {joint + 1} never reached its clamp"
         saturated += sum(1 for tau in torques if tau >= top - lsb)
@@ -318,7 +330,7 @@ def test_adaptive_estimate_divergence_trips(rig_factory: Callable[..., Rig]) -> 
     is accepted, re-arming restarts d̂ below the bound and torque from zero.
     """
     d_hat_max = max(_BASE.controllers.antsmc.d_hat_initial) + 1.0
-    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"d_hat_max": d_hat_max}})
+    rig = rig_factory(fast_approach({"safety": {"d_hat_max": d_hat_max}}))
     rig.run(900)
     visible = min(
         tick
@@ -340,16 +352,15 @@ def test_adaptive_estimate_divergence_trips(rig_factory: Callable[..., Rig]) -> 
     assert_safe_stop(rig, fault, until=faulted_until)
 
 
-def test_sliding_surface_divergence_trips_before_any_torque(
-    rig_factory: Callable[..., Rig],
-) -> None:
-    """Fault: ``safety.surface_max`` = 0.5, below the ‖S‖ ≈ 0.8 of the paper's initial error.
+def test_sliding_surface_divergence_trips(rig_factory: Callable[..., Rig]) -> None:
+    """Fault: ``safety.surface_max`` = 0.5, below the ‖S‖ ≈ 1-4 that a fast approach (5 rad/s,
+    which the paper's arm cannot follow) builds up within its first 50 ticks.
 
     Target: detection ≤ TARGETS["controller_divergence"] ticks after the first controller output
-    with ‖S‖ above the bound (the first controlled tick), safe stop within the reaction target:
-    no torque other than zero ever reaches the bus.
+    with ‖S‖ above the bound, safe stop within the reaction target: no torque other than zero
+    reaches the bus after the tick that saw it.
     """
-    rig = rig_factory({"daemon": PAPER_STEP, "safety": {"surface_max": 0.5}})
+    rig = rig_factory(fast_approach({"safety": {"surface_max": 0.5}}))
     rig.run(700)
     visible = min(
         tick
@@ -359,6 +370,8 @@ def test_sliding_surface_divergence_trips_before_any_torque(
     fault = assert_detected(rig, FaultKind.CONTROLLER_DIVERGENCE, visible, joint=None)
     assert "‖S‖" in fault.detail
     lsb = rig.torque_lsb_nm
-    assert all(abs(t) <= lsb for rec in rig.ticks for t, _ in rec.commands.values())
+    assert all(
+        abs(t) <= lsb for rec in rig.ticks if rec.tick > visible for t, _ in rec.commands.values()
+    )
     assert_torque_within_limits(rig)
     assert_safe_stop(rig, fault)

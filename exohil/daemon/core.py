@@ -6,9 +6,9 @@ health and the operator requests that arrived (as data), and send back the frame
 at the start of the next tick (the loop answers the requests with the returned replies). So a
 command computed from the feedback of tick k goes on the bus at tick k+1: **one tick of
 latency**, the same for MIT (each command answered by a reply carrying the state at its
-arrival) and CiA 402 (TPDOs answer the SYNC at the start of the tick). The loop also passes the time those frames
-went out, so the supervisor limits the torque slew per second between command frames as the
-drive receives them, whatever the tick's lateness.
+arrival) and CiA 402 (TPDOs answer the SYNC at the start of the tick). The loop also passes
+the time those frames went out, so the supervisor limits the torque slew per second between
+command frames as the drive receives them, whatever the tick's lateness.
 
 Each tick, in named steps: read the feedback (the session decodes and folds it), apply the
 operator's requests, discover or auto-arm, evaluate the reference and the controller (armed

@@ -8,6 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from exohil.references import (
+    ApproachReference,
     MinJerkParams,
     MinJerkReference,
     PaperReference,
@@ -18,6 +19,7 @@ from exohil.references import (
     ReferenceParams,
     Waypoint,
     build_reference,
+    min_jerk_duration_s,
 )
 
 START_RAD = (0.8, 0.9)
@@ -176,3 +178,55 @@ def test_build_reference_follows_kind() -> None:
     mj = build_reference(ReferenceParams(kind="min_jerk"), start)
     assert isinstance(mj, MinJerkReference)
     assert mj.sample(0.0)[:2] == pytest.approx(start)
+
+
+# -- the approach on arm ----------------------------------------------------------------------
+
+
+@given(
+    start=st.tuples(st.floats(-2.0, 2.5), st.floats(-2.0, 2.5)),
+    min_s=st.sampled_from([0.0, 0.5, 2.0]),
+    velocity=st.floats(0.1, 5.0),
+    acceleration=st.floats(0.5, 50.0),
+)
+def test_the_bounded_approach_starts_at_the_pose_and_keeps_its_bounds(
+    start: tuple[float, float], min_s: float, velocity: float, acceleration: float
+) -> None:
+    """From any measured pose: q_d(0) is that pose at rest (no jump), q_d(T) the reference's
+    start, T ≥ min_s, and no joint's approach is faster than the velocity bound or accelerates
+    harder than the acceleration bound (sampled at 2001 points)."""
+    target = PaperReference(PaperReferenceParams())
+    ref = ApproachReference.bounded(target, start, min_s, velocity, acceleration)
+    t_end = ref.approach_s
+    assert t_end >= min_s
+    first = ref.sample(0.0)
+    assert (first.q1_rad, first.q2_rad) == pytest.approx(start, abs=1e-12)
+    assert (first.v1_rad_s, first.v2_rad_s) == (0.0, 0.0)
+    goal = target.sample(0.0)
+    end = ref.sample(t_end)
+    assert (end.q1_rad, end.q2_rad) == (goal.q1_rad, goal.q2_rad)
+    if t_end == 0.0:
+        return
+    samples = [ref.sample(t_end * i / 2000) for i in range(2001)]
+    assert max(max(abs(r.v1_rad_s), abs(r.v2_rad_s)) for r in samples) <= velocity * (1 + 1e-9)
+    assert max(max(abs(r.a1_rad_s2), abs(r.a2_rad_s2)) for r in samples[:-1]) <= acceleration * (
+        1 + 1e-6
+    )
+
+
+def test_min_jerk_duration_is_the_tighter_of_the_two_bounds() -> None:
+    """0.6 rad at 0.5 rad/s needs 1.875·0.6/0.5 = 2.25 s (the acceleration bound, 2 rad/s²,
+    only √(5.7735·0.6/2) = 1.32 s); at 5 rad/s and 2 rad/s² the acceleration sets it; no
+    distance, no time."""
+    assert min_jerk_duration_s(0.6, 0.5, 2.0) == pytest.approx(2.25)
+    assert min_jerk_duration_s(-0.6, 5.0, 2.0) == pytest.approx(math.sqrt(10 * math.sqrt(3) * 0.1))
+    assert min_jerk_duration_s(0.0, 0.5, 2.0) == 0.0
+
+
+def test_an_arm_at_the_start_gets_the_target_at_once() -> None:
+    """Measured pose = the reference's start and no minimum: no approach, the target itself."""
+    target = PaperReference(PaperReferenceParams())
+    goal = target.sample(0.0)
+    ref = ApproachReference.bounded(target, (goal.q1_rad, goal.q2_rad), 0.0, 0.5, 2.0)
+    assert ref.approach_s == 0.0
+    assert ref.sample(0.3) == target.sample(0.3)

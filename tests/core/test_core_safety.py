@@ -1041,3 +1041,92 @@ def test_safety_params_accept_their_inclusive_boundaries() -> None:
         fault_damping_nm_s_per_rad=0.0,
     )
     assert params.stale_ticks == 1
+
+
+# -- tracking lost and the slew interval ------------------------------------------------------
+
+#: ``P`` with exact tracking bounds: 1/16 rad for more than 1/8 s (128 ticks of DT_S).
+P_TRACK = dataclasses.replace(P, tracking_error_rad=2.0**-4, tracking_error_s=2.0**-3)
+T0_S = 1.0
+
+
+def _tracking_tick(j: int, error_rad: float, t_s: float, tracking: bool = True) -> TickInput:
+    """``NOMINAL`` tracking a reference ``error_rad`` away on joint ``j`` (exact on the other)."""
+    q = NOMINAL.position_rad
+    ref = _with(q, j, q[j] + error_rad)
+    return _tick(reference_position_rad=ref, t_s=t_s, tracking=tracking)
+
+
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_tracking_lost_trips_once_the_error_outlasts_the_time_bound(j: int) -> None:
+    """|e| above tracking_error_rad since T0: no trip at T0 + tracking_error_s exactly, a trip on
+    that joint (only) one ulp later, naming the error and the time."""
+    error = _up(P_TRACK.tracking_error_rad) + 0.25
+    state = NOMINAL_STATE._replace(tracking_lost_since_s=_with((None, None), j, T0_S))
+    at, kept = supervise(P_TRACK, state, _tracking_tick(j, error, T0_S + P_TRACK.tracking_error_s))
+    assert at.trips == ()
+    assert kept.tracking_lost_since_s == _with((None, None), j, T0_S)
+    late = _tracking_tick(j, error, _up(T0_S + P_TRACK.tracking_error_s))
+    decision, _ = supervise(P_TRACK, state, late)
+    assert _faults(decision) == {(FaultKind.TRACKING_LOST, j + 1)}
+    assert decision.torque_nm == (0.0, 0.0)
+    assert "0.312 rad" in decision.trips[0].detail and "0.125 s" in decision.trips[0].detail
+
+
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_tracking_timer_starts_above_the_bound_and_clears_at_it(j: int) -> None:
+    """The timer starts at the first tick with |e| above the bound (not at it), keeps its start
+    while the error stays above, and clears as soon as |e| is back at the bound."""
+    bound = P_TRACK.tracking_error_rad
+    q = NOMINAL.position_rad
+    _, at_bound = supervise(P_TRACK, FRESH, _tracking_tick(j, bound, T0_S))
+    assert at_bound.tracking_lost_since_s == (None, None)
+    above = _tick(reference_position_rad=_with(q, j, _up(q[j] + bound)), t_s=T0_S, tracking=True)
+    _, started = supervise(P_TRACK, FRESH, above)
+    assert started.tracking_lost_since_s == _with((None, None), j, T0_S)
+    _, still = supervise(P_TRACK, started, _tracking_tick(j, 1.0, T0_S + DT_S))
+    assert still.tracking_lost_since_s == _with((None, None), j, T0_S)
+    _, cleared = supervise(P_TRACK, still, _tracking_tick(j, -bound, T0_S + 2 * DT_S))
+    assert cleared.tracking_lost_since_s == (None, None)
+
+
+def test_no_tracking_check_without_a_tracked_reference() -> None:
+    """Not tracking (gravity compensation, or not ARMED) or no reference: any error for any time
+    is no trip, and the timer is cleared."""
+    old = NOMINAL_STATE._replace(tracking_lost_since_s=(0.0, 0.0))
+    for tick in (
+        _tracking_tick(0, 2.0, 100.0, tracking=False),
+        _tick(reference_position_rad=None, t_s=100.0, tracking=True),
+    ):
+        decision, state = supervise(P_TRACK, old, tick)
+        assert decision.trips == ()
+        assert state.tracking_lost_since_s == (None, None)
+
+
+def test_tracking_check_is_in_the_table() -> None:
+    """TRACKING_LOST has its row in CHECKS."""
+    assert any(FaultKind.TRACKING_LOST in kinds for kinds, _, _ in CHECKS)
+
+
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_slew_step_follows_the_command_interval_not_the_tick(j: int) -> None:
+    """The slew step is torque_slew · command_interval_s (the time between command frames on
+    the bus): a quarter period allows a quarter step, two periods two steps, a non-positive
+    interval holds the last torque, None is one control period."""
+    lim = P.joints[j]
+    last = 1.0
+    state = NOMINAL_STATE._replace(last_torque_nm=_with((0.0, 0.0), j, last))
+    request = _with((0.0, 0.0), j, last + 2.5 * _step(lim))
+    assert abs(request[j]) < lim.torque_max_nm
+    for interval, expected in (
+        (0.25 * DT_S, last + 0.25 * _step(lim)),
+        (2.0 * DT_S, last + 2.0 * _step(lim)),
+        (0.0, last),
+        (-DT_S, last),
+        (None, last + _step(lim)),
+    ):
+        decision, _ = supervise(
+            P, state, _tick(torque_request_nm=request, command_interval_s=interval)
+        )
+        assert decision.torque_nm[j] == expected, interval
+        assert decision.clamped == (j + 1,)

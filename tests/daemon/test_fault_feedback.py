@@ -14,7 +14,6 @@ from exohil.safety import FaultKind
 from sim_bus.config import parse_emulator
 from sim_bus.faults import DriveFault, LinkFaults
 from tests.daemon.conftest import (
-    fast_approach,
     Rig,
     assert_detected,
     assert_reset_and_rearm_from_zero,
@@ -22,6 +21,7 @@ from tests.daemon.conftest import (
     assert_safe_stop,
     assert_torque_within_limits,
     bus_records,
+    fast_approach,
     first_tick,
     last_reply_tick,
     last_tick,

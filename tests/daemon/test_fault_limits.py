@@ -23,9 +23,8 @@ from exohil.protocols import build_codec
 from exohil.references import RefSample
 from exohil.safety import FaultKind
 from tests.daemon.conftest import (
-    LOOSE_TRACKING,
-    fast_approach,
     CONFIG_DIR,
+    LOOSE_TRACKING,
     Rig,
     TickFrames,
     assert_detected,
@@ -34,6 +33,7 @@ from tests.daemon.conftest import (
     assert_slew_limited,
     assert_torque_within_limits,
     bus_records,
+    fast_approach,
     first_tick,
     joint_limits,
     last_tick,

@@ -9,6 +9,7 @@ command goes out sooner than a period after the late one; the step between them 
 must stay within ``torque_slew_nm_per_s`` times the time between their sends.
 """
 
+import itertools
 from collections.abc import Callable
 
 import pytest
@@ -101,9 +102,7 @@ def test_gravity_compensation_is_held_to_no_reference(rig_factory: Callable[...,
 
 def _arm_tick(rig: Rig, after: int) -> int:
     """The tick of the first ARM transition after tick ``after``."""
-    return next(
-        c.tick for c in rig.daemon.core.changes if c.new is Mode.ARMED and c.tick > after
-    )
+    return next(c.tick for c in rig.daemon.core.changes if c.new is Mode.ARMED and c.tick > after)
 
 
 def _assert_smooth_rearm(rig: Rig, armed_at: int) -> None:
@@ -261,7 +260,7 @@ def test_slew_holds_per_second_between_frames_after_a_late_tick(
     short = binding = 0
     for joint, series in commands.items():
         assert len(series) > 40
-        for (t0, tau0), (t1, tau1) in zip(series, series[1:], strict=False):
+        for (t0, tau0), (t1, tau1) in itertools.pairwise(series):
             gap = t1 - t0
             assert gap > 0.0
             assert abs(tau1 - tau0) <= slew * gap + lsb, (

@@ -530,3 +530,11 @@ def test_only_antsmc_is_adaptive(name: str) -> None:
     ``d_hat`` is its fixed gains, the others report none."""
     ctrl = build_controller(name, NOMINAL, ControllersParams())
     assert ctrl.adaptive is (name == "antsmc")
+
+
+@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+def test_every_controller_but_gravity_compensation_tracks_a_reference(name: str) -> None:
+    """``tracks_reference`` (the supervisor checks tracking lost) holds for every controller
+    that drives q towards q_d; gravity compensation follows no reference."""
+    ctrl = build_controller(name, NOMINAL, ControllersParams())
+    assert ctrl.tracks_reference is (name != "gravity")

@@ -163,6 +163,13 @@ class ControlLoop:
     _streak: int = 0
     _sent_s: float | None = None
 
+    @property
+    def sent_s(self) -> float | None:
+        """When the newest batch of frames went onto the bus (the loop's clock, s; None before
+        the first): the CAN log's tick index keeps it, so a replay limits the slew over the
+        same intervals."""
+        return self._sent_s
+
     def request(self, event: Event) -> Future[str]:
         """Queue an operator request (ARM, STOP, ESTOP, RESET) for the next tick; thread-safe.
 

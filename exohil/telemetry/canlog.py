@@ -12,9 +12,11 @@ offset taken when telemetry started, so the log lines up with the recording's ``
 timeline and the order of frames is exactly the order the daemon saw them. In ``.log``,
 ``.asc`` and ``.blf`` files a frame's direction is written too (``T``/``R``, ``Tx``/``Rx``).
 
-Beside the log, a tick index (``<stem>.ticks.csv``: ``tick,deadline_s,frames``, one line per
-tick: its index, its deadline on the daemon's monotonic clock at full precision, and how many
-frames the log holds up to the end of that tick; a first comment line gives the offset from
+Beside the log, a tick index (``<stem>.ticks.csv``: ``tick,deadline_s,frames,sent_s``, one line
+per tick: its index, its deadline on the daemon's monotonic clock at full precision, how many
+frames the log holds up to the end of that tick and when the tick's frames went out, which the
+slew limit depends on (empty: unknown; older indexes have no such column); a first comment
+line gives the offset from
 that clock to the log's timestamps) tells replay exactly which frames each tick sent and
 received and at which time, however late a tick ran. Without it replay infers the ticks from
 the timestamps.
@@ -149,7 +151,9 @@ class CanLogWriter:
         except OSError as exc:
             self._writer.stop()
             raise TelemetryError(f"cannot create {self.ticks_path}: {exc}") from exc
-        self._ticks.write(f"# log time = deadline_s + {wall_offset_s!r}\ntick,deadline_s,frames\n")
+        self._ticks.write(
+            f"# log time = deadline_s + {wall_offset_s!r}\ntick,deadline_s,frames,sent_s\n"
+        )
         self.path = path
         self.channel = channel
         self.wall_offset_s = wall_offset_s
@@ -163,7 +167,8 @@ class CanLogWriter:
         channel = self.channel
         for item in items:
             if isinstance(item, TickMark):
-                self._ticks.write(f"{item.tick},{item.t_s!r},{self.frames}\n")
+                sent = "" if item.sent_s is None else repr(item.sent_s)
+                self._ticks.write(f"{item.tick},{item.t_s!r},{self.frames},{sent}\n")
                 continue
             t_s, m, rx = item
             self.frames += 1
@@ -204,11 +209,13 @@ class TickEntry:
         tick: Tick index.
         deadline_s: The tick's deadline on the daemon's monotonic clock, s.
         frames: Frames in the log up to the end of this tick.
+        sent_s: When the tick's frames went out, same clock (None: not in the index).
     """
 
     tick: int
     deadline_s: float
     frames: int
+    sent_s: float | None = None
 
 
 def read_tick_index(path: Path) -> tuple[float, list[TickEntry]]:
@@ -232,8 +239,11 @@ def read_tick_index(path: Path) -> tuple[float, list[TickEntry]]:
     entries = []
     for number, line in enumerate(lines[2:], start=3):
         try:
-            tick, deadline, frames = line.split(",")
-            entries.append(TickEntry(int(tick), float(deadline), int(frames)))
+            tick, deadline, frames, *rest = line.split(",")
+            if len(rest) > 1:
+                raise ValueError("too many fields")
+            sent = float(rest[0]) if rest and rest[0] else None
+            entries.append(TickEntry(int(tick), float(deadline), int(frames), sent))
         except ValueError as exc:
             raise TelemetryError(f"{path}:{number}: malformed tick index line {line!r}") from exc
     return offset, entries

@@ -252,12 +252,14 @@ def replay_can_log(
     tail: LogTick | None = None
     first = 0
     deadlines: list[float] | None = None
+    sent: list[float | None] | None = None
     if index_path.is_file():
         offset, entries = read_tick_index(index_path)
         ticks, tail, first = _ticks_from_index(frames, entries, direction, start_frames)
         if ticks:
             indices = [e.tick for e in entries]
             deadlines = [e.deadline_s for e in entries]
+            sent = [e.sent_s for e in entries]
             t0 = deadlines[0] - indices[0] * dt
             grid_s = t0 + offset
     else:
@@ -297,7 +299,8 @@ def replay_can_log(
         foreign += foreign_now
         error_frames += errors_now
         t_s = t0 + k * dt if deadlines is None else deadlines[i]
-        chosen = core.tick(k, t_s, received, streak, errors_now, foreign_now).frames
+        sent_s = None if sent is None else sent[i]
+        chosen = core.tick(k, t_s, received, streak, errors_now, foreign_now, (), sent_s).frames
         recorder.record(core)
         if i + 1 < len(ticks):
             compared += 1

@@ -72,7 +72,9 @@ class TickMark(NamedTuple):
     Attributes:
         tick: Tick index.
         t_s: The tick's deadline on the daemon's monotonic clock, s.
+        sent_s: When the frames this tick sent went out, same clock (None: not known).
     """
 
     tick: int
     t_s: float
+    sent_s: float | None = None

@@ -94,3 +94,25 @@ def test_replay_reports_where_it_diverges(run_factory: Callable[..., Run]) -> No
     # commands part one tick later
     assert result.first_mismatch == stop_at + 2
     assert result.matched == stop_at + 2
+
+
+def test_the_tick_index_keeps_send_times_and_reads_older_indexes(tmp_path: Path) -> None:
+    """The index's fourth column is when each tick's frames went out (the slew limit is per
+    second between command frames, so replay needs it); an empty cell is unknown, and an
+    index written before the column existed (three fields) still reads."""
+    path = tmp_path / "bus.ticks.csv"
+    path.write_text(
+        "# log time = deadline_s + 100.0\ntick,deadline_s,frames,sent_s\n"
+        "0,1.0,4,1.00074\n1,1.001,8,\n",
+        encoding="ascii",
+    )
+    offset, entries = read_tick_index(path)
+    assert offset == 100.0
+    assert [(e.tick, e.deadline_s, e.frames, e.sent_s) for e in entries] == [
+        (0, 1.0, 4, 1.00074),
+        (1, 1.001, 8, None),
+    ]
+    path.write_text(
+        "# log time = deadline_s + 100.0\ntick,deadline_s,frames\n0,1.0,4\n", encoding="ascii"
+    )
+    assert [e.sent_s for e in read_tick_index(path)[1]] == [None]

@@ -861,6 +861,9 @@ TICKS = st.builds(
     overrun_streak=st.integers(0, 5),
     malformed_frames=st.integers(0, 8),
     bus_errors=st.integers(0, 4),
+    t_s=st.floats(0.0, 1e4),
+    tracking=st.booleans(),
+    command_interval_s=st.none() | st.floats(-1e-2, 1e-1),
 )
 STATES = st.builds(
     SupervisorState,
@@ -888,14 +891,16 @@ def test_torque_is_bounded_and_slew_limited_for_any_finite_input(
     state: SupervisorState, tick: TickInput
 ) -> None:
     """For any finite input: |τ_j| <= torque_max_j; either something tripped and τ = 0, or
-    |τ_j − last_τ_j| <= torque_slew_j · dt (float tolerance); clamped/soft_limited name
-    1-based joints in order, and the counters grow by their lengths."""
+    |τ_j − last_τ_j| <= torque_slew_j · interval (the command interval, one period when
+    unknown, none when not positive; float tolerance); clamped/soft_limited name 1-based joints
+    in order, and the counters grow by their lengths."""
     decision, new_state = supervise(P, state, tick)
+    interval = tick.dt_s if tick.command_interval_s is None else max(0.0, tick.command_interval_s)
     for j, lim in enumerate(P.joints):
         assert abs(decision.torque_nm[j]) <= lim.torque_max_nm
         if not decision.trips:
             change = abs(decision.torque_nm[j] - state.last_torque_nm[j])
-            assert change <= _step(lim, tick.dt_s) * (1.0 + 1e-12) + 1e-12
+            assert change <= _step(lim, interval) * (1.0 + 1e-12) + 1e-12
     if decision.trips:
         assert decision.torque_nm == (0.0, 0.0)
         assert (decision.clamped, decision.soft_limited) == ((), ())

@@ -27,6 +27,8 @@ overrun streak ≤ 100 ms            a loop late for longer than any drive watch
 divergence thresholds below what   d̂ beyond 10× the value at which ANTSMC's switching term
 the controller can reach           alone saturates the torque limit, ‖S‖ beyond its largest
                                    value inside the limits: neither check could trip
+tracking bound ≤ 0.5 rad, ≤ 2 s    a looser bound lets a joint sit far off its path, as
+                                   the paper's printed gains do, without a fault
 drive watchdog set, ≤ 100 ms       the drives' own last line when the daemon stops
 =================================  ========================================================
 
@@ -60,6 +62,16 @@ hidden-motion target of docs/safety.md: a fault that hides motion is caught befo
 MAX_OVERRUN_S: Final = MAX_DRIVE_WATCHDOG_S
 """Longest streak of late ticks before a fault, s: no longer than the longest drive watchdog."""
 
+MAX_TRACKING_ERROR_RAD: Final = 0.5
+"""Largest tracking-error bound accepted, rad: the paper's printed-gain failure sits 1.1 rad off
+its reference, pressed against the soft limit; a bound above half a radian would let a joint sit
+a third of an elbow's range of motion off its path without a fault."""
+
+MAX_TRACKING_TIME_S: Final = 2.0
+"""Longest time over the tracking-error bound before a fault, s: at the shipped 0.5 s the paper
+arm's worst normal transient (the approach) never comes near; four times that still ends a lost
+tracking within a couple of seconds."""
+
 D_HAT_SATURATION_FACTOR: Final = 10.0
 """d̂ may reach this multiple of the value at which ANTSMC's switching term alone reaches the
 torque limit, (α1/α2)·τ_max (eq. 30): beyond, adaptation cannot change the command."""
@@ -78,6 +90,7 @@ OVERRIDES: Final[Mapping[str, str]] = MappingProxyType(
         "long_overrun_streak": "an overrun streak longer than 100 ms",
         "unbounded_torque_slew": "a torque slew limit above the torque limit per tick",
         "loose_divergence_thresholds": "d_hat_max or surface_max above what the controller reaches",
+        "loose_tracking_check": "tracking_error_rad above 0.5 rad or tracking_error_s above 2 s",
     }
 )
 """Every relaxation ``safety.overrides`` may name, with what it allows."""
@@ -215,6 +228,22 @@ def _check_feedback_bounds(cfg: ExohilConfig, rules: _Rules) -> None:
         )
 
 
+def _check_tracking(cfg: ExohilConfig, rules: _Rules) -> None:
+    s = cfg.safety
+    if s.tracking_error_rad > MAX_TRACKING_ERROR_RAD:
+        rules.relax(
+            "loose_tracking_check",
+            "safety.tracking_error_rad",
+            f"{s.tracking_error_rad:g} rad is above {MAX_TRACKING_ERROR_RAD:g} rad",
+        )
+    if s.tracking_error_s > MAX_TRACKING_TIME_S:
+        rules.relax(
+            "loose_tracking_check",
+            "safety.tracking_error_s",
+            f"{s.tracking_error_s:g} s is above {MAX_TRACKING_TIME_S:g} s",
+        )
+
+
 def _surface_bound(cfg: ExohilConfig) -> float | None:
     """Largest ‖S‖ (eq. 15, S = e1 + β sig(e2)^(a/b)) with every joint inside its hard limits
     and below its velocity limit (|e1| ≤ the hard span, |e2| ≤ 2·v_max); None: the scenario's
@@ -307,6 +336,7 @@ def check_safety(
     _check_joint_ranges(cfg, ranges, rules)
     _check_feedback_bounds(cfg, rules)
     _check_divergence(cfg, rules)
+    _check_tracking(cfg, rules)
     if _drives_motors(cfg):
         if cfg.daemon.in_process_emulator and not watchdog.written:
             _check_watchdog("emulator.drive.command_timeout_s", emulated_timeout_s, rules)

@@ -509,6 +509,18 @@ RELAXABLE: list[tuple[str, str, str, str]] = [
         "safety: {surface_max: 18.0}",
         "safety.surface_max",
     ),
+    (
+        "loose_tracking_check",
+        "emulated.yaml",
+        "safety: {tracking_error_rad: 0.51}",
+        "safety.tracking_error_rad",
+    ),
+    (
+        "loose_tracking_check",
+        "emulated.yaml",
+        "safety: {tracking_error_s: 2.01}",
+        "safety.tracking_error_s",
+    ),
 ]
 
 

@@ -78,5 +78,16 @@ safety:
   tracking_error_rad: 0.1
   tracking_error_s: 0.5
   fault_damping_nm_s_per_rad: 1.0
+  # Safe stop (docs/safety.md): the wearer's arm has no holding brake, so zero torque + damping
+  # lets it fall past its hard limits. After a fault whose feedback is trusted (estop, tracking
+  # lost, velocity limit, controller NaN...) hold the last trusted pose with gravity
+  # compensation until an operator reset (hold_s: null); faults of the feedback, drives or bus
+  # always damp. Kp/Kd: a stiff but well-damped hold of the nominal inertias (J 0.12, 0.06).
+  safe_stop:
+    trusted: hold
+    hold_kp_nm_per_rad: [40.0, 20.0]
+    hold_kd_nm_s_per_rad: [4.0, 2.0]
+    hold_s: null
+    hold_ramp_s: 1.0
 metrics:
   converge_threshold_rad: 0.01

@@ -88,7 +88,13 @@ def build_core(
     controller = build_controller(cfg.scenario.controller, compile_arm(cfg.arm), cfg.controllers)
     reference = build_reference(cfg.reference, cfg.scenario.initial_position_rad)
     return DaemonCore(
-        drives.session(cfg.safety), controller, reference, cfg.daemon, cfg.safety, run_duration_s
+        drives.session(cfg.safety),
+        controller,
+        reference,
+        cfg.daemon,
+        cfg.safety,
+        run_duration_s,
+        arm=compile_arm(cfg.arm),
     )
 
 

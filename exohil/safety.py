@@ -16,11 +16,12 @@ there).
 import enum
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from exohil.config_loader import check_positive
 from exohil.errors import ConfigError
+from exohil.safe_stop import SafeStopParams
 
 Pair = tuple[float, float]
 
@@ -119,6 +120,7 @@ class SafetyParams:
             cannot follow (e.g. the paper's printed ANTSMC gains). Size it above the worst
             |e| of normal running on the scenario (docs/safety.md).
         tracking_error_s: See ``tracking_error_rad`` (elapsed time on the tick clock, s).
+        safe_stop: What the drives do after a fault, per fault class (``exohil.safe_stop``).
     """
 
     joints: tuple[JointLimits, JointLimits] = (JointLimits(), JointLimits())
@@ -138,6 +140,7 @@ class SafetyParams:
     fault_damping_nm_s_per_rad: float = 1.0
     tracking_error_rad: float = 0.1
     tracking_error_s: float = 0.5
+    safe_stop: SafeStopParams = field(default_factory=SafeStopParams)
 
     def __post_init__(self) -> None:
         for name in (
@@ -515,6 +518,16 @@ def _shape(
         tau = math.copysign(top, tau)
         clamped = True
     return tau, clamped, soft
+
+
+def shape_torque(
+    p: SafetyParams, last_torque_nm: Pair, position_rad: Pair, request_nm: Pair, interval_s: float
+) -> Pair:
+    """The supervisor's torque shaping alone (soft limits, slew over ``interval_s``, torque
+    limit), for a safe-stop hold that goes on while a trusted fault still trips."""
+    tau0, _, _ = _shape(p.joints[0], position_rad[0], request_nm[0], last_torque_nm[0], interval_s)
+    tau1, _, _ = _shape(p.joints[1], position_rad[1], request_nm[1], last_torque_nm[1], interval_s)
+    return (tau0, tau1)
 
 
 def supervise(

@@ -14,7 +14,10 @@ Each tick, in named steps: read the feedback (the session decodes and folds it),
 operator's requests, discover or auto-arm, evaluate the reference and the controller (armed
 only, ramped while stopping), let the safety supervisor have the last word on torque (and
 latch its trips), write the frames the mode asks for, record the tick. Every path into FAULT
-ends in the session's safe frames, then disable.
+ends in a safe stop (``exohil.safe_stop``): the session's safe frames (damp), or, after a
+fault whose feedback is trusted and with ``safety.safe_stop.trusted: hold``, a
+gravity-compensated hold of the last trusted pose through the supervisor's limits; then
+disable.
 """
 
 import math
@@ -24,12 +27,14 @@ from typing import NamedTuple
 
 from drives.codec import JointFeedback
 from drives.frame import CanFrame
+from exohil.arm_model import ArmCoefficients, gravity_vector
 from exohil.controllers.base import Controller, ControllerState, ControlOutput
 from exohil.daemon.params import DaemonParams
 from exohil.daemon.session import DriveAction, DriveSession, Feedback
 from exohil.errors import ExohilError
 from exohil.modes import ENABLED_MODES, Event, Mode, transition
 from exohil.references import ApproachReference, Reference, RefSample
+from exohil.safe_stop import StopPolicy, hold_pose, hold_scale, hold_torque, stop_policy
 from exohil.safety import (
     Decision,
     FaultKind,
@@ -37,6 +42,7 @@ from exohil.safety import (
     SupervisorState,
     TickInput,
     Trip,
+    shape_torque,
     supervise,
 )
 
@@ -125,6 +131,8 @@ class DaemonCore:
         daemon: Daemon settings (rate, ramps, discovery, approach).
         safety: Supervisor limits.
         run_duration_s: Once armed, stop normally after this long (None: run until stopped).
+        arm: The nominal arm model, for the gravity term of a safe-stop hold (None: no hold,
+            every safe stop damps).
     """
 
     session: DriveSession
@@ -133,6 +141,7 @@ class DaemonCore:
     daemon: DaemonParams
     safety: SafetyParams
     run_duration_s: float | None = None
+    arm: ArmCoefficients | None = None
     mode: Mode = Mode.CONFIGURED
     faults: list[FaultRecord] = field(default_factory=list)
     changes: list[ModeChange] = field(default_factory=list)
@@ -150,6 +159,11 @@ class DaemonCore:
     _mode_since_s: float = 0.0
     _mode_since_tick: int = 0
     _fault_disabled: bool = False
+    _stop: StopPolicy = "damp"
+    _stop_since_s: float = 0.0
+    _stop_since_tick: int = 0
+    _hold_rad: tuple[float, float] = _ZERO2
+    _release_hold: bool = False
     _t_ref0_s: float = 0.0
     _start_s: float = 0.0
     _sent_s: float | None = None
@@ -261,6 +275,9 @@ class DaemonCore:
             if armed:
                 action = DriveAction.ENABLE
             replies.append(Reply(event, True, message))
+        if self._release_hold:
+            self._release_hold = False
+            action = DriveAction.DISABLE if action is None else action
         return action, tuple(replies)
 
     def _discover(self, tick: int, t_s: float) -> tuple[CanFrame, ...]:
@@ -335,6 +352,8 @@ class DaemonCore:
         mode = self.mode
         tracks = ref is not None and self.controller.tracks_reference
         sent_s = self._sent_s
+        before = self._supervisor
+        holding = mode is Mode.FAULT and self._stop == "hold"
         decision, self._supervisor = supervise(
             self.safety,
             self._supervisor,
@@ -346,7 +365,7 @@ class DaemonCore:
                 feedback_age_ticks=self._age,
                 drive_fault_codes=(fb0.fault_code, fb1.fault_code),
                 drive_enabled=feedback.drive_enabled,
-                expect_enabled=mode in ENABLED_MODES,
+                expect_enabled=mode in ENABLED_MODES or holding,
                 # A controller that follows no reference (gravity compensation) is not held
                 # to one: neither the stuck-encoder growth nor tracking-lost looks at q_d.
                 reference_position_rad=(ref.q1_rad, ref.q2_rad) if tracks and ref else None,
@@ -368,7 +387,62 @@ class DaemonCore:
             counters.soft_limit_ticks += 1
         if decision.trips and mode is not Mode.STOPPED:
             self._latch(decision.trips, tick, t_s)
+        if self.mode is Mode.FAULT and self._stop == "hold":
+            decision = self._hold(decision, before, tick, t_s, feedback)
         return decision
+
+    def _hold(
+        self,
+        decision: Decision,
+        before: SupervisorState,
+        tick: int,
+        t_s: float,
+        feedback: Feedback,
+    ) -> Decision:
+        """A safe-stop hold's torque: τ = g(q) + Kp (q_hold − q) − Kd q̇, scaled by the ramp,
+        shaped by the supervisor's limits from the last commanded torque (even while a trusted
+        fault still trips); non-finite feedback switches to damp."""
+        fb0, fb1 = feedback.joints
+        q = (fb0.position_rad, fb1.position_rad)
+        scale = hold_scale(self.safety.safe_stop, t_s - self._stop_since_s)
+        arm = self.arm
+        if scale is None or arm is None:
+            return decision._replace(torque_nm=_ZERO2)
+        w = (fb0.velocity_rad_s, fb1.velocity_rad_s)
+        tau = hold_torque(self.safety.safe_stop, gravity_vector(arm, *q), self._hold_rad, q, w)
+        if tau is None:
+            self._damp_now(t_s, tick, "non-finite feedback")
+            return decision._replace(torque_nm=_ZERO2)
+        sent_s = self._sent_s
+        interval_s = self._dt_s if sent_s is None else max(0.0, t_s + self._dt_s - sent_s)
+        request = (tau[0] * scale, tau[1] * scale)
+        torque = shape_torque(self.safety, before.last_torque_nm, q, request, interval_s)
+        self._supervisor = self._supervisor._replace(last_torque_nm=torque)
+        return decision._replace(torque_nm=torque)
+
+    def _begin_stop(self, trips: Sequence[Trip], tick: int, t_s: float) -> str:
+        """Entering FAULT: choose the safe stop for ``trips``; return it for the reason."""
+        fb0, fb1 = self._feedback
+        q = (fb0.position_rad, fb1.position_rad)
+        policy = stop_policy(self.safety.safe_stop, (tr.kind.value for tr in trips))
+        if policy == "hold" and (self.arm is None or not all(map(math.isfinite, q))):
+            policy = "damp"
+        self._stop, self._stop_since_s, self._stop_since_tick = policy, t_s, tick
+        if policy == "hold":
+            soft = (
+                self.safety.joints[0].position_soft_rad,
+                self.safety.joints[1].position_soft_rad,
+            )
+            self._hold_rad = hold_pose(q, soft)
+            return f"safe stop: hold q = ({self._hold_rad[0]:.3f}, {self._hold_rad[1]:.3f}) rad"
+        return "safe stop: damp"
+
+    def _damp_now(self, t_s: float, tick: int, why: str) -> None:
+        """A hold ends in damp at once (latched until reset)."""
+        self._stop, self._stop_since_s, self._stop_since_tick = "damp", t_s, tick
+        self.changes.append(
+            ModeChange(tick, t_s, self.mode, self.mode, f"safe stop: hold → damp ({why})")
+        )
 
     def _mode_action(self, tick: int, t_s: float) -> DriveAction:
         """What the mode sends (ending the stop ramp and a timed run on the way)."""
@@ -382,9 +456,13 @@ class DaemonCore:
                 self._go(Event.STOP, tick, t_s, f"run duration {self.run_duration_s} s reached")
             return DriveAction.TORQUE
         if mode is Mode.FAULT:
-            damping_ticks = max(1, round(self.daemon.fault_damping_s * self.daemon.rate_hz))
-            if tick - self._mode_since_tick < damping_ticks:
-                return DriveAction.SAFE
+            if self._stop == "hold":
+                if hold_scale(self.safety.safe_stop, t_s - self._stop_since_s) is not None:
+                    return DriveAction.TORQUE
+            else:
+                damping_ticks = max(1, round(self.daemon.fault_damping_s * self.daemon.rate_hz))
+                if tick - self._stop_since_tick < damping_ticks:
+                    return DriveAction.SAFE
             if not self._fault_disabled:
                 self._fault_disabled = True
                 return DriveAction.DISABLE
@@ -418,9 +496,19 @@ class DaemonCore:
         for tr in fresh:
             self.faults.append(FaultRecord(tr.kind, tr.joint, tr.detail, t_s, tick))
         if self.mode is not Mode.FAULT:
+            stop = self._begin_stop(trips, tick, t_s)
             self._go(
-                Event.FAULT, tick, t_s, "; ".join(f"{tr.kind.value}: {tr.detail}" for tr in trips)
+                Event.FAULT,
+                tick,
+                t_s,
+                "; ".join(f"{tr.kind.value}: {tr.detail}" for tr in trips) + f"; {stop}",
             )
+        elif (
+            self._stop == "hold"
+            and not self._fault_disabled
+            and stop_policy(self.safety.safe_stop, (tr.kind.value for tr in fresh)) == "damp"
+        ):
+            self._damp_now(t_s, tick, ", ".join(tr.kind.value for tr in fresh))
 
     def fault(self, kind: FaultKind, detail: str, tick: int, t_s: float) -> None:
         """Latch a fault found outside the tick (exception, discovery) and enter FAULT."""
@@ -510,6 +598,8 @@ class DaemonCore:
                     "still unhealthy (drive fault reset sent where the protocol has one; retry "
                     "once the drives report healthy): " + "; ".join(problems)
                 )
+            self._release_hold = self._stop == "hold" and not self._fault_disabled
+            self._stop = "damp"
             self._go(Event.RESET, tick, t_s, "operator reset")
             self.faults.clear()
             return "reset: ready (disarmed)", False
@@ -544,8 +634,11 @@ class DaemonCore:
         if self.run_duration_s is None and not self.exit_requested:
             return False
         if self.mode is Mode.FAULT:
-            settle_s = self.daemon.fault_damping_s + 2.0 * self.dt_s
-            return t_s - self._mode_since_s >= settle_s
+            stop = self.safety.safe_stop
+            settle_s = self.daemon.fault_damping_s
+            if self._stop == "hold" and stop.hold_s is not None:
+                settle_s = stop.hold_s + stop.hold_ramp_s
+            return t_s - self._stop_since_s >= settle_s + 2.0 * self.dt_s
         return self.armed_once and self.mode is Mode.READY
 
     def shutdown(self, tick: int, t_s: float, reason: str) -> tuple[CanFrame, ...]:

@@ -1,0 +1,249 @@
+"""A stop that holds: the safe-stop policy per fault class, from the bus and the true arm.
+
+On the emulated human arm (config/emulated_human_arm.yaml: no holding brakes, the wearer's
+arm) a fault whose feedback is trusted holds the last trusted pose with a gravity-compensated
+PD (``safety.safe_stop.trusted: hold``): for several such faults at seeded random times no
+joint of the emulator's TRUE state passes a hard limit, the held torque is torque- and
+slew-limited on the bus, and the drives never leave motor mode. Faults of the feedback still
+damp (zero torque + Kd, then exit motor mode), and a feedback fault during a hold switches it
+to damp at once. On the paper arm (brakes) the hold ends in a ramp-down and disable, and the
+brakes hold.
+"""
+
+import math
+import random
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import pytest
+
+from exohil.controllers.base import ControllerState, ControlOutput
+from exohil.modes import Event
+from exohil.references import RefSample
+from exohil.safety import FaultKind
+from tests.exohil.daemon.daemon_support import (
+    CONFIG_DIR,
+    ENTER_MOTOR_MODE,
+    EXIT_MOTOR_MODE,
+    Rig,
+    assert_safe_stop,
+    assert_slew_limited,
+    assert_torque_within_limits,
+    bus_records,
+    reaction_target,
+)
+
+HUMAN = str(CONFIG_DIR / "emulated_human_arm.yaml")
+SEED = 20261216
+#: Ticks the arm tracks before a fault can be injected (the 1 s approach, then motion).
+EARLIEST, LATEST = 1500, 6500
+#: Ticks the run goes on after the fault (the hold lasts until a reset: hold_s null).
+AFTER = 2500
+
+
+def _random_ticks(salt: int, n: int) -> list[int]:
+    rng = random.Random(SEED + salt)
+    return [rng.randrange(EARLIEST, LATEST) for _ in range(n)]
+
+
+@dataclass
+class _NanController:
+    """Wraps the configured controller; from ``armed`` on its torque is NaN (a diverged law)."""
+
+    inner: Any
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+    def step(
+        self,
+        t_s: float,
+        dt_s: float,
+        q: tuple[float, float],
+        w: tuple[float, float],
+        ref: RefSample,
+        state: ControllerState,
+    ) -> tuple[ControlOutput, ControllerState]:
+        out, state = self.inner.step(t_s, dt_s, q, w, ref, state)
+        return out._replace(torque_nm=(math.nan, out.torque_nm[1])), state
+
+
+def _estop(rig: Rig) -> None:
+    rig.daemon.loop.request(Event.ESTOP)
+
+
+def _push(rig: Rig) -> None:
+    """A push on the elbow: its true velocity jumps to 2.5 rad/s (velocity limit 2 rad/s)."""
+    state = rig.emulator.state
+    rig.emulator.state = state._replace(w2_rad_s=state.w2_rad_s - 2.5)
+
+
+def _nan(rig: Rig) -> None:
+    core = rig.daemon.core
+    core.controller = _NanController(core.controller)  # type: ignore[assignment]
+
+
+INJECT: dict[str, tuple[Callable[[Rig], None], FaultKind]] = {
+    "estop": (_estop, FaultKind.OPERATOR_ESTOP),
+    "push": (_push, FaultKind.VELOCITY_LIMIT),
+    "controller_nan": (_nan, FaultKind.NON_FINITE),
+}
+
+
+def _human(overrides: dict[str, object] | None = None) -> dict[str, object]:
+    return {"extends": HUMAN, **(overrides or {})}
+
+
+def assert_within_hard_limits(rig: Rig, since: int) -> float:
+    """No true joint angle from tick ``since`` on is outside its hard limits; return the
+    smallest margin to them (rad)."""
+    limits = [lim.position_hard_rad for lim in rig.daemon.cfg.safety.joints]
+    margin = math.inf
+    for tick, q in rig.true_q_rad.items():
+        if tick < since:
+            continue
+        for j, (lo, hi) in enumerate(limits):
+            assert lo <= q[j] <= hi, f"tick {tick}: true q{j + 1} = {q[j]:.4f} outside [{lo}, {hi}]"
+            margin = min(margin, q[j] - lo, hi - q[j])
+    return margin
+
+
+def assert_holds(rig: Rig, fault_tick: int) -> None:
+    """From the bus: after the fault, torque commands only (Kd = 0), never exit motor mode,
+    torque- and slew-limited; the daemon stays in FAULT."""
+    records = [r for t, r in sorted(bus_records(rig).items()) if t > fault_tick]
+    assert records
+    for rec in records[:-1]:  # the last record: the frames sent on closing (shutdown)
+        assert rec.mode == "fault", f"tick {rec.tick}: mode {rec.mode}"
+        assert rec.specials == [], f"tick {rec.tick}: special frames {rec.specials}"
+        assert len(rec.commands) == 2, f"tick {rec.tick}: {rec.commands}"
+        assert all(kd == 0.0 for _, kd in rec.commands.values()), f"tick {rec.tick}: Kd"
+    assert_torque_within_limits(rig)
+    assert_slew_limited(rig, [r for _, r in sorted(bus_records(rig).items())])
+
+
+@pytest.mark.parametrize("name", sorted(INJECT))
+def test_non_feedback_faults_hold_the_human_arm_inside_its_hard_limits(
+    rig_factory: Callable[..., Rig], name: str
+) -> None:
+    """Each non-feedback fault at 3 seeded random times: the hold keeps every true joint
+    inside its hard limits (with margin) for ``AFTER`` ticks after the fault."""
+    inject, kind = INJECT[name]
+    for fault_at in _random_ticks(sorted(INJECT).index(name), 3):
+        rig = rig_factory(_human())
+        rig.actions[fault_at] = inject
+        rig.run(fault_at + AFTER)
+        faults = rig.daemon.core.faults
+        assert faults and faults[0].kind is kind, [(f.kind.value, f.detail) for f in faults]
+        fault_tick = faults[0].tick
+        assert fault_at <= fault_tick <= fault_at + 20
+        assert "safe stop: hold" in rig.daemon.core.changes[-1].reason
+        assert_holds(rig, fault_tick)
+        assert assert_within_hard_limits(rig, fault_tick) > 0.0
+
+
+def test_tracking_lost_by_a_bad_gain_holds(rig_factory: Callable[..., Rig]) -> None:
+    """Computed torque with gains 100× too low cannot follow: tracking lost, then the hold
+    keeps the arm inside its hard limits."""
+    rig = rig_factory(
+        _human(
+            {
+                "scenario": {"controller": "ctc"},
+                "controllers": {"ctc": {"kp_per_s2": [1.0, 1.0], "kd_per_s": [0.2, 0.2]}},
+            }
+        )
+    )
+    rig.run(9000)
+    faults = rig.daemon.core.faults
+    assert faults and faults[0].kind is FaultKind.TRACKING_LOST, faults
+    assert_holds(rig, faults[0].tick)
+    assert assert_within_hard_limits(rig, faults[0].tick) > 0.0
+
+
+def test_a_feedback_fault_on_the_human_arm_still_damps(rig_factory: Callable[..., Rig]) -> None:
+    """An encoder jump is a feedback fault: zero torque + Kd, then exit motor mode (the arm
+    may fall: the daemon cannot know where it is)."""
+    rig = rig_factory(_human())
+    rig.actions[3000] = lambda r: r.emulator.encoder_jump(1, 0.3)
+    rig.run(4000)
+    fault = rig.daemon.core.faults[0]
+    assert fault.kind is FaultKind.POSITION_JUMP
+    assert_safe_stop(rig, fault)
+
+
+def test_a_feedback_fault_during_a_hold_switches_to_damp(rig_factory: Callable[..., Rig]) -> None:
+    """Estop (hold), then an encoder jump while holding: damp frames within the jump's
+    reaction target, exit motor mode after the damping window, never re-enabled."""
+    rig = rig_factory(_human())
+    rig.actions[3000] = _estop
+    rig.actions[3400] = lambda r: r.emulator.encoder_jump(1, 0.3)
+    rig.run(4500)
+    faults = rig.daemon.core.faults
+    # (the arm then falls under damping: later velocity and hard-limit faults latch too)
+    assert [f.kind for f in faults[:2]] == [FaultKind.OPERATOR_ESTOP, FaultKind.POSITION_JUMP]
+    jump = faults[1]
+    reasons = [c.reason for c in rig.daemon.core.changes if c.tick == jump.tick]
+    assert reasons == ["safe stop: hold → damp (position_jump)"], reasons
+    records = bus_records(rig)
+    cfg = rig.daemon.cfg
+    kd = cfg.safety.fault_damping_nm_s_per_rad
+    window = round(cfg.daemon.fault_damping_s * cfg.daemon.rate_hz)
+    first_safe = rig.safe_tick_after(jump.tick)
+    assert first_safe - jump.tick <= reaction_target(FaultKind.POSITION_JUMP)
+    for t in range(first_safe, jump.tick + window):
+        rec = records.get(t)
+        if rec is None:
+            continue
+        assert rig.is_safe(rec) and all(abs(d - kd) < 0.01 for _, d in rec.commands.values()), (
+            f"tick {t}: {rec.commands} is not zero torque + Kd {kd}"
+        )
+    exits = [t for t, r in records.items() if (0, EXIT_MOTOR_MODE) in r.specials]
+    assert exits and jump.tick + window <= exits[0] <= jump.tick + window + 3, exits
+    assert not any(
+        s == ENTER_MOTOR_MODE for t, r in records.items() if t > 3000 for _, s in r.specials
+    )
+
+
+def test_the_human_arm_falls_past_its_limit_with_damp(rig_factory: Callable[..., Rig]) -> None:
+    """Why the hold exists: the same estop with ``trusted: damp`` lets the unbraked arm fall
+    past a hard limit."""
+    rig = rig_factory(_human({"safety": {"safe_stop": {"trusted": "damp"}}}))
+    rig.actions[3000] = _estop
+    rig.run(3000 + AFTER)
+    with pytest.raises(AssertionError, match="outside"):
+        assert_within_hard_limits(rig, 3000)
+
+
+def test_the_paper_arm_holds_then_ramps_down_and_its_brakes_hold(
+    rig_factory: Callable[..., Rig],
+) -> None:
+    """The paper arm (holding brakes) with a 0.5 s hold and 0.5 s ramp: torque commands, then
+    exit motor mode once; the true arm stays inside its hard limits throughout and after."""
+    rig = rig_factory(
+        {"safety": {"safe_stop": {"trusted": "hold", "hold_s": 0.5, "hold_ramp_s": 0.5}}}
+    )
+    rig.actions[2000] = _estop
+    rig.run(4500)
+    fault = rig.daemon.core.faults[0]
+    records = bus_records(rig)
+    exits = [t for t, r in sorted(records.items()) if t > fault.tick and r.specials]
+    assert exits and fault.tick + 1000 <= exits[0] <= fault.tick + 1003, exits
+    assert records[exits[0]].specials == [(0, EXIT_MOTOR_MODE), (1, EXIT_MOTOR_MODE)]
+    for t in range(fault.tick + 1, exits[0]):
+        rec = records.get(t)
+        if rec is not None:
+            assert all(kd == 0.0 for _, kd in rec.commands.values()), f"tick {t}"
+    assert_torque_within_limits(rig)
+    assert_within_hard_limits(rig, fault.tick)
+
+
+def test_the_paper_arm_default_still_damps(rig_factory: Callable[..., Rig]) -> None:
+    """config/emulated.yaml keeps ``trusted: damp`` (the default): the estop's frames are the
+    damp frames, and the brakes hold the arm inside its hard limits after the disable."""
+    rig = rig_factory()
+    rig.actions[2000] = _estop
+    rig.run(3500)
+    fault = rig.daemon.core.faults[0]
+    assert_safe_stop(rig, fault)
+    assert_within_hard_limits(rig, fault.tick)

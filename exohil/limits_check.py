@@ -30,6 +30,10 @@ the controller can reach           alone saturates the torque limit, ‖S‖ bey
 tracking bound ≤ 0.5 rad, ≤ 2 s    a looser bound lets a joint sit far off its path, as
                                    the paper's printed gains do, without a fault
 drive watchdog set, ≤ 100 ms       the drives' own last line when the daemon stops
+safe-stop hold gains sampled well  Kd·dt/J ≤ 0.5 and Kp·dt²/J ≤ 0.05 per joint (J: the
+inside their stability region      nominal arm's smallest inertia about that joint): a
+                                   hold that oscillates or goes unstable at the control
+                                   rate, with a tick of latency, is no stop
 =================================  ========================================================
 
 A deliberate relaxation is a name in ``safety.overrides`` (:data:`OVERRIDES`): only the
@@ -42,6 +46,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Final
 
+from exohil.arm_model import compile_arm, mass_matrix
 from exohil.config import ExohilConfig
 from exohil.drive_setup import DriveRanges, DriveWatchdog
 from exohil.errors import ConfigError
@@ -72,6 +77,15 @@ MAX_TRACKING_TIME_S: Final = 2.0
 arm's worst normal transient (the approach) never comes near; four times that still ends a lost
 tracking within a couple of seconds."""
 
+MAX_HOLD_KD_DT_PER_J: Final = 0.5
+"""Largest Kd·dt/J of the safe-stop hold (``safety.safe_stop``): the damping term's share of
+the joint's velocity it removes in one tick. Near 1 and above, the sampled PD with a tick of
+latency rings or diverges."""
+
+MAX_HOLD_KP_DT2_PER_J: Final = 0.05
+"""Largest Kp·dt²/J of the safe-stop hold: (ωn·dt)² with ωn the hold's natural frequency, so
+ωn·dt ≤ 0.22 (at 1 kHz, ωn ≤ 220 rad/s): a hold sampled at least ~28 times per period."""
+
 D_HAT_SATURATION_FACTOR: Final = 10.0
 """d̂ may reach this multiple of the value at which ANTSMC's switching term alone reaches the
 torque limit, (α1/α2)·τ_max (eq. 30): beyond, adaptation cannot change the command."""
@@ -91,6 +105,7 @@ OVERRIDES: Final[Mapping[str, str]] = MappingProxyType(
         "unbounded_torque_slew": "a torque slew limit above the torque limit per tick",
         "loose_divergence_thresholds": "d_hat_max or surface_max above what the controller reaches",
         "loose_tracking_check": "tracking_error_rad above 0.5 rad or tracking_error_s above 2 s",
+        "stiff_hold_gains": "safe-stop hold gains beyond Kd·dt/J 0.5 or Kp·dt²/J 0.05",
     }
 )
 """Every relaxation ``safety.overrides`` may name, with what it allows."""
@@ -244,6 +259,32 @@ def _check_tracking(cfg: ExohilConfig, rules: _Rules) -> None:
         )
 
 
+def _check_safe_stop(cfg: ExohilConfig, rules: _Rules) -> None:
+    """The hold's gains against the nominal arm's smallest inertia about each joint."""
+    stop = cfg.safety.safe_stop
+    dt_s = 1.0 / cfg.daemon.rate_hz
+    arm = compile_arm(cfg.arm)
+    # M11 is smallest with the elbow straight or folded (cos q2 = ±1); M22 does not vary.
+    m11 = min(mass_matrix(arm, q2)[0] for q2 in (0.0, math.pi))
+    inertia_kg_m2 = (m11, mass_matrix(arm, 0.0)[2])
+    for j, inertia in enumerate(inertia_kg_m2):
+        kd, kp = stop.hold_kd_nm_s_per_rad[j], stop.hold_kp_nm_per_rad[j]
+        if kd * dt_s > MAX_HOLD_KD_DT_PER_J * inertia:
+            rules.relax(
+                "stiff_hold_gains",
+                f"safety.safe_stop.hold_kd_nm_s_per_rad[{j}]",
+                f"Kd·dt/J = {kd * dt_s / inertia:.3g} above {MAX_HOLD_KD_DT_PER_J:g} "
+                f"(J = {inertia:.3g} kg·m², dt = {dt_s:g} s)",
+            )
+        if kp * dt_s * dt_s > MAX_HOLD_KP_DT2_PER_J * inertia:
+            rules.relax(
+                "stiff_hold_gains",
+                f"safety.safe_stop.hold_kp_nm_per_rad[{j}]",
+                f"Kp·dt²/J = {kp * dt_s * dt_s / inertia:.3g} above {MAX_HOLD_KP_DT2_PER_J:g} "
+                f"(J = {inertia:.3g} kg·m², dt = {dt_s:g} s)",
+            )
+
+
 def _surface_bound(cfg: ExohilConfig) -> float | None:
     """Largest ‖S‖ (eq. 15, S = e1 + β sig(e2)^(a/b)) with every joint inside its hard limits
     and below its velocity limit (|e1| ≤ the hard span, |e2| ≤ 2·v_max); None: the scenario's
@@ -337,6 +378,7 @@ def check_safety(
     _check_feedback_bounds(cfg, rules)
     _check_divergence(cfg, rules)
     _check_tracking(cfg, rules)
+    _check_safe_stop(cfg, rules)
     if _drives_motors(cfg):
         if cfg.daemon.in_process_emulator and not watchdog.written:
             _check_watchdog("emulator.drive.command_timeout_s", emulated_timeout_s, rules)

@@ -521,6 +521,18 @@ RELAXABLE: list[tuple[str, str, str, str]] = [
         "safety: {tracking_error_s: 2.01}",
         "safety.tracking_error_s",
     ),
+    (
+        "stiff_hold_gains",
+        "emulated_human_arm.yaml",
+        "safety: {safe_stop: {hold_kd_nm_s_per_rad: [4.0, 200.0]}}",
+        "safety.safe_stop.hold_kd_nm_s_per_rad[1]",
+    ),
+    (
+        "stiff_hold_gains",
+        "emulated_human_arm.yaml",
+        "safety: {safe_stop: {hold_kp_nm_per_rad: [100000.0, 20.0]}}",
+        "safety.safe_stop.hold_kp_nm_per_rad[0]",
+    ),
 ]
 
 

@@ -353,7 +353,7 @@ class DaemonCore:
         tracks = ref is not None and self.controller.tracks_reference
         sent_s = self._sent_s
         before = self._supervisor
-        holding = mode is Mode.FAULT and self._stop == "hold"
+        holding = mode is Mode.FAULT and self._stop == "hold" and not self._fault_disabled
         decision, self._supervisor = supervise(
             self.safety,
             self._supervisor,

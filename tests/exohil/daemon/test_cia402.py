@@ -4,6 +4,7 @@ Lockstep runs (simulated clock) of config/emulated_cia402.yaml; a passive tap re
 went onto the bus, decoded with the CiA 402 codec.
 """
 
+import contextlib
 import itertools
 import uuid
 from collections.abc import Iterator
@@ -63,6 +64,13 @@ class Cia402Rig:
 @pytest.fixture
 def cia_rig(tmp_path: Path) -> Iterator[Cia402Rig]:
     """A started CiA 402 rig (SDO start-up done), not yet ticking."""
+    with _started_rig(tmp_path, {}) as rig:
+        yield rig
+
+
+@contextlib.contextmanager
+def _started_rig(tmp_path: Path, safety: dict[str, object]) -> Iterator[Cia402Rig]:
+    """config/emulated_cia402.yaml with ``safety`` merged in, started, not yet ticking."""
     channel = f"cia402-{uuid.uuid4().hex[:8]}-{next(_ids)}"
     path = tmp_path / "cia.yaml"
     path.write_text(
@@ -71,6 +79,7 @@ def cia_rig(tmp_path: Path) -> Iterator[Cia402Rig]:
                 "extends": str(CONFIG_DIR / "emulated_cia402.yaml"),
                 "bus": {"interface": "virtual", "channel": channel},
                 "daemon": {"control_socket": None},
+                **({"safety": safety} if safety else {}),
             }
         )
     )
@@ -172,3 +181,23 @@ def test_a_silent_daemon_trips_the_drives_rpdo_watchdog(cia_rig: Cia402Rig) -> N
     assert zero_at is not None
     assert zero_at - last_command_s <= timeout_s + 2 * emulator.physics_period_s
     assert all(not d.state.applies_torque for d in emulator.drives)
+
+
+def test_a_hold_keeps_the_state_machine_enabled(tmp_path: Path) -> None:
+    """With ``safety.safe_stop.trusted: hold`` an estop keeps ENABLE OPERATION and torque
+    flowing (no quick stop, no drive-state trip) for the hold, then ramps down and disables."""
+    stop = {"trusted": "hold", "hold_s": 0.3, "hold_ramp_s": 0.2}
+    with _started_rig(tmp_path, {"safe_stop": stop}) as rig:
+        rig.run(1500)
+        rig.daemon.loop.request(Event.ESTOP)
+        rig.run(800)
+        core = rig.daemon.core
+        assert [f.kind for f in core.faults] == [FaultKind.OPERATOR_ESTOP]
+        fault = core.faults[0].tick
+        held = [sp for t, _, sp in rig.ticks if fault < t <= fault + 490 and 0 in sp]
+        assert len(held) > 400
+        enable = int(Cia402Command.ENABLE_OPERATION)
+        assert all(sp[j][0] == enable for sp in held for j in (0, 1))
+        assert max(abs(sp[0][1]) for sp in held) > 1.0  # gravity held at the shoulder
+        after = [sp for t, _, sp in rig.ticks if t > fault + 510 and 0 in sp]
+        assert after and all(sp[0][0] == int(Cia402Command.DISABLE_VOLTAGE) for sp in after)

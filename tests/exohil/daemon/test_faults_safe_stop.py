@@ -17,12 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import pytest
-
-from exohil.controllers.base import ControllerState, ControlOutput
-from exohil.modes import Event
-from exohil.references import RefSample
-from exohil.safety import FaultKind
-from tests.exohil.daemon.daemon_support import (
+from daemon_support import (
     CONFIG_DIR,
     ENTER_MOTOR_MODE,
     EXIT_MOTOR_MODE,
@@ -33,6 +28,11 @@ from tests.exohil.daemon.daemon_support import (
     bus_records,
     reaction_target,
 )
+
+from exohil.controllers.base import ControllerState, ControlOutput
+from exohil.modes import Event
+from exohil.references import RefSample
+from exohil.safety import FaultKind
 
 HUMAN = str(CONFIG_DIR / "emulated_human_arm.yaml")
 SEED = 20261216

@@ -128,7 +128,7 @@ def test_non_feedback_faults_hold_the_human_arm_inside_its_hard_limits(
     rig_factory: Callable[..., Rig], name: str
 ) -> None:
     """Each non-feedback fault at 3 seeded random times: the hold keeps every true joint
-    inside its hard limits (with margin) for ``AFTER`` ticks after the fault."""
+    inside its hard limits, 0.2 rad or more from them, for ``AFTER`` ticks after the fault."""
     inject, kind = INJECT[name]
     for fault_at in _random_ticks(sorted(INJECT).index(name), 3):
         rig = rig_factory(_human())
@@ -140,7 +140,8 @@ def test_non_feedback_faults_hold_the_human_arm_inside_its_hard_limits(
         assert fault_at <= fault_tick <= fault_at + 20
         assert "safe stop: hold" in rig.daemon.core.changes[-1].reason
         assert_holds(rig, fault_tick)
-        assert assert_within_hard_limits(rig, fault_tick) > 0.0
+        # measured: at least 0.49 rad of margin on these 9 runs (damp: 0.27-1.19 rad past)
+        assert assert_within_hard_limits(rig, fault_tick) > 0.2
 
 
 def test_tracking_lost_by_a_bad_gain_holds(rig_factory: Callable[..., Rig]) -> None:

@@ -22,8 +22,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Final, Literal
 
-from exohil.config_loader import check_all_non_negative, check_non_negative, check_positive
-from exohil.errors import ConfigError
+from exohil.config_loader import (
+    check_all_non_negative,
+    check_all_positive,
+    check_non_negative,
+    check_positive,
+)
 
 Pair = tuple[float, float]
 StopPolicy = Literal["damp", "hold"]
@@ -71,8 +75,8 @@ class SafeStopParams:
         if self.hold_s is not None:
             check_positive("hold_s", self.hold_s)
         check_non_negative("hold_ramp_s", self.hold_ramp_s)
-        if self.trusted == "hold" and not all(kp > 0.0 for kp in self.hold_kp_nm_per_rad):
-            raise ConfigError("hold_kp_nm_per_rad", "must be > 0 with trusted: hold")
+        if self.trusted == "hold":  # a hold with no stiffness would let the arm drift off
+            check_all_positive("hold_kp_nm_per_rad", self.hold_kp_nm_per_rad)
 
 
 def stop_policy(params: SafeStopParams, kinds: Iterable[str]) -> StopPolicy:

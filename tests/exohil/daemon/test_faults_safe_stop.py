@@ -27,6 +27,7 @@ from daemon_support import (
     assert_torque_within_limits,
     bus_records,
     reaction_target,
+    request,
 )
 
 from exohil.controllers.base import ControllerState, ControlOutput
@@ -248,3 +249,22 @@ def test_the_paper_arm_default_still_damps(rig_factory: Callable[..., Rig]) -> N
     fault = rig.daemon.core.faults[0]
     assert_safe_stop(rig, fault)
     assert_within_hard_limits(rig, fault.tick)
+
+
+def test_a_reset_ends_the_hold_with_exit_motor_mode(rig_factory: Callable[..., Rig]) -> None:
+    """An accepted reset during a hold (hold_s null) sends exit motor mode at once, then
+    zero-torque polls only: the daemon is disarmed (READY) and holds nothing."""
+    rig = rig_factory(_human())
+    rig.actions[3000] = _estop
+    rig.run(3500)
+    reset = request(rig, Event.RESET, ticks=20)
+    assert reset.result(timeout=0).startswith("reset"), reset.result(timeout=0)
+    records = [r for t, r in sorted(bus_records(rig).items()) if t > 3500]
+    exits = [r.tick for r in records if r.specials]
+    assert len(exits) == 1, exits
+    exit_rec = next(r for r in records if r.specials)
+    assert sorted(exit_rec.specials) == [(0, EXIT_MOTOR_MODE), (1, EXIT_MOTOR_MODE)]
+    before = [r for r in records if r.tick < exits[0]]
+    assert all(kd == 0.0 for r in before for _, kd in r.commands.values())
+    after = [r for r in records if r.tick > exits[0]]
+    assert after and all(rig.is_safe(r) for r in after if r.commands)

@@ -9,6 +9,10 @@ as a person at the bench names them. Commands:
 ================  ==========================================  ================================
 stuck_encoder     joint, on (default true)                    freeze the reported position
 encoder_jump      joint, delta_rad                            encoder jumps by delta_rad
+encoder_creep     joint, step_rad, interval_s, steps          ``steps`` jumps of step_rad, one
+                                                              every interval_s (0 steps: stop)
+drop_frame        joint, data (hex)                           lose the next frame to the drive
+                                                              with exactly these data bytes
 drive_fault       joint, kind (over_temperature |             the drive faults (``none`` clears)
                   over_current | under_voltage | none)
 silent            joint, on (default true)                    drive stops receiving and sending
@@ -52,6 +56,24 @@ def _number(cmd: Mapping[str, object], key: str, default: float | None = None) -
     if not math.isfinite(number):
         raise ControlError(f"{key}: must be a finite number, got {value!r}")
     return number
+
+
+def _count(cmd: Mapping[str, object], key: str) -> int:
+    value = cmd.get(key)
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 1_000_000:
+        raise ControlError(f"{key}: must be an integer in 0..1000000, got {value!r}")
+    return value
+
+
+def _hex(cmd: Mapping[str, object], key: str) -> bytes:
+    value = cmd.get(key)
+    try:
+        data = bytes.fromhex(value) if isinstance(value, str) else None
+    except ValueError:
+        data = None
+    if data is None or len(data) > 64:
+        raise ControlError(f"{key}: must be up to 64 bytes as a hex string, got {value!r}")
+    return data
 
 
 def _flag(cmd: Mapping[str, object]) -> bool:
@@ -115,6 +137,15 @@ def apply_command(emulator: PlantEmulator, cmd: object) -> dict[str, object]:
         emulator.set_stuck_encoder(_joint(cmd, n), _flag(cmd))
     elif kind == "encoder_jump":
         emulator.encoder_jump(_joint(cmd, n), _number(cmd, "delta_rad"))
+    elif kind == "encoder_creep":
+        joint = _joint(cmd, n)
+        step, steps = _number(cmd, "step_rad"), _count(cmd, "steps")
+        interval = _number(cmd, "interval_s")
+        if interval <= 0.0:
+            raise ControlError(f"interval_s: must be > 0, got {interval!r}")
+        emulator.encoder_creep(joint, step, interval, steps)
+    elif kind == "drop_frame":
+        emulator.drop_next_frame(_joint(cmd, n), _hex(cmd, "data"))
     elif kind == "drive_fault":
         joint = _joint(cmd, n)
         try:
@@ -159,8 +190,10 @@ def clear_faults(emulator: PlantEmulator) -> None:
     emulator.set_link_faults(LinkFaults())
     emulator.set_babble(0.0)
     emulator.set_error_frames(0.0)
+    emulator.clear_frame_drops()
     for joint in range(len(emulator.drives)):
         emulator.set_stuck_encoder(joint, False)
         emulator.set_silent(joint, False)
+        emulator.encoder_creep(joint, 0.0, 1.0, 0)
         if emulator.drives[joint].hw.fault is not DriveFault.NONE:
             emulator.set_drive_fault(joint, DriveFault.NONE)

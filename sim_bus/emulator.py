@@ -122,6 +122,7 @@ class PlantEmulator:
         self._seq = itertools.count()
         self._inbound: list[tuple[float, int, CanFrame]] = []
         self._outbound: list[tuple[float, int, OutFrame]] = []
+        self._drop_next: list[tuple[int, bytes]] = []
         for drive, joint_faults in zip(self.drives, faults.joints, strict=False):
             drive.hw.silent = joint_faults.silent
             drive.hw.set_stuck(joint_faults.stuck_encoder)
@@ -137,11 +138,22 @@ class PlantEmulator:
 
     def receive(self, frame: CanFrame) -> None:
         """A frame from the daemon reaches the bus now (it may be lost or delayed)."""
+        if self._drop_next and self._drop_targeted(frame):
+            self.stats.dropped_to_drive += 1
+            return
         if self.link.drop_rate_to_drive > 0.0 and self.rng.random() < self.link.drop_rate_to_drive:
             self.stats.dropped_to_drive += 1
             return
         self.stats.rx += 1
         heapq.heappush(self._inbound, (self.now_s + self._delay(), next(self._seq), frame))
+
+    def _drop_targeted(self, frame: CanFrame) -> bool:
+        """True (and the request used up) if ``frame`` is one :meth:`drop_next_frame` asked for."""
+        for i, (joint, data) in enumerate(self._drop_next):
+            if frame.data == data and self.drives[joint].accepts(frame):
+                del self._drop_next[i]
+                return True
+        return False
 
     def _schedule(self, t_s: float, frame: OutFrame) -> None:
         if isinstance(frame, CanFrame):
@@ -212,6 +224,7 @@ class PlantEmulator:
             self.drives, (x.q1_rad, x.q2_rad), (x.w1_rad_s, x.w2_rad_s), strict=False
         ):
             drive.hw.sensor.update(q, w, h)
+            drive.hw.advance_creep(t + h)
         self.now_s = t + h
 
     def _braked(self) -> tuple[bool, bool]:
@@ -246,6 +259,21 @@ class PlantEmulator:
     def encoder_jump(self, joint: int, delta_rad: float) -> None:
         """Make joint ``joint``'s encoder jump by ``delta_rad``."""
         self.drives[joint].hw.sensor.jump(delta_rad)
+
+    def encoder_creep(self, joint: int, step_rad: float, interval_s: float, steps: int) -> None:
+        """Make joint ``joint``'s encoder creep: ``steps`` shifts of ``step_rad``, one every
+        ``interval_s`` (each can be kept under the daemon's jump threshold; the velocity
+        estimate sees none of them). ``steps`` = 0 stops a creep (the offset built stays)."""
+        self.drives[joint].hw.set_creep(self.now_s, step_rad, interval_s, steps)
+
+    def drop_next_frame(self, joint: int, data: bytes) -> None:
+        """Lose the next frame from the daemon to joint ``joint``'s drive whose data is
+        ``data`` (e.g. one MIT "enter motor mode"); other frames pass."""
+        self._drop_next.append((joint, bytes(data)))
+
+    def clear_frame_drops(self) -> None:
+        """Forget the :meth:`drop_next_frame` requests not used up yet."""
+        self._drop_next.clear()
 
     def set_drive_fault(self, joint: int, fault: DriveFault) -> None:
         """Raise (or clear, with ``DriveFault.NONE``) a drive fault on joint ``joint``."""

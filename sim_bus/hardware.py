@@ -24,6 +24,8 @@ class DriveHardware:
         silent_until_s: Also silent until this time (zeroing, booting).
         last_command_s: Time of the last torque command (for the watchdog), or None.
         malformed_rx: Frames addressed to this drive that it could not decode.
+        creep_steps_left: Encoder creep steps still to come (fault injection: each a shift of
+            ``creep_step_rad`` every ``creep_interval_s``, unseen by the velocity estimate).
     """
 
     def __init__(
@@ -43,6 +45,10 @@ class DriveHardware:
         self.watchdog_trips = 0
         self._stuck_position_rad = 0.0
         self._watchdog_tripped = False
+        self.creep_steps_left = 0
+        self.creep_step_rad = 0.0
+        self.creep_interval_s = 0.0
+        self._next_creep_s = 0.0
 
     def is_silent(self, t_s: float) -> bool:
         """True when the drive neither receives nor sends at ``t_s``."""
@@ -52,6 +58,21 @@ class DriveHardware:
         """Freeze (or release) the reported position."""
         self.stuck_encoder = stuck
         self._stuck_position_rad = self.sensor.position_rad
+
+    def set_creep(self, t_s: float, step_rad: float, interval_s: float, steps: int) -> None:
+        """Creep: the encoder shifts by ``step_rad`` every ``interval_s``, ``steps`` times,
+        the first at ``t_s + interval_s`` (``steps`` = 0 stops it; the offset built stays)."""
+        self.creep_steps_left = steps
+        self.creep_step_rad = step_rad
+        self.creep_interval_s = interval_s
+        self._next_creep_s = t_s + interval_s
+
+    def advance_creep(self, t_s: float) -> None:
+        """Apply the creep steps due by ``t_s`` (after the encoder sampled the joint)."""
+        while self.creep_steps_left > 0 and t_s >= self._next_creep_s - 1e-12:
+            self.sensor.jump(self.creep_step_rad)
+            self.creep_steps_left -= 1
+            self._next_creep_s += self.creep_interval_s
 
     def measured(self) -> tuple[float, float]:
         """Position and velocity as the drive reports them (quantised, noisy, maybe stuck)."""

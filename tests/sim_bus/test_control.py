@@ -69,6 +69,24 @@ def test_encoder_jump_command_shifts_the_reading(rig: Rig) -> None:
     assert after - before == pytest.approx(-0.2, abs=1e-3)
 
 
+def test_encoder_creep_and_drop_frame_commands(rig: Rig) -> None:
+    """``encoder_creep`` starts a creep on joint N (``steps`` 0 stops it); ``drop_frame``
+    queues the loss of the next frame with those bytes to joint N's drive; ``clear`` stops
+    both."""
+    emulator = rig.emulator
+    command = {"fault": "encoder_creep", "joint": 2, "step_rad": 0.01, "interval_s": 0.02}
+    assert apply_command(emulator, {**command, "steps": 30})["ok"] is True
+    hw = emulator.drives[1].hw
+    assert (hw.creep_steps_left, hw.creep_step_rad, hw.creep_interval_s) == (30, 0.01, 0.02)
+    apply_command(emulator, {**command, "steps": 0})
+    assert hw.creep_steps_left == 0
+    apply_command(emulator, {"fault": "drop_frame", "joint": 1, "data": "fffffffffffffffc"})
+    assert emulator._drop_next == [(0, bytes.fromhex("fffffffffffffffc"))]
+    apply_command(emulator, {**command, "steps": 3})
+    apply_command(emulator, {"fault": "clear"})
+    assert emulator._drop_next == [] and hw.creep_steps_left == 0
+
+
 @pytest.mark.parametrize("kind", [f.value for f in DriveFault])
 def test_drive_fault_command_sets_each_kind(rig: Rig, kind: str) -> None:
     """``drive_fault`` with each kind puts that fault on the wire (``none`` clears it)."""
@@ -153,6 +171,16 @@ def test_babble_error_frames_clear_and_status_commands(rig: Rig) -> None:
         ({"fault": "encoder_jump", "joint": 1, "delta_rad": math.nan}, "delta_rad"),
         ({"fault": "encoder_jump", "joint": 1, "delta_rad": math.inf}, "delta_rad"),
         ({"fault": "encoder_jump", "joint": 1}, "delta_rad"),
+        (
+            {"fault": "encoder_creep", "joint": 1, "step_rad": 0.1, "interval_s": 0.0, "steps": 1},
+            "interval_s",
+        ),
+        (
+            {"fault": "encoder_creep", "joint": 1, "step_rad": 0.1, "interval_s": 1, "steps": -1},
+            "steps",
+        ),
+        ({"fault": "drop_frame", "joint": 1, "data": "xyz"}, "data"),
+        ({"fault": "drop_frame", "joint": 1}, "data"),
         ({"fault": "drive_fault", "joint": 1, "kind": "meltdown"}, "kind"),
         ({"fault": "drive_fault", "joint": 1}, "kind"),
         ({"fault": "link", "latency_s": 0.01, "latency_ms": 10}, "latency_ms"),

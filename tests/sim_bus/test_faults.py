@@ -376,3 +376,43 @@ def test_config_babble_rate_applies_from_the_start(make_rig: RigFactory) -> None
     rig = make_rig({"faults": {"babble_rate_hz": 500.0}})
     frames = rig.idle(100)
     assert len(frames) == rig.emulator.stats.babble > 10
+
+
+def test_encoder_creep_steps_the_reading_unseen_by_the_velocity_estimate(rig: Rig) -> None:
+    """encoder_creep(step, interval, n): the reported position drifts from the truth by one
+    step per interval, n times (then stays off by n·step); the reported velocity does not see
+    the steps (the joint is at rest: it stays within an LSB of zero)."""
+    step, interval_ticks, steps = 0.004, 5, 6
+    tolerance = count_rad(rig.cfg) + lsb(rig.codec, 0, "position_rad")
+    rig.emulator.encoder_creep(0, step, interval_ticks * TICK_S, steps)
+    offsets = []
+    for _ in range(interval_ticks * (steps + 3)):
+        replies = rig.by_joint(rig.special(MitSpecial.EXIT_MOTOR_MODE))
+        offsets.append(replies[0][0].position_rad - rig.state_at_reply.q1_rad)
+        assert abs(replies[0][0].velocity_rad_s) <= lsb(rig.codec, 0, "velocity_rad_s")
+        assert abs(replies[1][0].position_rad - rig.state_at_reply.q2_rad) <= tolerance
+    levels = [round(o / step) for o in offsets]
+    assert levels == sorted(levels) and levels[-1] == steps
+    assert all(abs(o - lvl * step) <= tolerance for o, lvl in zip(offsets, levels, strict=True))
+    assert [levels.count(k) for k in range(1, steps)] == [interval_ticks] * (steps - 1)
+
+
+def test_drop_next_frame_loses_only_that_frame_once(rig: Rig) -> None:
+    """drop_next_frame(joint, data): the next frame to that drive with exactly those bytes is
+    lost (counted as dropped), once; the other drive's copy and later copies pass. A lost MIT
+    "enter motor mode" leaves that drive out of motor mode: it applies no torque."""
+    enter = rig.codec.encode_special(0, MitSpecial.ENTER_MOTOR_MODE).data
+    rig.emulator.drop_next_frame(0, enter)
+    received = rig.special(MitSpecial.ENTER_MOTOR_MODE)
+    drives = rig.emulator.drives
+    assert isinstance(drives[0], MitEmulatedDrive) and isinstance(drives[1], MitEmulatedDrive)
+    assert [r.driver_id for r in rig.by_joint(received)[1]] == [rig.codec.drive_ids[1]]
+    assert rig.by_joint(received)[0] == []
+    assert (drives[0].motor_mode, drives[1].motor_mode) == (False, True)
+    assert rig.emulator.stats.dropped_to_drive == 1
+    for _ in range(5):
+        rig.torques((5.0, 5.0))
+    assert rig.emulator.applied_torques_nm()[0] == 0.0
+    assert abs(rig.emulator.applied_torques_nm()[1] - 5.0) < 0.01
+    rig.special(MitSpecial.ENTER_MOTOR_MODE)
+    assert drives[0].motor_mode and rig.emulator.stats.dropped_to_drive == 1

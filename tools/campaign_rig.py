@@ -1,0 +1,325 @@
+"""One fault-campaign trial in lockstep: the daemon and its in-process emulator on a virtual bus.
+
+A trial builds the daemon from a shipped config (on a private virtual channel, simulated
+clock), arms, injects one fault at a chosen tick and runs until the safe stop has settled
+(or a horizon passes undetected). Every tick a passive tap reads the frames that went onto the
+bus; the measurement compares them with the session's own safe-stop frames, and the
+emulator's true plant state with what the daemon believed (its feedback).
+
+A **loop stall** is the daemon not ticking for S ms while the emulator keeps time: the clock's
+next wait advances the emulator by S first, then jumps S late, so the loop skips the periods
+it missed (the daemon's pending frames go out only after the stall).
+
+Pure pieces (:func:`summarise`) take the per-tick records; the shell (:func:`run_trial`)
+builds and drives the rig.
+"""
+
+import dataclasses
+import itertools
+import math
+import statistics
+import tempfile
+import threading
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+import yaml
+
+from exohil.app import Daemon, build_daemon
+from exohil.config import load_config
+from exohil.daemon.loop import ControlLoop
+from exohil.daemon.session import DriveAction
+from exohil.safety import JointLimits
+from exohil.transport import from_message
+from sim_bus.emulator import PlantEmulator
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG_DIR = REPO / "config"
+_ids = itertools.count()
+
+
+class LockstepClock:
+    """Simulated monotonic time; ``wait`` jumps to the deadline, late or stalled on request.
+
+    Attributes:
+        now: The time, s.
+        late_s: Each of the next ``late_ticks`` waits returns this late (an overrun).
+        late_ticks: How many waits are still late.
+        stall_s: The next wait first lets ``on_stall`` keep time for this long (a stall).
+        on_stall: What keeps time during a stall (the emulator).
+    """
+
+    def __init__(self) -> None:
+        self.now = 0.0
+        self.late_s = 0.0
+        self.late_ticks = 0
+        self.stall_s = 0.0
+        self.on_stall: Callable[[float], None] | None = None
+
+    def __call__(self) -> float:
+        return self.now
+
+    def wait(self, deadline: float, clock: Callable[[], float], stop: threading.Event) -> None:
+        """Jump to ``deadline`` (plus a pending stall or lateness)."""
+        extra = 0.0
+        if self.stall_s > 0.0:
+            extra, self.stall_s = self.stall_s, 0.0
+            if self.on_stall is not None:
+                self.on_stall(extra)
+        elif self.late_ticks > 0:
+            self.late_ticks -= 1
+            extra = self.late_s
+        self.now = max(self.now, deadline) + extra
+
+
+@dataclass(frozen=True, slots=True)
+class TickSample:
+    """What one tick showed: on the bus, in the emulator and in the daemon.
+
+    Attributes:
+        tick: Tick index.
+        safe: Every frame of the session's safe stop was on the bus this tick.
+        true_q_rad: The emulator's true joint angles after the tick.
+        believed_q_rad: The daemon's feedback positions in the tick.
+        faulted: The daemon had latched a fault by the end of the tick.
+    """
+
+    tick: int
+    safe: bool
+    true_q_rad: tuple[float, float]
+    believed_q_rad: tuple[float, float]
+    faulted: bool
+
+
+@dataclass
+class Rig:
+    """The daemon, its emulator, the clock, the tap and what each tick showed."""
+
+    daemon: Daemon
+    clock: LockstepClock
+    tap: can.BusABC
+    safe_frames: frozenset[tuple[int, bytes]]
+    samples: list[TickSample] = field(default_factory=list)
+    on_tick: Callable[["Rig"], None] | None = None
+
+    @property
+    def emulator(self) -> PlantEmulator:
+        """The in-process emulator."""
+        runner = self.daemon.emulator_runner
+        if runner is None:
+            raise RuntimeError("the campaign needs a config with the in-process emulator")
+        return runner.emulator
+
+    @property
+    def tick(self) -> int:
+        """The last tick the loop ran."""
+        return self.daemon.loop.tick_index
+
+    def _observe(self, loop: ControlLoop) -> None:
+        seen: set[tuple[int, bytes]] = set()
+        while (msg := self.tap.recv(timeout=0.0)) is not None:
+            if not msg.is_error_frame:
+                frame = from_message(msg)
+                seen.add((frame.arbitration_id, frame.data))
+        state = self.emulator.state
+        fb0, fb1 = loop.core.feedback
+        self.samples.append(
+            TickSample(
+                loop.tick_index,
+                self.safe_frames <= seen,
+                (state.q1_rad, state.q2_rad),
+                (fb0.position_rad, fb1.position_rad),
+                bool(loop.core.faults),
+            )
+        )
+        if self.on_tick is not None:
+            self.on_tick(self)
+
+    def run(self, ticks: int) -> None:
+        """Run ``ticks`` more ticks."""
+        self.daemon.loop.on_tick = self._observe
+        self.daemon.loop.run(max_ticks=ticks)
+
+    def close(self) -> None:
+        """Close the daemon and the tap."""
+        self.daemon.close()
+        self.tap.shutdown()
+
+
+def build_rig(config: str, overrides: dict[str, object], folder: Path) -> Rig:
+    """The daemon of ``config/<config>`` on a fresh virtual channel, ``overrides`` merged.
+
+    Raises:
+        ConfigError: the config does not build.
+    """
+    channel = f"campaign-{uuid.uuid4().hex[:8]}-{next(_ids)}"
+    daemon_section = {"control_socket": None, **dict(overrides.pop("daemon", {}))}  # type: ignore[call-overload]
+    data: dict[str, object] = {
+        "extends": str(CONFIG_DIR / config),
+        "bus": {"interface": "virtual", "channel": channel},
+        "daemon": daemon_section,
+        **overrides,
+    }
+    path = folder / f"{channel}.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    cfg = load_config(path)
+    clock = LockstepClock()
+    daemon = build_daemon(cfg, CONFIG_DIR, None, clock, clock.wait)
+    tap = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+    safe = daemon.drives.session(cfg.safety).write(DriveAction.SAFE).frames
+    rig = Rig(daemon, clock, tap, frozenset((f.arbitration_id, f.data) for f in safe))
+    runner = daemon.emulator_runner
+    if runner is not None:
+        clock.on_stall = runner.service
+    try:
+        daemon.start_drives()
+    except BaseException:
+        rig.close()
+        raise
+    return rig
+
+
+@dataclass(frozen=True, slots=True)
+class TrialResult:
+    """One trial, measured.
+
+    Attributes:
+        fault_class: The campaign's fault class.
+        config: The config file.
+        trial: Trial number.
+        joint: Joint (1-based) the fault was aimed at (None: system-wide).
+        amplitude: The class's amplitude (its unit in the class's description).
+        inject_tick: The tick the fault was injected (after it ran).
+        fault_kind: The first fault latched after the injection (None: none).
+        latch_tick: Its tick.
+        safe_tick: First tick after the injection whose bus frames were the safe stop.
+        hidden_rad: max |q_true − q_believed| over the joints, from the injection tick to the
+            tick before the latch (to the end when undetected).
+        margin_rad: min over the joints and the ticks after injection of the true joint's
+            distance inside its hard limits (negative: past a limit).
+        false_trip: A fault latched before the injection (the trial measured nothing).
+        rate_hz: The control rate (ticks → ms).
+    """
+
+    fault_class: str
+    config: str
+    trial: int
+    joint: int | None
+    amplitude: float
+    inject_tick: int
+    fault_kind: str | None
+    latch_tick: int | None
+    safe_tick: int | None
+    hidden_rad: float
+    margin_rad: float
+    false_trip: bool
+    rate_hz: float
+
+    @property
+    def detected(self) -> bool:
+        """A fault latched after the injection."""
+        return self.fault_kind is not None
+
+    @property
+    def detection_ticks(self) -> int | None:
+        """Injection → latch, ticks."""
+        return None if self.latch_tick is None else self.latch_tick - self.inject_tick
+
+    @property
+    def stop_ticks(self) -> int | None:
+        """Injection → safe-stop frames on the bus, ticks."""
+        return None if self.safe_tick is None else self.safe_tick - self.inject_tick
+
+
+def measure(
+    samples: Sequence[TickSample],
+    inject_tick: int,
+    latch_tick: int | None,
+    limits: Sequence[JointLimits],
+) -> tuple[int | None, float, float]:
+    """From the per-tick samples: the first safe tick after the injection, the hidden motion
+    (rad, until the latch) and the worst hard-limit margin (rad, after the injection)."""
+    safe_tick = next((s.tick for s in samples if s.tick > inject_tick and s.safe), None)
+    hidden = 0.0
+    margin = math.inf
+    for s in samples:
+        if s.tick < inject_tick:
+            continue
+        if latch_tick is None or s.tick < latch_tick:
+            for q, b in zip(s.true_q_rad, s.believed_q_rad, strict=True):
+                if math.isfinite(b):
+                    hidden = max(hidden, abs(q - b))
+        for q, lim in zip(s.true_q_rad, limits, strict=True):
+            lo, hi = lim.position_hard_rad
+            margin = min(margin, q - lo, hi - q)
+    return safe_tick, hidden, margin
+
+
+@dataclass(frozen=True, slots=True)
+class ClassSummary:
+    """One row of the campaign table (one class on one config)."""
+
+    fault_class: str
+    config: str
+    trials: int
+    detected: int
+    false_trips: int
+    kinds: tuple[str, ...]
+    detection_median_ticks: float | None
+    detection_max_ticks: int | None
+    stop_median_ticks: float | None
+    stop_max_ticks: int | None
+    hidden_median_rad: float
+    hidden_max_rad: float
+    margin_min_rad: float
+    rate_hz: float
+
+
+def summarise(results: Sequence[TrialResult]) -> list[ClassSummary]:
+    """Group by (class, config) in first-seen order; medians and maxima over the trials."""
+    groups: dict[tuple[str, str], list[TrialResult]] = {}
+    for r in results:
+        groups.setdefault((r.fault_class, r.config), []).append(r)
+    rows = []
+    for (cls, config), trials in groups.items():
+        valid = [r for r in trials if not r.false_trip]
+        det = [d for r in valid if (d := r.detection_ticks) is not None]
+        stop = [d for r in valid if (d := r.stop_ticks) is not None]
+        kinds = sorted({r.fault_kind for r in valid if r.fault_kind is not None})
+        hidden = [r.hidden_rad for r in valid] or [0.0]
+        rows.append(
+            ClassSummary(
+                cls,
+                config,
+                len(valid),
+                sum(r.detected for r in valid),
+                len(trials) - len(valid),
+                tuple(kinds),
+                statistics.median(det) if det else None,
+                max(det) if det else None,
+                statistics.median(stop) if stop else None,
+                max(stop) if stop else None,
+                statistics.median(hidden),
+                max(hidden),
+                min((r.margin_rad for r in valid), default=math.inf),
+                trials[0].rate_hz,
+            )
+        )
+    return rows
+
+
+def replace_limits(daemon: Daemon, joint: int, **changes: object) -> tuple[JointLimits, ...]:
+    """Change joint ``joint``'s (0-based) limits in the running core; return the new limits."""
+    core = daemon.core
+    joints = list(core.safety.joints)
+    joints[joint] = dataclasses.replace(joints[joint], **changes)  # type: ignore[arg-type]
+    core.safety = dataclasses.replace(core.safety, joints=(joints[0], joints[1]))
+    return core.safety.joints
+
+
+def scratch_folder() -> tempfile.TemporaryDirectory[str]:
+    """A temporary folder for the trial configs."""
+    return tempfile.TemporaryDirectory(prefix="exohil-campaign-")

@@ -1,0 +1,85 @@
+"""The fault campaign (tools/fault_campaign.py) on fewer trials: the properties that hold.
+
+Three trials per class on config/emulated.yaml (MIT, the paper's arm): every class is
+detected, within the docs/safety.md detection target of the fault it was caught as (counted
+from the injection, which shows on the bus at the next tick at the latest) and with safe-stop
+frames on the bus within the reaction target of the latch; the motion the feedback hid until
+then stays below 0.1 rad and no true joint passes a hard limit. The classes that fail today
+are strict xfails with the reason: they flip once the daemon checks feedback plausibility
+and elapsed time.
+"""
+
+import pytest
+from daemon_support import TARGETS
+from fault_campaign import run_campaign
+
+from exohil.safety import FaultKind
+
+TRIALS = 3
+SEED = 1
+#: Hidden motion the daemon must detect before (issue 10, outcome 1), rad.
+HIDDEN_MAX_RAD = 0.1
+#: A feedback-class fault is caught within the slowest feedback target (stuck_encoder).
+FEEDBACK_TARGET_TICKS = TARGETS[FaultKind.STUCK_ENCODER.value][0]
+
+_XFAIL = {
+    "encoder_creep": "steps under the jump threshold build 0.3 rad of offset undetected",
+    "lost_motor_mode": "a lost enter-motor-mode frame goes unnoticed (no motor-mode check)",
+    "loop_stall": "a stall counts as one late tick: no fault, the drive watchdog drops torque",
+}
+CASES = [
+    pytest.param(name, "emulated.yaml", id=name)
+    for name in ("drive_fault", "silent_drive", "encoder_jump", "controller_nan")
+] + [
+    pytest.param("operator_estop", "emulated.yaml", id="operator_estop"),
+    pytest.param("stuck_encoder", "emulated.yaml", id="stuck_encoder"),
+    *(
+        pytest.param(
+            name, "emulated.yaml", id=name, marks=pytest.mark.xfail(strict=True, reason=reason)
+        )
+        for name, reason in _XFAIL.items()
+    ),
+    pytest.param(
+        "operator_estop",
+        "emulated_human_arm.yaml",
+        id="safe_stop_fall-human_arm",
+        marks=pytest.mark.xfail(
+            strict=True,
+            reason="the safe stop (zero torque + damping) lets the unbraked elbow fall past "
+            "its hard limit",
+        ),
+    ),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("fault_class", "config"), CASES)
+def test_campaign_class_is_caught_in_time_without_hidden_motion(
+    fault_class: str, config: str
+) -> None:
+    """Every trial: detected; detection ≤ target + 1 tick from the injection; safe-stop frames
+    on the bus ≤ the reaction target after the latch; hidden motion < 0.1 rad until the
+    latch; the true joints stay inside their hard limits."""
+    results = run_campaign([fault_class], [config], TRIALS, SEED)
+    assert len(results) == TRIALS
+    for r in results:
+        where = f"trial {r.trial} (joint {r.joint}, amplitude {r.amplitude:g})"
+        assert not r.false_trip, f"{where}: a fault latched before the injection"
+        assert r.fault_kind is not None, f"{where}: not detected"
+        detection, reaction = TARGETS.get(r.fault_kind, (None, None))
+        detection = FEEDBACK_TARGET_TICKS if detection is None else detection
+        assert r.detection_ticks is not None and r.detection_ticks <= detection + 1, (
+            f"{where}: {r.fault_kind} latched {r.detection_ticks} ticks after the injection "
+            f"(target {detection} + 1)"
+        )
+        if fault_class in _XFAIL:
+            assert r.detection_ticks <= FEEDBACK_TARGET_TICKS + 1, (
+                f"{where}: caught only after {r.detection_ticks} ticks"
+            )
+        assert r.safe_tick is not None and r.latch_tick is not None
+        assert r.safe_tick - r.latch_tick <= (reaction or 1), (
+            f"{where}: safe-stop frames on the bus {r.safe_tick - r.latch_tick} ticks after "
+            f"the latch"
+        )
+        assert r.hidden_rad < HIDDEN_MAX_RAD, f"{where}: {r.hidden_rad:.3f} rad hidden"
+        assert r.margin_rad >= 0.0, f"{where}: a true joint {-r.margin_rad:.3f} rad past a limit"

@@ -18,7 +18,8 @@ drive_fault       joint, kind (over_temperature |             the drive faults (
 silent            joint, on (default true)                    drive stops receiving and sending
 reboot            joint                                       drive power-cycles
 link              drop_rate_to_drive, drop_rate_to_daemon,    replaces the link faults
-                  latency_s, jitter_s, duplicate_rate
+                  latency_s, jitter_s, duplicate_rate,
+                  corrupt_rate_to_daemon
 babble            rate_hz                                     garbage frames on the drives' ids
 error_frames      rate_hz                                     error frames (virtual bus only)
 clear             (none)                                      every fault above cleared
@@ -94,6 +95,7 @@ def status(emulator: PlantEmulator) -> dict[str, object]:
             "dropped_to_drive": s.dropped_to_drive,
             "dropped_to_daemon": s.dropped_to_daemon,
             "duplicated": s.duplicated,
+            "corrupted": s.corrupted,
             "babble": s.babble,
             "error_frames": s.error_frames,
         },
@@ -115,6 +117,7 @@ def status(emulator: PlantEmulator) -> dict[str, object]:
             "latency_s": emulator.link.latency_s,
             "jitter_s": emulator.link.jitter_s,
             "duplicate_rate": emulator.link.duplicate_rate,
+            "corrupt_rate_to_daemon": emulator.link.corrupt_rate_to_daemon,
         },
         "babble_rate_hz": emulator.babble_rate_hz,
         "error_frame_rate_hz": emulator.error_frame_rate_hz,
@@ -165,6 +168,7 @@ def apply_command(emulator: PlantEmulator, cmd: object) -> dict[str, object]:
             "latency_s",
             "jitter_s",
             "duplicate_rate",
+            "corrupt_rate_to_daemon",
         )
         unknown = sorted(set(cmd) - {"fault", *keys})
         if unknown:

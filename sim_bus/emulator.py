@@ -78,6 +78,7 @@ class EmulatorStats:
     dropped_to_drive: int = 0
     dropped_to_daemon: int = 0
     duplicated: int = 0
+    corrupted: int = 0
     unaddressed: int = 0
     babble: int = 0
     error_frames: int = 0
@@ -163,10 +164,21 @@ class PlantEmulator:
             ):
                 self.stats.dropped_to_daemon += 1
                 return
+            rate = self.link.corrupt_rate_to_daemon
+            if rate > 0.0 and frame.data and self.rng.random() < rate:
+                self.stats.corrupted += 1
+                frame = self._flip_bit(frame)
             if self.link.duplicate_rate > 0.0 and self.rng.random() < self.link.duplicate_rate:
                 self.stats.duplicated += 1
                 heapq.heappush(self._outbound, (t_s + self._delay(), next(self._seq), frame))
         heapq.heappush(self._outbound, (t_s + self._delay(), next(self._seq), frame))
+
+    def _flip_bit(self, frame: CanFrame) -> CanFrame:
+        """``frame`` with one random data bit flipped."""
+        bit = self.rng.randrange(8 * len(frame.data))
+        data = bytearray(frame.data)
+        data[bit // 8] ^= 1 << (bit % 8)
+        return CanFrame(frame.arbitration_id, bytes(data), frame.is_extended_id, frame.is_fd)
 
     def _schedule_all(self, t_s: float, frames: Sequence[OutFrame]) -> None:
         for frame in frames:

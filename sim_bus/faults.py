@@ -42,6 +42,8 @@ class LinkFaults:
         latency_s: Added one-way delay in each direction.
         jitter_s: Extra uniform random delay in [0, jitter_s] per frame (may reorder frames).
         duplicate_rate: Probability that a drive's frame is sent twice.
+        corrupt_rate_to_daemon: Probability that one random bit of a drive's frame is flipped
+            on its way (a faulty transceiver or gateway: the frame still arrives, wrong).
     """
 
     drop_rate_to_drive: float = 0.0
@@ -49,6 +51,7 @@ class LinkFaults:
     latency_s: float = 0.0
     jitter_s: float = 0.0
     duplicate_rate: float = 0.0
+    corrupt_rate_to_daemon: float = 0.0
 
     def __post_init__(self) -> None:
         _check_rate("drop_rate_to_drive", self.drop_rate_to_drive)
@@ -56,6 +59,7 @@ class LinkFaults:
         check_non_negative("latency_s", self.latency_s)
         check_non_negative("jitter_s", self.jitter_s)
         _check_rate("duplicate_rate", self.duplicate_rate)
+        _check_rate("corrupt_rate_to_daemon", self.corrupt_rate_to_daemon)
 
 
 @dataclass(frozen=True, slots=True)

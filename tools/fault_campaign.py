@@ -5,6 +5,13 @@ deterministic, faster than real time; ``tools/campaign_rig.py``), arms, injects 
 random time after arming and runs until the safe stop has settled (or ``HORIZON_S`` passes
 undetected). Per class and config it prints:
 
+Fault classes: drive faults (drive-reported, silent, reboot), link faults (lost replies or
+commands, late and corrupt frames, babble, error frames), stuck encoder (mid-motion), encoder
+jump, encoder creep (sub-threshold steps to 0.3 rad), a lost MIT enter-motor-mode frame, loop
+stall (the daemon not ticking for 20-400 ms while the emulator keeps time) and overrun
+streak, limit violations (the hard limit moved just ahead of a moving joint, the velocity
+limit below its speed), NaN controller output, d̂ divergence, operator estop.
+
 * detected n/N (trials with a fault latched before the injection are counted apart);
 * detection: injection tick → the tick the daemon latched a fault (ticks and ms, median/max);
 * stop: injection tick → the first tick whose frames on the bus are the session's safe-stop
@@ -289,6 +296,12 @@ CLASSES: tuple[FaultClass, ...] = (
     FaultClass("lost_replies", _link("drop_rate_to_daemon", 0.9, 0.99), "drop rate", system=True),
     FaultClass("lost_commands", _link("drop_rate_to_drive", 0.9, 0.99), "drop rate", system=True),
     FaultClass("late_frames", _link("latency_s", 0.005, 0.03), "one-way latency, s", system=True),
+    FaultClass(
+        "corrupt_frames",
+        _link("corrupt_rate_to_daemon", 0.05, 0.5),
+        "share of replies with a bit flipped",
+        system=True,
+    ),
     FaultClass("babble", _babble, "garbage frames per s", system=True),
     FaultClass("error_frames", _error_frames, "error frames per s", system=True),
     FaultClass("stuck_encoder", _stuck, "- (injected mid-motion)"),

@@ -137,6 +137,7 @@ def test_babble_error_frames_clear_and_status_commands(rig: Rig) -> None:
         "latency_s": 0.0,
         "jitter_s": 0.001,
         "duplicate_rate": 0.0,
+        "corrupt_rate_to_daemon": 0.0,
     }
     joints = report["joints"]
     assert isinstance(joints, list)

@@ -416,3 +416,30 @@ def test_drop_next_frame_loses_only_that_frame_once(rig: Rig) -> None:
     assert abs(rig.emulator.applied_torques_nm()[1] - 5.0) < 0.01
     rig.special(MitSpecial.ENTER_MOTOR_MODE)
     assert drives[0].motor_mode and rig.emulator.stats.dropped_to_drive == 1
+
+
+def test_corrupt_frames_arrive_with_one_bit_flipped(rig: Rig) -> None:
+    """With corrupt_rate_to_daemon p, ≈ p of the drives' replies (within 4σ) reach the daemon
+    with exactly one data bit flipped against the reply the drive sent, and the emulator
+    counts them; none is lost. (Out of motor mode, braked, each drive sends the same reply
+    every tick: the two most common payloads are the true ones.)"""
+    rate, ticks = 0.3, 400
+    rig.emulator.set_link_faults(LinkFaults(corrupt_rate_to_daemon=rate))
+    received = [frame for _ in range(ticks) for frame in rig.torques((0.0, 0.0))]
+    assert len(received) == 2 * ticks
+    corrupted = rig.emulator.stats.corrupted
+    assert abs(corrupted - rate * 2 * ticks) <= _binomial_bound(2 * ticks, rate)
+    # at rest the drives keep sending the same reply: a corrupted one differs in one bit
+    clean = Counter(f.data for f in received).most_common(2)
+    references = {data for data, _ in clean}
+    flipped = 0
+    for frame in received:
+        if frame.data in references:
+            continue
+        distances = [
+            sum(bin(a ^ b).count("1") for a, b in zip(frame.data, ref, strict=True))
+            for ref in references
+        ]
+        assert min(distances) == 1, frame.data.hex()
+        flipped += 1
+    assert flipped == corrupted

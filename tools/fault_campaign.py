@@ -57,9 +57,9 @@ from sim_bus.faults import DriveFault, LinkFaults
 
 CONFIGS = ("emulated.yaml", "emulated_cia402.yaml", "emulated_human_arm.yaml")
 #: Injection time after the first armed tick, s (uniform).
-INJECT_WINDOW_S = (0.2, 1.5)
+INJECT_WINDOW_S = (0.1, 1.2)
 #: An undetected fault is watched this long after the injection, s.
-HORIZON_S = 2.0
+HORIZON_S = 1.5
 #: After the latch the trial runs through the damping window and this much longer, s.
 SETTLE_S = 0.1
 #: The position and velocity limit classes wait for the joint to move at least this fast.

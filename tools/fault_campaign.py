@@ -3,7 +3,7 @@
 Each trial runs the daemon with its in-process emulator in lockstep (simulated clock,
 deterministic, faster than real time; ``tools/campaign_rig.py``), arms, injects one fault at a
 random time after arming and runs until the safe stop has settled (or ``HORIZON_S`` passes
-undetected). Per class and config it prints:
+undetected).
 
 Fault classes: drive faults (drive-reported, silent, reboot), link faults (lost replies or
 commands, late and corrupt frames, babble, error frames), stuck encoder (mid-motion), encoder
@@ -11,6 +11,8 @@ jump, encoder creep (sub-threshold steps to 0.3 rad), a lost MIT enter-motor-mod
 stall (the daemon not ticking for 20-400 ms while the emulator keeps time) and overrun
 streak, limit violations (the hard limit moved just ahead of a moving joint, the velocity
 limit below its speed), NaN controller output, d̂ divergence, operator estop.
+
+Per class and config it prints:
 
 * detected n/N (trials with a fault latched before the injection are counted apart);
 * detection: injection tick → the tick the daemon latched a fault (ticks and ms, median/max);

@@ -353,7 +353,7 @@ class DaemonCore:
         tracks = ref is not None and self.controller.tracks_reference
         sent_s = self._sent_s
         before = self._supervisor
-        holding = mode is Mode.FAULT and self._stop == "hold" and not self._fault_disabled
+        holding = self.holding
         decision, self._supervisor = supervise(
             self.safety,
             self._supervisor,
@@ -660,6 +660,12 @@ class DaemonCore:
     def feedback_age_ticks(self) -> tuple[int, int]:
         """Ticks since each drive's last fresh feedback."""
         return self._age
+
+    @property
+    def holding(self) -> bool:
+        """In FAULT with the safe stop holding the last trusted pose (torque commands on the
+        bus, drives enabled), not damping."""
+        return self.mode is Mode.FAULT and self._stop == "hold" and not self._fault_disabled
 
     @property
     def reference_time_s(self) -> float:

@@ -198,6 +198,11 @@ def _cmd_ctl(args: argparse.Namespace) -> int:
     from exohil.jsonline import request  # noqa: PLC0415
 
     message: dict[str, object] = {"cmd": args.cmd}
+    if args.acknowledge:
+        if args.cmd != "reset":
+            sys.stderr.write("exohil: --acknowledge goes with reset only\n")
+            return EXIT_BAD_INPUT
+        message["acknowledge"] = True
     try:
         reply = request(args.socket, message)
     except OSError as exc:
@@ -389,6 +394,12 @@ def build_parser() -> argparse.ArgumentParser:
     ctl = sub.add_parser("ctl", help="talk to a running daemon: status, arm, stop, estop, reset")
     ctl.add_argument("cmd", choices=("status", "arm", "stop", "estop", "reset"))
     ctl.add_argument("--socket", type=Path, default=Path("runs/exohil.sock"), metavar="PATH")
+    ctl.add_argument(
+        "--acknowledge",
+        action="store_true",
+        help="with reset: accept it although a joint's feedback has not been shown healthy "
+        "after a feedback fault (logged at WARNING)",
+    )
     ctl.set_defaults(func=_cmd_ctl)
 
     emulate = sub.add_parser("emulate", help="run the plant emulator on a CAN bus in real time")

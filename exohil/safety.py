@@ -19,8 +19,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from exohil import plausibility
 from exohil.config_loader import check_positive
 from exohil.errors import ConfigError
+from exohil.plausibility import PlausibilityState
 
 Pair = tuple[float, float]
 
@@ -41,6 +43,8 @@ class FaultKind(enum.Enum):
     MALFORMED_FRAMES = "malformed_frames"
     CONTROLLER_DIVERGENCE = "controller_divergence"
     TRACKING_LOST = "tracking_lost"
+    FEEDBACK_IMPLAUSIBLE = "feedback_implausible"
+    TORQUE_NOT_APPLIED = "torque_not_applied"
     OPERATOR_ESTOP = "operator_estop"
     DISCOVERY = "discovery"
     EXCEPTION = "exception"
@@ -119,6 +123,23 @@ class SafetyParams:
             cannot follow (e.g. the paper's printed ANTSMC gains). Size it above the worst
             |e| of normal running on the scenario (docs/safety.md).
         tracking_error_s: See ``tracking_error_rad`` (elapsed time on the tick clock, s).
+        feedback_mismatch_rad: A joint whose position has moved more than this (beyond
+            ``feedback_velocity_tolerance_rad_s`` per second) unlike what its reported velocity
+            integrates to, over any stretch of fresh samples, reports implausible feedback
+            (fault; :mod:`exohil.plausibility`). Size it above the position reading's LSB and
+            the velocity estimate's lag (docs/safety.md).
+        feedback_velocity_tolerance_rad_s: The velocity reading's error the position check
+            allows for: at least half the velocity field's LSB (12.2 mrad/s for the AK presets;
+            a creep slower than this is indistinguishable from quantisation).
+        torque_mismatch_nm: While armed, a drive whose reported torque stays further than this
+            from the torques commanded in the last two ticks for longer than
+            ``torque_mismatch_s`` does not apply its command (fault: MIT out of motor mode,
+            a drive that lost power or saturates).
+        torque_mismatch_s: See ``torque_mismatch_nm`` (s).
+        feedback_healthy_s: After a feedback-class fault (stuck encoder, position jump,
+            implausible feedback, torque not applied) a reset is accepted only once that joint's
+            feedback has been fresh and passed every feedback check for this long (or the
+            operator acknowledges it).
     """
 
     joints: tuple[JointLimits, JointLimits] = (JointLimits(), JointLimits())
@@ -138,6 +159,11 @@ class SafetyParams:
     fault_damping_nm_s_per_rad: float = 1.0
     tracking_error_rad: float = 0.1
     tracking_error_s: float = 0.5
+    feedback_mismatch_rad: float = 0.01
+    feedback_velocity_tolerance_rad_s: float = 0.02
+    torque_mismatch_nm: float = 2.0
+    torque_mismatch_s: float = 0.02
+    feedback_healthy_s: float = 0.5
 
     def __post_init__(self) -> None:
         for name in (
@@ -159,6 +185,11 @@ class SafetyParams:
         check_positive("surface_max", self.surface_max)
         check_positive("tracking_error_rad", self.tracking_error_rad)
         check_positive("tracking_error_s", self.tracking_error_s)
+        check_positive("feedback_mismatch_rad", self.feedback_mismatch_rad)
+        check_positive("feedback_velocity_tolerance_rad_s", self.feedback_velocity_tolerance_rad_s)
+        check_positive("torque_mismatch_nm", self.torque_mismatch_nm)
+        check_positive("torque_mismatch_s", self.torque_mismatch_s)
+        check_positive("feedback_healthy_s", self.feedback_healthy_s)
         if not self.fault_damping_nm_s_per_rad >= 0:
             raise ConfigError("fault_damping_nm_s_per_rad", "must be >= 0")
 
@@ -188,6 +219,8 @@ class TickInput(NamedTuple):
         command_interval_s: Time from the previous command frame on the bus to the earliest
             moment the torque decided now can reach it (s); the slew limit allows
             ``torque_slew_nm_per_s · command_interval_s``. None: one control period.
+        torque_reported_nm: The torque each drive reports (MIT replies, CiA 402 0x6077), N·m;
+            None: not reported (the torque-not-applied check rests).
     """
 
     tick: int
@@ -208,6 +241,7 @@ class TickInput(NamedTuple):
     t_s: float = 0.0
     tracking: bool = False
     command_interval_s: float | None = None
+    torque_reported_nm: tuple[float | None, float | None] = (None, None)
 
 
 @dataclass(frozen=True, slots=True)
@@ -241,6 +275,7 @@ class SupervisorState(NamedTuple):
         soft_limit_count: Soft-limited joint-ticks so far.
         tracking_lost_since_s: Per joint, the tick time since which |q_d − q| has stayed above
             ``tracking_error_rad`` while tracking (None: within it, or not tracking).
+        plausibility: The feedback plausibility checks' state (:mod:`exohil.plausibility`).
     """
 
     last_torque_nm: Pair = (0.0, 0.0)
@@ -255,6 +290,7 @@ class SupervisorState(NamedTuple):
     clamp_count: int = 0
     soft_limit_count: int = 0
     tracking_lost_since_s: tuple[float | None, float | None] = (None, None)
+    plausibility: PlausibilityState = PlausibilityState()
 
 
 class Decision(NamedTuple):
@@ -473,6 +509,55 @@ def _tracking_since(
     )
 
 
+_FINDING_KINDS = {
+    "motion": FaultKind.FEEDBACK_IMPLAUSIBLE,
+    "torque": FaultKind.TORQUE_NOT_APPLIED,
+}
+
+
+def _plausibility(
+    p: SafetyParams, s: SupervisorState, t: TickInput
+) -> tuple[PlausibilityState, list[Trip]]:
+    """The plausibility checks' next state and trips (:mod:`exohil.plausibility`)."""
+    limits = plausibility.Limits(
+        p.feedback_mismatch_rad,
+        p.feedback_velocity_tolerance_rad_s,
+        p.torque_mismatch_nm,
+        p.torque_mismatch_s,
+        p.stale_ticks + 1,
+    )
+    age0, age1 = t.feedback_age_ticks
+    state, findings = plausibility.check(
+        limits,
+        s.plausibility,
+        t.tick,
+        t.dt_s,
+        (age0 == 0, age1 == 0),
+        t.position_rad,
+        t.velocity_rad_s,
+        t.torque_reported_nm,
+    )
+    if not findings:
+        return state, _NO_TRIPS
+    return state, [Trip(_FINDING_KINDS[f.check], f.joint, f.detail) for f in findings]
+
+
+def check_plausibility(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """Position against reported velocity, commanded against reported torque, every tick."""
+    return _plausibility(p, s, t)[1]
+
+
+#: Feedback-class faults: after one, a reset needs that joint's feedback shown healthy again
+#: for ``feedback_healthy_s`` (or the operator's explicit acknowledgement).
+FEEDBACK_FAULTS = frozenset(
+    (
+        FaultKind.STUCK_ENCODER,
+        FaultKind.POSITION_JUMP,
+        FaultKind.FEEDBACK_IMPLAUSIBLE,
+        FaultKind.TORQUE_NOT_APPLIED,
+    )
+)
+
 #: The check table: (fault kinds it can raise, check, documented reaction).
 CHECKS: tuple[tuple[tuple[FaultKind, ...], Check, str], ...] = (
     ((FaultKind.NON_FINITE,), check_non_finite, "safe stop, same tick"),
@@ -488,6 +573,11 @@ CHECKS: tuple[tuple[tuple[FaultKind, ...], Check, str], ...] = (
     ),
     ((FaultKind.CONTROLLER_DIVERGENCE,), check_controller, "safe stop, same tick"),
     ((FaultKind.TRACKING_LOST,), check_tracking, "safe stop after tracking_error_s"),
+    (
+        (FaultKind.FEEDBACK_IMPLAUSIBLE, FaultKind.TORQUE_NOT_APPLIED),
+        check_plausibility,
+        "safe stop",
+    ),
 )
 
 
@@ -525,8 +615,9 @@ def supervise(
     Real-time: plain floats; a handful of small tuples per tick.
     """
     trips: list[Trip] = []
+    plausible, plausibility_trips = _plausibility(p, s, t)
     for _, check, _ in CHECKS:
-        found = check(p, s, t)
+        found = plausibility_trips if check is check_plausibility else check(p, s, t)
         if found:
             trips.extend(found)
 
@@ -591,5 +682,6 @@ def supervise(
         s.clamp_count + len(clamped),
         s.soft_limit_count + len(soft),
         _tracking_since(p, s, t),
+        plausibility.commanded(plausible, (torque[0], torque[1]), t.expect_enabled),
     )
     return Decision((torque[0], torque[1]), tuple(trips), tuple(clamped), tuple(soft)), new_state

@@ -17,6 +17,7 @@ latch its trips), write the frames the mode asks for, record the tick. Every pat
 ends in the session's safe frames, then disable.
 """
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -31,6 +32,7 @@ from exohil.errors import ExohilError
 from exohil.modes import ENABLED_MODES, Event, Mode, transition
 from exohil.references import ApproachReference, Reference, RefSample
 from exohil.safety import (
+    FEEDBACK_FAULTS,
     Decision,
     FaultKind,
     SafetyParams,
@@ -41,6 +43,7 @@ from exohil.safety import (
 )
 
 _ZERO2 = (0.0, 0.0)
+_log = logging.getLogger(__name__)
 
 
 class DiscoveryError(ExohilError):
@@ -49,13 +52,15 @@ class DiscoveryError(ExohilError):
 
 @dataclass(frozen=True, slots=True)
 class FaultRecord:
-    """A latched fault: what, which joint (1-based or None), evidence, when."""
+    """A latched fault: what, which joint (1-based or None), evidence, when, and that
+    joint's reported position then (rad; NaN for a system fault)."""
 
     kind: FaultKind
     joint: int | None
     detail: str
     t_s: float
     tick: int
+    position_rad: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
@@ -153,6 +158,8 @@ class DaemonCore:
     _t_ref0_s: float = 0.0
     _start_s: float = 0.0
     _sent_s: float | None = None
+    _suspect_s: tuple[float, float] = (0.0, 0.0)
+    _acknowledge_reset: bool = False
     _dt_s: float = field(init=False, default=0.0)
 
     @property
@@ -359,8 +366,10 @@ class DaemonCore:
                 t_s=t_s,
                 tracking=tracks and mode is Mode.ARMED,
                 command_interval_s=None if sent_s is None else t_s + self._dt_s - sent_s,
+                torque_reported_nm=(fb0.torque_nm, fb1.torque_nm),
             ),
         )
+        self._note_suspect(t_s, decision)
         counters = self.counters
         if decision.clamped:
             counters.supervisor_clamps += len(decision.clamped)
@@ -369,6 +378,23 @@ class DaemonCore:
         if decision.trips and mode is not Mode.STOPPED:
             self._latch(decision.trips, tick, t_s)
         return decision
+
+    def _note_suspect(self, t_s: float, decision: Decision) -> None:
+        """Per joint, the last time its feedback was not fresh or failed a feedback check
+        (the reset guard measures ``feedback_healthy_s`` from it)."""
+        suspect0, suspect1 = self._suspect_s
+        age0, age1 = self._age
+        if age0 > self._fresh_ticks:
+            suspect0 = t_s
+        if age1 > self._fresh_ticks:
+            suspect1 = t_s
+        for tr in decision.trips:
+            if tr.kind in FEEDBACK_FAULTS:
+                if tr.joint == 1:
+                    suspect0 = t_s
+                elif tr.joint == 2:
+                    suspect1 = t_s
+        self._suspect_s = (suspect0, suspect1)
 
     def _mode_action(self, tick: int, t_s: float) -> DriveAction:
         """What the mode sends (ending the stop ramp and a timed run on the way)."""
@@ -416,7 +442,8 @@ class DaemonCore:
         known = {(f.kind, f.joint) for f in self.faults}
         fresh = [tr for tr in trips if (tr.kind, tr.joint) not in known]
         for tr in fresh:
-            self.faults.append(FaultRecord(tr.kind, tr.joint, tr.detail, t_s, tick))
+            q = math.nan if tr.joint is None else self._feedback[tr.joint - 1].position_rad
+            self.faults.append(FaultRecord(tr.kind, tr.joint, tr.detail, t_s, tick, q))
         if self.mode is not Mode.FAULT:
             self._go(
                 Event.FAULT, tick, t_s, "; ".join(f"{tr.kind.value}: {tr.detail}" for tr in trips)
@@ -449,6 +476,38 @@ class DaemonCore:
             if not (math.isfinite(fb.position_rad) and lo <= fb.position_rad <= hi):
                 problems.append(f"joint {j + 1}: position outside hard limits")
         return problems
+
+    def _feedback_problems(self, t_s: float) -> list[str]:
+        """Why a latched feedback-class fault's joint is not yet shown healthy: its feedback
+        must have been fresh and passed every feedback check for ``feedback_healthy_s``, and
+        after a stuck encoder its reading must have changed from the value it stuck at."""
+        problems = []
+        need_s = self.safety.feedback_healthy_s
+        for fault in self.faults:
+            if fault.kind not in FEEDBACK_FAULTS or fault.joint is None:
+                continue
+            j = fault.joint - 1
+            healthy_s = t_s - self._suspect_s[j]
+            what = f"joint {fault.joint}: {fault.kind.value}"
+            if fault.kind is FaultKind.STUCK_ENCODER and (
+                self._feedback[j].position_rad == fault.position_rad
+            ):
+                problems.append(
+                    f"{what}: the reading is still {fault.position_rad:.4f} rad, the value it "
+                    "stuck at (it must change, then pass the feedback checks)"
+                )
+            elif healthy_s < need_s:
+                problems.append(
+                    f"{what}: feedback plausible for {max(0.0, healthy_s):.3f} s of the "
+                    f"{need_s} s needed (safety.feedback_healthy_s)"
+                )
+        return problems
+
+    def acknowledge_next_reset(self) -> None:
+        """The operator's explicit acknowledgement: the next reset is accepted although a
+        feedback-class fault's joint has not been shown healthy (logged at WARNING and in the
+        mode change's reason). Safe from another thread (it only sets a flag)."""
+        self._acknowledge_reset = True
 
     def _arm(self, tick: int, t_s: float, reason: str) -> None:
         """Enter ARMED (the caller writes the ENABLE frames): the reference starts afresh
@@ -505,14 +564,23 @@ class DaemonCore:
                     f"{tr.kind.value}: {tr.detail}" for tr in self.last.decision.trips
                 )
                 problems.append(f"the supervisor still trips ({still})")
-            if problems:
+            acknowledged, self._acknowledge_reset = self._acknowledge_reset, False
+            unproven = self._feedback_problems(t_s)
+            if problems or (unproven and not acknowledged):
                 raise _RefusedError(
                     "still unhealthy (drive fault reset sent where the protocol has one; retry "
-                    "once the drives report healthy): " + "; ".join(problems)
+                    "once the drives report healthy"
+                    + (", or acknowledge: exohil ctl reset --acknowledge" if unproven else "")
+                    + "): "
+                    + "; ".join(problems + unproven)
                 )
-            self._go(Event.RESET, tick, t_s, "operator reset")
+            reason = "operator reset"
+            if unproven:
+                reason += ", acknowledged with feedback not shown healthy: " + "; ".join(unproven)
+                _log.warning("%s", reason)
+            self._go(Event.RESET, tick, t_s, reason)
             self.faults.clear()
-            return "reset: ready (disarmed)", False
+            return ("reset (acknowledged): " if unproven else "reset: ") + "ready (disarmed)", False
         if event is Event.ESTOP:
             self._latch([Trip(FaultKind.OPERATOR_ESTOP, None, "operator estop")], tick, t_s)
             return "estop: safe stop", False

@@ -2,7 +2,8 @@
 
 Requests (JSON objects on the daemon's Unix socket, mode 0600):
 ``{"cmd": "status"}``, ``{"cmd": "arm"}``, ``{"cmd": "stop"}``, ``{"cmd": "estop"}``,
-``{"cmd": "reset"}``, and ``{"cmd": "fault", ...}`` which forwards an emulator fault-injection
+``{"cmd": "reset"}`` (``"acknowledge": true`` accepts it although a joint's feedback has not
+been shown healthy after a feedback-class fault: logged at WARNING), and ``{"cmd": "fault", ...}`` which forwards an emulator fault-injection
 command (see ``sim_bus.control``) to the in-process emulator.
 """
 
@@ -59,6 +60,11 @@ def handle(daemon: Daemon, message: object) -> dict[str, object]:
     if cmd == "status":
         return {"ok": True, "status": status(daemon)}
     if cmd in _EVENTS:
+        acknowledge = message.get("acknowledge", False)
+        if not isinstance(acknowledge, bool) or (acknowledge and cmd != "reset"):
+            return {"ok": False, "error": "acknowledge: true or false, and only with reset"}
+        if acknowledge:
+            daemon.core.acknowledge_next_reset()
         future = daemon.loop.request(_EVENTS[str(cmd)])
         try:
             return {"ok": True, "result": future.result(timeout=2.0)}

@@ -599,7 +599,14 @@ def test_malformed_frames_are_remembered_with_their_tick() -> None:
 def _malformed_run(ticks: list[int], counts: dict[int, int]) -> list[Decision]:
     return _run(
         [
-            _tick(tick=k, reference_position_rad=None, malformed_frames=counts.get(k, 0))
+            # a still joint reading still: these runs are long enough for the plausibility
+            # check to catch NOMINAL's constant position with a non-zero velocity
+            _tick(
+                tick=k,
+                reference_position_rad=None,
+                velocity_rad_s=(0.0, 0.0),
+                malformed_frames=counts.get(k, 0),
+            )
             for k in ticks
         ]
     )

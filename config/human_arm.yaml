@@ -77,6 +77,17 @@ safety:
   # running (config/emulated_human_arm.yaml, 10 s lockstep) peaks at 0.015 rad: ~7x margin.
   tracking_error_rad: 0.1
   tracking_error_s: 0.5
+  # Feedback plausibility (docs/safety.md): the position must move as the reported velocity
+  # integrates, within 0.01 rad beyond 0.02 rad/s·T (half the AK presets' 24.4 mrad/s velocity
+  # LSB: a still MIT joint reads +12.2 mrad/s); 10 s lockstep (emulated_human_arm.yaml): |Δq − ∫v dt| peaks at 0.4 mrad.
+  # While armed the reported torque must follow the command within 2 N·m (20 ms at most
+  # outside: a drive out of motor mode reports ~0 N·m). After a stuck, jumping or implausible
+  # encoder, or a drive not applying torque, a reset needs 0.5 s of plausible feedback.
+  feedback_mismatch_rad: 0.01
+  feedback_velocity_tolerance_rad_s: 0.02
+  torque_mismatch_nm: 2.0
+  torque_mismatch_s: 0.02
+  feedback_healthy_s: 0.5
   fault_damping_nm_s_per_rad: 1.0
 metrics:
   converge_threshold_rad: 0.01

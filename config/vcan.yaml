@@ -54,6 +54,17 @@ safety:
   # 3.5x margin. The printed ANTSMC gains (config/paper.yaml) exceed it for over 1 s.
   tracking_error_rad: 0.15
   tracking_error_s: 0.5
+  # Feedback plausibility (docs/safety.md): the position must move as the reported velocity
+  # integrates, within 0.01 rad beyond 0.02 rad/s·T (half the AK presets' 24.4 mrad/s velocity
+  # LSB: a still MIT joint reads +12.2 mrad/s); 10 s lockstep on this arm: |Δq − ∫v dt| peaks at 0.4 mrad.
+  # While armed the reported torque must follow the command within 2 N·m (20 ms at most
+  # outside: a drive out of motor mode reports ~0 N·m). After a stuck, jumping or implausible
+  # encoder, or a drive not applying torque, a reset needs 0.5 s of plausible feedback.
+  feedback_mismatch_rad: 0.01
+  feedback_velocity_tolerance_rad_s: 0.02
+  torque_mismatch_nm: 2.0
+  torque_mismatch_s: 0.02
+  feedback_healthy_s: 0.5
   # The paper's arm is not a human arm (J = 5 kg·m², L1 = 1 m): limits sized for its scenario.
   joints:
     - {position_hard_rad: [-0.5, 2.5], position_soft_rad: [-0.3, 2.3], velocity_max_rad_s: 4.0,

@@ -23,6 +23,11 @@ slew ≤ torque limit × rate         a faster slew limit never binds: full torq
 feedback checks ≤ 0.1 rad hidden   at the velocity limit, a joint moves no more than 0.1 rad
 motion                             before stale, stuck or jumping feedback trips (0.1 rad:
                                    the hidden-motion target of ``docs/safety.md``)
+plausibility bounds                position-vs-velocity mismatch ≤ 0.05 rad, velocity
+                                   tolerance ≤ 0.05 rad/s, torque mismatch ≤ ¼ of the
+                                   smallest torque limit for ≤ 100 ms, healthy time before
+                                   a reset ≥ 0.1 s: looser, a lying encoder or a drive
+                                   that ignores its commands goes unseen
 overrun streak ≤ 100 ms            a loop late for longer than any drive watchdog allowed
 divergence thresholds below what   d̂ beyond 10× the value at which ANTSMC's switching term
 the controller can reach           alone saturates the torque limit, ‖S‖ beyond its largest
@@ -57,6 +62,21 @@ MAX_HIDDEN_MOTION_RAD: Final = 0.1
 hidden-motion target of docs/safety.md: a fault that hides motion is caught before the joint is
 0.1 rad away from what the daemon believes)."""
 
+MAX_FEEDBACK_MISMATCH_RAD: Final = 0.05
+"""Largest ``safety.feedback_mismatch_rad``: the position-vs-velocity check lets through this
+much plus one tick's step (below the jump check's bound) before it trips, within 0.1 rad."""
+
+MAX_VELOCITY_TOLERANCE_RAD_S: Final = 0.05
+"""Largest ``safety.feedback_velocity_tolerance_rad_s``: a creep slower than it is never seen
+(0.05 rad/s builds 0.1 rad in 2 s); the AK presets' velocity LSB needs 12.2 mrad/s."""
+
+MAX_TORQUE_MISMATCH_FRACTION: Final = 0.25
+"""Largest ``safety.torque_mismatch_nm`` as a fraction of the smallest ``torque_max_nm``: a
+drive ignoring commands smaller than it is never seen."""
+
+MIN_FEEDBACK_HEALTHY_S: Final = 0.1
+"""Shortest ``safety.feedback_healthy_s``: less proves nothing about a drive's feedback."""
+
 MAX_OVERRUN_S: Final = MAX_DRIVE_WATCHDOG_S
 """Longest streak of late ticks before a fault, s: no longer than the longest drive watchdog."""
 
@@ -73,7 +93,9 @@ OVERRIDES: Final[Mapping[str, str]] = MappingProxyType(
         ),
         "slow_feedback_checks": (
             "stale_ticks, stuck_encoder_ticks, jump_margin or stuck_error_growth_rad letting a"
-            " joint at its velocity limit move more than 0.1 rad unseen"
+            " joint at its velocity limit move more than 0.1 rad unseen; plausibility bounds"
+            " (feedback_mismatch_rad, feedback_velocity_tolerance_rad_s, torque_mismatch_nm,"
+            " torque_mismatch_s, feedback_healthy_s) beyond theirs"
         ),
         "long_overrun_streak": "an overrun streak longer than 100 ms",
         "unbounded_torque_slew": "a torque slew limit above the torque limit per tick",
@@ -205,6 +227,7 @@ def _check_feedback_bounds(cfg: ExohilConfig, rules: _Rules) -> None:
             "safety.stuck_error_growth_rad",
             f"{s.stuck_error_growth_rad:g} rad is more than {bound:g} rad of unseen motion",
         )
+    _check_plausibility_bounds(cfg, rules)
     overrun_s = s.overrun_streak * dt_s
     if overrun_s > MAX_OVERRUN_S:
         rules.relax(
@@ -213,6 +236,43 @@ def _check_feedback_bounds(cfg: ExohilConfig, rules: _Rules) -> None:
             f"{s.overrun_streak} late ticks are {overrun_s * 1000:g} ms at "
             f"{cfg.daemon.rate_hz:g} Hz, more than {MAX_OVERRUN_S * 1000:g} ms",
         )
+
+
+def _check_plausibility_bounds(cfg: ExohilConfig, rules: _Rules) -> None:
+    s = cfg.safety
+    torque_bound = MAX_TORQUE_MISMATCH_FRACTION * min(lim.torque_max_nm for lim in s.joints)
+    loose = (
+        (
+            "feedback_mismatch_rad",
+            s.feedback_mismatch_rad > MAX_FEEDBACK_MISMATCH_RAD,
+            f"{s.feedback_mismatch_rad:g} rad is more than {MAX_FEEDBACK_MISMATCH_RAD:g} rad",
+        ),
+        (
+            "feedback_velocity_tolerance_rad_s",
+            s.feedback_velocity_tolerance_rad_s > MAX_VELOCITY_TOLERANCE_RAD_S,
+            f"{s.feedback_velocity_tolerance_rad_s:g} rad/s is more than "
+            f"{MAX_VELOCITY_TOLERANCE_RAD_S:g} rad/s (a slower creep is never seen)",
+        ),
+        (
+            "torque_mismatch_nm",
+            s.torque_mismatch_nm > torque_bound,
+            f"{s.torque_mismatch_nm:g} N·m is more than {torque_bound:g} N·m "
+            f"({MAX_TORQUE_MISMATCH_FRACTION:g} × the smallest torque_max_nm)",
+        ),
+        (
+            "torque_mismatch_s",
+            s.torque_mismatch_s > MAX_OVERRUN_S,
+            f"{s.torque_mismatch_s:g} s is more than {MAX_OVERRUN_S:g} s",
+        ),
+        (
+            "feedback_healthy_s",
+            s.feedback_healthy_s < MIN_FEEDBACK_HEALTHY_S,
+            f"{s.feedback_healthy_s:g} s is less than {MIN_FEEDBACK_HEALTHY_S:g} s",
+        ),
+    )
+    for name, broken, detail in loose:
+        if broken:
+            rules.relax("slow_feedback_checks", f"safety.{name}", detail)
 
 
 def _surface_bound(cfg: ExohilConfig) -> float | None:

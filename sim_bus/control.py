@@ -7,7 +7,8 @@ as a person at the bench names them. Commands:
 ================  ==========================================  ================================
 ``fault``         other keys                                  effect
 ================  ==========================================  ================================
-stuck_encoder     joint, on (default true)                    freeze the reported position
+stuck_encoder     joint, on (default true), velocity_live      freeze the reported position
+                  (default false: the velocity reads 0 too)
 encoder_jump      joint, delta_rad                            encoder jumps by delta_rad
 drive_fault       joint, kind (over_temperature |             the drive faults (``none`` clears)
                   over_current | under_voltage | none)
@@ -112,7 +113,10 @@ def apply_command(emulator: PlantEmulator, cmd: object) -> dict[str, object]:
     if kind == "status":
         return {"ok": True, "status": status(emulator)}
     if kind == "stuck_encoder":
-        emulator.set_stuck_encoder(_joint(cmd, n), _flag(cmd))
+        live = cmd.get("velocity_live", False)
+        if not isinstance(live, bool):
+            raise ControlError(f"velocity_live: must be true or false, got {live!r}")
+        emulator.set_stuck_encoder(_joint(cmd, n), _flag(cmd), live)
     elif kind == "encoder_jump":
         emulator.encoder_jump(_joint(cmd, n), _number(cmd, "delta_rad"))
     elif kind == "drive_fault":

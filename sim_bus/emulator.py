@@ -239,9 +239,12 @@ class PlantEmulator:
         """Replace the link faults (drops, latency, jitter, duplicates)."""
         self.link = link
 
-    def set_stuck_encoder(self, joint: int, stuck: bool = True) -> None:
-        """Freeze (or release) joint ``joint``'s reported position."""
-        self.drives[joint].hw.set_stuck(stuck)
+    def set_stuck_encoder(
+        self, joint: int, stuck: bool = True, velocity_live: bool = False
+    ) -> None:
+        """Freeze (or release) joint ``joint``'s reported position (``velocity_live``: its
+        velocity goes on being reported; else it reads 0 too)."""
+        self.drives[joint].hw.set_stuck(stuck, velocity_live)
 
     def encoder_jump(self, joint: int, delta_rad: float) -> None:
         """Make joint ``joint``'s encoder jump by ``delta_rad``."""

@@ -20,6 +20,9 @@ class DriveHardware:
         actuator: Torque loop.
         fault: Active drive fault.
         stuck_encoder: Reported position frozen.
+        stuck_velocity_live: While stuck, the velocity is still reported (a drive whose
+            velocity comes from another sensor, e.g. the motor-side encoder); otherwise it
+            reads 0 with the position.
         silent: Neither receives nor sends.
         silent_until_s: Also silent until this time (zeroing, booting).
         last_command_s: Time of the last torque command (for the watchdog), or None.
@@ -36,6 +39,7 @@ class DriveHardware:
         self.actuator = TorqueActuator(params)
         self.fault = DriveFault.NONE
         self.stuck_encoder = False
+        self.stuck_velocity_live = False
         self.silent = False
         self.silent_until_s = 0.0
         self.last_command_s: float | None = None
@@ -48,16 +52,20 @@ class DriveHardware:
         """True when the drive neither receives nor sends at ``t_s``."""
         return self.silent or t_s < self.silent_until_s
 
-    def set_stuck(self, stuck: bool) -> None:
-        """Freeze (or release) the reported position."""
+    def set_stuck(self, stuck: bool, velocity_live: bool = False) -> None:
+        """Freeze (or release) the reported position (``velocity_live``: the velocity goes on
+        being reported)."""
         self.stuck_encoder = stuck
+        self.stuck_velocity_live = velocity_live
         self._stuck_position_rad = self.sensor.position_rad
 
     def measured(self) -> tuple[float, float]:
         """Position and velocity as the drive reports them (quantised, noisy, maybe stuck)."""
         p = self.params
         if self.stuck_encoder:
-            return self._stuck_position_rad, 0.0
+            live = self.stuck_velocity_live
+            velocity = noisy(self.sensor.velocity_rad_s, p.velocity_noise_rad_s, self.rng)
+            return self._stuck_position_rad, velocity if live else 0.0
         return (
             noisy(self.sensor.position_rad, p.position_noise_rad, self.rng),
             noisy(self.sensor.velocity_rad_s, p.velocity_noise_rad_s, self.rng),

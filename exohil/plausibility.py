@@ -92,7 +92,9 @@ def _motion(
 ) -> tuple[JointPlausibility, str | None]:
     """Fold one fresh sample into the CUSUM; the evidence if it went above the bound."""
     if s.tick is None or tick - s.tick > lim.max_gap_ticks or tick <= s.tick:
-        return s._replace(tick=tick, position_rad=q, velocity_rad_s=v, up_rad=0.0, down_rad=0.0), None
+        return s._replace(
+            tick=tick, position_rad=q, velocity_rad_s=v, up_rad=0.0, down_rad=0.0
+        ), None
     gap_s = (tick - s.tick) * dt_s
     delta = (q - s.position_rad) - 0.5 * (s.velocity_rad_s + v) * gap_s
     allowance = lim.velocity_tolerance_rad_s * gap_s

@@ -3,8 +3,9 @@
 Requests (JSON objects on the daemon's Unix socket, mode 0600):
 ``{"cmd": "status"}``, ``{"cmd": "arm"}``, ``{"cmd": "stop"}``, ``{"cmd": "estop"}``,
 ``{"cmd": "reset"}`` (``"acknowledge": true`` accepts it although a joint's feedback has not
-been shown healthy after a feedback-class fault: logged at WARNING), and ``{"cmd": "fault", ...}`` which forwards an emulator fault-injection
-command (see ``sim_bus.control``) to the in-process emulator.
+been shown healthy after a feedback-class fault: logged at WARNING), and
+``{"cmd": "fault", ...}`` which forwards an emulator fault-injection command (see
+``sim_bus.control``) to the in-process emulator.
 """
 
 import dataclasses

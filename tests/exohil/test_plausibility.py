@@ -79,7 +79,9 @@ def test_stale_samples_do_not_count_and_a_long_gap_restarts() -> None:
     state = PlausibilityState()
     state, _ = check(LIM, state, 0, DT_S, (True, True), (0.0, 0.0), (0.0, 0.0), (None, None))
     for k in range(1, 7):  # stale: the carried-over sample does not count
-        state, found = check(LIM, state, k, DT_S, (False, True), (1.0, 0.0), (0.0, 0.0), (None, None))
+        state, found = check(
+            LIM, state, k, DT_S, (False, True), (1.0, 0.0), (0.0, 0.0), (None, None)
+        )
         assert found == ()
     state, found = check(LIM, state, 7, DT_S, (True, True), (1.0, 0.0), (0.0, 0.0), (None, None))
     assert found == ()  # 7 ticks since the last fresh sample: restarted
@@ -113,7 +115,12 @@ def test_torque_within_the_band_of_the_last_two_commands_is_applied() -> None:
     state = PlausibilityState()
     state = commanded(commanded(state, (0.0, 0.0), True), (10.0, 0.0), True)
     inside = JointPlausibility(tick=0)
-    for reported, off in ((5.0, False), (12.0, False), (-2.0, False), (math.nextafter(12.0, 13), True)):
+    for reported, off in (
+        (5.0, False),
+        (12.0, False),
+        (-2.0, False),
+        (math.nextafter(12.0, 13), True),
+    ):
         s = state._replace(joints=(inside, inside))
         s, _ = check(LIM, s, 1, DT_S, (True, True), (0.0, 0.0), (0.0, 0.0), (reported, 0.0))
         assert (s.joints[0].torque_off_since_tick is not None) is off, reported
@@ -123,9 +130,7 @@ def test_torque_is_not_checked_unless_both_last_commands_were_torque() -> None:
     """Disabled drives (not commanding) report 0 while the supervisor's torque is anything."""
     state = PlausibilityState()
     for k in range(100):
-        state, found = check(
-            LIM, state, k, DT_S, (True, True), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)
-        )
+        state, found = check(LIM, state, k, DT_S, (True, True), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
         assert found == ()
         state = commanded(state, (10.0, 10.0), k % 2 == 0)
 

@@ -68,7 +68,9 @@ def _assert_inside_hard_limits(rig: Rig) -> None:
 
 def _trials(n: int, seed: int) -> list[tuple[str, int, int]]:
     rng = random.Random(seed)
-    return [(rng.choice(sorted(ARMS)), rng.randrange(2), rng.randrange(300, 3000)) for _ in range(n)]
+    return [
+        (rng.choice(sorted(ARMS)), rng.randrange(2), rng.randrange(300, 3000)) for _ in range(n)
+    ]
 
 
 @pytest.mark.parametrize(("arm", "joint", "start"), _trials(4, 10), ids=str)

@@ -17,7 +17,6 @@ latch its trips), write the frames the mode asks for, record the tick. Every pat
 ends in the session's safe frames, then disable.
 """
 
-import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -43,7 +42,6 @@ from exohil.safety import (
 )
 
 _ZERO2 = (0.0, 0.0)
-_log = logging.getLogger(__name__)
 
 
 class DiscoveryError(ExohilError):
@@ -52,8 +50,9 @@ class DiscoveryError(ExohilError):
 
 @dataclass(frozen=True, slots=True)
 class FaultRecord:
-    """A latched fault: what, which joint (1-based or None), evidence, when, and that
-    joint's reported position then (rad; NaN for a system fault)."""
+    """A latched fault: what, which joint (1-based or None), evidence, when, that joint's
+    reported position then (rad; NaN for a system fault), and whether that joint's sample was
+    the first after stale feedback (the motion of an unheard joint shows as a jump)."""
 
     kind: FaultKind
     joint: int | None
@@ -61,6 +60,7 @@ class FaultRecord:
     t_s: float
     tick: int
     position_rad: float = math.nan
+    after_gap: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -159,6 +159,7 @@ class DaemonCore:
     _start_s: float = 0.0
     _sent_s: float | None = None
     _suspect_s: tuple[float, float] = (0.0, 0.0)
+    _gap_ticks: tuple[int, int] = (0, 0)
     _acknowledge_reset: bool = False
     _dt_s: float = field(init=False, default=0.0)
 
@@ -240,6 +241,7 @@ class DaemonCore:
         fb0, fb1 = self._feedback = feedback.joints
         fresh0, fresh1 = fb0.fresh, fb1.fresh
         age0, age1 = self._age
+        self._gap_ticks = (age0 if fresh0 else 0, age1 if fresh1 else 0)
         self._age = (0 if fresh0 else age0 + 1, 0 if fresh1 else age1 + 1)
         answered0, answered1 = self._answered
         if not (answered0 and answered1):
@@ -442,8 +444,10 @@ class DaemonCore:
         known = {(f.kind, f.joint) for f in self.faults}
         fresh = [tr for tr in trips if (tr.kind, tr.joint) not in known]
         for tr in fresh:
-            q = math.nan if tr.joint is None else self._feedback[tr.joint - 1].position_rad
-            self.faults.append(FaultRecord(tr.kind, tr.joint, tr.detail, t_s, tick, q))
+            j = None if tr.joint is None else tr.joint - 1
+            q = math.nan if j is None else self._feedback[j].position_rad
+            gap = j is not None and self._gap_ticks[j] > self.safety.stale_ticks
+            self.faults.append(FaultRecord(tr.kind, tr.joint, tr.detail, t_s, tick, q, gap))
         if self.mode is not Mode.FAULT:
             self._go(
                 Event.FAULT, tick, t_s, "; ".join(f"{tr.kind.value}: {tr.detail}" for tr in trips)
@@ -480,11 +484,13 @@ class DaemonCore:
     def _feedback_problems(self, t_s: float) -> list[str]:
         """Why a latched feedback-class fault's joint is not yet shown healthy: its feedback
         must have been fresh and passed every feedback check for ``feedback_healthy_s``, and
-        after a stuck encoder its reading must have changed from the value it stuck at."""
+        after a stuck encoder its reading must have changed from the value it stuck at. A fault
+        found on the first sample after stale feedback (the joint moved while unheard) is
+        judged with the stale fault: fresh feedback is enough."""
         problems = []
         need_s = self.safety.feedback_healthy_s
         for fault in self.faults:
-            if fault.kind not in FEEDBACK_FAULTS or fault.joint is None:
+            if fault.kind not in FEEDBACK_FAULTS or fault.joint is None or fault.after_gap:
                 continue
             j = fault.joint - 1
             healthy_s = t_s - self._suspect_s[j]
@@ -505,8 +511,9 @@ class DaemonCore:
 
     def acknowledge_next_reset(self) -> None:
         """The operator's explicit acknowledgement: the next reset is accepted although a
-        feedback-class fault's joint has not been shown healthy (logged at WARNING and in the
-        mode change's reason). Safe from another thread (it only sets a flag)."""
+        feedback-class fault's joint has not been shown healthy (stated in the mode change's
+        reason; ``exohil ctl`` logs it at WARNING). Safe from another thread (it only sets a
+        flag)."""
         self._acknowledge_reset = True
 
     def _arm(self, tick: int, t_s: float, reason: str) -> None:
@@ -577,7 +584,6 @@ class DaemonCore:
             reason = "operator reset"
             if unproven:
                 reason += ", acknowledged with feedback not shown healthy: " + "; ".join(unproven)
-                _log.warning("%s", reason)
             self._go(Event.RESET, tick, t_s, reason)
             self.faults.clear()
             return ("reset (acknowledged): " if unproven else "reset: ") + "ready (disarmed)", False

@@ -9,11 +9,14 @@ been shown healthy after a feedback-class fault: logged at WARNING), and
 """
 
 import dataclasses
+import logging
 from concurrent.futures import TimeoutError as FutureTimeout
 
 from exohil.app import Daemon
 from exohil.errors import ExohilError
 from exohil.modes import Event
+
+log = logging.getLogger(__name__)
 
 _EVENTS = {"arm": Event.ARM, "stop": Event.STOP, "estop": Event.ESTOP, "reset": Event.RESET}
 
@@ -68,11 +71,15 @@ def handle(daemon: Daemon, message: object) -> dict[str, object]:
             daemon.core.acknowledge_next_reset()
         future = daemon.loop.request(_EVENTS[str(cmd)])
         try:
-            return {"ok": True, "result": future.result(timeout=2.0)}
+            result = future.result(timeout=2.0)
         except FutureTimeout:
             return {"ok": False, "error": "the control loop did not answer within 2 s"}
         except ExohilError as exc:
             return {"ok": False, "error": str(exc)}
+        if acknowledge and result.startswith("reset (acknowledged)"):
+            changes = daemon.core.changes
+            log.warning("%s", changes[-1].reason if changes else result)
+        return {"ok": True, "result": result}
     if cmd == "fault":
         runner = daemon.emulator_runner
         if runner is None:

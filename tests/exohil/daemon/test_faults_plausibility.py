@@ -9,6 +9,7 @@ times and joints are drawn from a seeded generator (the failing seed is in the t
 
 import logging
 import random
+from concurrent.futures import ThreadPoolExecutor
 import uuid
 from collections.abc import Callable
 from pathlib import Path
@@ -32,6 +33,7 @@ from daemon_support import (
 from drives.frame import CanFrame
 from drives.mit import MitSpecial, recognise_special
 from exohil.app import build_daemon
+from exohil.daemon import ctl
 from exohil.config import load_config
 from exohil.limits_check import MAX_HIDDEN_MOTION_RAD
 from exohil.modes import Event, Mode
@@ -215,16 +217,19 @@ def test_reset_is_refused_while_stuck_and_accepted_once_healthy(
 def test_an_acknowledged_reset_is_accepted_and_logged(
     rig_factory: Callable[..., Rig], caplog: pytest.LogCaptureFixture
 ) -> None:
-    """While the encoder is still stuck, ``exohil ctl reset --acknowledge`` is accepted: logged
-    at WARNING, and the mode change's reason says what was not shown healthy."""
+    """While the encoder is still stuck, ``{"cmd": "reset", "acknowledge": true}`` (``exohil ctl
+    reset --acknowledge``) is accepted: the mode change's reason says what was not shown
+    healthy, and ctl logs it at WARNING."""
     rig = rig_factory(fast_approach({"daemon": {"approach_s": 1.0}}))
     rig.actions[300] = lambda r: r.emulator.set_stuck_encoder(0)
     rig.run(900)
     assert rig.daemon.core.faults[0].kind is FaultKind.STUCK_ENCODER
-    rig.daemon.core.acknowledge_next_reset()
-    with caplog.at_level(logging.WARNING, logger="exohil.daemon.core"):
-        answer = request(rig, Event.RESET).result(timeout=0)
-    assert answer.startswith("reset (acknowledged)")
+    with ThreadPoolExecutor(1) as pool, caplog.at_level(logging.WARNING, "exohil.daemon.ctl"):
+        reply = pool.submit(ctl.handle, rig.daemon, {"cmd": "reset", "acknowledge": True})
+        while not reply.done():
+            rig.run_more(1)
+    answer = reply.result()
+    assert answer["ok"] is True and str(answer["result"]).startswith("reset (acknowledged)")
     assert rig.daemon.core.mode is Mode.READY
     reason = rig.daemon.core.changes[-1].reason
     assert "acknowledged" in reason and "joint 1: stuck_encoder" in reason

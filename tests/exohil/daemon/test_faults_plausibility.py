@@ -9,9 +9,9 @@ times and joints are drawn from a seeded generator (the failing seed is in the t
 
 import logging
 import random
-from concurrent.futures import ThreadPoolExecutor
 import uuid
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -27,16 +27,15 @@ from daemon_support import (
     detection_target,
     fast_approach,
     last_tick,
-    request,
 )
 
 from drives.frame import CanFrame
 from drives.mit import MitSpecial, recognise_special
 from exohil.app import build_daemon
-from exohil.daemon import ctl
 from exohil.config import load_config
+from exohil.daemon import ctl
 from exohil.limits_check import MAX_HIDDEN_MOTION_RAD
-from exohil.modes import Event, Mode
+from exohil.modes import Mode
 from exohil.safety import FEEDBACK_FAULTS, FaultKind
 
 HUMAN = {"extends": str(CONFIG_DIR / "emulated_human_arm.yaml")}

@@ -486,6 +486,36 @@ RELAXABLE: list[tuple[str, str, str, str]] = [
         "safety.stuck_error_growth_rad",
     ),
     (
+        "slow_feedback_checks",
+        "emulated.yaml",
+        "safety: {feedback_mismatch_rad: 0.0501}",
+        "safety.feedback_mismatch_rad",
+    ),
+    (
+        "slow_feedback_checks",
+        "emulated.yaml",
+        "safety: {feedback_velocity_tolerance_rad_s: 0.0501}",
+        "safety.feedback_velocity_tolerance_rad_s",
+    ),
+    (
+        "slow_feedback_checks",
+        "emulated_human_arm.yaml",
+        "safety: {torque_mismatch_nm: 3.001}",
+        "safety.torque_mismatch_nm",
+    ),
+    (
+        "slow_feedback_checks",
+        "emulated.yaml",
+        "safety: {torque_mismatch_s: 0.101}",
+        "safety.torque_mismatch_s",
+    ),
+    (
+        "slow_feedback_checks",
+        "emulated.yaml",
+        "safety: {feedback_healthy_s: 0.099}",
+        "safety.feedback_healthy_s",
+    ),
+    (
         "long_overrun_streak",
         "emulated.yaml",
         "safety: {overrun_streak: 101}",

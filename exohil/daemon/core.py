@@ -36,6 +36,7 @@ from exohil.modes import ENABLED_MODES, Event, Mode, transition
 from exohil.references import ApproachReference, Reference, RefSample
 from exohil.safe_stop import StopPolicy, hold_pose, hold_scale, hold_torque, stop_policy
 from exohil.safety import (
+    FEEDBACK_FAULTS,
     Decision,
     FaultKind,
     SafetyParams,
@@ -55,13 +56,17 @@ class DiscoveryError(ExohilError):
 
 @dataclass(frozen=True, slots=True)
 class FaultRecord:
-    """A latched fault: what, which joint (1-based or None), evidence, when."""
+    """A latched fault: what, which joint (1-based or None), evidence, when, that joint's
+    reported position then (rad; NaN for a system fault), and whether that joint's sample was
+    the first after stale feedback (the motion of an unheard joint shows as a jump)."""
 
     kind: FaultKind
     joint: int | None
     detail: str
     t_s: float
     tick: int
+    position_rad: float = math.nan
+    after_gap: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -167,6 +172,9 @@ class DaemonCore:
     _t_ref0_s: float = 0.0
     _start_s: float = 0.0
     _sent_s: float | None = None
+    _suspect_s: tuple[float, float] = (0.0, 0.0)
+    _gap_ticks: tuple[int, int] = (0, 0)
+    _acknowledge_reset: bool = False
     _dt_s: float = field(init=False, default=0.0)
 
     @property
@@ -247,6 +255,7 @@ class DaemonCore:
         fb0, fb1 = self._feedback = feedback.joints
         fresh0, fresh1 = fb0.fresh, fb1.fresh
         age0, age1 = self._age
+        self._gap_ticks = (age0 if fresh0 else 0, age1 if fresh1 else 0)
         self._age = (0 if fresh0 else age0 + 1, 0 if fresh1 else age1 + 1)
         answered0, answered1 = self._answered
         if not (answered0 and answered1):
@@ -378,8 +387,10 @@ class DaemonCore:
                 t_s=t_s,
                 tracking=tracks and mode is Mode.ARMED,
                 command_interval_s=None if sent_s is None else t_s + self._dt_s - sent_s,
+                torque_reported_nm=(fb0.torque_nm, fb1.torque_nm),
             ),
         )
+        self._note_suspect(t_s, decision)
         counters = self.counters
         if decision.clamped:
             counters.supervisor_clamps += len(decision.clamped)
@@ -407,18 +418,25 @@ class DaemonCore:
         scale = hold_scale(self.safety.safe_stop, t_s - self._stop_since_s)
         arm = self.arm
         if scale is None or arm is None:
-            return decision._replace(torque_nm=_ZERO2)
+            return self._send_held(decision, _ZERO2)
         w = (fb0.velocity_rad_s, fb1.velocity_rad_s)
         tau = hold_torque(self.safety.safe_stop, gravity_vector(arm, *q), self._hold_rad, q, w)
         if tau is None:
             self._damp_now(t_s, tick, "non-finite feedback")
-            return decision._replace(torque_nm=_ZERO2)
+            return self._send_held(decision, _ZERO2)
         sent_s = self._sent_s
         interval_s = self._dt_s if sent_s is None else max(0.0, t_s + self._dt_s - sent_s)
         request = (tau[0] * scale, tau[1] * scale)
         torque = shape_torque(self.safety, before.last_torque_nm, q, request, interval_s)
-        self._supervisor = self._supervisor._replace(last_torque_nm=torque)
-        return decision._replace(torque_nm=torque)
+        return self._send_held(decision, torque)
+
+    def _send_held(self, decision: Decision, torque_nm: tuple[float, float]) -> Decision:
+        """The hold's torque replaces the supervisor's: the slew limit and the torque-applied
+        check compare the next ticks against what is really sent."""
+        state = self._supervisor
+        commanded = state.plausibility._replace(commanded_nm=torque_nm)
+        self._supervisor = state._replace(last_torque_nm=torque_nm, plausibility=commanded)
+        return decision._replace(torque_nm=torque_nm)
 
     def _begin_stop(self, trips: Sequence[Trip], tick: int, t_s: float) -> str:
         """Entering FAULT: choose the safe stop for ``trips``; return it for the reason."""
@@ -443,6 +461,23 @@ class DaemonCore:
         self.changes.append(
             ModeChange(tick, t_s, self.mode, self.mode, f"safe stop: hold → damp ({why})")
         )
+
+    def _note_suspect(self, t_s: float, decision: Decision) -> None:
+        """Per joint, the last time its feedback was not fresh or failed a feedback check
+        (the reset guard measures ``feedback_healthy_s`` from it)."""
+        suspect0, suspect1 = self._suspect_s
+        age0, age1 = self._age
+        if age0 > self._fresh_ticks:
+            suspect0 = t_s
+        if age1 > self._fresh_ticks:
+            suspect1 = t_s
+        for tr in decision.trips:
+            if tr.kind in FEEDBACK_FAULTS:
+                if tr.joint == 1:
+                    suspect0 = t_s
+                elif tr.joint == 2:
+                    suspect1 = t_s
+        self._suspect_s = (suspect0, suspect1)
 
     def _mode_action(self, tick: int, t_s: float) -> DriveAction:
         """What the mode sends (ending the stop ramp and a timed run on the way)."""
@@ -494,7 +529,10 @@ class DaemonCore:
         known = {(f.kind, f.joint) for f in self.faults}
         fresh = [tr for tr in trips if (tr.kind, tr.joint) not in known]
         for tr in fresh:
-            self.faults.append(FaultRecord(tr.kind, tr.joint, tr.detail, t_s, tick))
+            j = None if tr.joint is None else tr.joint - 1
+            q = math.nan if j is None else self._feedback[j].position_rad
+            gap = j is not None and self._gap_ticks[j] > self.safety.stale_ticks
+            self.faults.append(FaultRecord(tr.kind, tr.joint, tr.detail, t_s, tick, q, gap))
         if self.mode is not Mode.FAULT:
             stop = self._begin_stop(trips, tick, t_s)
             self._go(
@@ -537,6 +575,41 @@ class DaemonCore:
             if not (math.isfinite(fb.position_rad) and lo <= fb.position_rad <= hi):
                 problems.append(f"joint {j + 1}: position outside hard limits")
         return problems
+
+    def _feedback_problems(self, t_s: float) -> list[str]:
+        """Why a latched feedback-class fault's joint is not yet shown healthy: its feedback
+        must have been fresh and passed every feedback check for ``feedback_healthy_s``, and
+        after a stuck encoder its reading must have changed from the value it stuck at. A fault
+        found on the first sample after stale feedback (the joint moved while unheard) is
+        judged with the stale fault: fresh feedback is enough."""
+        problems = []
+        need_s = self.safety.feedback_healthy_s
+        for fault in self.faults:
+            if fault.kind not in FEEDBACK_FAULTS or fault.joint is None or fault.after_gap:
+                continue
+            j = fault.joint - 1
+            healthy_s = t_s - self._suspect_s[j]
+            what = f"joint {fault.joint}: {fault.kind.value}"
+            if fault.kind is FaultKind.STUCK_ENCODER and (
+                self._feedback[j].position_rad == fault.position_rad
+            ):
+                problems.append(
+                    f"{what}: the reading is still {fault.position_rad:.4f} rad, the value it "
+                    "stuck at (it must change, then pass the feedback checks)"
+                )
+            elif healthy_s < need_s:
+                problems.append(
+                    f"{what}: feedback plausible for {max(0.0, healthy_s):.3f} s of the "
+                    f"{need_s} s needed (safety.feedback_healthy_s)"
+                )
+        return problems
+
+    def acknowledge_next_reset(self) -> None:
+        """The operator's explicit acknowledgement: the next reset is accepted although a
+        feedback-class fault's joint has not been shown healthy (stated in the mode change's
+        reason; ``exohil ctl`` logs it at WARNING). Safe from another thread (it only sets a
+        flag)."""
+        self._acknowledge_reset = True
 
     def _arm(self, tick: int, t_s: float, reason: str) -> None:
         """Enter ARMED (the caller writes the ENABLE frames): the reference starts afresh
@@ -593,16 +666,24 @@ class DaemonCore:
                     f"{tr.kind.value}: {tr.detail}" for tr in self.last.decision.trips
                 )
                 problems.append(f"the supervisor still trips ({still})")
-            if problems:
+            acknowledged, self._acknowledge_reset = self._acknowledge_reset, False
+            unproven = self._feedback_problems(t_s)
+            if problems or (unproven and not acknowledged):
                 raise _RefusedError(
                     "still unhealthy (drive fault reset sent where the protocol has one; retry "
-                    "once the drives report healthy): " + "; ".join(problems)
+                    "once the drives report healthy"
+                    + (", or acknowledge: exohil ctl reset --acknowledge" if unproven else "")
+                    + "): "
+                    + "; ".join(problems + unproven)
                 )
             self._release_hold = self._stop == "hold" and not self._fault_disabled
             self._stop = "damp"
-            self._go(Event.RESET, tick, t_s, "operator reset")
+            reason = "operator reset"
+            if unproven:
+                reason += ", acknowledged with feedback not shown healthy: " + "; ".join(unproven)
+            self._go(Event.RESET, tick, t_s, reason)
             self.faults.clear()
-            return "reset: ready (disarmed)", False
+            return ("reset (acknowledged): " if unproven else "reset: ") + "ready (disarmed)", False
         if event is Event.ESTOP:
             self._latch([Trip(FaultKind.OPERATOR_ESTOP, None, "operator estop")], tick, t_s)
             return "estop: safe stop", False

@@ -2,16 +2,21 @@
 
 Requests (JSON objects on the daemon's Unix socket, mode 0600):
 ``{"cmd": "status"}``, ``{"cmd": "arm"}``, ``{"cmd": "stop"}``, ``{"cmd": "estop"}``,
-``{"cmd": "reset"}``, and ``{"cmd": "fault", ...}`` which forwards an emulator fault-injection
-command (see ``sim_bus.control``) to the in-process emulator.
+``{"cmd": "reset"}`` (``"acknowledge": true`` accepts it although a joint's feedback has not
+been shown healthy after a feedback-class fault: logged at WARNING), and
+``{"cmd": "fault", ...}`` which forwards an emulator fault-injection command (see
+``sim_bus.control``) to the in-process emulator.
 """
 
 import dataclasses
+import logging
 from concurrent.futures import TimeoutError as FutureTimeout
 
 from exohil.app import Daemon
 from exohil.errors import ExohilError
 from exohil.modes import Event
+
+log = logging.getLogger(__name__)
 
 _EVENTS = {"arm": Event.ARM, "stop": Event.STOP, "estop": Event.ESTOP, "reset": Event.RESET}
 
@@ -59,13 +64,22 @@ def handle(daemon: Daemon, message: object) -> dict[str, object]:
     if cmd == "status":
         return {"ok": True, "status": status(daemon)}
     if cmd in _EVENTS:
+        acknowledge = message.get("acknowledge", False)
+        if not isinstance(acknowledge, bool) or (acknowledge and cmd != "reset"):
+            return {"ok": False, "error": "acknowledge: true or false, and only with reset"}
+        if acknowledge:
+            daemon.core.acknowledge_next_reset()
         future = daemon.loop.request(_EVENTS[str(cmd)])
         try:
-            return {"ok": True, "result": future.result(timeout=2.0)}
+            result = future.result(timeout=2.0)
         except FutureTimeout:
             return {"ok": False, "error": "the control loop did not answer within 2 s"}
         except ExohilError as exc:
             return {"ok": False, "error": str(exc)}
+        if acknowledge and result.startswith("reset (acknowledged)"):
+            changes = daemon.core.changes
+            log.warning("%s", changes[-1].reason if changes else result)
+        return {"ok": True, "result": result}
     if cmd == "fault":
         runner = daemon.emulator_runner
         if runner is None:

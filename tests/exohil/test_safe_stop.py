@@ -20,6 +20,8 @@ FEEDBACK_KINDS = {
     FaultKind.STALE_FEEDBACK,
     FaultKind.STUCK_ENCODER,
     FaultKind.POSITION_JUMP,
+    FaultKind.FEEDBACK_IMPLAUSIBLE,
+    FaultKind.TORQUE_NOT_APPLIED,
     FaultKind.DRIVE_FAULT,
     FaultKind.DRIVE_STATE,
     FaultKind.BUS_ERROR,

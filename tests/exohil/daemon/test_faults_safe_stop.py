@@ -186,7 +186,8 @@ def test_a_feedback_fault_during_a_hold_switches_to_damp(rig_factory: Callable[.
     assert [f.kind for f in faults[:2]] == [FaultKind.OPERATOR_ESTOP, FaultKind.POSITION_JUMP]
     jump = faults[1]
     reasons = [c.reason for c in rig.daemon.core.changes if c.tick == jump.tick]
-    assert reasons == ["safe stop: hold → damp (position_jump)"], reasons
+    # a 0.3 rad jump is also a position its velocity does not explain: both trip at once
+    assert reasons == ["safe stop: hold → damp (position_jump, feedback_implausible)"], reasons
     records = bus_records(rig)
     cfg = rig.daemon.cfg
     kd = cfg.safety.fault_damping_nm_s_per_rad

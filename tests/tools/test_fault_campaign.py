@@ -25,8 +25,11 @@ FEEDBACK_TARGET_TICKS = TARGETS[FaultKind.STUCK_ENCODER.value][0]
 _XFAIL = {
     "stuck_encoder": "a reading frozen mid-motion is caught only once |e| grows or if the "
     "joint moved fast: 109 ticks in trial 2 (target 60)",
-    "encoder_creep": "steps under the jump threshold build 0.3 rad of offset undetected",
-    "lost_motor_mode": "a lost enter-motor-mode frame goes unnoticed (no motor-mode check)",
+    "encoder_creep": "caught as feedback_implausible with < 0.01 rad hidden, but 26-41 ticks "
+    "after the first step, above the 5-tick target (measured from the first step, not from "
+    "when the hidden motion reaches the bound)",
+    "lost_motor_mode": "caught as torque_not_applied, but 24-29 ticks after the lost frame, "
+    "above the 20-tick target (the check waits for two commanded ticks)",
     "loop_stall": "a stall counts as one late tick: no fault, the drive watchdog drops torque",
 }
 CASES = [

@@ -30,8 +30,10 @@ import yaml
 
 from exohil.app import Daemon, build_daemon
 from exohil.config import load_config
+from exohil.controllers.base import Controller, ControllerState, ControlOutput, Pair
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.session import DriveAction
+from exohil.references import RefSample
 from exohil.safety import JointLimits
 from exohil.transport import from_message
 from sim_bus.emulator import PlantEmulator
@@ -327,3 +329,37 @@ def replace_limits(daemon: Daemon, joint: int, **changes: object) -> tuple[Joint
 def scratch_folder() -> tempfile.TemporaryDirectory[str]:
     """A temporary folder for the trial configs."""
     return tempfile.TemporaryDirectory(prefix="exohil-campaign-")
+
+
+class PoisonedController:
+    """The daemon's controller with its output replaced once ``poison`` is set."""
+
+    def __init__(self, inner: Controller) -> None:
+        self.inner = inner
+        self.poison: Callable[[ControlOutput], ControlOutput] | None = None
+
+    @property
+    def name(self) -> str:
+        """The wrapped controller's name."""
+        return self.inner.name
+
+    @property
+    def adaptive(self) -> bool:
+        """The wrapped controller's adaptivity."""
+        return self.inner.adaptive
+
+    @property
+    def tracks_reference(self) -> bool:
+        """Whether the wrapped controller tracks the reference."""
+        return self.inner.tracks_reference
+
+    def initial_state(self) -> ControllerState:
+        """The wrapped controller's initial state."""
+        return self.inner.initial_state()
+
+    def step(
+        self, t_s: float, dt_s: float, q: Pair, qdot: Pair, ref: RefSample, state: ControllerState
+    ) -> tuple[ControlOutput, ControllerState]:
+        """The wrapped step, poisoned once ``poison`` is set."""
+        out, state = self.inner.step(t_s, dt_s, q, qdot, ref, state)
+        return (out if self.poison is None else self.poison(out)), state

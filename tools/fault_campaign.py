@@ -41,6 +41,7 @@ from pathlib import Path
 from campaign_rig import (
     CONFIG_DIR,
     ClassSummary,
+    PoisonedController,
     Rig,
     TrialResult,
     build_rig,
@@ -52,9 +53,8 @@ from campaign_rig import (
 
 from drives.mit import MitCodec, MitSpecial
 from exohil.config import load_config
-from exohil.controllers.base import Controller, ControllerState, ControlOutput, Pair
+from exohil.controllers.base import ControlOutput
 from exohil.modes import Event, Mode
-from exohil.references import RefSample
 from sim_bus.faults import DriveFault, LinkFaults
 
 CONFIGS = ("emulated.yaml", "emulated_cia402.yaml", "emulated_human_arm.yaml")
@@ -66,40 +66,6 @@ HORIZON_S = 1.5
 SETTLE_S = 0.1
 #: The position and velocity limit classes wait for the joint to move at least this fast.
 MOVING_RAD_S = 0.1
-
-
-class PoisonedController:
-    """The daemon's controller with its output replaced once ``poison`` is set."""
-
-    def __init__(self, inner: Controller) -> None:
-        self.inner = inner
-        self.poison: Callable[[ControlOutput], ControlOutput] | None = None
-
-    @property
-    def name(self) -> str:
-        """The wrapped controller's name."""
-        return self.inner.name
-
-    @property
-    def adaptive(self) -> bool:
-        """The wrapped controller's adaptivity."""
-        return self.inner.adaptive
-
-    @property
-    def tracks_reference(self) -> bool:
-        """Whether the wrapped controller tracks the reference."""
-        return self.inner.tracks_reference
-
-    def initial_state(self) -> ControllerState:
-        """The wrapped controller's initial state."""
-        return self.inner.initial_state()
-
-    def step(
-        self, t_s: float, dt_s: float, q: Pair, qdot: Pair, ref: RefSample, state: ControllerState
-    ) -> tuple[ControlOutput, ControllerState]:
-        """The wrapped step, poisoned once ``poison`` is set."""
-        out, state = self.inner.step(t_s, dt_s, q, qdot, ref, state)
-        return (out if self.poison is None else self.poison(out)), state
 
 
 @dataclass

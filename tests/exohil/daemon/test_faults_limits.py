@@ -10,6 +10,7 @@ import math
 from collections.abc import Callable
 
 import pytest
+from campaign_rig import PoisonedController
 from daemon_support import (
     CONFIG_DIR,
     LOOSE_TRACKING,
@@ -34,10 +35,9 @@ from drives.codec import JointFeedback, collect_feedback
 from drives.frame import CanFrame
 from drives.mit import MitCodec
 from exohil.config import load_config
-from exohil.controllers.base import Controller, ControllerState, ControlOutput, Pair
+from exohil.controllers.base import ControlOutput
 from exohil.modes import Mode
 from exohil.protocols import build_codec
-from exohil.references import RefSample
 from exohil.safety import FaultKind
 
 _BASE = load_config(CONFIG_DIR / "emulated.yaml")
@@ -196,49 +196,6 @@ def test_torque_is_clamped_per_joint_and_slew_limited_on_the_bus(
     assert_slew_limited(rig, rig.ticks)
 
 
-class PoisonedController:
-    """Wraps the daemon's controller; once ``poisoned``, joint 1's torque is ``value``."""
-
-    def __init__(self, inner: Controller, value: float) -> None:
-        self.inner = inner
-        self.value = value
-        self.poisoned = False
-
-    @property
-    def name(self) -> str:
-        """The wrapped controller's name."""
-        return self.inner.name
-
-    @property
-    def adaptive(self) -> bool:
-        """The wrapped controller's adaptivity (the core passes d̂ to the supervisor if so)."""
-        return self.inner.adaptive
-
-    @property
-    def tracks_reference(self) -> bool:
-        """Whether the wrapped controller tracks the reference (the tracking-lost check)."""
-        return self.inner.tracks_reference
-
-    def initial_state(self) -> ControllerState:
-        """The wrapped controller's initial state."""
-        return self.inner.initial_state()
-
-    def step(
-        self,
-        t_s: float,
-        dt_s: float,
-        q: Pair,
-        qdot: Pair,
-        ref: RefSample,
-        state: ControllerState,
-    ) -> tuple[ControlOutput, ControllerState]:
-        """The wrapped step, with joint 1's torque replaced while poisoned."""
-        out, state = self.inner.step(t_s, dt_s, q, qdot, ref, state)
-        if self.poisoned:
-            out = out._replace(torque_nm=(self.value, out.torque_nm[1]))
-        return out, state
-
-
 @pytest.mark.parametrize("value", [math.nan, math.inf], ids=["nan", "inf"])
 def test_non_finite_controller_output_trips(rig_factory: Callable[..., Rig], value: float) -> None:
     """Fault: the controller returns NaN / +Inf torque for joint 1 from tick 301 on.
@@ -249,9 +206,13 @@ def test_non_finite_controller_output_trips(rig_factory: Callable[..., Rig], val
     again reset is accepted and re-arming starts from zero torque.
     """
     rig = rig_factory()
-    controller = PoisonedController(rig.daemon.core.controller, value)
+    controller = PoisonedController(rig.daemon.core.controller)
     rig.daemon.core.controller = controller
-    rig.actions[300] = lambda r: setattr(controller, "poisoned", True)
+
+    def poison(out: ControlOutput) -> ControlOutput:
+        return out._replace(torque_nm=(value, out.torque_nm[1]))
+
+    rig.actions[300] = lambda r: setattr(controller, "poison", poison)
     rig.run(900)
     visible = min(
         tick
@@ -262,7 +223,7 @@ def test_non_finite_controller_output_trips(rig_factory: Callable[..., Rig], val
     assert "controller output" in fault.detail
     assert all(math.isfinite(t) for rec in rig.ticks for t, _ in rec.commands.values())
     faulted_until = last_tick(rig)
-    controller.poisoned = False
+    controller.poison = None
     assert_reset_and_rearm_from_zero(rig)
     assert_torque_within_limits(rig)
     assert_safe_stop(rig, fault, until=faulted_until)

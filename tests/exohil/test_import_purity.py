@@ -37,7 +37,14 @@ STRICTLY_PURE = [
 SIM_AND_ANALYSIS = ["exohil.sim", "exohil.metrics", "exohil.paper"]
 #: The daemon's deterministic core (frames, time and operator requests in; frames out) and the
 #: supervisor, mode table and sessions it stands on.
-DAEMON_CORE = ["exohil.safety", "exohil.modes", "exohil.daemon.core", "exohil.daemon.session"]
+DAEMON_CORE = [
+    "exohil.safety",
+    "exohil.plausibility",
+    "exohil.safe_stop",
+    "exohil.modes",
+    "exohil.daemon.core",
+    "exohil.daemon.session",
+]
 #: What the daemon core may not load either: threads, futures, logging, the SDO client.
 CORE_FORBIDDEN = (*IO_LIBRARIES, "threading", "concurrent", "logging", "canopen", "socket")
 #: What the daemon core's own source may not import (the clock included).

@@ -194,6 +194,11 @@ def test_exohil_run_against_exohil_emulate(
                     "overrun_streak": 1000,
                     "stale_ticks": 50,
                     "stuck_encoder_ticks": 1000,
+                    # the guest's emulator process falls behind the wall clock (TCG): a new
+                    # torque shows in its replies some ticks late, and its positions advance
+                    # less than the ticks' time (both under slow_feedback_checks)
+                    "torque_mismatch_s": 0.5,
+                    "feedback_mismatch_rad": 0.5,
                     # 100 Hz: the shipped slew (20 N·m per ms) is more than full torque per tick
                     "overrides": [
                         "slow_feedback_checks",

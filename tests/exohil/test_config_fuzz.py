@@ -30,6 +30,8 @@ SHIPPED = sorted((REPO_ROOT / "config").glob("*.yaml")) + sorted(
     (REPO_ROOT / "config" / "templates").glob("*.yaml")
 )
 
+pytestmark = pytest.mark.slow  # fuzzing, each over a second
+
 _QUOTED = "|".join((r"'(?:[^'\\\n]|\\.)*'", r'"(?:[^"\\\n]|\\.)*"'))
 """A Python string literal as ``repr`` writes it (a key that is no identifier)."""
 _SEGMENT = rf"\[(?:{_QUOTED}|[^\]'\"\n]*)\]"

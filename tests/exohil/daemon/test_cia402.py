@@ -99,6 +99,7 @@ def _started_rig(tmp_path: Path, safety: dict[str, object]) -> Iterator[Cia402Ri
         tap.shutdown()
 
 
+@pytest.mark.slow
 def test_start_up_arms_through_the_state_machine_and_tracks(cia_rig: Cia402Rig) -> None:
     """After SDO start-up the controlwords walk 0x00 (disabled) → 0x06 → 0x07 → 0x0F; torque
     then flows. (Frames chosen in a tick go out at the start of the next, so the first tick
@@ -183,6 +184,7 @@ def test_a_silent_daemon_trips_the_drives_rpdo_watchdog(cia_rig: Cia402Rig) -> N
     assert all(not d.state.applies_torque for d in emulator.drives)
 
 
+@pytest.mark.slow
 def test_a_hold_keeps_the_state_machine_enabled(tmp_path: Path) -> None:
     """With ``safety.safe_stop.trusted: hold`` an estop keeps ENABLE OPERATION and torque
     flowing (no quick stop, no drive-state trip) for the hold, then ramps down and disables."""

@@ -36,6 +36,7 @@ def _stale_latency(rig: Rig, joint: int) -> tuple[int, int]:
     return last, fault_tick - last
 
 
+@pytest.mark.slow
 def test_silent_drive_is_stale_feedback(rig_factory: Callable[..., Rig]) -> None:
     """Fault: joint 1's drive goes silent (neither receives nor sends) after tick 300.
 
@@ -60,6 +61,7 @@ def test_silent_drive_is_stale_feedback(rig_factory: Callable[..., Rig]) -> None
     assert_safe_stop(rig, fault, until=faulted_until)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "link",
     [LinkFaults(drop_rate_to_daemon=0.95), LinkFaults(drop_rate_to_drive=0.95)],

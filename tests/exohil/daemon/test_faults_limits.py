@@ -43,6 +43,7 @@ from exohil.safety import FaultKind
 _BASE = load_config(CONFIG_DIR / "emulated.yaml")
 
 
+@pytest.mark.slow
 def test_position_hard_limit_trips_and_the_soft_limit_pushes_back(
     rig_factory: Callable[..., Rig],
 ) -> None:
@@ -95,6 +96,7 @@ def test_position_hard_limit_trips_and_the_soft_limit_pushes_back(
     assert_safe_stop(rig, fault)
 
 
+@pytest.mark.slow
 def test_soft_limit_wall_holds_the_arm_without_tripping(rig_factory: Callable[..., Rig]) -> None:
     """Fault: the reference asks joint 1 to go to 1.25 rad, beyond a soft max of 1.0 rad (hard
     limit left far away).
@@ -163,6 +165,7 @@ def test_velocity_limit_trips_on_the_initial_transient(rig_factory: Callable[...
     assert_safe_stop(rig, fault)
 
 
+@pytest.mark.slow
 def test_torque_is_clamped_per_joint_and_slew_limited_on_the_bus(
     rig_factory: Callable[..., Rig],
 ) -> None:

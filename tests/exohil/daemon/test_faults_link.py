@@ -9,6 +9,7 @@ the bus every tick. Faults that must trip are checked against docs/safety.md (``
 
 from collections.abc import Callable
 
+import pytest
 from daemon_support import (
     UNDISTURBED_TICKS,
     Rig,
@@ -51,6 +52,7 @@ def _ride_through(rig: Rig, undisturbed: Rig) -> None:
     assert_torque_within_limits(rig)
 
 
+@pytest.mark.slow
 def test_moderate_reply_loss_does_not_trip(
     rig_factory: Callable[..., Rig], undisturbed: Rig
 ) -> None:
@@ -67,6 +69,7 @@ def test_moderate_reply_loss_does_not_trip(
     _ride_through(rig, undisturbed)
 
 
+@pytest.mark.slow
 def test_link_latency_delays_feedback_without_tripping(
     rig_factory: Callable[..., Rig], undisturbed: Rig
 ) -> None:
@@ -90,6 +93,7 @@ def test_link_latency_delays_feedback_without_tripping(
     _ride_through(rig, undisturbed)
 
 
+@pytest.mark.slow
 def test_reordered_replies_do_not_trip(rig_factory: Callable[..., Rig], undisturbed: Rig) -> None:
     """Fault: up to 2 ms random extra delay per frame from tick 100 on (frames reorder and
     bunch up).
@@ -164,6 +168,7 @@ def test_reset_is_refused_while_garbage_continues(rig_factory: Callable[..., Rig
     assert_torque_within_limits(rig)
 
 
+@pytest.mark.slow
 def test_low_garbage_rate_does_not_trip(rig_factory: Callable[..., Rig], undisturbed: Rig) -> None:
     """Fault: garbage frames on the reply id from tick 100 on at a tenth of the rate
     ``safety.malformed_per_window`` allows.

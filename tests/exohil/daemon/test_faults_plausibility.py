@@ -38,6 +38,8 @@ from exohil.limits_check import MAX_HIDDEN_MOTION_RAD
 from exohil.modes import Mode
 from exohil.safety import FEEDBACK_FAULTS, FaultKind
 
+pytestmark = pytest.mark.slow  # closed-loop lockstep runs, each over a second
+
 HUMAN = {"extends": str(CONFIG_DIR / "emulated_human_arm.yaml")}
 ARMS = {"paper": None, "human": HUMAN}
 

@@ -35,6 +35,8 @@ from exohil.modes import Event
 from exohil.references import RefSample
 from exohil.safety import FaultKind
 
+pytestmark = pytest.mark.slow  # closed-loop lockstep runs, each over a second
+
 HUMAN = str(CONFIG_DIR / "emulated_human_arm.yaml")
 SEED = 20261216
 #: Ticks the arm tracks before a fault can be injected (the 1 s approach, then motion).

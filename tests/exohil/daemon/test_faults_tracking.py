@@ -30,6 +30,8 @@ from exohil.config import load_config
 from exohil.modes import Event, Mode
 from exohil.safety import FaultKind
 
+pytestmark = pytest.mark.slow  # closed-loop lockstep runs, each over a second
+
 _PAPER = load_config(CONFIG_DIR / "paper.yaml").controllers.antsmc
 #: The ANTSMC gains as printed (config/paper.yaml) instead of the calibrated ones.
 PRINTED_GAINS = {

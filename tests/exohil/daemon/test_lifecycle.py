@@ -11,6 +11,7 @@ from exohil.safety import FaultKind
 from sim_bus.faults import DriveFault
 
 
+@pytest.mark.slow
 def test_a_timed_run_discovers_arms_tracks_and_stops(rig_factory: Callable[..., Rig]) -> None:
     """Enter motor mode once, approach the paper trajectory's start (2.25 s), track it, ramp
     down, exit motor mode."""

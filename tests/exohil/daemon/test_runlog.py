@@ -51,6 +51,7 @@ def _foreign_frame_every_tick(
     return rig, run_log
 
 
+@pytest.mark.slow
 def test_bus_events_are_rate_limited_per_kind(
     rig_factory: Callable[..., Rig], caplog: pytest.LogCaptureFixture
 ) -> None:

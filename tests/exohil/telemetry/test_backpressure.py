@@ -4,6 +4,7 @@ import statistics
 import threading
 from collections.abc import Callable
 
+import pytest
 from telemetry_support import Run
 
 from exohil.telemetry.columns import DROPPED, EVENTS, Batch
@@ -58,6 +59,7 @@ def _run_with(run_factory: Callable[..., Run], sink: RecordingSink) -> tuple[Run
     return run, telemetry
 
 
+@pytest.mark.slow
 def test_a_stalled_sink_costs_the_loop_nothing_and_its_drops_are_counted(
     run_factory: Callable[..., Run],
 ) -> None:
@@ -98,6 +100,7 @@ def test_a_stalled_sink_costs_the_loop_nothing_and_its_drops_are_counted(
     assert notes and f"{dropped} in total" in notes[-1]
 
 
+@pytest.mark.slow
 def test_closing_while_the_sink_is_still_stuck_reports_a_stall(
     run_factory: Callable[..., Run],
 ) -> None:

@@ -18,6 +18,7 @@ def _frames(messages: list[can.Message]) -> list[tuple[int, bytes, bool]]:
     return [(m.arbitration_id, bytes(m.data), m.is_error_frame) for m in messages]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suffix", CAN_LOG_FORMATS)
 def test_the_log_holds_every_frame_and_replays_to_the_same_metrics(
     run_factory: Callable[..., Run], tmp_path: Path, suffix: str
@@ -56,6 +57,7 @@ def test_the_log_holds_every_frame_and_replays_to_the_same_metrics(
     assert [c.new for c in result.core.changes] == [c.new for c in run.daemon.core.changes]
 
 
+@pytest.mark.slow
 def test_without_its_tick_index_a_log_replays_from_its_timestamps(
     run_factory: Callable[..., Run],
 ) -> None:
@@ -74,6 +76,7 @@ def test_without_its_tick_index_a_log_replays_from_its_timestamps(
     assert_same_metrics(compute_metrics(trace, run.daemon.cfg.metrics), run_metrics(run))
 
 
+@pytest.mark.slow
 def test_replay_reports_where_it_diverges(run_factory: Callable[..., Run]) -> None:
     """An operator stop is not in a CAN log: the replay reproduces the run up to it, then
     says where the logged commands and the replayed ones part."""

@@ -43,6 +43,7 @@ def test_sim_records_every_tick_of_the_run(
     assert rrd.entities[D_HAT].rows == trace.d_hat.tolist()
 
 
+@pytest.mark.slow
 def test_paper_records_both_sets_and_all_three_controllers(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -182,14 +182,9 @@ def test_invalid_drive_physics_names_the_key(kwargs: dict[str, float], key: str)
 # -- drive-side watchdog ------------------------------------------------------------------
 
 
-def _instant_torque_emulator(
-    tmp_path: Path, timeout_s: float | None
-) -> tuple[PlantEmulator, MitCodec]:
-    """An emulator whose torque loop has no lag, so applied torque is the drive's demand."""
-    cfg, codec = load_rig_config(
-        tmp_path,
-        {"drive": {"current_loop_time_constant_s": 0.0, "command_timeout_s": timeout_s}},
-    )
+def _emulator_with(tmp_path: Path, drive: dict[str, object]) -> tuple[PlantEmulator, MitCodec]:
+    """The rig's emulator at rest with ``emulator.drive`` settings overridden."""
+    cfg, codec = load_rig_config(tmp_path, {"drive": drive})
     sc = cfg.scenario
     emulator = build_emulator(
         codec,
@@ -201,6 +196,15 @@ def _instant_torque_emulator(
         (0.0, 0.0),
     )
     return emulator, codec
+
+
+def _instant_torque_emulator(
+    tmp_path: Path, timeout_s: float | None
+) -> tuple[PlantEmulator, MitCodec]:
+    """An emulator whose torque loop has no lag, so applied torque is the drive's demand."""
+    return _emulator_with(
+        tmp_path, {"current_loop_time_constant_s": 0.0, "command_timeout_s": timeout_s}
+    )
 
 
 def _command(emulator: PlantEmulator, codec: MitCodec, torque_nm: float) -> float:
@@ -280,18 +284,7 @@ def test_watchdog_disabled_holds_the_last_command(tmp_path: Path) -> None:
 
 
 def _braked_emulator(tmp_path: Path, brake: bool) -> tuple[PlantEmulator, MitCodec]:
-    cfg, codec = load_rig_config(tmp_path, {"drive": {"holding_brake": brake}})
-    sc = cfg.scenario
-    emulator = build_emulator(
-        codec,
-        MitEmulatedDrive.from_params,
-        parse_emulator(cfg.emulator),
-        cfg.arm,
-        cfg.plant,
-        sc.initial_position_rad,
-        (0.0, 0.0),
-    )
-    return emulator, codec
+    return _emulator_with(tmp_path, {"holding_brake": brake})
 
 
 def test_without_a_brake_an_undriven_arm_falls_under_gravity(tmp_path: Path) -> None:

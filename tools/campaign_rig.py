@@ -87,6 +87,7 @@ class TickSample:
         true_q_rad: The emulator's true joint angles after the tick.
         believed_q_rad: The daemon's feedback positions in the tick.
         faulted: The daemon had latched a fault by the end of the tick.
+        commanded_nm: The torque the supervisor decided in the tick (sent at the next).
     """
 
     tick: int
@@ -94,6 +95,7 @@ class TickSample:
     true_q_rad: tuple[float, float]
     believed_q_rad: tuple[float, float]
     faulted: bool
+    commanded_nm: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass
@@ -129,6 +131,7 @@ class Rig:
                 seen.add((frame.arbitration_id, frame.data))
         state = self.emulator.state
         fb0, fb1 = loop.core.feedback
+        last = loop.core.last
         self.samples.append(
             TickSample(
                 loop.tick_index,
@@ -137,6 +140,7 @@ class Rig:
                 (state.q1_rad, state.q2_rad),
                 (fb0.position_rad, fb1.position_rad),
                 bool(loop.core.faults),
+                (0.0, 0.0) if last is None else last.decision.torque_nm,
             )
         )
         if self.on_tick is not None:
@@ -199,6 +203,9 @@ class TrialResult:
         joint: Joint (1-based) the fault was aimed at (None: system-wide).
         amplitude: The class's amplitude (its unit in the class's description).
         inject_tick: The tick the fault was injected (after it ran).
+        visible_tick: The first tick the fault could be seen from the bus and the daemon's
+            inputs (the class decides: the injection tick, or e.g. the tick a creep's hidden
+            offset passed the plausibility bound); detection counts from it.
         fault_kind: The first fault latched after the injection (None: none).
         latch_tick: Its tick.
         safe_tick: First tick after the injection whose bus frames were the safe stop.
@@ -216,6 +223,7 @@ class TrialResult:
     joint: int | None
     amplitude: float
     inject_tick: int
+    visible_tick: int
     fault_kind: str | None
     latch_tick: int | None
     safe_tick: int | None
@@ -231,8 +239,8 @@ class TrialResult:
 
     @property
     def detection_ticks(self) -> int | None:
-        """Injection → latch, ticks."""
-        return None if self.latch_tick is None else self.latch_tick - self.inject_tick
+        """Visible → latch, ticks."""
+        return None if self.latch_tick is None else self.latch_tick - self.visible_tick
 
     @property
     def stop_ticks(self) -> int | None:

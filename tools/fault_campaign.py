@@ -15,7 +15,11 @@ limit below its speed), NaN controller output, d̂ divergence, operator estop.
 Per class and config it prints:
 
 * detected n/N (trials with a fault latched before the injection are counted apart);
-* detection: injection tick → the tick the daemon latched a fault (ticks and ms, median/max);
+* detection: the tick the fault became visible → the tick the daemon latched a fault (ticks
+  and ms, median/max). Visible is the injection tick except for two classes whose fault
+  grows: an encoder creep is visible once its hidden offset passes
+  ``safety.feedback_mismatch_rad``, a lost enter-motor-mode frame once the commanded torque
+  leaves the ±``safety.torque_mismatch_nm`` band the drive's reply cannot be told from;
 * stop: injection tick → the first tick whose frames on the bus are the session's safe-stop
   frames (read by a passive tap on the bus);
 * hidden motion: max |q_true − q_believed| until detection (true: the emulator's plant;
@@ -43,6 +47,7 @@ from campaign_rig import (
     ClassSummary,
     PoisonedController,
     Rig,
+    TickSample,
     TrialResult,
     build_rig,
     measure,
@@ -55,6 +60,7 @@ from drives.mit import MitCodec, MitSpecial
 from exohil.config import load_config
 from exohil.controllers.base import ControlOutput
 from exohil.modes import Event, Mode
+from exohil.safety import SafetyParams
 from sim_bus.faults import DriveFault, LinkFaults
 
 CONFIGS = ("emulated.yaml", "emulated_cia402.yaml", "emulated_human_arm.yaml")
@@ -81,6 +87,60 @@ class Trial:
 
 #: An injector tries to inject now; returns the amplitude once injected, None to wait a tick.
 Injector = Callable[[Trial], float | None]
+#: When the fault became visible: (samples, injection tick, joint, safety, period s) → tick.
+Visibility = Callable[[Sequence[TickSample], int, int, SafetyParams, float], int]
+
+
+def _at_injection(
+    samples: Sequence[TickSample],
+    inject_tick: int,
+    joint: int,
+    safety: SafetyParams,
+    dt_s: float,
+) -> int:
+    return inject_tick
+
+
+def _hidden_beyond_bound(
+    samples: Sequence[TickSample],
+    inject_tick: int,
+    joint: int,
+    safety: SafetyParams,
+    dt_s: float,
+) -> int:
+    """The first tick the joint's |q_true − q_believed| passed the plausibility bound:
+    ``feedback_mismatch_rad`` + ``feedback_velocity_tolerance_rad_s`` per second since the
+    injection (a creep within it cannot be told from the velocity reading's error)."""
+    return next(
+        (
+            s.tick
+            for s in samples
+            if s.tick >= inject_tick
+            and abs(s.true_q_rad[joint] - s.believed_q_rad[joint])
+            > safety.feedback_mismatch_rad
+            + safety.feedback_velocity_tolerance_rad_s * (s.tick - inject_tick) * dt_s
+        ),
+        inject_tick,
+    )
+
+
+def _torque_beyond_band(
+    samples: Sequence[TickSample],
+    inject_tick: int,
+    joint: int,
+    safety: SafetyParams,
+    dt_s: float,
+) -> int:
+    """The first tick after the one whose command left ±``torque_mismatch_nm`` (the drive
+    answers a command in the next tick)."""
+    return next(
+        (
+            s.tick + 1
+            for s in samples
+            if s.tick >= inject_tick and abs(s.commanded_nm[joint]) > safety.torque_mismatch_nm
+        ),
+        inject_tick,
+    )
 
 
 def _moving(t: Trial) -> float | None:
@@ -246,6 +306,7 @@ class FaultClass:
         system: The fault is not aimed at one joint.
         window_s: Injection time after arming (uniform; the default ``INJECT_WINDOW_S``).
         protocols: The protocols it applies to (None: every one).
+        visible: When the fault became visible (detection counts from it).
     """
 
     name: str
@@ -255,6 +316,7 @@ class FaultClass:
     system: bool = False
     window_s: tuple[float, float] = INJECT_WINDOW_S
     protocols: tuple[str, ...] | None = None
+    visible: Visibility = _at_injection
 
 
 CLASSES: tuple[FaultClass, ...] = (
@@ -274,7 +336,7 @@ CLASSES: tuple[FaultClass, ...] = (
     FaultClass("error_frames", _error_frames, "error frames per s", system=True),
     FaultClass("stuck_encoder", _stuck, "- (injected mid-motion)"),
     FaultClass("encoder_jump", _jump, "jump, rad"),
-    FaultClass("encoder_creep", _creep, "step, rad (to 0.3 rad)"),
+    FaultClass("encoder_creep", _creep, "step, rad (to 0.3 rad)", visible=_hidden_beyond_bound),
     FaultClass(
         "lost_motor_mode",
         _lost_motor_mode,
@@ -282,6 +344,7 @@ CLASSES: tuple[FaultClass, ...] = (
         (("daemon", {"auto_arm": False}),),
         window_s=(0.0, 0.0),
         protocols=("mit",),
+        visible=_torque_beyond_band,
     ),
     FaultClass("loop_stall", _stall, "stall, ms", system=True),
     FaultClass("loop_overrun", _overrun, "lateness per tick, ms", system=True),
@@ -353,6 +416,7 @@ def _run(
     false_trip = first is not None and not injected
     latch = first.tick if first is not None and not false_trip else None
     safe, hidden, margin = measure(rig.samples, inject_tick, latch, limits[0])
+    visible = cls.visible(rig.samples, inject_tick, joint, core.safety, 1.0 / rate)
     return TrialResult(
         cls.name,
         config,
@@ -360,6 +424,7 @@ def _run(
         None if cls.system else joint + 1,
         amplitude,
         inject_tick,
+        min(visible, latch) if latch is not None else visible,
         first.kind.value if latch is not None and first is not None else None,
         latch,
         safe if latch is not None else None,

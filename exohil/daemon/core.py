@@ -738,6 +738,11 @@ class DaemonCore:
         return self._feedback
 
     @property
+    def supervisor_state(self) -> SupervisorState:
+        """What the safety supervisor remembers after the last tick (read-only view)."""
+        return self._supervisor
+
+    @property
     def feedback_age_ticks(self) -> tuple[int, int]:
         """Ticks since each drive's last fresh feedback."""
         return self._age

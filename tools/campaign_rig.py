@@ -206,7 +206,8 @@ class TrialResult:
         visible_tick: The first tick the fault could be seen from the bus and the daemon's
             inputs (the class decides: the injection tick, or e.g. the tick a creep's hidden
             offset passed the plausibility bound); detection counts from it.
-        fault_kind: The first fault latched after the injection (None: none).
+        fault_kind: The first fault latched (None: none); after the injection unless
+            ``false_trip``.
         latch_tick: Its tick.
         safe_tick: First tick after the injection whose bus frames were the safe stop.
         hidden_rad: max |q_true − q_believed| over the joints, from the injection tick to the
@@ -235,7 +236,7 @@ class TrialResult:
     @property
     def detected(self) -> bool:
         """A fault latched after the injection."""
-        return self.fault_kind is not None
+        return self.fault_kind is not None and not self.false_trip
 
     @property
     def detection_ticks(self) -> int | None:
@@ -282,6 +283,7 @@ class ClassSummary:
     detected: int
     false_trips: int
     kinds: tuple[str, ...]
+    false_trip_kinds: tuple[str, ...]
     detection_median_ticks: float | None
     detection_max_ticks: int | None
     stop_median_ticks: float | None
@@ -303,6 +305,9 @@ def summarise(results: Sequence[TrialResult]) -> list[ClassSummary]:
         det = [d for r in valid if (d := r.detection_ticks) is not None]
         stop = [d for r in valid if (d := r.stop_ticks) is not None]
         kinds = sorted({r.fault_kind for r in valid if r.fault_kind is not None})
+        false_kinds = sorted(
+            {r.fault_kind for r in trials if r.false_trip and r.fault_kind is not None}
+        )
         hidden = [r.hidden_rad for r in valid] or [0.0]
         rows.append(
             ClassSummary(
@@ -312,6 +317,7 @@ def summarise(results: Sequence[TrialResult]) -> list[ClassSummary]:
                 sum(r.detected for r in valid),
                 len(trials) - len(valid),
                 tuple(kinds),
+                tuple(false_kinds),
                 statistics.median(det) if det else None,
                 max(det) if det else None,
                 statistics.median(stop) if stop else None,

@@ -63,7 +63,12 @@ from exohil.modes import Event, Mode
 from exohil.safety import SafetyParams
 from sim_bus.faults import DriveFault, LinkFaults
 
-CONFIGS = ("emulated.yaml", "emulated_cia402.yaml", "emulated_human_arm.yaml")
+CONFIGS = (
+    "emulated.yaml",
+    "emulated_cia402.yaml",
+    "emulated_human_arm.yaml",
+    "emulated_human_arm_cia402.yaml",
+)
 #: Injection time after the first armed tick, s (uniform).
 INJECT_WINDOW_S = (0.1, 1.2)
 #: An undetected fault is watched this long after the injection, s.
@@ -425,7 +430,7 @@ def _run(
         amplitude,
         inject_tick,
         min(visible, latch) if latch is not None else visible,
-        first.kind.value if latch is not None and first is not None else None,
+        None if first is None else first.kind.value,
         latch,
         safe if latch is not None else None,
         hidden,
@@ -467,7 +472,7 @@ def _ticks_ms(median: float | None, top: int | None, rate_hz: float) -> str:
 def format_table(rows: Sequence[ClassSummary]) -> str:
     """The campaign table, one line per (class, config)."""
     head = (
-        f"{'class':22} {'config':24} {'detected':>9} {'caught as':30} "
+        f"{'class':22} {'config':30} {'detected':>9} {'caught as':30} "
         f"{'detection med/max ticks':>26} {'stop (bus) med/max ticks':>26} "
         f"{'hidden med/max rad':>19} {'margin rad':>10}"
     )
@@ -476,11 +481,15 @@ def format_table(rows: Sequence[ClassSummary]) -> str:
         detected = f"{r.detected}/{r.trials}" + (f" +{r.false_trips}ft" if r.false_trips else "")
         kinds = ",".join(r.kinds) or "—"
         lines.append(
-            f"{r.fault_class:22} {r.config:24} {detected:>9} {kinds[:30]:30} "
+            f"{r.fault_class:22} {r.config:30} {detected:>9} {kinds[:30]:30} "
             f"{_ticks_ms(r.detection_median_ticks, r.detection_max_ticks, r.rate_hz):>26} "
             f"{_ticks_ms(r.stop_median_ticks, r.stop_max_ticks, r.rate_hz):>26} "
             f"{r.hidden_median_rad:8.3f}/{r.hidden_max_rad:<8.3f}  {r.margin_min_rad:+10.3f}"
         )
+        if r.false_trip_kinds:
+            lines.append(
+                f"{'':22} false trips (before the injection): {', '.join(r.false_trip_kinds)}"
+            )
     return "\n".join(lines) + "\n"
 
 

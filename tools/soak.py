@@ -38,7 +38,12 @@ from exohil.daemon.loop import ControlLoop
 from exohil.modes import Mode
 from exohil.safety import FaultKind
 
-CONFIGS = ("emulated.yaml", "emulated_cia402.yaml", "emulated_human_arm.yaml")
+CONFIGS = (
+    "emulated.yaml",
+    "emulated_cia402.yaml",
+    "emulated_human_arm.yaml",
+    "emulated_human_arm_cia402.yaml",
+)
 CONTROLLERS = ("antsmc", "gravity")
 
 

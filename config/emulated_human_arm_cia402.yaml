@@ -1,0 +1,17 @@
+# The human-arm parameter set (config/human_arm.yaml) on the built-in emulator with CiA 402
+# drives in cyclic synchronous torque (mode 10), as in config/templates/cia402_can0.yaml: what
+# that hardware template will do, rehearsed with both arms on both protocols.
+extends: emulated_human_arm.yaml
+description: >-
+  Daemon + in-process emulator: adult upper limb + exoskeleton, two emulated CiA 402 CST
+  drives, periodic flexion/extension, approach from the measured pose.
+bus:
+  channel: exohil-emulated-human-cia402
+drives:
+  protocol: cia402
+  cia402:
+    joints:
+      - {node_id: 1, preset: emulated-cst-65nm}
+      - {node_id: 2, preset: emulated-cst}
+    heartbeat_producer_ms: 100
+    rpdo_timeout_ms: 20          # drive-side watchdog: no RPDO for 20 ms -> fault, torque off

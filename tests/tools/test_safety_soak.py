@@ -1,7 +1,7 @@
-"""The soak tool (tools/soak.py) on a short run: it measures, and normal running trips nothing."""
+"""The soak tool (tools/safety_soak.py) on a short run: it measures, and normal running trips nothing."""
 
 import pytest
-from soak import format_table, soak
+from safety_soak import format_table, soak
 
 
 @pytest.mark.slow

@@ -1,4 +1,4 @@
-"""Soak: hours of normal running in lockstep, counting false trips and the checks' headroom.
+"""Safety soak: hours of normal running in lockstep, counting false trips and the checks' headroom.
 
 Each run builds the daemon of a shipped emulated config with its in-process emulator on a
 private virtual bus and a simulated clock (``tools/campaign_rig.py``), lets it auto-arm and
@@ -19,7 +19,7 @@ injected). Per run it prints:
 * worst hard-limit margin of the true joints, rad (negative: past a limit);
 * simulated seconds per wall-clock second.
 
-Usage: python tools/soak.py [--configs emulated.yaml,...] [--controllers antsmc,gravity]
+Usage: python tools/safety_soak.py [--configs emulated.yaml,...] [--controllers antsmc,gravity]
 [--duration-s 3600] [--jobs 2]
 """
 

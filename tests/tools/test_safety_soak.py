@@ -1,4 +1,4 @@
-"""The soak tool (tools/safety_soak.py) on a short run: it measures, and normal running trips nothing."""
+"""tools/safety_soak.py on a short run: it measures, and normal running trips nothing."""
 
 import pytest
 from safety_soak import format_table, soak

@@ -17,5 +17,10 @@ daemon:
 safety:
   # The in-process emulator advances inside this loop's 1 ms, so on a busy shared machine the
   # loop runs late more often than it would against real drives. The hardware templates keep
-  # the default streak of 3; a streak of 20 late ticks (20 ms) is still a fault here.
-  overrun_streak: 20
+  # the default 3 ms; late for 20 ms in a row (20 ticks) is still a fault here.
+  overrun_streak_s: 0.02
+  # Time checks (elapsed time on the tick clock): stale feedback after 5 ms without a fresh
+  # reply; a tick starting more than 15 ms late (the loop did not run: a stall) is a fault,
+  # below the emulated drives' 20 ms watchdog (emulator.drive.command_timeout_s).
+  stale_feedback_s: 0.005
+  max_stall_s: 0.015

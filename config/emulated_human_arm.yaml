@@ -31,4 +31,6 @@ daemon:
   rearm_adaptation: reset             # re-arm: d̂ back to d_hat_initial (keep: continue)
   control_socket: runs/exohil.sock
 safety:
-  overrun_streak: 20   # as in config/emulated.yaml: the emulator shares the loop's 1 ms
+  overrun_streak_s: 0.02   # as in config/emulated.yaml: the emulator shares the loop's 1 ms
+  stale_feedback_s: 0.005
+  max_stall_s: 0.015       # below the emulated drives' 20 ms watchdog

@@ -24,7 +24,7 @@ from exohil.daemon.core import DaemonCore
 from exohil.daemon.loop import ControlLoop, sleep_until
 from exohil.errors import ConfigError
 from exohil.jsonline import JsonLineServer
-from exohil.limits_check import SafetyVerdict, check_safety
+from exohil.limits_check import SafetyVerdict, check_safety, drive_watchdog_s
 from exohil.protocols import ConfiguredDrives, configure_drives
 from exohil.references import build_reference
 from exohil.transport import Transport, open_bus
@@ -87,6 +87,7 @@ def build_core(
     drives = drives if drives is not None else configure_drives(cfg.drives, config_dir)
     controller = build_controller(cfg.scenario.controller, compile_arm(cfg.arm), cfg.controllers)
     reference = build_reference(cfg.reference, cfg.scenario.initial_position_rad)
+    emulated_timeout_s = parse_emulator(cfg.emulator).drive.command_timeout_s
     return DaemonCore(
         drives.session(cfg.safety),
         controller,
@@ -95,6 +96,7 @@ def build_core(
         cfg.safety,
         run_duration_s,
         arm=compile_arm(cfg.arm),
+        drive_watchdog_s=drive_watchdog_s(cfg, drives.drive_watchdog, emulated_timeout_s),
     )
 
 

@@ -68,6 +68,13 @@ def build(cls: type[T], data: object, path: str = "") -> T:
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
     unknown = sorted((k for k in data if k not in fields), key=str)
+    renamed: Mapping[str, str] = getattr(cls, "RENAMED_KEYS", {})
+    for name in unknown:
+        if name in renamed:
+            raise ConfigError(
+                _join(path, name),
+                f"no longer read: use {_join(path, renamed[name])} (elapsed time, s) instead",
+            )
     if unknown:
         known = ", ".join(sorted(fields))
         raise ConfigError(_join(path, unknown[0]), f"unknown key (known keys: {known})")

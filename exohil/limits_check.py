@@ -29,6 +29,9 @@ plausibility bounds                position-vs-velocity mismatch ≤ 0.05 rad, v
                                    a reset ≥ 0.1 s: looser, a lying encoder or a drive
                                    that ignores its commands goes unseen
 overrun streak ≤ 100 ms            a loop late for longer than any drive watchdog allowed
+stall bound below the drive        ``max_stall_s`` ≥ the drives' watchdog would let a
+watchdog                           stalled loop resume torque the drives had dropped (the
+                                   supervisor faults above the watchdog anyway)
 divergence thresholds below what   d̂ beyond 10× the value at which ANTSMC's switching term
 the controller can reach           alone saturates the torque limit, ‖S‖ beyond its largest
                                    value inside the limits: neither check could trip
@@ -118,12 +121,16 @@ OVERRIDES: Final[Mapping[str, str]] = MappingProxyType(
             " or a real MIT drive's drives.mit.command_timeout_s not declared"
         ),
         "slow_feedback_checks": (
-            "stale_ticks, stuck_encoder_ticks, jump_margin or stuck_error_growth_rad letting a"
+            "stale_feedback_s, stuck_encoder_ticks, jump_margin or stuck_error_growth_rad letting a"
             " joint at its velocity limit move more than 0.1 rad unseen; plausibility bounds"
             " (feedback_mismatch_rad, feedback_velocity_tolerance_rad_s, torque_mismatch_nm,"
             " torque_mismatch_s, feedback_healthy_s) beyond theirs"
         ),
         "long_overrun_streak": "an overrun streak longer than 100 ms",
+        "stall_beyond_drive_watchdog": (
+            "safety.max_stall_s at or above the drive watchdog (a stall longer than the"
+            " watchdog is still a fault)"
+        ),
         "unbounded_torque_slew": "a torque slew limit above the torque limit per tick",
         "loose_divergence_thresholds": "d_hat_max or surface_max above what the controller reaches",
         "loose_tracking_check": "tracking_error_rad above 0.5 rad or tracking_error_s above 2 s",
@@ -237,7 +244,11 @@ def _check_feedback_bounds(cfg: ExohilConfig, rules: _Rules) -> None:
     v_max = max(lim.velocity_max_rad_s for lim in s.joints)
     bound = MAX_HIDDEN_MOTION_RAD
     unseen = (
-        ("stale_ticks", (s.stale_ticks + 1) * dt_s * v_max, f"{s.stale_ticks} + 1 ticks"),
+        (
+            "stale_feedback_s",
+            (s.stale_feedback_s + dt_s) * v_max,
+            f"{s.stale_feedback_s * 1000:g} ms + a tick",
+        ),
         ("stuck_encoder_ticks", s.stuck_encoder_ticks * dt_s * v_max, "ticks frozen"),
         ("jump_margin", s.jump_margin * dt_s * v_max, "a tick's allowed step"),
     )
@@ -256,13 +267,12 @@ def _check_feedback_bounds(cfg: ExohilConfig, rules: _Rules) -> None:
             f"{s.stuck_error_growth_rad:g} rad is more than {bound:g} rad of unseen motion",
         )
     _check_plausibility_bounds(cfg, rules)
-    overrun_s = s.overrun_streak * dt_s
-    if overrun_s > MAX_OVERRUN_S:
+    if s.overrun_streak_s > MAX_OVERRUN_S:
         rules.relax(
             "long_overrun_streak",
-            "safety.overrun_streak",
-            f"{s.overrun_streak} late ticks are {overrun_s * 1000:g} ms at "
-            f"{cfg.daemon.rate_hz:g} Hz, more than {MAX_OVERRUN_S * 1000:g} ms",
+            "safety.overrun_streak_s",
+            f"{s.overrun_streak_s * 1000:g} ms late in a row is more than "
+            f"{MAX_OVERRUN_S * 1000:g} ms",
         )
 
 
@@ -412,6 +422,35 @@ def _check_watchdog(key: str, timeout_s: float | None, rules: _Rules) -> None:
         )
 
 
+def drive_watchdog_s(
+    cfg: ExohilConfig, watchdog: DriveWatchdog, emulated_timeout_s: float | None
+) -> float | None:
+    """The drives' own command watchdog the daemon can count on, s (None: none known).
+
+    Args:
+        cfg: The config.
+        watchdog: The watchdog as the ``drives:`` section sets or declares it.
+        emulated_timeout_s: ``emulator.drive.command_timeout_s`` (what the in-process
+            emulator's drives obey where the daemon does not write its own).
+    """
+    known = [watchdog.timeout_s]
+    if cfg.daemon.in_process_emulator and not watchdog.written:
+        known.append(emulated_timeout_s)
+    values = [t for t in known if t is not None]
+    return min(values) if values else None
+
+
+def _check_stall(cfg: ExohilConfig, watchdog_s: float | None, key: str, rules: _Rules) -> None:
+    max_stall_s = cfg.safety.max_stall_s
+    if watchdog_s is not None and not max_stall_s < watchdog_s:
+        rules.relax(
+            "stall_beyond_drive_watchdog",
+            "safety.max_stall_s",
+            f"{max_stall_s * 1000:g} ms is not below the drive watchdog ({key}) "
+            f"{watchdog_s * 1000:g} ms: a stalled loop must fault before the drives drop torque",
+        )
+
+
 def check_safety(
     cfg: ExohilConfig,
     ranges: Sequence[DriveRanges],
@@ -440,10 +479,13 @@ def check_safety(
     _check_tracking(cfg, rules)
     _check_safe_stop(cfg, rules)
     if _drives_motors(cfg):
+        key = watchdog.key
         if cfg.daemon.in_process_emulator and not watchdog.written:
-            _check_watchdog("emulator.drive.command_timeout_s", emulated_timeout_s, rules)
+            key = "emulator.drive.command_timeout_s"
+            _check_watchdog(key, emulated_timeout_s, rules)
             if watchdog.timeout_s is not None:
                 _check_watchdog(watchdog.key, watchdog.timeout_s, rules)
         else:
-            _check_watchdog(watchdog.key, watchdog.timeout_s, rules)
+            _check_watchdog(key, watchdog.timeout_s, rules)
+        _check_stall(cfg, drive_watchdog_s(cfg, watchdog, emulated_timeout_s), key, rules)
     return rules.verdict()

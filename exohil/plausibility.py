@@ -19,10 +19,11 @@ reference. Two checks per joint:
   while the velocity says not (stepping, creeping, slipping encoders) or stands still while
   the velocity says it moves (a frozen position with a live velocity) is caught once the
   hidden motion exceeds the bound; a creep slower than the allowance cannot be told from
-  quantisation. A gap of more than ``stale_ticks`` + 1 ticks between fresh samples restarts
-  the sum (stale feedback is its own fault), and so does a loop that skipped periods (the
-  in-process emulator advances one period per loop pass, so across a skip its samples do
-  not span the ticks' time; overruns and stalls are their own faults).
+  quantisation. A gap of more than ``stale_feedback_s`` + one period between fresh samples
+  restarts the sum (stale feedback is its own fault; a loop stall longer than that too). A
+  shorter gap, periods the loop skipped included, is integrated over its elapsed time (tick
+  indices are absolute: ``t0 + k·period``), which is also the time the in-process emulator
+  advanced across it (``exohil.daemon.loop``: plant time is loop time).
 * **Commanded against reported torque** (:attr:`~exohil.safety.FaultKind.TORQUE_NOT_APPLIED`):
   while the drives are expected to apply torque, the reported torque must lie within
   ``torque_mismatch_nm`` of the torques commanded in the last two ticks (the reply reflects
@@ -69,7 +70,6 @@ class PlausibilityState(NamedTuple):
     commanded_before_nm: tuple[float, float] = (0.0, 0.0)
     commanding: bool = False
     commanding_before: bool = False
-    last_tick: int | None = None
 
 
 class Finding(NamedTuple):
@@ -87,18 +87,18 @@ class Limits(NamedTuple):
     velocity_tolerance_rad_s: float
     torque_mismatch_nm: float
     torque_mismatch_s: float
-    max_gap_ticks: int
+    max_gap_s: float
 
 
 def _motion(
     lim: Limits, s: JointPlausibility, tick: int, dt_s: float, q: float, v: float
 ) -> tuple[JointPlausibility, str | None]:
     """Fold one fresh sample into the CUSUM; the evidence if it went above the bound."""
-    if s.tick is None or tick - s.tick > lim.max_gap_ticks or tick <= s.tick:
+    gap_s = 0.0 if s.tick is None else (tick - s.tick) * dt_s
+    if s.tick is None or gap_s > lim.max_gap_s + 1e-9 or tick <= s.tick:
         return s._replace(
             tick=tick, position_rad=q, velocity_rad_s=v, up_rad=0.0, down_rad=0.0
         ), None
-    gap_s = (tick - s.tick) * dt_s
     delta = (q - s.position_rad) - 0.5 * (s.velocity_rad_s + v) * gap_s
     allowance = lim.velocity_tolerance_rad_s * gap_s
     up = max(0.0, s.up_rad + delta - allowance)
@@ -173,8 +173,6 @@ def check(
     """
     findings: list[Finding] = []
     joints = list(s.joints)
-    if s.last_tick is not None and tick - s.last_tick > 1:  # the loop skipped periods
-        joints = [js._replace(tick=None) for js in joints]
     both = s.commanding and s.commanding_before
     for j in range(2):
         js = joints[j]
@@ -192,7 +190,7 @@ def check(
         if found is not None:
             findings.append(Finding(j + 1, "torque", found))
         joints[j] = js
-    state = s._replace(joints=(joints[0], joints[1]), last_tick=tick)
+    state = s._replace(joints=(joints[0], joints[1]))
     return state, tuple(findings)
 
 

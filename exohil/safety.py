@@ -15,9 +15,10 @@ there).
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from types import MappingProxyType
+from typing import ClassVar, Final, NamedTuple
 
 from exohil import plausibility
 from exohil.config_loader import check_positive
@@ -40,6 +41,7 @@ class FaultKind(enum.Enum):
     STUCK_ENCODER = "stuck_encoder"
     POSITION_JUMP = "position_jump"
     LOOP_OVERRUN = "loop_overrun"
+    LOOP_STALL = "loop_stall"
     BUS_ERROR = "bus_error"
     MALFORMED_FRAMES = "malformed_frames"
     CONTROLLER_DIVERGENCE = "controller_divergence"
@@ -85,6 +87,17 @@ class JointLimits:
         check_positive("torque_slew_nm_per_s", self.torque_slew_nm_per_s)
 
 
+#: Keys the ``safety:`` section no longer reads, each with the key that replaced it (a config
+#: still using one is refused with a one-line error naming the new key).
+RENAMED_SAFETY_KEYS: Final[Mapping[str, str]] = MappingProxyType(
+    {
+        "stale_ticks": "stale_feedback_s",
+        "overrun_streak": "overrun_streak_s",
+        "malformed_window_ticks": "malformed_window_s",
+    }
+)
+
+
 @dataclass(frozen=True, slots=True)
 class SafetyParams:
     """The ``safety:`` config section.
@@ -93,11 +106,18 @@ class SafetyParams:
         joints: Limits of the shoulder and the elbow.
         overrides: Named, deliberate relaxations of the config rules (``exohil.limits_check``
             documents each; ``exohil run`` logs every one it applies at WARNING).
-        stale_ticks: No fresh feedback from a drive for more than this many ticks is a fault.
-        overrun_streak: This many consecutive late ticks is a fault.
+        stale_feedback_s: No fresh feedback from a drive for longer than this (s, elapsed on
+            the tick clock: the tick's time minus the time of its last fresh sample, skipped
+            periods and stalls included) is a fault.
+        overrun_streak_s: The loop late for this long in a row (s: from the deadline of the
+            first late tick of a streak to the end of the current tick's period) is a fault.
+        max_stall_s: A tick that starts later than this after its deadline (s: the time the
+            loop did not run, the periods it skipped included) is a loop stall (fault). Keep
+            it below the drive watchdog (``exohil.limits_check``); a stall longer than the
+            drive watchdog is a fault whatever this says.
         malformed_per_window: More malformed/undecodable frames than this within
-            ``malformed_window_ticks`` is a fault.
-        malformed_window_ticks: Window of the malformed-frame count.
+            ``malformed_window_s`` is a fault.
+        malformed_window_s: Window of the malformed-frame count, s.
         bus_errors_allowed: Error frames / send failures tolerated within one tick before a
             fault (0: any bus error is a fault; once the bus is clean a reset is accepted).
         stuck_encoder_ticks: A reported position frozen (exactly unchanged) for at least this
@@ -144,12 +164,15 @@ class SafetyParams:
             operator acknowledges it).
     """
 
+    RENAMED_KEYS: ClassVar[Mapping[str, str]] = RENAMED_SAFETY_KEYS
+
     joints: tuple[JointLimits, JointLimits] = (JointLimits(), JointLimits())
     overrides: tuple[str, ...] = ()
-    stale_ticks: int = 5
-    overrun_streak: int = 3
+    stale_feedback_s: float = 0.005
+    overrun_streak_s: float = 0.003
+    max_stall_s: float = 0.015
     malformed_per_window: int = 5
-    malformed_window_ticks: int = 100
+    malformed_window_s: float = 0.1
     bus_errors_allowed: int = 0
     stuck_encoder_ticks: int = 10
     stuck_error_growth_rad: float = 0.02
@@ -169,14 +192,10 @@ class SafetyParams:
     feedback_healthy_s: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in (
-            "stale_ticks",
-            "overrun_streak",
-            "malformed_window_ticks",
-            "stuck_encoder_ticks",
-        ):
-            if getattr(self, name) < 1:
-                raise ConfigError(name, "must be >= 1")
+        if self.stuck_encoder_ticks < 1:
+            raise ConfigError("stuck_encoder_ticks", "must be >= 1")
+        for name in ("stale_feedback_s", "overrun_streak_s", "max_stall_s", "malformed_window_s"):
+            check_positive(name, getattr(self, name))
         for name in ("malformed_per_window", "bus_errors_allowed"):
             if getattr(self, name) < 0:
                 raise ConfigError(name, "must be >= 0")
@@ -204,7 +223,8 @@ class TickInput(NamedTuple):
         tick: Tick index.
         dt_s: Control period.
         position_rad, velocity_rad_s: Freshest feedback per joint.
-        feedback_age_ticks: Ticks since each drive's last fresh feedback (0: this tick).
+        feedback_age_s: Time since each drive's last fresh feedback (s on the tick clock; 0:
+            this tick).
         drive_fault_codes: Protocol fault code per joint (0: none).
         drive_enabled: Whether each drive reports it applies torque (None: cannot tell).
         expect_enabled: Whether the mode expects the drives to apply torque.
@@ -212,7 +232,8 @@ class TickInput(NamedTuple):
         torque_request_nm: The controller's torque (zero when not armed).
         surface: Sliding surface S (zeros for controllers without one).
         d_hat: Adaptive estimates, or None.
-        overrun_streak: Consecutive late ticks so far.
+        overrun_s: How long the loop has been late in a row (s: from the deadline of the
+            first late tick of the streak to the end of this tick's period; 0: on time).
         malformed_frames: Malformed/undecodable frames received this tick.
         bus_errors: Error frames + send failures in this tick.
         t_s: Time of the tick (s, the loop's clock): the tracking-lost check measures elapsed
@@ -224,13 +245,17 @@ class TickInput(NamedTuple):
             ``torque_slew_nm_per_s · command_interval_s``. None: one control period.
         torque_reported_nm: The torque each drive reports (MIT replies, CiA 402 0x6077), N·m;
             None: not reported (the torque-not-applied check rests).
+        stall_s: How late this tick started after its deadline (s, the periods the loop
+            skipped included: the time it did not run).
+        drive_watchdog_s: The drives' own command watchdog (s; None: unknown or off): a stall
+            longer than it is a fault whatever ``max_stall_s`` says.
     """
 
     tick: int
     dt_s: float
     position_rad: Pair
     velocity_rad_s: Pair
-    feedback_age_ticks: tuple[int, int]
+    feedback_age_s: Pair
     drive_fault_codes: tuple[int, int]
     drive_enabled: tuple[bool | None, bool | None]
     expect_enabled: bool
@@ -238,13 +263,15 @@ class TickInput(NamedTuple):
     torque_request_nm: Pair
     surface: Pair
     d_hat: tuple[float, float, float] | None
-    overrun_streak: int
+    overrun_s: float
     malformed_frames: int
     bus_errors: int
     t_s: float = 0.0
     tracking: bool = False
     command_interval_s: float | None = None
     torque_reported_nm: tuple[float | None, float | None] = (None, None)
+    stall_s: float = 0.0
+    drive_watchdog_s: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -265,10 +292,11 @@ class SupervisorState(NamedTuple):
         unchanged_ticks: Consecutive ticks with an exactly frozen position, per joint.
         frozen_error_rad: Smallest |e| since the position froze, per joint (the baseline the
             error must grow from: a reference passing the frozen reading first shrinks |e|).
-        malformed_events: (tick, count) of recent ticks with malformed frames (usually empty).
+        malformed_events: (tick time s, count) of recent ticks with malformed frames (usually
+            empty).
         fresh_tick: Tick index of each joint's last fresh sample (a fresh sample may have moved
-            as far as the ticks elapsed since then allow: stale ticks and ticks the loop skipped,
-            at most ``stale_ticks + 1``).
+            as far as the time elapsed since then allows: stale ticks and ticks the loop
+            skipped, at most ``stale_feedback_s`` + one period).
         last_velocity_rad_s: The previous tick's reported velocity.
         previous_velocity_rad_s: The reported velocity two ticks ago.
         freeze_speed_rad_s: Speed when the position froze: the larger |reported velocity| of
@@ -285,7 +313,7 @@ class SupervisorState(NamedTuple):
     last_position_rad: Pair | None = None
     unchanged_ticks: tuple[int, int] = (0, 0)
     frozen_error_rad: Pair = (0.0, 0.0)
-    malformed_events: tuple[tuple[int, int], ...] = ()
+    malformed_events: tuple[tuple[float, int], ...] = ()
     fresh_tick: tuple[int, int] = (0, 0)
     last_velocity_rad_s: Pair = (0.0, 0.0)
     previous_velocity_rad_s: Pair = (0.0, 0.0)
@@ -314,6 +342,22 @@ class Decision(NamedTuple):
 
 Check = Callable[[SafetyParams, SupervisorState, TickInput], list[Trip]]
 _NO_TRIPS: list[Trip] = []  # returned (never mutated) when a check finds nothing
+#: Tolerance of the elapsed-time comparisons, s: tick times are sums of float periods, so a
+#: bound of exactly k periods must not trip on rounding (far below any period).
+TIME_TOLERANCE_S: Final = 1e-9
+
+
+def stall_limit_s(p: SafetyParams, drive_watchdog_s: float | None) -> float:
+    """The longest tolerated loop stall, s: ``max_stall_s``, and never more than the drives'
+    own command watchdog (beyond it they have stopped applying torque)."""
+    if drive_watchdog_s is None:
+        return p.max_stall_s
+    return min(p.max_stall_s, drive_watchdog_s)
+
+
+def is_stall(p: SafetyParams, stall_s: float, drive_watchdog_s: float | None) -> bool:
+    """A tick that started ``stall_s`` late is a loop stall (fault)."""
+    return stall_s > stall_limit_s(p, drive_watchdog_s) + TIME_TOLERANCE_S
 
 
 def _finite(*values: float) -> bool:
@@ -372,11 +416,19 @@ def check_velocity(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Tr
 
 
 def check_stale(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
-    """No fresh feedback from a drive for more than ``stale_ticks``."""
+    """No fresh feedback from a drive for longer than ``stale_feedback_s`` (elapsed time)."""
+    bound = p.stale_feedback_s + TIME_TOLERANCE_S
+    a0, a1 = t.feedback_age_s
+    if a0 <= bound and a1 <= bound:
+        return _NO_TRIPS
     return [
-        Trip(FaultKind.STALE_FEEDBACK, j + 1, f"no fresh feedback for {age} ticks")
-        for j, age in enumerate(t.feedback_age_ticks)
-        if age > p.stale_ticks
+        Trip(
+            FaultKind.STALE_FEEDBACK,
+            j + 1,
+            f"no fresh feedback for {age * 1000:.3g} ms (limit {p.stale_feedback_s * 1000:g} ms)",
+        )
+        for j, age in enumerate(t.feedback_age_s)
+        if age > bound
     ]
 
 
@@ -400,11 +452,11 @@ def check_encoder(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Tri
         return trips
     for j, lim in enumerate(p.joints):
         step = abs(t.position_rad[j] - s.last_position_rad[j])
-        # Ticks since the last fresh sample (stale ticks and skipped periods), capped where a
+        # Time since the last fresh sample (stale ticks and skipped periods), capped where a
         # longer gap is stale feedback anyway: a long stall must not disable the check.
-        elapsed = t.tick - s.fresh_tick[j] if t.feedback_age_ticks[j] == 0 else 1
-        gap = min(max(1, elapsed), p.stale_ticks + 1)
-        allowed = lim.velocity_max_rad_s * t.dt_s * p.jump_margin * gap
+        elapsed = t.tick - s.fresh_tick[j] if t.feedback_age_s[j] == 0.0 else 1
+        gap_s = min(max(1, elapsed) * t.dt_s, p.stale_feedback_s + t.dt_s)
+        allowed = lim.velocity_max_rad_s * p.jump_margin * gap_s
         if math.isfinite(step) and step > allowed:
             trips.append(
                 Trip(FaultKind.POSITION_JUMP, j + 1, f"position jumped {step:.4f} rad in one tick")
@@ -427,11 +479,28 @@ def check_encoder(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Tri
 
 
 def check_loop(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
-    """Overrun streak, bus errors, malformed-frame rate."""
+    """Loop stall, overrun streak (elapsed time), bus errors, malformed-frame rate."""
     trips = []
-    if t.overrun_streak >= p.overrun_streak:
+    if is_stall(p, t.stall_s, t.drive_watchdog_s):
+        watchdog = t.drive_watchdog_s
         trips.append(
-            Trip(FaultKind.LOOP_OVERRUN, None, f"{t.overrun_streak} consecutive late ticks")
+            Trip(
+                FaultKind.LOOP_STALL,
+                None,
+                f"the loop did not run for {t.stall_s * 1000:.1f} ms (max_stall_s "
+                f"{p.max_stall_s * 1000:g} ms"
+                + ("" if watchdog is None else f", drive watchdog {watchdog * 1000:g} ms")
+                + ")",
+            )
+        )
+    if t.overrun_s >= p.overrun_streak_s - TIME_TOLERANCE_S:
+        trips.append(
+            Trip(
+                FaultKind.LOOP_OVERRUN,
+                None,
+                f"late for {t.overrun_s * 1000:.3g} ms in a row (limit "
+                f"{p.overrun_streak_s * 1000:g} ms)",
+            )
         )
     if t.bus_errors > p.bus_errors_allowed:
         trips.append(
@@ -441,15 +510,15 @@ def check_loop(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
                 f"{t.bus_errors} bus errors this tick (error frames, send failures)",
             )
         )
-    # Events are pruned for the next tick index, but the loop may skip indices it missed.
-    horizon = t.tick - p.malformed_window_ticks
-    recent = t.malformed_frames + sum(n for tick, n in s.malformed_events if tick > horizon)
+    # The window is elapsed time: events older than ``malformed_window_s`` do not count.
+    horizon_s = t.t_s - p.malformed_window_s + TIME_TOLERANCE_S
+    recent = t.malformed_frames + sum(n for at, n in s.malformed_events if at > horizon_s)
     if recent > p.malformed_per_window:
         trips.append(
             Trip(
                 FaultKind.MALFORMED_FRAMES,
                 None,
-                f"{recent} malformed frames in {p.malformed_window_ticks} ticks",
+                f"{recent} malformed frames in {p.malformed_window_s * 1000:g} ms",
             )
         )
     return trips
@@ -527,15 +596,15 @@ def _plausibility(
         p.feedback_velocity_tolerance_rad_s,
         p.torque_mismatch_nm,
         p.torque_mismatch_s,
-        p.stale_ticks + 1,
+        p.stale_feedback_s + t.dt_s,
     )
-    age0, age1 = t.feedback_age_ticks
+    age0, age1 = t.feedback_age_s
     state, findings = plausibility.check(
         limits,
         s.plausibility,
         t.tick,
         t.dt_s,
-        (age0 == 0, age1 == 0),
+        (age0 == 0.0, age1 == 0.0),
         t.position_rad,
         t.velocity_rad_s,
         t.torque_reported_nm,
@@ -566,13 +635,18 @@ CHECKS: tuple[tuple[tuple[FaultKind, ...], Check, str], ...] = (
     ((FaultKind.NON_FINITE,), check_non_finite, "safe stop, same tick"),
     ((FaultKind.POSITION_HARD_LIMIT,), check_position, "safe stop, same tick"),
     ((FaultKind.VELOCITY_LIMIT,), check_velocity, "safe stop, same tick"),
-    ((FaultKind.STALE_FEEDBACK,), check_stale, "safe stop after stale_ticks"),
+    ((FaultKind.STALE_FEEDBACK,), check_stale, "safe stop after stale_feedback_s"),
     ((FaultKind.DRIVE_FAULT, FaultKind.DRIVE_STATE), check_drive, "safe stop, same tick"),
     ((FaultKind.POSITION_JUMP, FaultKind.STUCK_ENCODER), check_encoder, "safe stop"),
     (
-        (FaultKind.LOOP_OVERRUN, FaultKind.BUS_ERROR, FaultKind.MALFORMED_FRAMES),
+        (
+            FaultKind.LOOP_STALL,
+            FaultKind.LOOP_OVERRUN,
+            FaultKind.BUS_ERROR,
+            FaultKind.MALFORMED_FRAMES,
+        ),
         check_loop,
-        "safe stop",
+        "safe stop (after a stall the stale pending frames are replaced by safe-stop frames)",
     ),
     ((FaultKind.CONTROLLER_DIVERGENCE,), check_controller, "safe stop, same tick"),
     ((FaultKind.TRACKING_LOST,), check_tracking, "safe stop after tracking_error_s"),
@@ -618,6 +692,12 @@ def shape_torque(
     tau0, _, _ = _shape(p.joints[0], position_rad[0], request_nm[0], last_torque_nm[0], interval_s)
     tau1, _, _ = _shape(p.joints[1], position_rad[1], request_nm[1], last_torque_nm[1], interval_s)
     return (tau0, tau1)
+
+
+def _ticks_ago(age_s: float, dt_s: float) -> int:
+    """An age in whole periods (never heard from: 2³⁰)."""
+    ago = age_s / dt_s
+    return round(ago) if ago < 1 << 30 else 1 << 30
 
 
 def supervise(
@@ -668,19 +748,19 @@ def supervise(
     z0 = s.freeze_speed_rad_s[0] if u0 > 1 else (max(abs(lv[0]), abs(pv[0])) if u0 else 0.0)
     z1 = s.freeze_speed_rad_s[1] if u1 > 1 else (max(abs(lv[1]), abs(pv[1])) if u1 else 0.0)
     events = s.malformed_events
-    if events and events[0][0] <= t.tick - p.malformed_window_ticks + 1:
-        horizon = t.tick - p.malformed_window_ticks + 1
-        events = tuple(e for e in events if e[0] > horizon)
+    horizon_s = t.t_s - p.malformed_window_s + TIME_TOLERANCE_S
+    if events and events[0][0] <= horizon_s:
+        events = tuple(e for e in events if e[0] > horizon_s)
     if t.malformed_frames:
-        events = (*events, (t.tick, t.malformed_frames))
+        events = (*events, (t.t_s, t.malformed_frames))
     position = t.position_rad
-    age0, age1 = t.feedback_age_ticks
-    if last is None:  # the first tick: the samples date from ``age`` ticks ago
-        fresh_tick = (t.tick - age0, t.tick - age1)
+    age0, age1 = t.feedback_age_s
+    if last is None:  # the first tick: the samples date from ``age`` ago
+        fresh_tick = (t.tick - _ticks_ago(age0, t.dt_s), t.tick - _ticks_ago(age1, t.dt_s))
     else:
         fresh_tick = (
-            t.tick if age0 == 0 else s.fresh_tick[0],
-            t.tick if age1 == 0 else s.fresh_tick[1],
+            t.tick if age0 == 0.0 else s.fresh_tick[0],
+            t.tick if age1 == 0.0 else s.fresh_tick[1],
         )
     new_state = SupervisorState(
         (torque[0], torque[1]),

@@ -6,9 +6,9 @@ clock), arms, injects one fault at a chosen tick and runs until the safe stop ha
 bus; the measurement compares them with the session's own safe-stop frames, and the
 emulator's true plant state with what the daemon believed (its feedback).
 
-A **loop stall** is the daemon not ticking for S ms while the emulator keeps time: the clock's
-next wait advances the emulator by S first, then jumps S late, so the loop skips the periods
-it missed (the daemon's pending frames go out only after the stall).
+A **loop stall** is the daemon not ticking for S ms: the clock's next wait returns S late, so
+the loop skips the periods it missed; the loop itself advances the in-process emulator through
+the stall (plant time is loop time), before any frame of the late tick goes out.
 
 Pure pieces (:func:`summarise`) take the per-tick records; the shell (:func:`run_trial`)
 builds and drives the rig.
@@ -50,8 +50,7 @@ class LockstepClock:
         now: The time, s.
         late_s: Each of the next ``late_ticks`` waits returns this late (an overrun).
         late_ticks: How many waits are still late.
-        stall_s: The next wait first lets ``on_stall`` keep time for this long (a stall).
-        on_stall: What keeps time during a stall (the emulator).
+        stall_s: The next wait returns this much late (a stall).
     """
 
     def __init__(self) -> None:
@@ -59,7 +58,6 @@ class LockstepClock:
         self.late_s = 0.0
         self.late_ticks = 0
         self.stall_s = 0.0
-        self.on_stall: Callable[[float], None] | None = None
 
     def __call__(self) -> float:
         return self.now
@@ -69,8 +67,6 @@ class LockstepClock:
         extra = 0.0
         if self.stall_s > 0.0:
             extra, self.stall_s = self.stall_s, 0.0
-            if self.on_stall is not None:
-                self.on_stall(extra)
         elif self.late_ticks > 0:
             self.late_ticks -= 1
             extra = self.late_s
@@ -177,9 +173,6 @@ def build_rig(config: str, overrides: dict[str, object], folder: Path) -> Rig:
     safe_ids = frozenset((f.arbitration_id, f.data) for f in safe)
     command_ids = frozenset(f.arbitration_id for f in safe)
     rig = Rig(daemon, clock, tap, safe_ids, command_ids)
-    runner = daemon.emulator_runner
-    if runner is not None:
-        clock.on_stall = runner.service
     try:
         daemon.start_drives()
     except BaseException:

@@ -9,7 +9,7 @@ Fault classes: drive faults (drive-reported, silent, reboot), link faults (lost 
 commands, late and corrupt frames, babble, error frames), stuck encoder (mid-motion), encoder
 jump, encoder creep (sub-threshold steps to 0.3 rad), a lost MIT enter-motor-mode frame, loop
 stall (the daemon not ticking for 20-400 ms while the emulator keeps time) and overrun
-streak, limit violations (the hard limit moved just ahead of a moving joint, the velocity
+streak (``overrun_streak_s`` + 2 periods of late ticks), limit violations (the hard limit moved just ahead of a moving joint, the velocity
 limit below its speed), NaN controller output, d̂ divergence, operator estop.
 
 Per class and config it prints:
@@ -176,7 +176,7 @@ def _overrun(t: Trial) -> float:
     period = 1.0 / daemon.rate_hz
     clock = t.rig.clock
     clock.late_s = t.rng.uniform(daemon.late_fraction + 0.05, 0.95) * period
-    clock.late_ticks = t.rig.daemon.core.safety.overrun_streak + 2
+    clock.late_ticks = round(t.rig.daemon.core.safety.overrun_streak_s / period) + 2
     return clock.late_s * 1e3
 
 

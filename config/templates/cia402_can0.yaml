@@ -39,3 +39,10 @@ daemon:
     sched_fifo_priority: 80
     lock_memory: true
     cpu_affinity: [1]
+safety:
+  # Time checks, in elapsed time (docs/safety.md): no fresh TPDO for 5 ms is stale feedback;
+  # late for 3 ms in a row is an overrun; a tick starting more than 15 ms late (the loop did
+  # not run) is a loop stall, below the drives' 20 ms RPDO watchdog (rpdo_timeout_ms).
+  stale_feedback_s: 0.005
+  overrun_streak_s: 0.003
+  max_stall_s: 0.015

@@ -39,3 +39,9 @@ daemon:
     cpu_affinity: [1]
 safety:
   fault_damping_nm_s_per_rad: 1.0   # MIT Kd during safe stop
+  # Time checks, in elapsed time (docs/safety.md): no fresh reply for 5 ms is stale feedback;
+  # late for 3 ms in a row is an overrun; a tick starting more than 15 ms late (the loop did
+  # not run) is a loop stall, below the drives' 20 ms watchdog (drives.mit.command_timeout_s).
+  stale_feedback_s: 0.005
+  overrun_streak_s: 0.003
+  max_stall_s: 0.015

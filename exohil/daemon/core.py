@@ -37,12 +37,14 @@ from exohil.references import ApproachReference, Reference, RefSample
 from exohil.safe_stop import StopPolicy, hold_pose, hold_scale, hold_torque, stop_policy
 from exohil.safety import (
     FEEDBACK_FAULTS,
+    TIME_TOLERANCE_S,
     Decision,
     FaultKind,
     SafetyParams,
     SupervisorState,
     TickInput,
     Trip,
+    is_stall,
     shape_torque,
     supervise,
 )
@@ -138,6 +140,8 @@ class DaemonCore:
         run_duration_s: Once armed, stop normally after this long (None: run until stopped).
         arm: The nominal arm model, for the gravity term of a safe-stop hold (None: no hold,
             every safe stop damps).
+        drive_watchdog_s: The drives' own command watchdog, s (None: unknown or off): a loop
+            stall longer than it is a fault whatever ``safety.max_stall_s`` says.
     """
 
     session: DriveSession
@@ -147,6 +151,7 @@ class DaemonCore:
     safety: SafetyParams
     run_duration_s: float | None = None
     arm: ArmCoefficients | None = None
+    drive_watchdog_s: float | None = None
     mode: Mode = Mode.CONFIGURED
     faults: list[FaultRecord] = field(default_factory=list)
     changes: list[ModeChange] = field(default_factory=list)
@@ -156,7 +161,8 @@ class DaemonCore:
     exit_requested: bool = False
     _exit_pending: bool = False
     _feedback: tuple[JointFeedback, JointFeedback] = (JointFeedback(), JointFeedback())
-    _age: tuple[int, int] = (1 << 30, 1 << 30)
+    _fresh_s: tuple[float, float] = (-math.inf, -math.inf)
+    _age_s: tuple[float, float] = (math.inf, math.inf)
     _answered: tuple[bool, bool] = (False, False)
     _supervisor: SupervisorState = field(default_factory=SupervisorState)
     _cstate: ControllerState = ()
@@ -166,22 +172,22 @@ class DaemonCore:
     _fault_disabled: bool = False
     _stop: StopPolicy = "damp"
     _stop_since_s: float = 0.0
-    _stop_since_tick: int = 0
     _hold_rad: tuple[float, float] = _ZERO2
     _release_hold: bool = False
     _t_ref0_s: float = 0.0
     _start_s: float = 0.0
     _sent_s: float | None = None
     _suspect_s: tuple[float, float] = (0.0, 0.0)
-    _gap_ticks: tuple[int, int] = (0, 0)
+    _gap_s: tuple[float, float] = (0.0, 0.0)
     _acknowledge_reset: bool = False
     _dt_s: float = field(init=False, default=0.0)
 
     @property
-    def _fresh_ticks(self) -> int:
-        """Feedback at most this many ticks old counts as fresh for arm and reset (half the
-        stale-feedback limit: recent, yet tolerant of a drive that answers a tick late)."""
-        return max(1, self.safety.stale_ticks // 2)
+    def _fresh_age_s(self) -> float:
+        """Feedback at most this old (s) counts as fresh for arm and reset (half the
+        stale-feedback limit, at least a period: recent, yet tolerant of a drive that answers
+        a tick late)."""
+        return max(self._dt_s, 0.5 * self.safety.stale_feedback_s) + TIME_TOLERANCE_S
 
     def __post_init__(self) -> None:
         self._dt_s = 1.0 / self.daemon.rate_hz
@@ -204,11 +210,12 @@ class DaemonCore:
         tick: int,
         t_s: float,
         received: Sequence[CanFrame],
-        overrun_streak: int = 0,
+        overrun_s: float = 0.0,
         bus_errors: int = 0,
         foreign_frames: int = 0,
         requests: Sequence[Event] = (),
         sent_s: float | None = None,
+        stall_s: float = 0.0,
     ) -> TickResult:
         """Process one tick; return the frames to send at the start of the next one and the
         answers to ``requests``.
@@ -217,7 +224,8 @@ class DaemonCore:
             tick: Tick index.
             t_s: Time of the tick's deadline (s, the loop's monotonic clock).
             received: Frames received this tick, in arrival order.
-            overrun_streak: Consecutive late ticks (from the loop).
+            overrun_s: How long the loop has been late in a row (s, from the loop:
+                :func:`exohil.daemon.timing.overrun_s`; 0: on time).
             bus_errors: Error frames + send failures in this tick (from the transport).
             foreign_frames: Malformed frames / unknown ids the transport saw this tick.
             requests: Operator requests (ARM, STOP, ESTOP, RESET) that arrived since the
@@ -227,20 +235,22 @@ class DaemonCore:
                 late). None: at ``t_s``, on time. The torque decided now goes out at the
                 next deadline at the earliest, so its slew step is limited over
                 ``t_s + dt_s − sent_s``.
+            stall_s: How late this tick started after its deadline (s, the periods the loop
+                skipped included); beyond the stall limit it is a fault (``LOOP_STALL``).
 
         Raises:
             DiscoveryError: a drive did not answer within the discovery timeout.
         """
         self.counters.ticks += 1
         self._sent_s = sent_s
-        feedback = self._read(received)
+        feedback = self._read(received, t_s)
         action, replies = self._operator(requests, tick, t_s)
         if self.mode is Mode.DISCOVERING:
             return TickResult(self._discover(tick, t_s), replies)
         if self._auto_arm(tick, t_s):
             action = DriveAction.ENABLE
         control = self._control(t_s, feedback, may_run=action is None)
-        health = (overrun_streak, bus_errors, foreign_frames)
+        health = (overrun_s, stall_s, bus_errors, foreign_frames)
         decision = self._supervise(tick, t_s, feedback, control, health)
         frames = self._write(self._mode_action(tick, t_s) if action is None else action, decision)
         fb, ref, out = feedback.joints, control.reference, control.output
@@ -249,14 +259,16 @@ class DaemonCore:
 
     # -- the tick's steps ------------------------------------------------------------------
 
-    def _read(self, received: Sequence[CanFrame]) -> Feedback:
-        """Read: the session's feedback; ages, first answers and undecodable frames counted."""
+    def _read(self, received: Sequence[CanFrame], t_s: float) -> Feedback:
+        """Read: the session's feedback; ages (elapsed time since each joint's last fresh
+        sample), first answers and undecodable frames counted."""
         feedback = self.session.read(received)
         fb0, fb1 = self._feedback = feedback.joints
         fresh0, fresh1 = fb0.fresh, fb1.fresh
-        age0, age1 = self._age
-        self._gap_ticks = (age0 if fresh0 else 0, age1 if fresh1 else 0)
-        self._age = (0 if fresh0 else age0 + 1, 0 if fresh1 else age1 + 1)
+        was0, was1 = self._fresh_s
+        self._gap_s = (t_s - was0 if fresh0 else 0.0, t_s - was1 if fresh1 else 0.0)
+        self._fresh_s = (t_s if fresh0 else was0, t_s if fresh1 else was1)
+        self._age_s = (0.0 if fresh0 else t_s - was0, 0.0 if fresh1 else t_s - was1)
         answered0, answered1 = self._answered
         if not (answered0 and answered1):
             self._answered = (answered0 or fresh0, answered1 or fresh1)
@@ -351,13 +363,13 @@ class DaemonCore:
         t_s: float,
         feedback: Feedback,
         control: "_Control",
-        health: tuple[int, int, int],
+        health: tuple[float, float, int, int],
     ) -> Decision:
         """Supervise: the supervisor's decision on this tick, its trips latched (not once
-        STOPPED). ``health``: overrun streak, bus errors, foreign frames."""
+        STOPPED). ``health``: overrun time (s), stall (s), bus errors, foreign frames."""
         fb0, fb1 = feedback.joints
         ref, out = control.reference, control.output
-        overrun_streak, bus_errors, foreign_frames = health
+        overrun_s, stall_s, bus_errors, foreign_frames = health
         mode = self.mode
         tracks = ref is not None and self.controller.tracks_reference
         sent_s = self._sent_s
@@ -371,7 +383,7 @@ class DaemonCore:
                 dt_s=self._dt_s,
                 position_rad=(fb0.position_rad, fb1.position_rad),
                 velocity_rad_s=(fb0.velocity_rad_s, fb1.velocity_rad_s),
-                feedback_age_ticks=self._age,
+                feedback_age_s=self._age_s,
                 drive_fault_codes=(fb0.fault_code, fb1.fault_code),
                 drive_enabled=feedback.drive_enabled,
                 expect_enabled=mode in ENABLED_MODES or holding,
@@ -381,13 +393,15 @@ class DaemonCore:
                 torque_request_nm=control.torque_request_nm,
                 surface=_ZERO2 if out is None else out.surface,
                 d_hat=out.d_hat if out is not None and self.controller.adaptive else None,
-                overrun_streak=overrun_streak,
+                overrun_s=overrun_s,
                 malformed_frames=feedback.undecodable + foreign_frames,
                 bus_errors=bus_errors,
                 t_s=t_s,
                 tracking=tracks and mode is Mode.ARMED,
                 command_interval_s=None if sent_s is None else t_s + self._dt_s - sent_s,
                 torque_reported_nm=(fb0.torque_nm, fb1.torque_nm),
+                stall_s=stall_s,
+                drive_watchdog_s=self.drive_watchdog_s,
             ),
         )
         self._note_suspect(t_s, decision)
@@ -445,7 +459,7 @@ class DaemonCore:
         policy = stop_policy(self.safety.safe_stop, (tr.kind.value for tr in trips))
         if policy == "hold" and (self.arm is None or not all(map(math.isfinite, q))):
             policy = "damp"
-        self._stop, self._stop_since_s, self._stop_since_tick = policy, t_s, tick
+        self._stop, self._stop_since_s = policy, t_s
         if policy == "hold":
             soft = (
                 self.safety.joints[0].position_soft_rad,
@@ -457,7 +471,7 @@ class DaemonCore:
 
     def _damp_now(self, t_s: float, tick: int, why: str) -> None:
         """A hold ends in damp at once (latched until reset)."""
-        self._stop, self._stop_since_s, self._stop_since_tick = "damp", t_s, tick
+        self._stop, self._stop_since_s = "damp", t_s
         self.changes.append(
             ModeChange(tick, t_s, self.mode, self.mode, f"safe stop: hold → damp ({why})")
         )
@@ -466,10 +480,10 @@ class DaemonCore:
         """Per joint, the last time its feedback was not fresh or failed a feedback check
         (the reset guard measures ``feedback_healthy_s`` from it)."""
         suspect0, suspect1 = self._suspect_s
-        age0, age1 = self._age
-        if age0 > self._fresh_ticks:
+        age0, age1 = self._age_s
+        if age0 > self._fresh_age_s:
             suspect0 = t_s
-        if age1 > self._fresh_ticks:
+        if age1 > self._fresh_age_s:
             suspect1 = t_s
         for tr in decision.trips:
             if tr.kind in FEEDBACK_FAULTS:
@@ -495,8 +509,10 @@ class DaemonCore:
                 if hold_scale(self.safety.safe_stop, t_s - self._stop_since_s) is not None:
                     return DriveAction.TORQUE
             else:
-                damping_ticks = max(1, round(self.daemon.fault_damping_s * self.daemon.rate_hz))
-                if tick - self._stop_since_tick < damping_ticks:
+                # Elapsed time, at least the tick that entered FAULT: after a stall the window
+                # has passed in the drives' time too.
+                window_s = max(self._dt_s, self.daemon.fault_damping_s) - TIME_TOLERANCE_S
+                if t_s - self._stop_since_s < window_s:
                     return DriveAction.SAFE
             if not self._fault_disabled:
                 self._fault_disabled = True
@@ -531,7 +547,7 @@ class DaemonCore:
         for tr in fresh:
             j = None if tr.joint is None else tr.joint - 1
             q = math.nan if j is None else self._feedback[j].position_rad
-            gap = j is not None and self._gap_ticks[j] > self.safety.stale_ticks
+            gap = j is not None and self._gap_s[j] > self.safety.stale_feedback_s + TIME_TOLERANCE_S
             self.faults.append(FaultRecord(tr.kind, tr.joint, tr.detail, t_s, tick, q, gap))
         if self.mode is not Mode.FAULT:
             stop = self._begin_stop(trips, tick, t_s)
@@ -556,7 +572,7 @@ class DaemonCore:
         problems = []
         for j, (fb, lim) in enumerate(zip(self._feedback, self.safety.joints, strict=True)):
             lo, hi = lim.position_soft_rad
-            if not self._answered[j] or self._age[j] > self._fresh_ticks:
+            if not self._answered[j] or self._age_s[j] > self._fresh_age_s:
                 problems.append(f"joint {j + 1}: no fresh feedback")
             elif not lo <= fb.position_rad <= hi:
                 problems.append(f"joint {j + 1}: q = {fb.position_rad:.3f} rad outside soft limits")
@@ -568,7 +584,7 @@ class DaemonCore:
         problems = []
         for j, (fb, lim) in enumerate(zip(self._feedback, self.safety.joints, strict=True)):
             lo, hi = lim.position_hard_rad
-            if self._age[j] > self._fresh_ticks:
+            if self._age_s[j] > self._fresh_age_s:
                 problems.append(f"joint {j + 1}: no fresh feedback")
             if fb.fault_code != 0:
                 problems.append(f"joint {j + 1}: drive still reports fault code {fb.fault_code}")
@@ -732,15 +748,31 @@ class DaemonCore:
         """The session's safe-stop frames (the loop's exception path sends them)."""
         return self._write(DriveAction.SAFE)
 
+    def frames_after_stall(
+        self, stall_s: float, pending: tuple[CanFrame, ...]
+    ) -> tuple[CanFrame, ...]:
+        """The frames to send at the start of a tick that began ``stall_s`` late.
+
+        ``pending`` were computed before the stall; after a stall beyond the limit
+        (:func:`exohil.safety.is_stall`) while they may command torque (armed, stopping or
+        holding), they are stale: the session's safe-stop frames go instead, and the tick
+        latches ``LOOP_STALL``. Otherwise ``pending`` unchanged.
+        """
+        if not is_stall(self.safety, stall_s, self.drive_watchdog_s):
+            return pending
+        if self.mode in ENABLED_MODES or self.holding:
+            return self.safe_stop()
+        return pending
+
     @property
     def feedback(self) -> tuple[JointFeedback, JointFeedback]:
         """Freshest feedback per joint."""
         return self._feedback
 
     @property
-    def feedback_age_ticks(self) -> tuple[int, int]:
-        """Ticks since each drive's last fresh feedback."""
-        return self._age
+    def feedback_age_s(self) -> tuple[float, float]:
+        """Time since each drive's last fresh feedback at the last tick, s (inf: never)."""
+        return self._age_s
 
     @property
     def holding(self) -> bool:

@@ -10,6 +10,7 @@ been shown healthy after a feedback-class fault: logged at WARNING), and
 
 import dataclasses
 import logging
+import math
 from concurrent.futures import TimeoutError as FutureTimeout
 
 from exohil.app import Daemon
@@ -47,7 +48,8 @@ def status(daemon: Daemon) -> dict[str, object]:
                 "velocity_rad_s": f.velocity_rad_s,
                 "torque_nm": f.torque_nm,
                 "fault_code": f.fault_code,
-                "feedback_age_ticks": core.feedback_age_ticks[j],
+                # never heard from: null (JSON has no infinity)
+                "feedback_age_s": age if math.isfinite(age := core.feedback_age_s[j]) else None,
             }
             for j, f in enumerate(core.feedback)
         ],

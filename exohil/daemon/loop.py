@@ -1,13 +1,25 @@
 """The fixed-rate loop: the daemon core on a clock, a transport and (optionally) an emulator.
 
 Deadlines are absolute (``t0 + k·period``). A tick that starts later than
-``late_fraction · period`` is an overrun (the streak goes to the supervisor); when whole
-periods were missed they are counted and skipped, never caught up. Each tick: send the frames
-the previous tick chose, let an in-process emulator advance one period, drain replies until
-``deadline + drain_fraction · period`` (or until every drive answered), run the core with
-the operator requests that arrived meanwhile, and answer them with its replies. The core is
-told when the frames went out (the clock just before sending), so the slew limit holds per
-second between command frames as the drives receive them, also after a late tick.
+``late_fraction · period`` is an overrun; when whole periods were missed they are counted and
+skipped, never caught up. The supervisor gets both in elapsed time
+(:mod:`exohil.daemon.timing`): how long the loop has been late in a row, and how late this
+tick started after the deadline it should have kept (the stall, skipped periods included).
+Each tick: send the frames the previous tick chose — after a stall beyond
+``safety.max_stall_s`` (or the drive watchdog) while they command torque, the session's
+safe-stop frames instead (:meth:`DaemonCore.frames_after_stall`; those frames are stale) —
+let an in-process emulator advance, drain replies until ``deadline + drain_fraction ·
+period`` (or until every drive answered), run the core with the operator requests that
+arrived meanwhile, and answer them with its replies. The core is told when the frames went
+out (the clock just before sending), so the slew limit holds per second between command
+frames as the drives receive them, also after a late tick.
+
+The in-process emulator keeps the loop's time: each tick it is advanced to the end of the
+tick's period (one period when on time, so its replies are there to drain); a tick that
+starts a period or more after the time the emulator reached first advances it through the
+time the loop did not run, before any frame goes out. Plant time is loop time (wall time in a
+run, the simulated clock in lockstep tests), so a stalled daemon meets the emulated drives'
+watchdog as it would meet real drives'.
 
 Operator requests come from other threads (``exohil ctl``): :meth:`ControlLoop.request` queues
 one under a lock and returns a future; the core sees requests only as data, once per tick.
@@ -29,6 +41,7 @@ from typing import Protocol
 
 from drives.frame import CanFrame
 from exohil.daemon.core import DaemonCore, Reply
+from exohil.daemon.timing import overrun
 from exohil.modes import Event, TransitionError
 from exohil.safety import FaultKind
 from exohil.transport import Transport
@@ -37,10 +50,10 @@ log = logging.getLogger(__name__)
 
 
 class Serviceable(Protocol):
-    """Anything advanced once per tick between send and drain (the in-process emulator)."""
+    """Anything advanced with the loop's time (the in-process emulator)."""
 
     def service(self, dt_s: float) -> None:
-        """Advance by one control period."""
+        """Take the frames sent so far, advance by ``dt_s`` seconds, send what is due."""
         ...
 
 
@@ -136,7 +149,8 @@ class ControlLoop:
     Args:
         core: The daemon core.
         transport: The CAN transport (shut down when the loop ends).
-        emulator: Advanced once per tick between send and drain (None: external drives).
+        emulator: Advanced with the loop's time: through a stall before the tick's frames
+            go out, to the end of the tick's period after (None: external drives).
         clock: Monotonic clock, s.
         wait: Sleeps until a deadline (tests pass a simulated clock and wait).
         stop: Set to end the loop after the current tick.
@@ -160,7 +174,8 @@ class ControlLoop:
     _closed: bool = False
     _t0: float = 0.0
     _k: int = 0
-    _streak: int = 0
+    _late_since_s: float | None = None
+    _emulated_s: float = 0.0
     _sent_s: float | None = None
 
     @property
@@ -194,6 +209,7 @@ class ControlLoop:
         if not self._started:
             self._started = True
             self._t0 = self.clock() + period
+            self._emulated_s = self._t0
             self._frames = core.start(0, self._t0 - period)
         ran = 0
         try:
@@ -212,9 +228,9 @@ class ControlLoop:
                     k += missed
                     deadline = self._t0 + k * period
                 late = missed > 0 or lateness > daemon.late_fraction * period
-                self._streak = self._streak + 1 if late else 0
+                self._late_since_s, overrun_s = overrun(self._late_since_s, deadline, period, late)
                 self.stats.overruns += 1 if late else 0
-                self._frames = self._one_tick(k, deadline, period, self._streak)
+                self._frames = self._one_tick(k, deadline, period, overrun_s, lateness, started)
                 self.stats.lateness_us.append(lateness * 1e6)
                 self.stats.compute_us.append((self.clock() - started - self._emulator_s) * 1e6)
                 if self.emulator is not None:
@@ -245,18 +261,35 @@ class ControlLoop:
             self.transport.shutdown()
 
     def _one_tick(
-        self, k: int, deadline: float, period: float, streak: int
+        self,
+        k: int,
+        deadline: float,
+        period: float,
+        overrun_s: float,
+        stall_s: float,
+        started: float,
     ) -> tuple[CanFrame, ...]:
         transport = self.transport
         stats_before = transport.stats.malformed + transport.stats.unknown_id
         errors_before = transport.stats.error_frames + transport.stats.send_errors
-        if self._frames:
-            self._sent_s = self.clock()
-            self.transport.send_batch(self._frames)
-        if self.emulator is not None:
+        frames = self.core.frames_after_stall(stall_s, self._frames)
+        emulator = self.emulator
+        self._emulator_s = 0.0
+        if emulator is not None and started - self._emulated_s >= period:
+            # The plant lived through the time the loop did not run (its drives' watchdogs
+            # included) before any frame of this tick reaches it.
             before = self.clock()
-            self.emulator.service(period)
+            emulator.service(started - self._emulated_s)
+            self._emulated_s = started
             self._emulator_s = self.clock() - before
+        if frames:
+            self._sent_s = self.clock()
+            self.transport.send_batch(frames)
+        if emulator is not None:
+            before = self.clock()
+            emulator.service(deadline + period - self._emulated_s)
+            self._emulated_s = deadline + period
+            self._emulator_s += self.clock() - before
         received = transport.drain(
             deadline + self.core.daemon.drain_fraction * period, self.core.session.replies_per_tick
         )
@@ -269,11 +302,12 @@ class ControlLoop:
                 k,
                 deadline,
                 received,
-                streak,
+                overrun_s,
                 bus_errors,
                 foreign,
                 [e for e, _ in taken],
                 self._sent_s,
+                stall_s,
             )
         except BaseException as exc:
             for _, future in taken:

@@ -34,6 +34,7 @@ from drives.frame import CanFrame
 from exohil.daemon.core import DaemonCore, FaultRecord, ModeChange
 from exohil.daemon.recorder import TraceRecorder
 from exohil.daemon.session import DriveAction
+from exohil.daemon.timing import overrun
 from exohil.sim import SimTrace
 from exohil.telemetry.canlog import (
     LoggedFrame,
@@ -66,6 +67,20 @@ class LogTick:
     t_s: float
     sent: list[can.Message] = field(default_factory=list)
     received: list[can.Message] = field(default_factory=list)
+
+
+def _stalls(
+    ticks: Sequence[LogTick], indices: Sequence[int], grid_s: float, period_s: float
+) -> list[float]:
+    """Each tick's stall as the loop measured it: how late it started after the deadline it
+    should have kept (the one after the previous tick's), skipped periods included, s."""
+    stalls = []
+    previous = None
+    for group, k in zip(ticks, indices, strict=True):
+        kept = k if previous is None else previous + 1
+        stalls.append(max(0.0, group.t_s - grid_s - kept * period_s))
+        previous = k
+    return stalls
 
 
 def tick_indices(
@@ -282,13 +297,14 @@ def replay_can_log(
     compared = matched = 0
     first_mismatch: int | None = None
     tx = rx = foreign = error_frames = 0
-    streak = 0
+    late_since_s: float | None = None
     previous_k = -1
     seen_changes = seen_faults = 0
+    stalls = _stalls(ticks, indices, grid_s, dt)
     for i, (group, k) in enumerate(zip(ticks, indices, strict=True)):
         lateness_s = group.t_s - grid_s - k * dt
         late = k - previous_k > 1 or lateness_s > core.daemon.late_fraction * dt
-        streak = streak + 1 if late else 0
+        late_since_s, overrun_s = overrun(late_since_s, grid_s + k * dt, dt, late)
         previous_k = k
         accepted = [m for m in group.received if not m.is_error_frame]
         errors_now = len(group.received) - len(accepted)
@@ -300,9 +316,12 @@ def replay_can_log(
         error_frames += errors_now
         t_s = t0 + k * dt if deadlines is None else deadlines[i]
         sent_s = None if sent is None else sent[i]
-        chosen = core.tick(k, t_s, received, streak, errors_now, foreign_now, (), sent_s).frames
+        chosen = core.tick(
+            k, t_s, received, overrun_s, errors_now, foreign_now, (), sent_s, stalls[i]
+        ).frames
         recorder.record(core)
         if i + 1 < len(ticks):
+            chosen = core.frames_after_stall(stalls[i + 1], chosen)
             compared += 1
             if _frames(ticks[i + 1].sent) == chosen:
                 matched += 1

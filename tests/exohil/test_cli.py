@@ -229,10 +229,10 @@ REFUSED: list[tuple[str, str, str, str]] = [
         "drives.cia402.rpdo_timeout_ms",
     ),
     (
-        "stale_ticks 1e12",
+        "stale_feedback_s 1e12",
         "emulated.yaml",
-        "safety: {stale_ticks: 1000000000000}",
-        "safety.stale_ticks",
+        "safety: {stale_feedback_s: 1.0e+12}",
+        "safety.stale_feedback_s",
     ),
     ("jump_margin 1e12", "emulated.yaml", "safety: {jump_margin: 1.0e+12}", "safety.jump_margin"),
     ("jump_margin inf", "emulated.yaml", "safety: {jump_margin: .inf}", "safety.jump_margin"),

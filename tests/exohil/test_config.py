@@ -471,7 +471,12 @@ RELAXABLE: list[tuple[str, str, str, str]] = [
         "emulator: {drive: {command_timeout_s: null}}",
         "emulator.drive.command_timeout_s",
     ),
-    ("slow_feedback_checks", "emulated.yaml", "safety: {stale_ticks: 25}", "safety.stale_ticks"),
+    (
+        "slow_feedback_checks",
+        "emulated.yaml",
+        "safety: {stale_feedback_s: 0.025}",
+        "safety.stale_feedback_s",
+    ),
     (
         "slow_feedback_checks",
         "emulated.yaml",
@@ -518,8 +523,20 @@ RELAXABLE: list[tuple[str, str, str, str]] = [
     (
         "long_overrun_streak",
         "emulated.yaml",
-        "safety: {overrun_streak: 101}",
-        "safety.overrun_streak",
+        "safety: {overrun_streak_s: 0.101}",
+        "safety.overrun_streak_s",
+    ),
+    (
+        "stall_beyond_drive_watchdog",
+        "emulated.yaml",
+        "safety: {max_stall_s: 0.02}",
+        "safety.max_stall_s",
+    ),
+    (
+        "stall_beyond_drive_watchdog",
+        "templates/cia402_can0.yaml",
+        "safety: {max_stall_s: 0.05}",
+        "safety.max_stall_s",
     ),
     (
         "unbounded_torque_slew",
@@ -602,7 +619,7 @@ def test_just_inside_each_bound_passes(tmp_path: Path) -> None:
     overrun, full torque per tick, exactly 0.1 rad of hidden motion, the Kd field's maximum."""
     _checked(tmp_path, "templates/cia402_can0.yaml", "drives: {cia402: {rpdo_timeout_ms: 100}}")
     added = (
-        "safety: {overrun_streak: 100, jump_margin: 25.0, stuck_encoder_ticks: 25,"
+        "safety: {overrun_streak_s: 0.1, jump_margin: 25.0, stuck_encoder_ticks: 25,"
         " fault_damping_nm_s_per_rad: 5.0}\nemulator: {drive: {command_timeout_s: 0.1}}"
     )
     assert _checked(tmp_path, "emulated.yaml", added).safety == SafetyVerdict((), ())
@@ -634,7 +651,15 @@ def test_the_overrides_in_the_docs_are_the_overrides_in_the_code(repo_root: Path
             "arm",
             "too large to compute with",
         ),
-        ("safety: {stale_ticks: " + str(2**63) + "}", "safety.stale_ticks", "64 bits"),
+        ("safety: {malformed_per_window: " + str(2**63) + "}", "safety.malformed_per_window", "64 bits"),
+        # the keys counted in ticks before the checks measured elapsed time name their successor
+        ("safety: {stale_ticks: 5}", "safety.stale_ticks", "use safety.stale_feedback_s"),
+        ("safety: {overrun_streak: 3}", "safety.overrun_streak", "use safety.overrun_streak_s"),
+        (
+            "safety: {malformed_window_ticks: 100}",
+            "safety.malformed_window_ticks",
+            "use safety.malformed_window_s",
+        ),
         ("safety: {'stale ticks': 5}", "safety['stale ticks']", "unknown key"),
         ("safety: {7: 5}", "safety[7]", "unknown key"),
         ('safety: {"a\\nb": 5}', "safety['a\\nb']", "unknown key"),

@@ -18,7 +18,7 @@ LIM = Limits(
     velocity_tolerance_rad_s=H,
     torque_mismatch_nm=2.0,
     torque_mismatch_s=16 * DT_S,
-    max_gap_ticks=6,
+    max_gap_s=6 * DT_S,
 )
 
 
@@ -74,7 +74,7 @@ def test_the_velocity_tolerance_hides_a_creep_slower_than_it() -> None:
 
 
 def test_stale_samples_do_not_count_and_a_long_gap_restarts() -> None:
-    """Samples not fresh are skipped; a gap of more than max_gap_ticks between fresh samples
+    """Samples not fresh are skipped; a gap of more than max_gap_s between fresh samples
     restarts the sum (stale feedback is its own fault), one within it is integrated."""
     state = PlausibilityState()
     state, _ = check(LIM, state, 0, DT_S, (True, True), (0.0, 0.0), (0.0, 0.0), (None, None))
@@ -91,14 +91,17 @@ def test_stale_samples_do_not_count_and_a_long_gap_restarts() -> None:
     assert [f.check for f in found] == ["motion"]  # 6 ticks: integrated, a 1 rad step
 
 
-def test_a_loop_that_skipped_periods_restarts_the_sum() -> None:
-    """Missed periods (the tick index jumps): the in-process emulator advanced one period, not
-    the ticks' time, so the sample after the skip starts afresh; the next tick is judged."""
+def test_periods_the_loop_skipped_are_integrated_over_their_time() -> None:
+    """Missed periods (the tick index jumps by 3): the plant moved for their elapsed time (the
+    in-process emulator advances by the loop's time), so the step across the skip is judged
+    against the velocity integrated over 3 periods: the motion the velocity reports passes,
+    a 1 rad step the velocity does not report is caught at once (no fresh start hides it)."""
     state = PlausibilityState()
     state, _ = check(LIM, state, 0, DT_S, (True, True), (0.0, 0.0), (0.0, 0.0), (None, None))
-    state, found = check(LIM, state, 3, DT_S, (True, True), (1.0, 0.0), (0.0, 0.0), (None, None))
+    moving = (0.5 * (0.0 + 1.0) * 3 * DT_S, 0.0)  # trapezoid of 0 → 1 rad/s over 3 periods
+    ok, found = check(LIM, state, 3, DT_S, (True, True), moving, (1.0, 0.0), (None, None))
     assert found == ()
-    state, found = check(LIM, state, 4, DT_S, (True, True), (2.0, 0.0), (0.0, 0.0), (None, None))
+    _, found = check(LIM, state, 3, DT_S, (True, True), (1.0, 0.0), (0.0, 0.0), (None, None))
     assert [f.check for f in found] == ["motion"]
 
 
@@ -157,7 +160,7 @@ def test_supervise_reports_the_kinds_and_zeroes_the_torque() -> None:
         dt_s=0.001,
         position_rad=(0.5, 0.5),
         velocity_rad_s=(0.0, 0.0),
-        feedback_age_ticks=(0, 0),
+        feedback_age_s=(0.0, 0.0),
         drive_fault_codes=(0, 0),
         drive_enabled=(None, None),
         expect_enabled=False,
@@ -165,7 +168,7 @@ def test_supervise_reports_the_kinds_and_zeroes_the_torque() -> None:
         torque_request_nm=(0.0, 0.0),
         surface=(0.0, 0.0),
         d_hat=None,
-        overrun_streak=0,
+        overrun_s=0.0,
         malformed_frames=0,
         bus_errors=0,
     )

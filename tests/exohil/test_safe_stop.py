@@ -28,6 +28,8 @@ FEEDBACK_KINDS = {
     FaultKind.MALFORMED_FRAMES,
     FaultKind.DISCOVERY,
     FaultKind.EXCEPTION,
+    # the drives' watchdog may have dropped torque during a stall: no hold resumes it
+    FaultKind.LOOP_STALL,
 }
 
 

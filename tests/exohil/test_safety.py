@@ -15,15 +15,18 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from exohil.daemon.timing import overrun
 from exohil.errors import ConfigError
 from exohil.safety import (
     CHECKS,
+    TIME_TOLERANCE_S,
     Decision,
     FaultKind,
     JointLimits,
     SafetyParams,
     SupervisorState,
     TickInput,
+    stall_limit_s,
     supervise,
 )
 
@@ -45,12 +48,15 @@ ELBOW = JointLimits(
     torque_max_nm=24.0,
     torque_slew_nm_per_s=8192.0,
 )
+#: The time bounds of ``P`` in periods of DT_S (exact binary fractions of a second).
+STALE_TICKS, STREAK_TICKS, STALL_TICKS, WINDOW_TICKS = 5, 3, 15, 100
 P = SafetyParams(
     joints=(SHOULDER, ELBOW),
-    stale_ticks=5,
-    overrun_streak=3,
+    stale_feedback_s=STALE_TICKS * DT_S,
+    overrun_streak_s=STREAK_TICKS * DT_S,
+    max_stall_s=STALL_TICKS * DT_S,
     malformed_per_window=5,
-    malformed_window_ticks=100,
+    malformed_window_s=WINDOW_TICKS * DT_S,
     bus_errors_allowed=2,
     stuck_encoder_ticks=10,
     stuck_error_growth_rad=2.0**-5,
@@ -69,7 +75,7 @@ NOMINAL = TickInput(
     dt_s=DT_S,
     position_rad=(0.25, 1.25),
     velocity_rad_s=(0.5, -0.25),
-    feedback_age_ticks=(0, 0),
+    feedback_age_s=(0.0, 0.0),
     drive_fault_codes=(0, 0),
     drive_enabled=(True, True),
     expect_enabled=True,
@@ -77,9 +83,10 @@ NOMINAL = TickInput(
     torque_request_nm=(5.0, -3.0),
     surface=(0.1, -0.2),
     d_hat=(2.0, 5.0, 9.0),
-    overrun_streak=0,
+    overrun_s=0.0,
     malformed_frames=0,
     bus_errors=0,
+    t_s=1000 * DT_S,
 )
 #: A state one tick after a healthy tick close to ``NOMINAL`` (the jump check is active).
 NOMINAL_STATE = SupervisorState(
@@ -241,13 +248,27 @@ def test_velocity_limit_boundary(j: int, sign: float) -> None:
 
 @pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
 def test_stale_feedback_boundary(j: int) -> None:
-    """Feedback exactly stale_ticks old is tolerated; stale_ticks + 1 trips STALE_FEEDBACK on
-    that joint only."""
-    at, _ = supervise(P, NOMINAL_STATE, _tick(feedback_age_ticks=_with((0, 0), j, P.stale_ticks)))
-    assert at.trips == ()
-    over = _tick(feedback_age_ticks=_with((0, 0), j, P.stale_ticks + 1))
-    decision, _ = supervise(P, NOMINAL_STATE, over)
-    assert _faults(decision) == {(FaultKind.STALE_FEEDBACK, j + 1)}
+    """Feedback exactly ``stale_feedback_s`` old is tolerated (also with the rounding of
+    float tick times, ``TIME_TOLERANCE_S``); 1 µs older, or one period older, trips
+    STALE_FEEDBACK on that joint only."""
+    bound = P.stale_feedback_s
+    for age in (bound, bound + TIME_TOLERANCE_S):
+        at, _ = supervise(P, NOMINAL_STATE, _tick(feedback_age_s=_with((0.0, 0.0), j, age)))
+        assert at.trips == ()
+    for age in (bound + 1e-6, bound + DT_S):
+        over = _tick(feedback_age_s=_with((0.0, 0.0), j, age))
+        decision, _ = supervise(P, NOMINAL_STATE, over)
+        assert _faults(decision) == {(FaultKind.STALE_FEEDBACK, j + 1)}
+
+
+def test_stale_feedback_is_elapsed_time_not_ticks() -> None:
+    """The same bound in time at another rate: at a period of 4·DT_S, a joint unheard for two
+    periods (8·DT_S) is stale, although only two ticks passed; at DT_S, 5 ticks are not."""
+    slow = _tick(dt_s=4 * DT_S, feedback_age_s=(8 * DT_S, 0.0))
+    decision, _ = supervise(P, NOMINAL_STATE, slow)
+    assert _faults(decision) == {(FaultKind.STALE_FEEDBACK, 1)}
+    fast, _ = supervise(P, NOMINAL_STATE, _tick(feedback_age_s=(STALE_TICKS * DT_S, 0.0)))
+    assert fast.trips == ()
 
 
 # -- DRIVE_FAULT, DRIVE_STATE -----------------------------------------------------------------
@@ -301,7 +322,7 @@ def test_position_jump_boundary(j: int, sign: float) -> None:
     assert _faults(over) == {(FaultKind.POSITION_JUMP, j + 1)}
 
 
-@pytest.mark.parametrize("gap", [1, 3, P.stale_ticks])
+@pytest.mark.parametrize("gap", [1, 3, STALE_TICKS])
 @pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
 def test_position_jump_allows_the_gap_after_stale_ticks(j: int, gap: int) -> None:
     """A fresh sample after ``gap`` stale ticks may have moved gap + 1 ticks' worth (exactly
@@ -336,12 +357,13 @@ def test_position_jump_allows_the_ticks_the_loop_skipped(skipped: int) -> None:
 
 
 def test_a_long_stall_does_not_disable_the_jump_check() -> None:
-    """After the loop skipped many periods the allowance stops at stale_ticks + 1 ticks' worth
-    (a longer gap is stale anyway): a jump across the joint's whole range still trips."""
+    """After the loop skipped many periods the allowance stops at stale_feedback_s + one
+    period's worth (a longer gap is stale anyway): a jump across the joint's whole range still
+    trips."""
     last = NOMINAL.position_rad
     state = NOMINAL_STATE._replace(last_position_rad=last)
     later = NOMINAL.tick + 400
-    q_at = last[0] + _allowed_jump(0, P.stale_ticks + 1)
+    q_at = last[0] + _allowed_jump(0, STALE_TICKS + 1)
     at, _ = supervise(P, state, _tick(tick=later, position_rad=(q_at, last[1])))
     assert at.trips == ()
     over, _ = supervise(P, state, _tick(tick=later, position_rad=(_up(q_at), last[1])))
@@ -354,7 +376,7 @@ def test_a_long_stall_does_not_disable_the_jump_check() -> None:
 
 def test_the_first_tick_dates_its_samples_by_their_age() -> None:
     """Without a previous position the state records each sample's tick as tick − age."""
-    _, state = supervise(P, FRESH, _tick(feedback_age_ticks=(0, 3)))
+    _, state = supervise(P, FRESH, _tick(feedback_age_s=(0.0, 3 * DT_S)))
     assert state.fresh_tick == (NOMINAL.tick, NOMINAL.tick - 3)
 
 
@@ -548,12 +570,74 @@ def test_freeze_speed_is_the_larger_of_the_two_velocities_before_the_freeze(j: i
 
 
 def test_loop_overrun_at_the_streak_threshold() -> None:
-    """overrun_streak − 1 consecutive late ticks are tolerated; overrun_streak trips
-    LOOP_OVERRUN (system-wide, joint None)."""
-    below, _ = supervise(P, NOMINAL_STATE, _tick(overrun_streak=P.overrun_streak - 1))
-    assert below.trips == ()
-    at, _ = supervise(P, NOMINAL_STATE, _tick(overrun_streak=P.overrun_streak))
-    assert _faults(at) == {(FaultKind.LOOP_OVERRUN, None)}
+    """Late for one period less than ``overrun_streak_s`` in a row is tolerated (1 µs less
+    too); late for ``overrun_streak_s`` trips LOOP_OVERRUN (system-wide, joint None), also
+    with the rounding of float tick times."""
+    bound = P.overrun_streak_s
+    for late_s in (bound - DT_S, bound - 1e-6):
+        below, _ = supervise(P, NOMINAL_STATE, _tick(overrun_s=late_s))
+        assert below.trips == ()
+    for late_s in (bound - TIME_TOLERANCE_S, bound, bound + DT_S):
+        at, _ = supervise(P, NOMINAL_STATE, _tick(overrun_s=late_s))
+        assert _faults(at) == {(FaultKind.LOOP_OVERRUN, None)}
+
+
+def test_a_streak_of_late_ticks_is_measured_in_time() -> None:
+    """The loop's overrun time (exohil.daemon.timing.overrun) over a streak of late ticks: at
+    DT_S, STREAK_TICKS consecutive late ticks reach ``overrun_streak_s``; two late ticks with
+    a skipped period between them cover three periods of elapsed time and trip too; an on-time
+    tick ends the streak."""
+    since, late_s = None, 0.0
+    decisions = []
+    for k in range(STREAK_TICKS):
+        since, late_s = overrun(since, k * DT_S, DT_S, late=True)
+        decisions.append(supervise(P, NOMINAL_STATE, _tick(overrun_s=late_s))[0])
+    assert [d.trips == () for d in decisions] == [True] * (STREAK_TICKS - 1) + [False]
+    assert late_s == STREAK_TICKS * DT_S
+    since, first = overrun(None, 0.0, DT_S, late=True)
+    assert first == DT_S
+    since, skipped = overrun(since, 2 * DT_S, DT_S, late=True)  # tick 1 skipped
+    assert skipped == 3 * DT_S
+    assert _faults(supervise(P, NOMINAL_STATE, _tick(overrun_s=skipped))[0]) == {
+        (FaultKind.LOOP_OVERRUN, None)
+    }
+    assert overrun(since, 3 * DT_S, DT_S, late=False) == (None, 0.0)
+
+
+# -- LOOP_STALL -------------------------------------------------------------------------------
+
+
+def test_loop_stall_at_max_stall_s() -> None:
+    """A tick starting ``max_stall_s`` late is tolerated (with float rounding); 1 µs or a
+    period later is a loop stall (system-wide). A stall is not an overrun streak by itself
+    (one late tick)."""
+    bound = P.max_stall_s
+    for stall_s in (bound - DT_S, bound, bound + TIME_TOLERANCE_S):
+        ok, _ = supervise(P, NOMINAL_STATE, _tick(stall_s=stall_s, overrun_s=DT_S))
+        assert ok.trips == ()
+    for stall_s in (bound + 1e-6, bound + DT_S, 0.4):
+        over, _ = supervise(P, NOMINAL_STATE, _tick(stall_s=stall_s, overrun_s=DT_S))
+        assert _faults(over) == {(FaultKind.LOOP_STALL, None)}
+        assert over.torque_nm == (0.0, 0.0)
+
+
+def test_a_stall_beyond_the_drive_watchdog_is_a_fault_whatever_max_stall_s_says() -> None:
+    """With ``max_stall_s`` raised above the drive watchdog (an override in the config), a stall
+    longer than the watchdog still trips LOOP_STALL; one within both does not; without a known
+    watchdog ``max_stall_s`` alone decides."""
+    relaxed = dataclasses.replace(P, max_stall_s=0.1)
+    watchdog_s = 0.02
+    within, _ = supervise(relaxed, NOMINAL_STATE, _tick(stall_s=0.019, drive_watchdog_s=0.02))
+    assert within.trips == ()
+    beyond = _tick(stall_s=0.021, drive_watchdog_s=watchdog_s)
+    decision, _ = supervise(relaxed, NOMINAL_STATE, beyond)
+    assert _faults(decision) == {(FaultKind.LOOP_STALL, None)}
+    assert "drive watchdog 20 ms" in decision.trips[0].detail
+    unknown, _ = supervise(relaxed, NOMINAL_STATE, _tick(stall_s=0.05))
+    assert unknown.trips == ()
+    assert stall_limit_s(relaxed, watchdog_s) == watchdog_s
+    assert stall_limit_s(P, watchdog_s) == P.max_stall_s
+    assert stall_limit_s(relaxed, None) == 0.1
 
 
 def test_bus_errors_above_allowed() -> None:
@@ -586,14 +670,14 @@ def test_malformed_frames_over_the_window(earlier: int) -> None:
 
 
 def test_malformed_frames_are_remembered_with_their_tick() -> None:
-    """A tick with malformed frames appends (tick, count) to the state; a clean tick adds
+    """A tick with malformed frames appends (tick time, count) to the state; a clean tick adds
     nothing."""
-    _, state = supervise(P, FRESH, _tick(tick=7, malformed_frames=2))
-    assert state.malformed_events == ((7, 2),)
-    _, state = supervise(P, state, _tick(tick=8))
-    assert state.malformed_events == ((7, 2),)
-    _, state = supervise(P, state, _tick(tick=9, malformed_frames=1))
-    assert state.malformed_events == ((7, 2), (9, 1))
+    _, state = supervise(P, FRESH, _tick(tick=7, t_s=7 * DT_S, malformed_frames=2))
+    assert state.malformed_events == ((7 * DT_S, 2),)
+    _, state = supervise(P, state, _tick(tick=8, t_s=8 * DT_S))
+    assert state.malformed_events == ((7 * DT_S, 2),)
+    _, state = supervise(P, state, _tick(tick=9, t_s=9 * DT_S, malformed_frames=1))
+    assert state.malformed_events == ((7 * DT_S, 2), (9 * DT_S, 1))
 
 
 def _malformed_run(ticks: list[int], counts: dict[int, int]) -> list[Decision]:
@@ -603,6 +687,7 @@ def _malformed_run(ticks: list[int], counts: dict[int, int]) -> list[Decision]:
             # check to catch NOMINAL's constant position with a non-zero velocity
             _tick(
                 tick=k,
+                t_s=k * DT_S,
                 reference_position_rad=None,
                 velocity_rad_s=(0.0, 0.0),
                 malformed_frames=counts.get(k, 0),
@@ -614,8 +699,9 @@ def _malformed_run(ticks: list[int], counts: dict[int, int]) -> list[Decision]:
 
 def test_malformed_events_age_out_of_the_window() -> None:
     """malformed_per_window frames at tick 0, one more at tick W − 1 (still inside the window of
-    W ticks) trips; the same frame at tick W (tick 0 has left the window) does not."""
-    w, n = P.malformed_window_ticks, P.malformed_per_window
+    W periods, ``malformed_window_s``) trips; the same frame at tick W (tick 0 has left the
+    window) does not."""
+    w, n = WINDOW_TICKS, P.malformed_per_window
     inside = _malformed_run(list(range(w)), {0: n, w - 1: 1})
     assert all(d.trips == () for d in inside[:-1])
     assert _faults(inside[-1]) == {(FaultKind.MALFORMED_FRAMES, None)}
@@ -627,7 +713,7 @@ def test_malformed_window_counts_ticks_even_when_the_loop_skips_some() -> None:
     """The loop skips tick indices it missed (exohil/daemon/loop.py). malformed_per_window frames
     at tick 0, the loop then misses tick W − 1 and calls again at tick W with one more frame:
     tick 0 is outside the window [1, W], so this must not trip."""
-    w, n = P.malformed_window_ticks, P.malformed_per_window
+    w, n = WINDOW_TICKS, P.malformed_per_window
     decisions = _malformed_run([*range(w - 1), w], {0: n, w: 1})
     assert all(d.trips == () for d in decisions[:-1])
     assert decisions[-1].trips == ()
@@ -667,11 +753,12 @@ ONE_FAULT_TICKS: dict[str, dict[str, Any]] = {
     "non_finite": {"torque_request_nm": (math.nan, -3.0)},
     "position_hard_limit": {"position_rad": (0.25, _up(ELBOW.position_hard_rad[1]))},
     "velocity_limit": {"velocity_rad_s": (-_up(SHOULDER.velocity_max_rad_s), 0.0)},
-    "stale_feedback": {"feedback_age_ticks": (P.stale_ticks + 1, 0)},
+    "stale_feedback": {"feedback_age_s": (P.stale_feedback_s + DT_S, 0.0)},
     "drive_fault": {"drive_fault_codes": (0, 3)},
     "drive_state": {"drive_enabled": (False, True)},
     "position_jump": {"position_rad": (0.25, 1.25 + 0.5)},
-    "loop_overrun": {"overrun_streak": P.overrun_streak},
+    "loop_overrun": {"overrun_s": P.overrun_streak_s},
+    "loop_stall": {"stall_s": P.max_stall_s + DT_S},
     "bus_error": {"bus_errors": P.bus_errors_allowed + 1},
     "malformed_frames": {"malformed_frames": P.malformed_per_window + 1},
     "controller_divergence": {"d_hat": (2.0, 2.0 * P.d_hat_max, 9.0)},
@@ -857,7 +944,7 @@ TICKS = st.builds(
     dt_s=st.floats(1e-4, 1e-2),
     position_rad=_pair(4.0),
     velocity_rad_s=_pair(12.0),
-    feedback_age_ticks=_ints(0, 8),
+    feedback_age_s=st.tuples(st.floats(0.0, 0.02), st.floats(0.0, 0.02)),
     drive_fault_codes=_ints(0, 2),
     drive_enabled=st.tuples(*[st.sampled_from([True, False, None])] * 2),
     expect_enabled=st.booleans(),
@@ -865,12 +952,14 @@ TICKS = st.builds(
     torque_request_nm=_pair(1e4),
     surface=_pair(15.0),
     d_hat=st.none() | st.tuples(*[st.floats(-2000.0, 2000.0)] * 3),
-    overrun_streak=st.integers(0, 5),
+    overrun_s=st.floats(0.0, 0.01),
     malformed_frames=st.integers(0, 8),
     bus_errors=st.integers(0, 4),
     t_s=st.floats(0.0, 1e4),
     tracking=st.booleans(),
     command_interval_s=st.none() | st.floats(-1e-2, 1e-1),
+    stall_s=st.floats(0.0, 0.05),
+    drive_watchdog_s=st.none() | st.floats(1e-3, 0.1),
 )
 STATES = st.builds(
     SupervisorState,
@@ -1015,9 +1104,10 @@ def test_joint_limits_accept_soft_limits_equal_to_hard_limits() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "key"),
     [
-        ({"stale_ticks": 0}, "stale_ticks"),
-        ({"overrun_streak": 0}, "overrun_streak"),
-        ({"malformed_window_ticks": 0}, "malformed_window_ticks"),
+        ({"stale_feedback_s": 0.0}, "stale_feedback_s"),
+        ({"overrun_streak_s": -0.003}, "overrun_streak_s"),
+        ({"max_stall_s": 0.0}, "max_stall_s"),
+        ({"malformed_window_s": 0.0}, "malformed_window_s"),
         ({"stuck_encoder_ticks": 0}, "stuck_encoder_ticks"),
         ({"malformed_per_window": -1}, "malformed_per_window"),
         ({"bus_errors_allowed": -1}, "bus_errors_allowed"),
@@ -1044,15 +1134,12 @@ def test_safety_params_accept_their_inclusive_boundaries() -> None:
     """Zero tolerated malformed frames / bus errors, zero fault damping and one-tick windows
     are valid settings."""
     params = SafetyParams(
-        stale_ticks=1,
-        overrun_streak=1,
         malformed_per_window=0,
-        malformed_window_ticks=1,
         bus_errors_allowed=0,
         stuck_encoder_ticks=1,
         fault_damping_nm_s_per_rad=0.0,
     )
-    assert params.stale_ticks == 1
+    assert params.stuck_encoder_ticks == 1
 
 
 # -- tracking lost and the slew interval ------------------------------------------------------

@@ -428,8 +428,10 @@ def assert_safe_stop(rig: Rig, fault: FaultRecord, until: int | None = None) -> 
     tick = fault.tick
     reaction = reaction_target(fault.kind)
     safe = rig.safe_tick_after(tick)
-    assert safe - tick <= reaction, (
-        f"safe torque on the bus at tick {safe}, {safe - tick} ticks after detection "
+    # counted in ticks the loop ran: a skipped (missed) period sends nothing
+    ran_until_safe = sum(1 for t in rig.core_ticks if tick < t <= safe)
+    assert ran_until_safe <= reaction, (
+        f"safe torque on the bus at tick {safe}, {ran_until_safe} ticks run after detection "
         f"(target {reaction})"
     )
     window = max(1, round(cfg.daemon.fault_damping_s * cfg.daemon.rate_hz))

@@ -29,6 +29,12 @@ from sim_bus.config import parse_emulator
 from sim_bus.faults import DriveFault, LinkFaults
 
 
+
+def _stale_ticks(rig: Rig) -> int:
+    """``safety.stale_feedback_s`` in ticks of the rig's rate."""
+    cfg = rig.daemon.cfg
+    return round(cfg.safety.stale_feedback_s * cfg.daemon.rate_hz)
+
 def _stale_latency(rig: Rig, joint: int) -> tuple[int, int]:
     """(last tick with a reply from ``joint`` before the fault, ticks from it to the fault)."""
     fault_tick = rig.first_fault_tick()
@@ -40,7 +46,7 @@ def _stale_latency(rig: Rig, joint: int) -> tuple[int, int]:
 def test_silent_drive_is_stale_feedback(rig_factory: Callable[..., Rig]) -> None:
     """Fault: joint 1's drive goes silent (neither receives nor sends) after tick 300.
 
-    Target: stale_feedback on joint 1 exactly ``safety.stale_ticks`` + 1 ticks after its last
+    Target: stale_feedback on joint 1 exactly ``safety.stale_feedback_s`` + one tick after its last
     reply on the bus (≤ TARGETS["stale_feedback"]), safe stop within the reaction target,
     latched; reset refused while the drive is silent, accepted once it answers again, and
     re-arming starts from zero torque.
@@ -50,7 +56,7 @@ def test_silent_drive_is_stale_feedback(rig_factory: Callable[..., Rig]) -> None
     rig.run(900)
     last, latency = _stale_latency(rig, 0)
     fault = assert_detected(rig, FaultKind.STALE_FEEDBACK, last, joint=1)
-    assert latency == rig.daemon.cfg.safety.stale_ticks + 1
+    assert latency == _stale_ticks(rig) + 1
     assert_torque_within_limits(rig)
     faulted_until = last_tick(rig)
     assert_reset_refused(rig, "joint 1: no fresh feedback")
@@ -73,7 +79,7 @@ def test_high_drop_rate_is_stale_feedback(
     """Fault: from tick 300 on, 95 % of the drives' replies are lost, or 95 % of the daemon's
     commands (an MIT drive answers only the frames it receives).
 
-    Target: stale_feedback on the first joint to go ``safety.stale_ticks`` + 1 ticks without a
+    Target: stale_feedback on the first joint to go ``safety.stale_feedback_s`` + one tick without a
     reply on the bus, exactly then (≤ TARGETS["stale_feedback"]); safe stop within the reaction
     target, latched; once the link is healthy again reset is accepted and re-arming starts from
     zero torque.
@@ -87,7 +93,7 @@ def test_high_drop_rate_is_stale_feedback(
     assert joint is not None
     last, latency = _stale_latency(rig, joint - 1)
     fault = assert_detected(rig, FaultKind.STALE_FEEDBACK, last, joint=joint)
-    assert latency == rig.daemon.cfg.safety.stale_ticks + 1
+    assert latency == _stale_ticks(rig) + 1
     assert_torque_within_limits(rig)
     faulted_until = last_tick(rig)
     rig.emulator.set_link_faults(LinkFaults())
@@ -208,7 +214,7 @@ def test_drive_reboot_is_detected_as_stale_feedback(rig_factory: Callable[..., R
     """Fault: joint 1's drive power-cycles after tick 300: silent for ``boot_time_s``, then back
     out of motor mode (MIT replies cannot say so: ``drive_enabled`` is None).
 
-    What is detected: stale_feedback on joint 1, ``stale_ticks`` + 1 ticks after its last reply
+    What is detected: stale_feedback on joint 1, ``stale_feedback_s`` + one tick after its last reply
     (≤ TARGETS["stale_feedback"]); safe stop within the reaction target, latched while the drive
     boots and after it answers again; then reset is accepted and re-arming enters motor mode on
     both drives again (the rebooted one included) from zero torque.
@@ -218,7 +224,7 @@ def test_drive_reboot_is_detected_as_stale_feedback(rig_factory: Callable[..., R
     rig.run(900)
     last, latency = _stale_latency(rig, 0)
     fault = assert_detected(rig, FaultKind.STALE_FEEDBACK, last, joint=1)
-    assert latency == rig.daemon.cfg.safety.stale_ticks + 1
+    assert latency == _stale_ticks(rig) + 1
     boot_ticks = round(
         parse_emulator(rig.daemon.cfg.emulator).boot_time_s * rig.daemon.cfg.daemon.rate_hz
     )

@@ -53,19 +53,26 @@ def _ride_through(rig: Rig, undisturbed: Rig) -> None:
 
 
 @pytest.mark.slow
+def _stale_ticks(rig: Rig) -> int:
+    """``safety.stale_feedback_s`` in ticks of the rig's rate."""
+    cfg = rig.daemon.cfg
+    return round(cfg.safety.stale_feedback_s * cfg.daemon.rate_hz)
+
+
 def test_moderate_reply_loss_does_not_trip(
     rig_factory: Callable[..., Rig], undisturbed: Rig
 ) -> None:
-    """Fault: 20 % of the drives' replies are lost from tick 100 on, ``safety.stale_ticks`` = 5.
+    """Fault: 20 % of the drives' replies are lost from tick 100 on,
+    ``safety.stale_feedback_s`` = 5 ms.
 
-    Target: no trip (no drive goes more than ``stale_ticks`` ticks without a reply), and the
+    Target: no trip (no drive goes longer than ``stale_feedback_s`` without a reply), and the
     run tracks like the undisturbed one with the controller on the newest reply.
     """
-    rig = rig_factory({"safety": {"stale_ticks": 5}})
+    rig = rig_factory({"safety": {"stale_feedback_s": 0.005}})
     rig.actions[100] = lambda r: r.emulator.set_link_faults(LinkFaults(drop_rate_to_daemon=0.2))
     rig.run(UNDISTURBED_TICKS)
     assert rig.emulator.stats.dropped_to_daemon > 400
-    assert 1 < max(_longest_reply_gap(rig, j) for j in (0, 1)) <= rig.daemon.cfg.safety.stale_ticks
+    assert 1 < max(_longest_reply_gap(rig, j) for j in (0, 1)) <= _stale_ticks(rig)
     _ride_through(rig, undisturbed)
 
 
@@ -77,7 +84,7 @@ def test_link_latency_delays_feedback_without_tripping(
 
     Behaviour (what the code does): at the onset no reply reaches the bus for 5 ticks (the
     6 ms round trip on the 1 ms lockstep grid: a reply now answers the command sent 5 ticks
-    earlier) — exactly ``stale_ticks``, so no trip — then one delayed reply per drive per tick,
+    earlier) — exactly ``stale_feedback_s``, so no trip — then one delayed reply per drive per tick,
     each taken as fresh; tracking continues like the undisturbed run, every command within the
     limits.
     """
@@ -89,7 +96,7 @@ def test_link_latency_delays_feedback_without_tripping(
     records = bus_records(rig)
     silent = [t for t in range(101, 120) if not replies(rig, records[t])]
     assert silent == list(range(101, 101 + gap))
-    assert gap <= rig.daemon.cfg.safety.stale_ticks
+    assert gap <= _stale_ticks(rig)
     _ride_through(rig, undisturbed)
 
 
@@ -147,7 +154,8 @@ def test_garbage_frames_trip_malformed_frames(rig_factory: Callable[..., Rig]) -
     assert_torque_within_limits(rig)
     faulted_until = last_tick(rig)
     rig.emulator.set_babble(0.0)
-    rig.run_more(rig.daemon.cfg.safety.malformed_window_ticks + 5)
+    cfg = rig.daemon.cfg
+    rig.run_more(round(cfg.safety.malformed_window_s * cfg.daemon.rate_hz) + 5)
     assert_reset_and_rearm_from_zero(rig)
     assert_torque_within_limits(rig)
     assert_safe_stop(rig, fault, until=faulted_until)
@@ -179,14 +187,14 @@ def test_low_garbage_rate_does_not_trip(rig_factory: Callable[..., Rig], undistu
     """
     rig = rig_factory()
     safety, dt = rig.daemon.cfg.safety, 1.0 / rig.daemon.cfg.daemon.rate_hz
-    rate_hz = 0.1 * safety.malformed_per_window / (safety.malformed_window_ticks * dt)
+    rate_hz = 0.1 * safety.malformed_per_window / safety.malformed_window_s
     rig.actions[100] = lambda r: r.emulator.set_babble(rate_hz)
     rig.run(UNDISTURBED_TICKS)
     records = bus_records(rig)
     garbage = {t: malformed_on_bus(rig, rec) for t, rec in records.items()}
     assert sum(garbage.values()) >= 3
     assert rig.daemon.core.counters.decode_errors == sum(garbage.values())
-    window = safety.malformed_window_ticks
+    window = round(safety.malformed_window_s / dt)
     assert all(
         sum(garbage.get(t - k, 0) for k in range(window)) <= safety.malformed_per_window
         for t in records

@@ -35,10 +35,18 @@ def _late_s(rig: Rig) -> float:
 
 
 #: The overrun streak docs/safety.md's loop_overrun target is written for ("3 consecutive late
-#: ticks", the default and the hardware templates'; config/emulated.yaml tolerates 20 because
-#: its in-process emulator shares the loop's 1 ms on a busy machine).
+#: ticks": 3 ms at the rig's 1 kHz, the default and the hardware templates'; config/emulated.yaml
+#: tolerates 20 ms because its in-process emulator shares the loop's 1 ms on a busy machine).
 STREAK = detection_target(FaultKind.LOOP_OVERRUN)
-_STREAK_OVERRIDE = {"safety": {"overrun_streak": STREAK}}
+PERIOD_S = 1e-3
+_STREAK_OVERRIDE = {"safety": {"overrun_streak_s": STREAK * PERIOD_S}}
+
+
+def _first_over_streak(stalled: list[int]) -> int:
+    """The first of consecutive late ticks ``stalled`` at which the loop has been late for
+    ``STREAK`` periods in a row (elapsed time from the first one's deadline to the end of the
+    tick's period, the periods skipped in between included)."""
+    return next(t for t in stalled if t + 1 - stalled[0] >= STREAK)
 
 
 def _stall(rig: Rig, first: int, ticks: int, delay_s: float) -> None:
@@ -59,8 +67,8 @@ def _estop(rig: Rig) -> None:
 
 def test_overrun_streak_trips_loop_overrun(rig_factory: Callable[..., Rig]) -> None:
     """Fault: ``STREAK`` + 2 consecutive ticks from 301 on start 0.6 ms late, more than
-    ``late_fraction · period`` (0.5 ms) but less than a period; ``safety.overrun_streak`` =
-    ``STREAK``.
+    ``late_fraction · period`` (0.5 ms) but less than a period; ``safety.overrun_streak_s`` =
+    ``STREAK`` periods.
 
     Target: loop_overrun ≤ TARGETS["loop_overrun"] ticks after the first late tick (on the
     ``STREAK``-th), every overrun counted, no period missed; safe stop within the reaction
@@ -86,12 +94,14 @@ def test_missed_periods_are_counted_and_skipped_never_caught_up(
     rig_factory: Callable[..., Rig],
 ) -> None:
     """Fault: ``STREAK`` executed ticks in a row start 2.6 ms late (two whole periods + 0.6 ms);
-    ``safety.overrun_streak`` = ``STREAK``.
+    ``safety.overrun_streak_s`` = ``STREAK`` periods.
 
     Target: each skips the two missed periods (``loop.stats.missed_ticks`` = 2 per stalled
     tick, tick indices jump by 3), the loop never catches up (no burst of ticks: after the
     stall every tick runs on its own deadline, indices step by 1 again), the late ticks trip
-    loop_overrun on the ``STREAK``-th, and the safe stop follows within the reaction target.
+    loop_overrun at the first whose streak has lasted ``STREAK`` periods of elapsed time (the
+    second: 4 ms from the first one's deadline), no loop_stall (2.6 ms is below
+    ``max_stall_s``), and the safe stop follows within the reaction target.
     """
     rig = rig_factory(_STREAK_OVERRIDE)
     _stall(rig, 300, STREAK, 2.6e-3)
@@ -105,19 +115,22 @@ def test_missed_periods_are_counted_and_skipped_never_caught_up(
     after = [t for t in executed if t > stalled[-1]]
     assert all(rig.lateness_s[t] <= _late_s(rig) for t in after)
     faults = rig.daemon.core.faults
-    assert faults and (faults[0].kind, faults[0].tick) == (FaultKind.LOOP_OVERRUN, stalled[-1])
+    expected = (FaultKind.LOOP_OVERRUN, _first_over_streak(stalled))
+    assert faults and (faults[0].kind, faults[0].tick) == expected
+    assert FaultKind.LOOP_STALL not in {f.kind for f in faults}
     assert_torque_within_limits(rig)
     assert_safe_stop(rig, faults[0])
 
 
 def test_missed_whole_periods_count_as_overruns(rig_factory: Callable[..., Rig]) -> None:
     """Fault: ``STREAK`` executed ticks in a row start 3.2 ms late: three whole periods missed
-    and 0.2 ms into the next one; ``safety.overrun_streak`` = ``STREAK``.
+    and 0.2 ms into the next one; ``safety.overrun_streak_s`` = ``STREAK`` periods.
 
     Target: a tick that starts 3.2 ms after its deadline started later than
     ``late_fraction · period`` (exohil/daemon/loop.py: "a tick that starts later than
-    late_fraction · period is an overrun"), so every stalled tick is an overrun: loop_overrun on
-    the ``STREAK``-th, 3 missed periods counted per stalled tick, safe stop.
+    late_fraction · period is an overrun"), so every stalled tick is an overrun: loop_overrun
+    once the streak has lasted ``STREAK`` periods of elapsed time (the second stalled tick),
+    3 missed periods counted per stalled tick, safe stop.
     """
     rig = rig_factory(_STREAK_OVERRIDE)
     _stall(rig, 300, STREAK, 3.2e-3)
@@ -132,7 +145,7 @@ def test_missed_whole_periods_count_as_overruns(rig_factory: Callable[..., Rig])
     )
     assert rig.daemon.core.faults, "no loop_overrun fault"
     fault = rig.daemon.core.faults[0]
-    assert (fault.kind, fault.tick) == (FaultKind.LOOP_OVERRUN, stalled[-1])
+    assert (fault.kind, fault.tick) == (FaultKind.LOOP_OVERRUN, _first_over_streak(stalled))
     assert_torque_within_limits(rig)
     assert_safe_stop(rig, fault)
 

@@ -478,21 +478,28 @@ def check_encoder(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Tri
     return trips
 
 
-def check_loop(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
-    """Loop stall, overrun streak (elapsed time), bus errors, malformed-frame rate."""
-    trips = []
-    if is_stall(p, t.stall_s, t.drive_watchdog_s):
-        watchdog = t.drive_watchdog_s
-        trips.append(
-            Trip(
-                FaultKind.LOOP_STALL,
-                None,
-                f"the loop did not run for {t.stall_s * 1000:.1f} ms (max_stall_s "
-                f"{p.max_stall_s * 1000:g} ms"
-                + ("" if watchdog is None else f", drive watchdog {watchdog * 1000:g} ms")
-                + ")",
-            )
+def check_stall(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """The loop did not run for longer than ``max_stall_s`` (or the drive watchdog). First in
+    the table: after a long stall the joints' first samples may also jump (they moved while
+    unheard), and the stall is the cause."""
+    if not is_stall(p, t.stall_s, t.drive_watchdog_s):
+        return _NO_TRIPS
+    watchdog = t.drive_watchdog_s
+    return [
+        Trip(
+            FaultKind.LOOP_STALL,
+            None,
+            f"the loop did not run for {t.stall_s * 1000:.1f} ms (max_stall_s "
+            f"{p.max_stall_s * 1000:g} ms"
+            + ("" if watchdog is None else f", drive watchdog {watchdog * 1000:g} ms")
+            + ")",
         )
+    ]
+
+
+def check_loop(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """Overrun streak (elapsed time), bus errors, malformed-frame rate."""
+    trips = []
     if t.overrun_s >= p.overrun_streak_s - TIME_TOLERANCE_S:
         trips.append(
             Trip(
@@ -632,6 +639,11 @@ FEEDBACK_FAULTS = frozenset(
 
 #: The check table: (fault kinds it can raise, check, documented reaction).
 CHECKS: tuple[tuple[tuple[FaultKind, ...], Check, str], ...] = (
+    (
+        (FaultKind.LOOP_STALL,),
+        check_stall,
+        "safe stop; the frames chosen before the stall are replaced by safe-stop frames",
+    ),
     ((FaultKind.NON_FINITE,), check_non_finite, "safe stop, same tick"),
     ((FaultKind.POSITION_HARD_LIMIT,), check_position, "safe stop, same tick"),
     ((FaultKind.VELOCITY_LIMIT,), check_velocity, "safe stop, same tick"),
@@ -639,14 +651,9 @@ CHECKS: tuple[tuple[tuple[FaultKind, ...], Check, str], ...] = (
     ((FaultKind.DRIVE_FAULT, FaultKind.DRIVE_STATE), check_drive, "safe stop, same tick"),
     ((FaultKind.POSITION_JUMP, FaultKind.STUCK_ENCODER), check_encoder, "safe stop"),
     (
-        (
-            FaultKind.LOOP_STALL,
-            FaultKind.LOOP_OVERRUN,
-            FaultKind.BUS_ERROR,
-            FaultKind.MALFORMED_FRAMES,
-        ),
+        (FaultKind.LOOP_OVERRUN, FaultKind.BUS_ERROR, FaultKind.MALFORMED_FRAMES),
         check_loop,
-        "safe stop (after a stall the stale pending frames are replaced by safe-stop frames)",
+        "safe stop",
     ),
     ((FaultKind.CONTROLLER_DIVERGENCE,), check_controller, "safe stop, same tick"),
     ((FaultKind.TRACKING_LOST,), check_tracking, "safe stop after tracking_error_s"),

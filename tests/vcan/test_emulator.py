@@ -191,8 +191,11 @@ def test_exohil_run_against_exohil_emulate(
                 "extends": str(_config(tmp_path)),
                 "daemon": {"rate_hz": 100, "control_socket": None, "discovery_timeout_s": 60.0},
                 "safety": {
-                    "overrun_streak": 1000,
-                    "stale_ticks": 50,
+                    "overrun_streak_s": 10.0,
+                    "stale_feedback_s": 0.5,
+                    # a loop there sometimes takes over 20 ms: a stall only when it nears the
+                    # guest's 100 ms drive watchdog (below it: no override needed)
+                    "max_stall_s": 0.09,
                     "stuck_encoder_ticks": 1000,
                     # the guest's emulator process falls behind the wall clock (TCG): a new
                     # torque shows in its replies some ticks late, and its positions advance

@@ -427,7 +427,9 @@ def assert_safe_stop(rig: Rig, fault: FaultRecord, until: int | None = None) -> 
     records = {t: r for t, r in bus_records(rig).items() if until is None or t <= until}
     tick = fault.tick
     reaction = reaction_target(fault.kind)
-    safe = rig.safe_tick_after(tick)
+    # Reaction 0 (loop_stall): the loop sends the safe stop at the start of the very tick that
+    # detects it, in place of the frames chosen before the stall.
+    safe = tick if reaction == 0 and rig.is_safe(records[tick]) else rig.safe_tick_after(tick)
     # counted in ticks the loop ran: a skipped (missed) period sends nothing
     ran_until_safe = sum(1 for t in rig.core_ticks if tick < t <= safe)
     assert ran_until_safe <= reaction, (

@@ -9,8 +9,9 @@ Fault classes: drive faults (drive-reported, silent, reboot), link faults (lost 
 commands, late and corrupt frames, babble, error frames), stuck encoder (mid-motion), encoder
 jump, encoder creep (sub-threshold steps to 0.3 rad), a lost MIT enter-motor-mode frame, loop
 stall (the daemon not ticking for 20-400 ms while the emulator keeps time) and overrun
-streak (``overrun_streak_s`` + 2 periods of late ticks), limit violations (the hard limit moved just ahead of a moving joint, the velocity
-limit below its speed), NaN controller output, d̂ divergence, operator estop.
+streak (``overrun_streak_s`` + 2 periods of late ticks), limit violations (the hard limit
+moved just ahead of a moving joint, the velocity limit below its speed), NaN controller
+output, d̂ divergence, operator estop.
 
 Per class and config it prints:
 

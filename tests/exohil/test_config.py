@@ -651,7 +651,11 @@ def test_the_overrides_in_the_docs_are_the_overrides_in_the_code(repo_root: Path
             "arm",
             "too large to compute with",
         ),
-        ("safety: {malformed_per_window: " + str(2**63) + "}", "safety.malformed_per_window", "64 bits"),
+        (
+            "safety: {malformed_per_window: " + str(2**63) + "}",
+            "safety.malformed_per_window",
+            "64 bits",
+        ),
         # the keys counted in ticks before the checks measured elapsed time name their successor
         ("safety: {stale_ticks: 5}", "safety.stale_ticks", "use safety.stale_feedback_s"),
         ("safety: {overrun_streak: 3}", "safety.overrun_streak", "use safety.overrun_streak_s"),

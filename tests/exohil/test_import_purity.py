@@ -43,6 +43,7 @@ DAEMON_CORE = [
     "exohil.safe_stop",
     "exohil.modes",
     "exohil.daemon.core",
+    "exohil.daemon.timing",
     "exohil.daemon.session",
 ]
 #: What the daemon core may not load either: threads, futures, logging, the SDO client.

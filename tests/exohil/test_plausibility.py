@@ -99,7 +99,7 @@ def test_periods_the_loop_skipped_are_integrated_over_their_time() -> None:
     state = PlausibilityState()
     state, _ = check(LIM, state, 0, DT_S, (True, True), (0.0, 0.0), (0.0, 0.0), (None, None))
     moving = (0.5 * (0.0 + 1.0) * 3 * DT_S, 0.0)  # trapezoid of 0 → 1 rad/s over 3 periods
-    ok, found = check(LIM, state, 3, DT_S, (True, True), moving, (1.0, 0.0), (None, None))
+    _, found = check(LIM, state, 3, DT_S, (True, True), moving, (1.0, 0.0), (None, None))
     assert found == ()
     _, found = check(LIM, state, 3, DT_S, (True, True), (1.0, 0.0), (0.0, 0.0), (None, None))
     assert [f.check for f in found] == ["motion"]

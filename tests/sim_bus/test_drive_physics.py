@@ -269,6 +269,34 @@ def test_watchdog_counts_one_trip_per_expiry(tmp_path: Path) -> None:
     assert emulator.drives[0].hw.watchdog_trips == 2
 
 
+@pytest.mark.parametrize("stall_s", [0.15, 0.4])
+def test_one_long_advance_is_the_same_physics_as_many_steps(tmp_path: Path, stall_s: float) -> None:
+    """A stalled daemon's loop advances its in-process emulator by the whole stall in one call:
+    it sub-steps the physics at the physics rate, and the drive watchdog trips inside the
+    advance (one trip, zero torque at the end), exactly as when the same time passes one
+    physics step at a time (same plant state to rounding, same emulator time)."""
+    runs = []
+    for one_call in (True, False):
+        emulator, codec = _instant_torque_emulator(tmp_path, 0.02)
+        emulator.receive(codec.encode_special(0, MitSpecial.ENTER_MOTOR_MODE))
+        emulator.advance(TICK_S)
+        _command(emulator, codec, 5.0)
+        h = emulator.physics_period_s
+        if one_call:
+            emulator.advance(stall_s)
+        else:
+            for _ in range(round(stall_s / h)):
+                emulator.advance(h)
+        assert emulator.drives[0].hw.watchdog_trips == 1
+        assert emulator.applied_torques_nm()[0] == 0.0
+        runs.append((emulator.now_s, emulator.state))
+    (t_one, x_one), (t_steps, x_steps) = runs
+    assert t_one == pytest.approx(t_steps, abs=1e-12)
+    assert x_one.q1_rad == pytest.approx(x_steps.q1_rad, abs=1e-9)
+    assert x_one.q2_rad == pytest.approx(x_steps.q2_rad, abs=1e-9)
+    assert x_one.w1_rad_s == pytest.approx(x_steps.w1_rad_s, abs=1e-9)
+
+
 def test_watchdog_disabled_holds_the_last_command(tmp_path: Path) -> None:
     """``command_timeout_s: null`` turns the watchdog off: the torque stays on."""
     emulator, codec = _instant_torque_emulator(tmp_path, None)

@@ -30,11 +30,10 @@ _XFAIL = {
     "when the hidden motion reaches the bound)",
     "lost_motor_mode": "caught as torque_not_applied, but 24-29 ticks after the lost frame, "
     "above the 20-tick target (the check waits for two commanded ticks)",
-    "loop_stall": "a stall counts as one late tick: no fault, the drive watchdog drops torque",
 }
 CASES = [
     pytest.param(name, "emulated.yaml", id=name)
-    for name in ("drive_fault", "silent_drive", "encoder_jump", "controller_nan")
+    for name in ("drive_fault", "silent_drive", "encoder_jump", "controller_nan", "loop_stall")
 ] + [
     pytest.param("operator_estop", "emulated.yaml", id="operator_estop"),
     *(
@@ -76,7 +75,7 @@ def test_campaign_class_is_caught_in_time_without_hidden_motion(
                 f"{where}: caught only after {r.detection_ticks} ticks"
             )
         assert r.safe_tick is not None and r.latch_tick is not None
-        assert r.safe_tick - r.latch_tick <= (reaction or 1), (
+        assert r.safe_tick - r.latch_tick <= (1 if reaction is None else reaction), (
             f"{where}: safe-stop frames on the bus {r.safe_tick - r.latch_tick} ticks after "
             f"the latch"
         )

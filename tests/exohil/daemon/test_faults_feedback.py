@@ -29,11 +29,11 @@ from sim_bus.config import parse_emulator
 from sim_bus.faults import DriveFault, LinkFaults
 
 
-
 def _stale_ticks(rig: Rig) -> int:
     """``safety.stale_feedback_s`` in ticks of the rig's rate."""
     cfg = rig.daemon.cfg
     return round(cfg.safety.stale_feedback_s * cfg.daemon.rate_hz)
+
 
 def _stale_latency(rig: Rig, joint: int) -> tuple[int, int]:
     """(last tick with a reply from ``joint`` before the fault, ticks from it to the fault)."""
@@ -214,10 +214,10 @@ def test_drive_reboot_is_detected_as_stale_feedback(rig_factory: Callable[..., R
     """Fault: joint 1's drive power-cycles after tick 300: silent for ``boot_time_s``, then back
     out of motor mode (MIT replies cannot say so: ``drive_enabled`` is None).
 
-    What is detected: stale_feedback on joint 1, ``stale_feedback_s`` + one tick after its last reply
-    (≤ TARGETS["stale_feedback"]); safe stop within the reaction target, latched while the drive
-    boots and after it answers again; then reset is accepted and re-arming enters motor mode on
-    both drives again (the rebooted one included) from zero torque.
+    What is detected: stale_feedback on joint 1, ``stale_feedback_s`` + one tick after its last
+    reply (≤ TARGETS["stale_feedback"]); safe stop within the reaction target, latched while the
+    drive boots and after it answers again; then reset is accepted and re-arming enters motor
+    mode on both drives again (the rebooted one included) from zero torque.
     """
     rig = rig_factory()
     rig.actions[300] = lambda r: r.emulator.reboot(0)

@@ -17,6 +17,7 @@ from daemon_support import (
     assert_torque_within_limits,
     bus_records,
     last_tick,
+    replies,
 )
 
 from exohil.modes import Mode
@@ -170,3 +171,33 @@ def test_a_stall_beyond_the_drive_watchdog_faults_even_with_max_stall_s_raised(
     assert (fault.kind, fault.tick) == (FaultKind.LOOP_STALL, after)
     assert "drive watchdog 20 ms" in fault.detail
     assert rig.is_safe(bus_records(rig)[after])
+
+
+def test_stale_feedback_counts_the_periods_the_loop_skipped(
+    rig_factory: Callable[..., Rig],
+) -> None:
+    """Fault: joint 1's drive goes silent after tick ``STALL_AT``, and the next tick starts
+    3.5 ms late (3 periods skipped, well below ``max_stall_s``).
+
+    Target: stale_feedback on joint 1 once ``stale_feedback_s`` (5 ms) of elapsed time has
+    passed since its last reply, at tick ``STALL_AT`` + 6 (the third tick the loop ran since
+    the reply, not the sixth: feedback age is time, not ticks run); no loop_stall."""
+    rig, _ = _stalled_rig(rig_factory, 0.0035)
+    stall = rig.actions[STALL_AT]
+
+    def silence_and_stall(r: Rig) -> None:
+        r.emulator.set_silent(0, True)
+        stall(r)
+
+    rig.actions[STALL_AT] = silence_and_stall
+    rig.run(STALL_AT + 100)
+    records = bus_records(rig)
+    heard = [t for t, rec in records.items() if 0 in replies(rig, rec)]
+    assert max(heard) == STALL_AT
+    fault = rig.daemon.core.faults[0]
+    assert (fault.kind, fault.joint) == (FaultKind.STALE_FEEDBACK, 1)
+    stale_ticks = round(rig.daemon.cfg.safety.stale_feedback_s * rig.daemon.cfg.daemon.rate_hz)
+    assert fault.tick == STALL_AT + stale_ticks + 1
+    ran = sorted(t for t in rig.core_ticks if STALL_AT < t <= fault.tick)
+    assert ran == [STALL_AT + 4, STALL_AT + 5, STALL_AT + 6]
+    assert FaultKind.LOOP_STALL not in {f.kind for f in rig.daemon.core.faults}

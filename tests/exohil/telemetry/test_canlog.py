@@ -119,3 +119,31 @@ def test_the_tick_index_keeps_send_times_and_reads_older_indexes(tmp_path: Path)
         "# log time = deadline_s + 100.0\ntick,deadline_s,frames\n0,1.0,4\n", encoding="ascii"
     )
     assert [e.sent_s for e in read_tick_index(path)[1]] == [None]
+
+
+@pytest.mark.slow
+def test_a_run_with_a_loop_stall_replays_exactly(run_factory: Callable[..., Run]) -> None:
+    """A 150 ms stall after tick 500 (the loop's wait returns late; the loop sends the safe
+    stop in place of the stale command): the replay recovers the stall from the log's
+    timestamps, latches loop_stall at the same tick and reproduces every command, the safe
+    frames after the stall included."""
+    run = run_factory(TelemetryOptions(rrd=False))
+    clock = run.clock
+    pending = [0.15]
+
+    def stalled_wait(deadline: float, now: Callable[[], float], stop: object) -> None:
+        extra = pending.pop() if pending and run.loop.tick_index == 500 else 0.0
+        clock.now = max(clock.now, deadline) + extra
+
+    run.loop.wait = stalled_wait
+    run.run(max_ticks=3000)
+    assert run.live is not None
+    summary = run.live.close()
+    assert summary.can_log is not None
+    (fault,) = [f for f in run.daemon.core.faults if f.kind.value == "loop_stall"]
+    assert fault.tick > 600
+    result = replay_can_log(Path(summary.can_log), build_core(run.daemon.cfg, CONFIG_DIR, 1.0))
+    assert result.first_mismatch is None
+    assert result.matched == result.compared == len(run.ticks) - 1
+    replayed = [(f.kind, f.tick) for f in result.core.faults]
+    assert (fault.kind, fault.tick) in replayed

@@ -3,9 +3,11 @@
 The composition root opens the bus and hands it in; this module is the emulator's python-can
 edge (messages in and out, error frames), as ``exohil.transport`` is the daemon's.
 
-* **Lockstep** (:meth:`BusRunner.service`): the caller advances the emulation one control
-  period at a time; deterministic on python-can's ``virtual`` bus (tests, faster than real
-  time).
+* **In step with a caller's clock** (:meth:`BusRunner.service`): the caller advances the
+  emulation by the time that passed on its clock — the daemon's loop with the in-process
+  emulator advances it to the end of each tick's period, and through the time a stalled loop
+  did not run (``exohil.daemon.loop``); deterministic on python-can's ``virtual`` bus with a
+  simulated clock (lockstep tests, faster than real time).
 * **Real time** (:meth:`BusRunner.run_realtime`): its own loop on the monotonic clock with
   absolute deadlines at the physics rate, until a stop event is set (``exohil emulate``
   runs this in its own process; tests run it in a thread).
@@ -116,7 +118,8 @@ class BusRunner:
             return {"ok": False, "error": str(exc)}
 
     def service(self, dt_s: float) -> None:
-        """Lockstep: take the daemon's frames, advance ``dt_s``, send what is due."""
+        """Take the daemon's frames, advance ``dt_s`` (sub-stepped at the physics rate, the
+        drives' watchdogs included), send what is due."""
         with self.lock:
             self.poll()
             self.emulator.advance(dt_s)

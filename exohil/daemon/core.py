@@ -8,7 +8,11 @@ command computed from the feedback of tick k goes on the bus at tick k+1: **one 
 latency**, the same for MIT (each command answered by a reply carrying the state at its
 arrival) and CiA 402 (TPDOs answer the SYNC at the start of the tick). The loop also passes
 the time those frames went out, so the supervisor limits the torque slew per second between
-command frames as the drive receives them, whatever the tick's lateness.
+command frames as the drive receives them, whatever the tick's lateness. Every timing input is
+elapsed time on the tick clock: feedback ages (the tick's time minus each joint's last fresh
+sample), how long the loop has been late in a row, and the stall (how late the tick started,
+skipped periods included); after a stall beyond the limit the loop asks
+:meth:`DaemonCore.frames_after_stall` what to send in place of the stale frames.
 
 Each tick, in named steps: read the feedback (the session decodes and folds it), apply the
 operator's requests, discover or auto-arm, evaluate the reference and the controller (armed
@@ -225,7 +229,7 @@ class DaemonCore:
             t_s: Time of the tick's deadline (s, the loop's monotonic clock).
             received: Frames received this tick, in arrival order.
             overrun_s: How long the loop has been late in a row (s, from the loop:
-                :func:`exohil.daemon.timing.overrun_s`; 0: on time).
+                :func:`exohil.daemon.timing.overrun`; 0: on time).
             bus_errors: Error frames + send failures in this tick (from the transport).
             foreign_frames: Malformed frames / unknown ids the transport saw this tick.
             requests: Operator requests (ARM, STOP, ESTOP, RESET) that arrived since the

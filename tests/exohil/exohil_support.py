@@ -1,8 +1,10 @@
 """Helpers of the exohil tests: repo paths, arm parameter sets, hand-made traces."""
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from exohil.arm_model import ArmParams, LinkParams
 from exohil.controllers.base import Pair
@@ -55,3 +57,20 @@ def build_trace(
         switching_nm=zeros,
         d_hat=d_hat,
     )
+
+
+#: The loop-timing faults a loaded machine causes on its own: a real-time test run on 2 shared
+#: cores sees the daemon stalled for 20-400 ms now and then, and the daemon rightly faults.
+TIMING_FAULTS = frozenset({"loop_stall", "loop_overrun"})
+
+
+def skip_if_the_machine_stalled_the_loop(faults: Sequence[Mapping[str, object]], what: str) -> None:
+    """Skip a real-time test meant to run without faults whose run faulted first on loop
+    timing (``faults``: the run's fault records as JSON in latch order, each with ``kind`` and
+    ``detail``; what follows a long stall, e.g. a position jump of a joint that moved while
+    unheard, is its consequence): the machine stalled the daemon, which is not what the test
+    judges. The timing checks themselves are asserted deterministically in lockstep
+    (tests/exohil/daemon/test_faults_stall.py, test_faults_loop.py)."""
+    if faults and faults[0]["kind"] in TIMING_FAULTS:
+        details = "; ".join(f"{f['kind']}: {f['detail']}" for f in faults)
+        pytest.skip(f"the machine stalled the daemon's loop ({what}): {details}")

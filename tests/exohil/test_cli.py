@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from exohil_support import skip_if_the_machine_stalled_the_loop
 
 from exohil.cli import main
 from exohil.config import ExohilConfig
@@ -306,6 +307,9 @@ def test_a_relaxation_is_named_printed_by_check_and_logged_by_run(
     ]
     with caplog.at_level(logging.WARNING, logger="exohil.cli"):
         run = _run(["run", "--config", str(config), "--duration", "0.05", "--out", str(tmp_path)])
+    (folder,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    skip_if_the_machine_stalled_the_loop(summary["faults"], "a 0.05 s run")
     assert run.code == 0
     warnings = [r for r in caplog.records if r.levelno == logging.WARNING and r.name == "exohil"]
     assert [r.getMessage() for r in warnings][:1] == [lines[0].removeprefix(f"{config}: ")]

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from exohil_support import skip_if_the_machine_stalled_the_loop
 
 REPO = Path(__file__).resolve().parents[3]
 EXOHIL = [sys.executable, "-m", "exohil"]
@@ -23,6 +24,15 @@ def _ctl(socket_path: Path, cmd: str) -> tuple[int, dict[str, object]]:
         check=False,
     )
     return out.returncode, json.loads(out.stdout)
+
+
+def _skip_if_stalled_since_reset(socket_path: Path) -> None:
+    """In FAULT again after the reset on loop timing only: the machine stalled the daemon."""
+    status = _status(socket_path)
+    faults = status["faults"]
+    assert isinstance(faults, list)
+    if status["mode"] == "fault":
+        skip_if_the_machine_stalled_the_loop(faults, "exohil run under exohil ctl")
 
 
 def _status(socket_path: Path) -> dict[str, object]:
@@ -84,8 +94,11 @@ def test_status_estop_reset_arm_and_sigterm(tmp_path: Path) -> None:
         time.sleep(0.7)  # past the damping window
         rc, reply = _ctl(socket_path, "reset")
         assert rc == 0 and reply["ok"] is True, reply
+        _skip_if_stalled_since_reset(socket_path)
         assert _status(socket_path)["mode"] == "ready"
         rc, reply = _ctl(socket_path, "arm")
+        if rc != 0:
+            _skip_if_stalled_since_reset(socket_path)
         assert rc == 0 and reply["result"] == "armed", reply
     finally:
         proc.send_signal(signal.SIGTERM)

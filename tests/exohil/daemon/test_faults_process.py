@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 from daemon_support import CONFIG_DIR, REPO
+from exohil_support import skip_if_the_machine_stalled_the_loop
 
 _TIMEOUT_S = 60.0
 
@@ -54,21 +55,10 @@ def _env() -> dict[str, str]:
     return {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 
-#: The loop-timing faults a loaded machine can cause on its own (a real stall is a fault).
-_TIMING_FAULTS = {"loop_stall", "loop_overrun"}
-
-
-def _skip_if_the_machine_stalled_the_loop(summary: dict[str, object], out: str) -> None:
-    """A run meant to be clean that faulted only on loop timing was stalled by the machine
-    (2 shared cores: stalls of 20-400 ms happen on their own, and the daemon rightly faults on
-    them): skipped with the evidence, not judged. The timing checks themselves are asserted
-    deterministically in lockstep (test_faults_stall.py, test_faults_loop.py)."""
+def _skip_if_the_machine_stalled_the_loop(summary: dict[str, object]) -> None:
     faults = summary["faults"]
     assert isinstance(faults, list)
-    kinds = {f["kind"] for f in faults}
-    if kinds and kinds <= _TIMING_FAULTS:
-        lines = [line for line in out.splitlines() if line.startswith("FAULT")]
-        pytest.skip(f"the machine stalled the daemon's loop: {'; '.join(lines)}")
+    skip_if_the_machine_stalled_the_loop(faults, "exohil run")
 
 
 def _assert_summary_printed(out: str) -> None:
@@ -100,7 +90,7 @@ def test_a_one_second_run_exits_cleanly_with_metrics_and_loop_statistics(
         env=_env(),
         check=False,
     )
-    _skip_if_the_machine_stalled_the_loop(_summary(tmp_path), done.stdout)
+    _skip_if_the_machine_stalled_the_loop(_summary(tmp_path))
     faults = [line for line in done.stdout.splitlines() if line.startswith("FAULT")]
     assert (done.returncode, faults) == (0, []), done.stdout + done.stderr
     _assert_summary_printed(done.stdout)
@@ -131,7 +121,7 @@ def test_sigterm_gives_a_controlled_stop(tmp_path: Path) -> None:
         out, err = proc.communicate(timeout=_TIMEOUT_S)
         stopped_in_s = time.monotonic() - started
     out = first + out
-    _skip_if_the_machine_stalled_the_loop(_summary(tmp_path), out)
+    _skip_if_the_machine_stalled_the_loop(_summary(tmp_path))
     faults = [line for line in out.splitlines() if line.startswith("FAULT")]
     assert (proc.returncode, faults) == (0, []), out + err
     assert stopped_in_s < 10.0

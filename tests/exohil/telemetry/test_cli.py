@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
+from exohil_support import skip_if_the_machine_stalled_the_loop
 from telemetry_support import make_config, read_rrd
 
 from exohil.cli import main
@@ -26,14 +27,16 @@ def test_a_real_time_run_folder_replays_to_its_own_metrics(
     printed paths are those; replaying the log reproduces every command and the metrics."""
     _, config = make_config(tmp_path)
     out = tmp_path / "runs"
-    assert main(["run", "--config", str(config), "--duration", "0.4", "--out", str(out)]) == 0
+    code = main(["run", "--config", str(config), "--duration", "0.4", "--out", str(out)])
     printed = capsys.readouterr().out
     folder = _run_folder(out)
+    summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    skip_if_the_machine_stalled_the_loop(summary["faults"], "a 0.4 s run")
+    assert code == 0, printed
     names = {p.name for p in folder.iterdir()}
     assert names == {"config.json", "summary.json", "recording.rrd", "can.log", "can.ticks.csv"}
     assert f"recording: {folder / 'recording.rrd'}" in printed
     assert f"CAN log: {folder / 'can.log'}" in printed
-    summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     telemetry = summary["telemetry"]
     assert telemetry["samples_offered"] == summary["loop"]["ticks"]
     assert telemetry["samples_dropped"] == 0 and not telemetry["stalled"]
@@ -59,7 +62,10 @@ def test_no_telemetry_writes_no_recording_and_no_log(
     _, config = make_config(tmp_path)
     out = tmp_path / "runs"
     argv = ["run", "--config", str(config), "--duration", "0.1", "--out", str(out)]
-    assert main([*argv, "--no-telemetry"]) == 0
+    code = main([*argv, "--no-telemetry"])
+    summary = json.loads((_run_folder(out) / "summary.json").read_text(encoding="utf-8"))
+    skip_if_the_machine_stalled_the_loop(summary["faults"], "a 0.1 s run")
+    assert code == 0
     assert "telemetry: telemetry off" in capsys.readouterr().out
     assert {p.name for p in _run_folder(out).iterdir()} == {"config.json", "summary.json"}
 

@@ -117,7 +117,9 @@ def test_missed_periods_are_counted_and_skipped_never_caught_up(
     faults = rig.daemon.core.faults
     expected = (FaultKind.LOOP_OVERRUN, _first_over_streak(stalled))
     assert faults and (faults[0].kind, faults[0].tick) == expected
-    assert FaultKind.LOOP_STALL not in {f.kind for f in faults}
+    # nothing else: the samples across the skipped periods span their elapsed time (the
+    # emulator advanced through them), so the plausibility check integrates them, no false trip
+    assert {f.kind for f in faults} == {FaultKind.LOOP_OVERRUN}
     assert_torque_within_limits(rig)
     assert_safe_stop(rig, faults[0])
 

@@ -27,7 +27,6 @@ FEEDBACK_TARGET_TICKS = TARGETS[FaultKind.STUCK_ENCODER.value][0]
 _XFAIL = {
     "stuck_encoder": "a reading frozen mid-motion is caught only once |e| grows or if the "
     "joint moved fast: 109 ticks in trial 2 (target 60)",
-    "loop_stall": "a stall counts as one late tick: no fault, the drive watchdog drops torque",
 }
 CASES = [
     pytest.param(name, "emulated.yaml", id=name)
@@ -38,6 +37,7 @@ CASES = [
         "encoder_creep",
         "lost_motor_mode",
         "controller_nan",
+        "loop_stall",
     )
 ] + [
     pytest.param("operator_estop", "emulated.yaml", id="operator_estop"),
@@ -80,7 +80,7 @@ def test_campaign_class_is_caught_in_time_without_hidden_motion(
                 f"{where}: caught only after {r.detection_ticks} ticks"
             )
         assert r.safe_tick is not None and r.latch_tick is not None
-        assert r.safe_tick - r.latch_tick <= (reaction or 1), (
+        assert r.safe_tick - r.latch_tick <= (1 if reaction is None else reaction), (
             f"{where}: safe-stop frames on the bus {r.safe_tick - r.latch_tick} ticks after "
             f"the latch"
         )

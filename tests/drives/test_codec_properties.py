@@ -131,7 +131,10 @@ def test_out_of_range_torques_are_clamped_and_reported_or_raise(
     joints = len(codec.drive_ids)
     out = data.draw(st.integers(0, joints - 1))
     low, high, step = command_torque_range(codec, out)
-    beyond = data.draw(st.sampled_from((low, high))) * data.draw(st.floats(1.5, 1e6))
+    bound = data.draw(st.sampled_from((low, high)))
+    # at least one step beyond the limit: within half a step of it is rounding, not a clamp
+    # (it matters where the range is a single step, max_torque_permille = 1)
+    beyond = bound * data.draw(st.floats(1.5, 1e6)) + math.copysign(step, bound)
     torques = [0.0] * joints
     torques[out] = beyond
     if policy is OutOfRange.RAISE:
@@ -144,7 +147,6 @@ def test_out_of_range_torques_are_clamped_and_reported_or_raise(
     assert batch.clamped == frozenset({(out, "torque_nm")})
     command = codec.decode_command(batch.frames[out])
     assert command is not None
-    bound = high if beyond > 0 else low
     assert abs(command.torque_nm - bound) <= step
 
 

@@ -92,10 +92,14 @@ safety:
   # Safe stop (docs/safety.md): the wearer's arm has no holding brake, so zero torque + damping
   # lets it fall past its hard limits. After a fault whose feedback is trusted (estop, tracking
   # lost, velocity limit, controller NaN...) hold the last trusted pose with gravity
-  # compensation until an operator reset (hold_s: null); faults of the feedback, drives or bus
-  # always damp. Kp/Kd: a stiff but well-damped hold of the nominal inertias (J 0.12, 0.06).
+  # compensation until an operator reset (hold_s: null). After faults of the feedback, drives
+  # or bus (stuck, jumping or stale encoder, drive fault, bus errors...) support: the joint in
+  # doubt gets the open-loop gravity torque of its last trusted pose plus the drive's damping
+  # (fault_damping_nm_s_per_rad), no position feedback; a joint the fault does not name is held.
+  # Kp/Kd: a stiff but well-damped hold of the nominal inertias (J 0.12, 0.06).
   safe_stop:
     trusted: hold
+    untrusted: support
     hold_kp_nm_per_rad: [40.0, 20.0]
     hold_kd_nm_s_per_rad: [4.0, 2.0]
     hold_s: null

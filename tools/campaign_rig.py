@@ -83,7 +83,9 @@ class TickSample:
 
     Attributes:
         tick: Tick index.
-        safe: Every frame of the session's safe stop was on the bus this tick.
+        safe: Every frame of the session's safe stop was on the bus this tick, or a command
+            to every drive computed while the safe stop held or supported (the frames a tick
+            returns go out at the start of the next).
         true_q_rad: The emulator's true joint angles after the tick.
         believed_q_rad: The daemon's feedback positions in the tick.
         faulted: The daemon had latched a fault by the end of the tick.
@@ -107,6 +109,7 @@ class Rig:
     command_ids: frozenset[int]
     samples: list[TickSample] = field(default_factory=list)
     on_tick: Callable[["Rig"], None] | None = None
+    _held_before: bool = False
 
     @property
     def emulator(self) -> PlantEmulator:
@@ -129,11 +132,11 @@ class Rig:
                 seen.add((frame.arbitration_id, frame.data))
         state = self.emulator.state
         fb0, fb1 = loop.core.feedback
+        held, self._held_before = self._held_before, loop.core.holding
         self.samples.append(
             TickSample(
                 loop.tick_index,
-                self.safe_frames <= seen
-                or (loop.core.holding and self.command_ids <= {i for i, _ in seen}),
+                self.safe_frames <= seen or (held and self.command_ids <= {i for i, _ in seen}),
                 (state.q1_rad, state.q2_rad),
                 (fb0.position_rad, fb1.position_rad),
                 bool(loop.core.faults),

@@ -14,9 +14,11 @@ Each tick, in named steps: read the feedback (the session decodes and folds it),
 operator's requests, discover or auto-arm, evaluate the reference and the controller (armed
 only, ramped while stopping), let the safety supervisor have the last word on torque (and
 latch its trips), write the frames the mode asks for, record the tick. Every path into FAULT
-ends in a safe stop (``exohil.safe_stop``): the session's safe frames (damp), or, after a
-fault whose feedback is trusted and with ``safety.safe_stop.trusted: hold``, a
-gravity-compensated hold of the last trusted pose through the supervisor's limits; then
+ends in a safe stop (``exohil.safe_stop``): the session's safe frames (damp); after a fault
+whose feedback is trusted and with ``safety.safe_stop.trusted: hold``, a gravity-compensated
+hold of the last trusted pose; after any other fault and with ``safety.safe_stop.untrusted:
+support``, the open-loop gravity torque of the last trusted pose on the joints in doubt (the
+others held) with drive-side damping; hold and support through the supervisor's limits; then
 disable.
 """
 
@@ -34,7 +36,18 @@ from exohil.daemon.session import DriveAction, DriveSession, Feedback
 from exohil.errors import ExohilError
 from exohil.modes import ENABLED_MODES, Event, Mode, transition
 from exohil.references import ApproachReference, Reference, RefSample
-from exohil.safe_stop import StopPolicy, hold_pose, hold_scale, hold_torque, stop_policy
+from exohil.safe_stop import (
+    NO_JOINTS,
+    TRUSTED_FEEDBACK,
+    Flags,
+    StopPolicy,
+    hold_pose,
+    hold_scale,
+    hold_torque,
+    stop_policy,
+    support_position,
+    untrusted_joints,
+)
 from exohil.safety import (
     FEEDBACK_FAULTS,
     Decision,
@@ -136,7 +149,7 @@ class DaemonCore:
         daemon: Daemon settings (rate, ramps, discovery, approach).
         safety: Supervisor limits.
         run_duration_s: Once armed, stop normally after this long (None: run until stopped).
-        arm: The nominal arm model, for the gravity term of a safe-stop hold (None: no hold,
+        arm: The nominal arm model, for the gravity term of a safe-stop hold or support (None:
             every safe stop damps).
     """
 
@@ -168,6 +181,7 @@ class DaemonCore:
     _stop_since_s: float = 0.0
     _stop_since_tick: int = 0
     _hold_rad: tuple[float, float] = _ZERO2
+    _untrusted: Flags = NO_JOINTS
     _release_hold: bool = False
     _t_ref0_s: float = 0.0
     _start_s: float = 0.0
@@ -398,7 +412,7 @@ class DaemonCore:
             counters.soft_limit_ticks += 1
         if decision.trips and mode is not Mode.STOPPED:
             self._latch(decision.trips, tick, t_s)
-        if self.mode is Mode.FAULT and self._stop == "hold":
+        if self.mode is Mode.FAULT and self._stop != "damp":
             decision = self._hold(decision, before, tick, t_s, feedback)
         return decision
 
@@ -410,24 +424,30 @@ class DaemonCore:
         t_s: float,
         feedback: Feedback,
     ) -> Decision:
-        """A safe-stop hold's torque: τ = g(q) + Kp (q_hold − q) − Kd q̇, scaled by the ramp,
-        shaped by the supervisor's limits from the last commanded torque (even while a trusted
-        fault still trips); non-finite feedback switches to damp."""
+        """A safe-stop hold's or support's torque: τ = g(q) + Kp (q_hold − q) − Kd q̇ on the
+        joints whose feedback is trusted, τ = g(q) alone on those in doubt (g at the believed
+        pose: their last trusted angle, the others' measured one), scaled by the ramp, shaped
+        by the supervisor's limits from the last commanded torque (even while a fault still
+        trips; a joint in doubt is shaped at its target clamped into the soft limits, so its
+        reading adds no soft-limit spring); non-finite feedback in use switches to damp."""
         fb0, fb1 = feedback.joints
-        q = (fb0.position_rad, fb1.position_rad)
+        untrusted, target = self._untrusted, self._hold_rad
+        q = support_position((fb0.position_rad, fb1.position_rad), target, untrusted)
         scale = hold_scale(self.safety.safe_stop, t_s - self._stop_since_s)
         arm = self.arm
         if scale is None or arm is None:
             return self._send_held(decision, _ZERO2)
         w = (fb0.velocity_rad_s, fb1.velocity_rad_s)
-        tau = hold_torque(self.safety.safe_stop, gravity_vector(arm, *q), self._hold_rad, q, w)
+        stop = self.safety.safe_stop
+        tau = hold_torque(stop, gravity_vector(arm, *q), target, q, w, untrusted)
         if tau is None:
             self._damp_now(t_s, tick, "non-finite feedback")
             return self._send_held(decision, _ZERO2)
         sent_s = self._sent_s
         interval_s = self._dt_s if sent_s is None else max(0.0, t_s + self._dt_s - sent_s)
         request = (tau[0] * scale, tau[1] * scale)
-        torque = shape_torque(self.safety, before.last_torque_nm, q, request, interval_s)
+        shaped_at = support_position(q, hold_pose(target, self._soft_rad), untrusted)
+        torque = shape_torque(self.safety, before.last_torque_nm, shaped_at, request, interval_s)
         return self._send_held(decision, torque)
 
     def _send_held(self, decision: Decision, torque_nm: tuple[float, float]) -> Decision:
@@ -438,28 +458,91 @@ class DaemonCore:
         self._supervisor = state._replace(last_torque_nm=torque_nm, plausibility=commanded)
         return decision._replace(torque_nm=torque_nm)
 
+    @property
+    def _soft_rad(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        joints = self.safety.joints
+        return (joints[0].position_soft_rad, joints[1].position_soft_rad)
+
+    def _last_trusted_rad(self, joint: int) -> float:
+        """The last trusted angle of a joint whose feedback a fault of this tick put in doubt:
+        its reading in the tick before (before a jump; the last fresh one when stale; the
+        frozen or creeping reading the daemon believed until the check tripped), rad."""
+        last = self.last
+        before = self._feedback if last is None else last.feedback
+        return before[joint].position_rad
+
     def _begin_stop(self, trips: Sequence[Trip], tick: int, t_s: float) -> str:
-        """Entering FAULT: choose the safe stop for ``trips``; return it for the reason."""
+        """Entering FAULT: choose the safe stop for ``trips``; return it for the reason. Hold
+        and support need the arm model, drives that were enabled and a finite target."""
         fb0, fb1 = self._feedback
-        q = (fb0.position_rad, fb1.position_rad)
         policy = stop_policy(self.safety.safe_stop, (tr.kind.value for tr in trips))
-        if policy == "hold" and (self.arm is None or not all(map(math.isfinite, q))):
+        untrusted = NO_JOINTS
+        if policy == "support":
+            untrusted = untrusted_joints((tr.kind.value, tr.joint) for tr in trips)
+        measured = hold_pose((fb0.position_rad, fb1.position_rad), self._soft_rad)
+        target = (
+            self._last_trusted_rad(0) if untrusted[0] else measured[0],
+            self._last_trusted_rad(1) if untrusted[1] else measured[1],
+        )
+        if policy != "damp" and (
+            self.arm is None
+            or self.mode not in ENABLED_MODES
+            or not all(map(math.isfinite, target))
+        ):
             policy = "damp"
         self._stop, self._stop_since_s, self._stop_since_tick = policy, t_s, tick
-        if policy == "hold":
-            soft = (
-                self.safety.joints[0].position_soft_rad,
-                self.safety.joints[1].position_soft_rad,
+        if policy == "damp":
+            return "safe stop: damp"
+        self._hold_rad, self._untrusted = target, untrusted
+        return f"safe stop: {policy} {self._describe_stop()}"
+
+    def _describe_stop(self) -> str:
+        target, untrusted = self._hold_rad, self._untrusted
+        text = f"q = ({target[0]:.3f}, {target[1]:.3f}) rad"
+        doubt = [str(j + 1) for j in range(2) if untrusted[j]]
+        if doubt:
+            text += f", joint {' and '.join(doubt)} open-loop g(q)"
+        return text
+
+    def _escalate(self, fresh: Sequence[Trip], tick: int, t_s: float) -> None:
+        """A fault of the damp class during a hold or support: with ``untrusted: support`` its
+        joints join those in doubt (their target: their reading in the tick before), else (or
+        with a kind that always damps, or a non-finite target) damp at once."""
+        kinds = [tr.kind.value for tr in fresh if tr.kind.value not in TRUSTED_FEEDBACK]
+        if not kinds:
+            return
+        why = ", ".join(kinds)
+        doubt = untrusted_joints((tr.kind.value, tr.joint) for tr in fresh)
+        old, target = self._untrusted, list(self._hold_rad)
+        for j in range(2):
+            if doubt[j] and not old[j]:
+                target[j] = self._last_trusted_rad(j)
+        if stop_policy(self.safety.safe_stop, kinds) == "damp" or not all(
+            map(math.isfinite, target)
+        ):
+            self._damp_now(t_s, tick, why)
+            return
+        previous = self._stop
+        self._stop, self._hold_rad = "support", (target[0], target[1])
+        self._untrusted = (old[0] or doubt[0], old[1] or doubt[1])
+        if self._untrusted != old:
+            self.changes.append(
+                ModeChange(
+                    tick,
+                    t_s,
+                    self.mode,
+                    self.mode,
+                    f"safe stop: {previous} → support {self._describe_stop()} ({why})",
+                )
             )
-            self._hold_rad = hold_pose(q, soft)
-            return f"safe stop: hold q = ({self._hold_rad[0]:.3f}, {self._hold_rad[1]:.3f}) rad"
-        return "safe stop: damp"
 
     def _damp_now(self, t_s: float, tick: int, why: str) -> None:
-        """A hold ends in damp at once (latched until reset)."""
+        """A hold or support ends in damp at once (latched until reset)."""
+        previous = self._stop
         self._stop, self._stop_since_s, self._stop_since_tick = "damp", t_s, tick
+        self._untrusted = NO_JOINTS
         self.changes.append(
-            ModeChange(tick, t_s, self.mode, self.mode, f"safe stop: hold → damp ({why})")
+            ModeChange(tick, t_s, self.mode, self.mode, f"safe stop: {previous} → damp ({why})")
         )
 
     def _note_suspect(self, t_s: float, decision: Decision) -> None:
@@ -491,9 +574,10 @@ class DaemonCore:
                 self._go(Event.STOP, tick, t_s, f"run duration {self.run_duration_s} s reached")
             return DriveAction.TORQUE
         if mode is Mode.FAULT:
-            if self._stop == "hold":
+            if self._stop != "damp":
                 if hold_scale(self.safety.safe_stop, t_s - self._stop_since_s) is not None:
-                    return DriveAction.TORQUE
+                    hold = self._stop == "hold"
+                    return DriveAction.TORQUE if hold else DriveAction.SUPPORT
             else:
                 damping_ticks = max(1, round(self.daemon.fault_damping_s * self.daemon.rate_hz))
                 if tick - self._stop_since_tick < damping_ticks:
@@ -541,12 +625,8 @@ class DaemonCore:
                 t_s,
                 "; ".join(f"{tr.kind.value}: {tr.detail}" for tr in trips) + f"; {stop}",
             )
-        elif (
-            self._stop == "hold"
-            and not self._fault_disabled
-            and stop_policy(self.safety.safe_stop, (tr.kind.value for tr in fresh)) == "damp"
-        ):
-            self._damp_now(t_s, tick, ", ".join(tr.kind.value for tr in fresh))
+        elif self._stop != "damp" and not self._fault_disabled:
+            self._escalate(fresh, tick, t_s)
 
     def fault(self, kind: FaultKind, detail: str, tick: int, t_s: float) -> None:
         """Latch a fault found outside the tick (exception, discovery) and enter FAULT."""
@@ -676,8 +756,8 @@ class DaemonCore:
                     + "): "
                     + "; ".join(problems + unproven)
                 )
-            self._release_hold = self._stop == "hold" and not self._fault_disabled
-            self._stop = "damp"
+            self._release_hold = self._stop != "damp" and not self._fault_disabled
+            self._stop, self._untrusted = "damp", NO_JOINTS
             reason = "operator reset"
             if unproven:
                 reason += ", acknowledged with feedback not shown healthy: " + "; ".join(unproven)
@@ -717,7 +797,7 @@ class DaemonCore:
         if self.mode is Mode.FAULT:
             stop = self.safety.safe_stop
             settle_s = self.daemon.fault_damping_s
-            if self._stop == "hold" and stop.hold_s is not None:
+            if self._stop != "damp" and stop.hold_s is not None:
                 settle_s = stop.hold_s + stop.hold_ramp_s
             return t_s - self._stop_since_s >= settle_s + 2.0 * self.dt_s
         return self.armed_once and self.mode is Mode.READY
@@ -744,9 +824,9 @@ class DaemonCore:
 
     @property
     def holding(self) -> bool:
-        """In FAULT with the safe stop holding the last trusted pose (torque commands on the
-        bus, drives enabled), not damping."""
-        return self.mode is Mode.FAULT and self._stop == "hold" and not self._fault_disabled
+        """In FAULT with the safe stop holding or supporting the last trusted pose (torque
+        commands on the bus, drives enabled), not damping."""
+        return self.mode is Mode.FAULT and self._stop != "damp" and not self._fault_disabled
 
     @property
     def reference_time_s(self) -> float:

@@ -8,9 +8,10 @@ tick's frames. The core never touches the codec.
 MIT (T-Motor AK / CubeMars): the drive answers every frame it receives, so the daemon polls
 with zero-torque commands when disabled (a drive out of motor mode does not move); enabling is
 "enter motor mode", disabling "exit motor mode"; safe stop is zero torque with drive-side
-damping Kd. MIT replies cannot tell whether a drive is in motor mode (``drive_enabled`` is
-None), and MIT has no protocol message to configure the drive-side command timeout: set it
-with the vendor's setup tool (the emulator models it as ``emulator.drive.command_timeout_s``).
+damping Kd, support the torque as feed-forward with the same Kd (Kp = 0). MIT replies cannot
+tell whether a drive is in motor mode (``drive_enabled`` is None), and MIT has no protocol
+message to configure the drive-side command timeout: set it with the vendor's setup tool (the
+emulator models it as ``emulator.drive.command_timeout_s``).
 """
 
 import enum
@@ -50,6 +51,9 @@ class DriveAction(enum.Enum):
     """Apply the supervisor's torque (and keep or bring the drives enabled)."""
     SAFE = "safe"
     """Safe stop: zero torque, damped where the protocol allows."""
+    SUPPORT = "support"
+    """Safe-stop support: the supervisor's torque as feed-forward, damped where the protocol
+    allows, the drives kept enabled."""
     DISABLE = "disable"
     """Leave the torque-accepting state."""
 
@@ -98,8 +102,8 @@ class DriveSession(Protocol):
         ...
 
     def write(self, action: DriveAction, torque_nm: Pair = _ZERO2) -> EncodedBatch:
-        """The tick's frames for ``action`` (``torque_nm``, N·m, only for TORQUE; clamps
-        reported)."""
+        """The tick's frames for ``action`` (``torque_nm``, N·m, only for TORQUE and SUPPORT;
+        clamps reported)."""
         ...
 
     def begin_fault_reset(self) -> None:
@@ -162,10 +166,24 @@ class MitSession:
     def write(self, action: DriveAction, torque_nm: Pair = _ZERO2) -> EncodedBatch:
         """TORQUE: pure torque commands (Kp = Kd = 0). POLL: a passive command (all zero) per
         drive, whose reply carries the state. ENABLE / DISABLE: enter / exit motor mode. SAFE:
-        zero torque with Kd damping."""
+        zero torque with Kd damping. SUPPORT: ``torque_nm`` as feed-forward with the same Kd
+        (Kp = 0: the drive uses no position, only its velocity for the damping)."""
         if action is DriveAction.TORQUE:
             return self.mit.encode_torques(torque_nm)
+        if action is DriveAction.SUPPORT:
+            return self._support(torque_nm)
         return self._fixed[action]
+
+    def _support(self, torque_nm: Pair) -> EncodedBatch:
+        """Feed-forward ``torque_nm`` with Kd damping per drive (clamps reported)."""
+        kd = self.damping_nm_s_per_rad
+        frames = []
+        clamps: list[tuple[int, str]] = []
+        for j, tau in enumerate(torque_nm):
+            encoded = self.mit.encode_command(j, MitCommand(kd_nm_s_per_rad=kd, torque_nm=tau))
+            frames.append(encoded.frame)
+            clamps.extend((j, name) for name in encoded.clamped)
+        return EncodedBatch(tuple(frames), frozenset(clamps))
 
     def begin_fault_reset(self) -> None:
         """MIT drives have no latched fault to reset (they report the condition)."""
@@ -182,7 +200,9 @@ class Cia402Session:
     tick (0x06 → 0x07 → 0x0F) with :func:`drives.cia402_state.next_controlword`; until a drive
     first reports OPERATION ENABLED, ``drive_enabled`` is None (no DRIVE_STATE trip while
     enabling), afterwards a drive leaving it is reported. SAFE: target torque 0 with QUICK STOP
-    (the drive's own quick-stop reaction, 0x605A); DISABLE: DISABLE VOLTAGE. A drive in FAULT
+    (the drive's own quick-stop reaction, 0x605A); SUPPORT: as TORQUE (CST's RPDO carries no
+    damping: the target torque alone, OPERATION ENABLED kept, no quick stop); DISABLE: DISABLE
+    VOLTAGE. A drive in FAULT
     gets the fault-reset edge only after :meth:`begin_fault_reset` (an explicit operator
     reset). The drive-side watchdog (RPDO1 event timer 0x1400:05, heartbeat) is written at
     start-up.
@@ -253,7 +273,7 @@ class Cia402Session:
     def write(self, action: DriveAction, torque_nm: Pair = _ZERO2) -> EncodedBatch:
         """RPDO1 per drive (controlword, target torque), then SYNC."""
         torques = _ZERO2
-        if action is DriveAction.TORQUE:
+        if action is DriveAction.TORQUE or action is DriveAction.SUPPORT:
             words = self._walk(Cia402State.OPERATION_ENABLED)
             torques = torque_nm
         elif action is DriveAction.POLL or action is DriveAction.ENABLE:

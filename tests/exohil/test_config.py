@@ -143,6 +143,19 @@ ERROR_CASES: list[tuple[str, Mutation, str]] = [
     ("wrong item type", _set("controllers.mobayen.k2", [4.0, "x"]), "controllers.mobayen.k2[1]"),
     ("mapping expected", _set("controllers", [1, 2]), "controllers"),
     ("unknown choice", _set("arm.dynamics_form", "lagrange"), "arm.dynamics_form"),
+    (
+        "unknown safe stop for untrusted feedback",
+        _set("safety.safe_stop.untrusted", "hold"),
+        "safety.safe_stop.untrusted",
+    ),
+    (
+        "support without stiffness for the joints it holds",
+        _all(
+            _set("safety.safe_stop.untrusted", "support"),
+            _set("safety.safe_stop.hold_kp_nm_per_rad", [40.0, 0.0]),
+        ),
+        "safety.safe_stop.hold_kp_nm_per_rad[1]",
+    ),
     ("rate out of range", _set("scenario.control_rate_hz", 50.0), "scenario.control_rate_hz"),
     ("mobayen p out of range", _set("controllers.mobayen.p", 1.5), "controllers.mobayen.p"),
     (

@@ -157,3 +157,38 @@ def test_mit_write_matches_the_codec_and_read_folds_as_the_codec() -> None:
     assert feedback.joints == expected.joints
     assert feedback.undecodable == len(expected.errors)
     assert feedback.drive_enabled == (None, None)
+
+
+def test_mit_support_is_feed_forward_torque_with_kd_and_no_stiffness() -> None:
+    """SUPPORT on the AK10-9 v1.1 (p ±12.5 rad, v ±50 rad/s, Kp 0..500, Kd 0..5, τ ±65 N·m),
+    Kd = 1 N·m·s/rad, τ = (3, −5) N·m: p = 0x8000 and v = 0x800 (zero), Kp = 0; kd =
+    round(1·4095/5) = 819 = 0x333; t = (3 + 65)·4095/130 = 2142 = 0x85E, (−5 + 65)·4095/130 =
+    1890 = 0x762. b5 = kd>>4 = 0x33, b6 = (kd&0xF)<<4 | t>>8 = 0x38 / 0x37, b7 = t&0xFF."""
+    session = MitSession(_MIT, 1.0)
+    batch = session.write(DriveAction.SUPPORT, (3.0, -5.0))
+    assert batch.frames == (
+        CanFrame(1, bytes.fromhex("80 00 80 00 00 33 38 5E")),
+        CanFrame(2, bytes.fromhex("80 00 80 00 00 33 37 62")),
+    )
+    assert batch.clamped == frozenset()
+    command = _MIT.decode_request(batch.frames[0]).payload
+    assert isinstance(command, MitCommand) and command.kp_nm_per_rad == 0.0
+    clamped = session.write(DriveAction.SUPPORT, (80.0, 0.0)).clamped
+    assert clamped == frozenset({(0, "torque_nm")})
+
+
+def test_cia402_support_keeps_operation_enabled_with_the_target_torque() -> None:
+    """SUPPORT on drives in OPERATION ENABLED: ENABLE OPERATION (0x000F, never QUICK STOP) with
+    the torque in ‰ of 1.3 N·m · 50 (1 ‰ = 65 mN·m): 6.5 N·m = 100 ‰ = 64 00, −1.3 N·m =
+    −20 ‰ = EC FF; then SYNC. From SWITCH ON DISABLED it walks as TORQUE does (SHUTDOWN)."""
+    session = Cia402Session(_CIA)
+    first = session.write(DriveAction.SUPPORT, (6.5, -1.3)).frames
+    assert [_CIA.decode_rpdo1(f).controlword for f in first[:2]] == [0x0006, 0x0006]
+    enabled = statusword_for(Cia402State.OPERATION_ENABLED)
+    session.read([_CIA.encode_tpdo1(j, enabled, 0.0).frame for j in range(2)])
+    frames = session.write(DriveAction.SUPPORT, (6.5, -1.3)).frames
+    assert frames == (
+        CanFrame(0x201, bytes.fromhex("0F 00 64 00")),
+        CanFrame(0x202, bytes.fromhex("0F 00 EC FF")),
+        CanFrame(0x080, b""),
+    )

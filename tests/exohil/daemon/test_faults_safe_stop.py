@@ -4,12 +4,16 @@ On the emulated human arm (config/emulated_human_arm.yaml: no holding brakes, th
 arm) a fault whose feedback is trusted holds the last trusted pose with a gravity-compensated
 PD (``safety.safe_stop.trusted: hold``): for several such faults at seeded random times no
 joint of the emulator's TRUE state passes a hard limit, the held torque is torque- and
-slew-limited on the bus, and the drives never leave motor mode. Faults of the feedback still
-damp (zero torque + Kd, then exit motor mode), and a feedback fault during a hold switches it
-to damp at once. On the paper arm (brakes) the hold ends in a ramp-down and disable, and the
+slew-limited on the bus, and the drives never leave motor mode. Faults of the feedback, the
+drives or the bus support (``untrusted: support``): the joint in doubt gets the open-loop
+gravity torque of its last trusted pose with the drive's Kd, the other is held, the drives stay
+in motor mode and the true arm inside its hard limits; a feedback fault during a hold turns it
+into support. With ``untrusted: damp`` they damp (zero torque + Kd, then exit motor mode) and
+the arm falls. On the paper arm (brakes) the hold ends in a ramp-down and disable, and the
 brakes hold.
 """
 
+import itertools
 import math
 import random
 from collections.abc import Callable
@@ -21,19 +25,25 @@ from daemon_support import (
     CONFIG_DIR,
     ENTER_MOTOR_MODE,
     EXIT_MOTOR_MODE,
+    KD_BITS,
     Rig,
     assert_safe_stop,
     assert_slew_limited,
     assert_torque_within_limits,
     bus_records,
+    last_tick,
     reaction_target,
     request,
 )
 
+from exohil.arm_model import compile_arm, gravity_vector
 from exohil.controllers.base import ControllerState, ControlOutput
+from exohil.daemon.core import FaultRecord
 from exohil.modes import Event
 from exohil.references import RefSample
+from exohil.safe_stop import TRUSTED_FEEDBACK
 from exohil.safety import FaultKind
+from sim_bus.faults import LinkFaults
 
 pytestmark = pytest.mark.slow  # closed-loop lockstep runs, each over a second
 
@@ -165,10 +175,15 @@ def test_tracking_lost_by_a_bad_gain_holds(rig_factory: Callable[..., Rig]) -> N
     assert assert_within_hard_limits(rig, faults[0].tick) > 0.0
 
 
-def test_a_feedback_fault_on_the_human_arm_still_damps(rig_factory: Callable[..., Rig]) -> None:
-    """An encoder jump is a feedback fault: zero torque + Kd, then exit motor mode (the arm
-    may fall: the daemon cannot know where it is)."""
-    rig = rig_factory(_human())
+DAMP_UNTRUSTED = {"safety": {"safe_stop": {"untrusted": "damp"}}}
+
+
+def test_a_feedback_fault_on_the_human_arm_damps_with_untrusted_damp(
+    rig_factory: Callable[..., Rig],
+) -> None:
+    """With ``untrusted: damp`` an encoder jump is damped: zero torque + Kd, then exit motor
+    mode (the arm may fall)."""
+    rig = rig_factory(_human(DAMP_UNTRUSTED))
     rig.actions[3000] = lambda r: r.emulator.encoder_jump(1, 0.3)
     rig.run(4000)
     fault = rig.daemon.core.faults[0]
@@ -176,10 +191,13 @@ def test_a_feedback_fault_on_the_human_arm_still_damps(rig_factory: Callable[...
     assert_safe_stop(rig, fault)
 
 
-def test_a_feedback_fault_during_a_hold_switches_to_damp(rig_factory: Callable[..., Rig]) -> None:
-    """Estop (hold), then an encoder jump while holding: damp frames within the jump's
-    reaction target, exit motor mode after the damping window, never re-enabled."""
-    rig = rig_factory(_human())
+def test_a_feedback_fault_during_a_hold_switches_to_damp_with_untrusted_damp(
+    rig_factory: Callable[..., Rig],
+) -> None:
+    """``untrusted: damp``: estop (hold), then an encoder jump while holding: damp frames
+    within the jump's reaction target, exit motor mode after the damping window, never
+    re-enabled."""
+    rig = rig_factory(_human(DAMP_UNTRUSTED))
     rig.actions[3000] = _estop
     rig.actions[3400] = lambda r: r.emulator.encoder_jump(1, 0.3)
     rig.run(4500)
@@ -271,3 +289,221 @@ def test_a_reset_ends_the_hold_with_exit_motor_mode(rig_factory: Callable[..., R
     assert all(kd == 0.0 for r in before for _, kd in r.commands.values())
     after = [r for r in records if r.tick > exits[0]]
     assert after and all(rig.is_safe(r) for r in after if r.commands)
+
+
+# -- support: the faults whose feedback is not trusted ------------------------------------------
+
+#: Ticks after the fault before the support torque must equal g(q*): the slew from the last
+#: command (at most a few N·m at 1000 N·m/s) is over.
+SLEWED = 20
+
+
+def _jump(joint: int, delta_rad: float) -> Callable[[Rig], None]:
+    return lambda r: r.emulator.encoder_jump(joint, delta_rad)
+
+
+def _lost_replies(r: Rig) -> None:
+    """95 % of the replies lost: the daemon's feedback goes stale, the drives still hear it."""
+    r.emulator.set_link_faults(LinkFaults(drop_rate_to_daemon=0.95))
+
+
+def _error_frames(r: Rig) -> None:
+    r.emulator.set_error_frames(1000.0)
+
+
+def _below_horizontal(inject: Callable[[Rig], None]) -> Callable[[Rig], None]:
+    """``inject`` at the first tick from now on at which the true forearm points below the
+    horizontal (q1 + q2 < 0): there a constant gravity torque makes the pose a stable
+    equilibrium (above it, the unsupported forearm sinks to the mirror pose below)."""
+
+    def action(rig: Rig) -> None:
+        state = rig.emulator.state
+        if state.q1_rad + state.q2_rad < 0.0:
+            inject(rig)
+        else:
+            rig.actions[rig.loop.tick_index + 1] = action
+
+    return action
+
+
+#: name: (injection, first fault kind); the drives go on applying the daemon's torque
+UNTRUSTED: dict[str, tuple[Callable[[Rig], None], FaultKind]] = {
+    "elbow_jump": (_jump(1, 0.3), FaultKind.POSITION_JUMP),
+    "shoulder_jump": (_jump(0, -0.2), FaultKind.POSITION_JUMP),
+    "lost_replies": (_lost_replies, FaultKind.STALE_FEEDBACK),
+    "error_frames": (_error_frames, FaultKind.BUS_ERROR),
+}
+
+
+def _in_doubt(rig: Rig) -> dict[int, tuple[int, float]]:
+    """Per joint (0-based) a damp-class fault named (None: every joint), the first such
+    fault's tick and the joint's reading in the tick before it (its last trusted angle)."""
+    doubt: dict[int, tuple[int, float]] = {}
+    for fault in rig.daemon.core.faults:
+        if fault.kind.value in TRUSTED_FEEDBACK:
+            continue
+        for j in (0, 1) if fault.joint is None else (fault.joint - 1,):
+            if j not in doubt:
+                before = rig.core_ticks[fault.tick - 1].feedback[j].position_rad
+                doubt[j] = (fault.tick, before)
+    return doubt
+
+
+def assert_supports(rig: Rig, fault: FaultRecord, until: int | None = None) -> None:
+    """From the bus, from the tick after the latch of ``fault`` (the first of the damp class)
+    to ``until`` (None: the end of the run): a command to both drives every tick, Kd = the
+    fault damping, no special frame (the drives stay in motor mode), the daemon in FAULT,
+    torque- and slew-limited; once slewed, each joint in doubt carries g_j of the nominal arm
+    at the believed pose (its last trusted angle, the other joint's reading in the tick the
+    command was computed) within one torque LSB."""
+    cfg = rig.daemon.cfg
+    arm = compile_arm(cfg.arm)
+    kd = cfg.safety.fault_damping_nm_s_per_rad
+    kd_lsb = max(d.ranges.kd_nm_s_per_rad.resolution(KD_BITS) for d in rig.codec.drives)
+    lsb = rig.torque_lsb_nm
+    dt = 1.0 / cfg.daemon.rate_hz
+    steps = [lim.torque_slew_nm_per_s * dt for lim in cfg.safety.joints]
+    doubt = _in_doubt(rig)
+    assert fault.tick in {tick for tick, _ in doubt.values()}
+    records = [
+        r
+        for t, r in sorted(bus_records(rig).items())
+        if t > fault.tick and (until is None or t <= until)
+    ]
+    if until is None:
+        records = records[:-1]  # the frames sent on closing (shutdown)
+    assert records
+    previous = records[0].commands
+    for rec in records:
+        assert rec.mode == "fault", f"tick {rec.tick}: mode {rec.mode}"
+        assert rec.specials == [], f"tick {rec.tick}: special frames {rec.specials}"
+        assert len(rec.commands) == 2, f"tick {rec.tick}: {rec.commands}"
+        computed = rig.core_ticks[rec.tick - 1].feedback
+        believed = [
+            doubt[j][1] if j in doubt and doubt[j][0] < rec.tick else computed[j].position_rad
+            for j in range(2)
+        ]
+        gravity = gravity_vector(arm, believed[0], believed[1])
+        for j, (tau, d) in rec.commands.items():
+            assert abs(d - kd) <= kd_lsb, f"tick {rec.tick}: joint {j + 1} Kd {d}, not {kd}"
+            limits = cfg.safety.joints[j]
+            assert abs(tau) <= limits.torque_max_nm + lsb, f"tick {rec.tick}: {tau} N·m"
+            assert abs(tau - previous[j][0]) <= steps[j] + lsb, (
+                f"tick {rec.tick}: joint {j + 1} {previous[j][0]:.3f} → {tau:.3f} N·m"
+            )
+            if j in doubt and rec.tick > doubt[j][0] + SLEWED:
+                assert abs(tau - gravity[j]) <= lsb, (
+                    f"tick {rec.tick}: joint {j + 1} τ {tau:.3f} N·m, g(q*) {gravity[j]:.3f}"
+                )
+        previous = rec.commands
+
+
+@pytest.mark.parametrize("name", sorted(UNTRUSTED))
+def test_damp_class_faults_support_the_human_arm_inside_its_hard_limits(
+    rig_factory: Callable[..., Rig], name: str
+) -> None:
+    """Each damp-class fault at 2 seeded random times (the first tick from there with the
+    forearm below the horizontal): support frames on the bus (g(q*) on the joints in doubt, Kd,
+    motor mode kept) from the tick after the latch, and every true joint inside its hard
+    limits for ``AFTER`` ticks (``untrusted: damp``: 0.1-0.5 rad past)."""
+    inject, kind = UNTRUSTED[name]
+    for fault_at in _random_ticks(10 + sorted(UNTRUSTED).index(name), 2):
+        rig = rig_factory(_human())
+        rig.actions[fault_at] = _below_horizontal(inject)
+        rig.run(fault_at + 6000 + AFTER)
+        faults = rig.daemon.core.faults
+        assert faults and faults[0].kind is kind, [(f.kind.value, f.detail) for f in faults]
+        fault = faults[0]
+        assert fault_at <= fault.tick <= fault_at + 6000
+        reasons = [c.reason for c in rig.daemon.core.changes if c.tick == fault.tick]
+        assert any("safe stop: support" in r for r in reasons), reasons
+        assert_supports(rig, fault)
+        # measured: at least 0.56 rad of margin on these 8 runs
+        assert assert_within_hard_limits(rig, fault.tick) > 0.2
+
+
+def test_a_feedback_fault_during_a_hold_turns_it_into_support(
+    rig_factory: Callable[..., Rig],
+) -> None:
+    """Estop (hold), then an elbow encoder jump: the hold becomes support with the elbow in
+    doubt (its reading before the jump), within the jump's reaction target; the arm stays
+    inside its hard limits."""
+    rig = rig_factory(_human())
+    rig.actions[3000] = _estop
+    rig.actions[3400] = _jump(1, 0.3)
+    rig.run(3400 + AFTER)
+    faults = rig.daemon.core.faults
+    assert [f.kind for f in faults[:2]] == [FaultKind.OPERATOR_ESTOP, FaultKind.POSITION_JUMP]
+    jump = faults[1]
+    reasons = [c.reason for c in rig.daemon.core.changes if c.tick == jump.tick]
+    assert len(reasons) == 1 and reasons[0].startswith("safe stop: hold → support"), reasons
+    assert "joint 2 open-loop" in reasons[0]
+    assert _in_doubt(rig) == {
+        1: (jump.tick, rig.core_ticks[jump.tick - 1].feedback[1].position_rad)
+    }
+    assert_supports(rig, jump)
+    assert assert_within_hard_limits(rig, faults[0].tick) > 0.0
+
+
+def test_support_ramps_down_after_hold_s_then_exits_motor_mode(
+    rig_factory: Callable[..., Rig],
+) -> None:
+    """``hold_s`` 0.5 s, ``hold_ramp_s`` 0.5 s: support frames, the torque falling linearly to
+    zero in the second half second, then exit motor mode once, 1 s after the fault."""
+    rig = rig_factory(_human({"safety": {"safe_stop": {"hold_s": 0.5, "hold_ramp_s": 0.5}}}))
+    rig.actions[3000] = _jump(1, 0.3)
+    rig.run(4500)
+    fault = rig.daemon.core.faults[0]
+    assert fault.kind is FaultKind.POSITION_JUMP
+    records = bus_records(rig)
+    exits = [t for t, r in sorted(records.items()) if t > fault.tick and r.specials]
+    assert exits and fault.tick + 1000 <= exits[0] <= fault.tick + 1003, exits
+    assert records[exits[0]].specials == [(0, EXIT_MOTOR_MODE), (1, EXIT_MOTOR_MODE)]
+    assert_supports(rig, fault, until=fault.tick + 500)
+    elbow = [records[t].commands[1][0] for t in range(fault.tick + 500, exits[0])]
+    lsb = rig.torque_lsb_nm
+    assert all(b <= a + lsb for a, b in itertools.pairwise(elbow)), "the ramp must fall"
+    assert abs(elbow[-1]) <= 0.05 * abs(elbow[0]) + lsb
+    after = [r for t, r in records.items() if t > exits[0]]
+    assert after and all(rig.is_safe(r) for r in after if r.commands)
+
+
+def test_a_reset_ends_the_support_with_exit_motor_mode(rig_factory: Callable[..., Rig]) -> None:
+    """Bus errors (support, both joints in doubt); once the bus is clean a reset is accepted
+    and sends exit motor mode at once, then zero-torque polls: READY, nothing supported."""
+    rig = rig_factory(_human())
+    rig.actions[3000] = _error_frames
+    rig.actions[3300] = lambda r: r.emulator.set_error_frames(0.0)
+    rig.run(3500)
+    fault = rig.daemon.core.faults[0]
+    assert fault.kind is FaultKind.BUS_ERROR
+    assert_supports(rig, fault, until=3300)
+    reset = request(rig, Event.RESET, ticks=20)
+    assert reset.result(timeout=0).startswith("reset"), reset.result(timeout=0)
+    records = [r for t, r in sorted(bus_records(rig).items()) if t > 3500]
+    exits = [r for r in records if r.specials]
+    assert len(exits) == 1 and sorted(exits[0].specials) == [
+        (0, EXIT_MOTOR_MODE),
+        (1, EXIT_MOTOR_MODE),
+    ], [r.specials for r in exits]
+    after = [r for r in records if r.tick > exits[0].tick]
+    assert after and all(rig.is_safe(r) for r in after if r.commands)
+    assert rig.daemon.core.mode.value == "ready"
+
+
+def test_an_exit_request_ends_the_support_with_exit_motor_mode(
+    rig_factory: Callable[..., Rig],
+) -> None:
+    """SIGINT/SIGTERM during support (hold_s null): the loop finishes once the damping window
+    after the fault is over (as a hold does) and the frames sent on closing are exit motor mode
+    for both drives."""
+    rig = rig_factory(_human())
+    rig.actions[3000] = _jump(1, 0.3)
+    rig.actions[3100] = lambda r: r.daemon.core.request_exit()
+    rig.run(6000)
+    fault = rig.daemon.core.faults[0]
+    window = round(rig.daemon.cfg.daemon.fault_damping_s * rig.daemon.cfg.daemon.rate_hz)
+    assert fault.tick + window <= last_tick(rig) <= fault.tick + window + 5, last_tick(rig)
+    assert_supports(rig, fault)
+    closing = bus_records(rig)[max(bus_records(rig))]
+    assert sorted(closing.specials) == [(0, EXIT_MOTOR_MODE), (1, EXIT_MOTOR_MODE)]

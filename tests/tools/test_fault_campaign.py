@@ -6,7 +6,9 @@ from the injection, which shows on the bus at the next tick at the latest) and w
 frames on the bus within the reaction target of the latch; the motion the feedback hid until
 then stays below 0.1 rad and no true joint passes a hard limit. The classes that fail today
 are strict xfails with the reason: they flip once the daemon checks feedback plausibility
-and elapsed time.
+and elapsed time. On config/emulated_human_arm.yaml (no brakes) the damp-class faults are
+supported (docs/safety.md, safe stop): no true joint passes a hard limit, except where the
+faulty drive itself applies no torque.
 """
 
 import pytest
@@ -85,3 +87,42 @@ def test_campaign_class_is_caught_in_time_without_hidden_motion(
             assert r.margin_rad >= 0.0, (
                 f"{where}: a true joint {-r.margin_rad:.3f} rad past a hard limit"
             )
+
+
+#: Damp-class classes on the human arm whose drives go on applying the daemon's torque: every
+#: trial stays inside the hard limits (the whole campaign: 10 trials each, docs/safety.md).
+HUMAN_SUPPORTED = (
+    "encoder_jump",
+    "encoder_creep",
+    "stuck_encoder",
+    "lost_replies",
+    "corrupt_frames",
+    "babble",
+    "error_frames",
+)
+#: Classes whose faulty drive applies no torque: its own joint falls whatever the daemon sends
+#: (a limp elbow swings past its hard limit); a fault on the shoulder's drive must not let the
+#: supported elbow fall.
+HUMAN_DRIVE_DEAD = ("silent_drive", "drive_fault")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault_class", HUMAN_SUPPORTED + HUMAN_DRIVE_DEAD)
+def test_human_arm_damp_class_faults_keep_the_joints_inside_their_hard_limits(
+    fault_class: str,
+) -> None:
+    """Every trial is detected and its stop keeps every true joint inside its hard limits
+    through the damping window and 0.1 s after (damp: 0.06-0.57 rad past); for the drive-dead
+    classes, every trial on the shoulder's drive."""
+    results = run_campaign([fault_class], ["emulated_human_arm.yaml"], TRIALS, SEED)
+    assert len(results) == TRIALS
+    checked = 0
+    for r in results:
+        where = f"trial {r.trial} (joint {r.joint}, amplitude {r.amplitude:g})"
+        assert not r.false_trip, f"{where}: a fault latched before the injection"
+        assert r.fault_kind is not None, f"{where}: not detected"
+        if fault_class in HUMAN_DRIVE_DEAD and r.joint == 2:
+            continue
+        checked += 1
+        assert r.margin_rad >= 0.0, f"{where}: a true joint {-r.margin_rad:.3f} rad past a limit"
+    assert checked > 0

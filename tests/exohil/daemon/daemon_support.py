@@ -23,11 +23,13 @@ from drives.errors import DecodeError
 from drives.frame import CanFrame
 from drives.mit import KD_BITS, MitCodec, MitSpecial, recognise_special
 from exohil.app import Daemon, build_daemon
+from exohil.arm_model import compile_arm, gravity_vector
 from exohil.config import ExohilConfig, load_config
 from exohil.daemon.core import FaultRecord, TickRecord
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.recorder import TraceRecorder
 from exohil.modes import Event, Mode, TransitionError
+from exohil.safe_stop import TRUSTED_FEEDBACK
 from exohil.safety import FaultKind
 from exohil.transport import from_message
 
@@ -422,8 +424,13 @@ def assert_safe_stop(rig: Rig, fault: FaultRecord, until: int | None = None) -> 
     """(b) and (d) from the bus: safe torque within the reaction target, zero torque with Kd
     damping for ``daemon.fault_damping_s``, then exit motor mode; latched in FAULT with safe
     frames only (no enter-motor-mode) until tick ``until`` (None: the end of the run; pass the
-    last tick before a reset when the test goes on to reset)."""
+    last tick before a reset when the test goes on to reset). A damp-class fault on a config
+    with ``safety.safe_stop.untrusted: support`` (the human arm) is supported instead:
+    :func:`assert_supports`."""
     cfg = rig.daemon.cfg
+    if cfg.safety.safe_stop.untrusted == "support" and fault.kind.value not in TRUSTED_FEEDBACK:
+        assert_supports(rig, fault, until)
+        return
     records = {t: r for t, r in bus_records(rig).items() if until is None or t <= until}
     tick = fault.tick
     reaction = reaction_target(fault.kind)
@@ -469,6 +476,74 @@ def assert_safe_stop(rig: Rig, fault: FaultRecord, until: int | None = None) -> 
         assert all(s != ENTER_MOTOR_MODE for _, s in rec.specials), f"tick {t}: re-enabled"
         if t > exit_tick:
             assert all(d == 0.0 for _, d in rec.commands.values()), f"tick {t}: {rec.commands}"
+
+
+#: Ticks after the fault before the support torque must equal g(q*): the slew from the last
+#: command (at most a few N·m at 1000 N·m/s) is over.
+SLEWED = 20
+
+
+def in_doubt(rig: Rig) -> dict[int, tuple[int, float]]:
+    """Per joint (0-based) a damp-class fault named (None: every joint), the first such
+    fault's tick and the joint's reading in the tick before it (its last trusted angle)."""
+    doubt: dict[int, tuple[int, float]] = {}
+    for fault in rig.daemon.core.faults:
+        if fault.kind.value in TRUSTED_FEEDBACK:
+            continue
+        for j in (0, 1) if fault.joint is None else (fault.joint - 1,):
+            if j not in doubt:
+                before = rig.core_ticks[fault.tick - 1].feedback[j].position_rad
+                doubt[j] = (fault.tick, before)
+    return doubt
+
+
+def assert_supports(rig: Rig, fault: FaultRecord, until: int | None = None) -> None:
+    """From the bus, from the tick after the latch of ``fault`` (the first of the damp class)
+    to ``until`` (None: the end of the run): a command to both drives every tick, Kd = the
+    fault damping, no special frame (the drives stay in motor mode), the daemon in FAULT,
+    torque- and slew-limited; once slewed, each joint in doubt carries g_j of the nominal arm
+    at the believed pose (its last trusted angle, the other joint's reading in the tick the
+    command was computed) within one torque LSB."""
+    cfg = rig.daemon.cfg
+    arm = compile_arm(cfg.arm)
+    kd = cfg.safety.fault_damping_nm_s_per_rad
+    kd_lsb = max(d.ranges.kd_nm_s_per_rad.resolution(KD_BITS) for d in rig.codec.drives)
+    lsb = rig.torque_lsb_nm
+    dt = 1.0 / cfg.daemon.rate_hz
+    steps = [lim.torque_slew_nm_per_s * dt for lim in cfg.safety.joints]
+    doubt = in_doubt(rig)
+    assert fault.tick in {tick for tick, _ in doubt.values()}
+    records = [
+        r
+        for t, r in sorted(bus_records(rig).items())
+        if t > fault.tick and (until is None or t <= until)
+    ]
+    if until is None:
+        records = records[:-1]  # the frames sent on closing (shutdown)
+    assert records
+    previous = records[0].commands
+    for rec in records:
+        assert rec.mode == "fault", f"tick {rec.tick}: mode {rec.mode}"
+        assert rec.specials == [], f"tick {rec.tick}: special frames {rec.specials}"
+        assert len(rec.commands) == 2, f"tick {rec.tick}: {rec.commands}"
+        computed = rig.core_ticks[rec.tick - 1].feedback
+        believed = [
+            doubt[j][1] if j in doubt and doubt[j][0] < rec.tick else computed[j].position_rad
+            for j in range(2)
+        ]
+        gravity = gravity_vector(arm, believed[0], believed[1])
+        for j, (tau, d) in rec.commands.items():
+            assert abs(d - kd) <= kd_lsb, f"tick {rec.tick}: joint {j + 1} Kd {d}, not {kd}"
+            limits = cfg.safety.joints[j]
+            assert abs(tau) <= limits.torque_max_nm + lsb, f"tick {rec.tick}: {tau} N·m"
+            assert abs(tau - previous[j][0]) <= steps[j] + lsb, (
+                f"tick {rec.tick}: joint {j + 1} {previous[j][0]:.3f} → {tau:.3f} N·m"
+            )
+            if j in doubt and rec.tick > doubt[j][0] + SLEWED:
+                assert abs(tau - gravity[j]) <= lsb, (
+                    f"tick {rec.tick}: joint {j + 1} τ {tau:.3f} N·m, g(q*) {gravity[j]:.3f}"
+                )
+        previous = rec.commands
 
 
 def assert_slew_limited(rig: Rig, records: list[TickFrames]) -> None:

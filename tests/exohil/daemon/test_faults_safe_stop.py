@@ -25,23 +25,21 @@ from daemon_support import (
     CONFIG_DIR,
     ENTER_MOTOR_MODE,
     EXIT_MOTOR_MODE,
-    KD_BITS,
     Rig,
     assert_safe_stop,
     assert_slew_limited,
+    assert_supports,
     assert_torque_within_limits,
     bus_records,
+    in_doubt,
     last_tick,
     reaction_target,
     request,
 )
 
-from exohil.arm_model import compile_arm, gravity_vector
 from exohil.controllers.base import ControllerState, ControlOutput
-from exohil.daemon.core import FaultRecord
 from exohil.modes import Event
 from exohil.references import RefSample
-from exohil.safe_stop import TRUSTED_FEEDBACK
 from exohil.safety import FaultKind
 from sim_bus.faults import LinkFaults
 
@@ -293,10 +291,6 @@ def test_a_reset_ends_the_hold_with_exit_motor_mode(rig_factory: Callable[..., R
 
 # -- support: the faults whose feedback is not trusted ------------------------------------------
 
-#: Ticks after the fault before the support torque must equal g(q*): the slew from the last
-#: command (at most a few N·m at 1000 N·m/s) is over.
-SLEWED = 20
-
 
 def _jump(joint: int, delta_rad: float) -> Callable[[Rig], None]:
     return lambda r: r.emulator.encoder_jump(joint, delta_rad)
@@ -333,69 +327,6 @@ UNTRUSTED: dict[str, tuple[Callable[[Rig], None], FaultKind]] = {
     "lost_replies": (_lost_replies, FaultKind.STALE_FEEDBACK),
     "error_frames": (_error_frames, FaultKind.BUS_ERROR),
 }
-
-
-def _in_doubt(rig: Rig) -> dict[int, tuple[int, float]]:
-    """Per joint (0-based) a damp-class fault named (None: every joint), the first such
-    fault's tick and the joint's reading in the tick before it (its last trusted angle)."""
-    doubt: dict[int, tuple[int, float]] = {}
-    for fault in rig.daemon.core.faults:
-        if fault.kind.value in TRUSTED_FEEDBACK:
-            continue
-        for j in (0, 1) if fault.joint is None else (fault.joint - 1,):
-            if j not in doubt:
-                before = rig.core_ticks[fault.tick - 1].feedback[j].position_rad
-                doubt[j] = (fault.tick, before)
-    return doubt
-
-
-def assert_supports(rig: Rig, fault: FaultRecord, until: int | None = None) -> None:
-    """From the bus, from the tick after the latch of ``fault`` (the first of the damp class)
-    to ``until`` (None: the end of the run): a command to both drives every tick, Kd = the
-    fault damping, no special frame (the drives stay in motor mode), the daemon in FAULT,
-    torque- and slew-limited; once slewed, each joint in doubt carries g_j of the nominal arm
-    at the believed pose (its last trusted angle, the other joint's reading in the tick the
-    command was computed) within one torque LSB."""
-    cfg = rig.daemon.cfg
-    arm = compile_arm(cfg.arm)
-    kd = cfg.safety.fault_damping_nm_s_per_rad
-    kd_lsb = max(d.ranges.kd_nm_s_per_rad.resolution(KD_BITS) for d in rig.codec.drives)
-    lsb = rig.torque_lsb_nm
-    dt = 1.0 / cfg.daemon.rate_hz
-    steps = [lim.torque_slew_nm_per_s * dt for lim in cfg.safety.joints]
-    doubt = _in_doubt(rig)
-    assert fault.tick in {tick for tick, _ in doubt.values()}
-    records = [
-        r
-        for t, r in sorted(bus_records(rig).items())
-        if t > fault.tick and (until is None or t <= until)
-    ]
-    if until is None:
-        records = records[:-1]  # the frames sent on closing (shutdown)
-    assert records
-    previous = records[0].commands
-    for rec in records:
-        assert rec.mode == "fault", f"tick {rec.tick}: mode {rec.mode}"
-        assert rec.specials == [], f"tick {rec.tick}: special frames {rec.specials}"
-        assert len(rec.commands) == 2, f"tick {rec.tick}: {rec.commands}"
-        computed = rig.core_ticks[rec.tick - 1].feedback
-        believed = [
-            doubt[j][1] if j in doubt and doubt[j][0] < rec.tick else computed[j].position_rad
-            for j in range(2)
-        ]
-        gravity = gravity_vector(arm, believed[0], believed[1])
-        for j, (tau, d) in rec.commands.items():
-            assert abs(d - kd) <= kd_lsb, f"tick {rec.tick}: joint {j + 1} Kd {d}, not {kd}"
-            limits = cfg.safety.joints[j]
-            assert abs(tau) <= limits.torque_max_nm + lsb, f"tick {rec.tick}: {tau} N·m"
-            assert abs(tau - previous[j][0]) <= steps[j] + lsb, (
-                f"tick {rec.tick}: joint {j + 1} {previous[j][0]:.3f} → {tau:.3f} N·m"
-            )
-            if j in doubt and rec.tick > doubt[j][0] + SLEWED:
-                assert abs(tau - gravity[j]) <= lsb, (
-                    f"tick {rec.tick}: joint {j + 1} τ {tau:.3f} N·m, g(q*) {gravity[j]:.3f}"
-                )
-        previous = rec.commands
 
 
 @pytest.mark.parametrize("name", sorted(UNTRUSTED))
@@ -438,9 +369,7 @@ def test_a_feedback_fault_during_a_hold_turns_it_into_support(
     reasons = [c.reason for c in rig.daemon.core.changes if c.tick == jump.tick]
     assert len(reasons) == 1 and reasons[0].startswith("safe stop: hold → support"), reasons
     assert "joint 2 open-loop" in reasons[0]
-    assert _in_doubt(rig) == {
-        1: (jump.tick, rig.core_ticks[jump.tick - 1].feedback[1].position_rad)
-    }
+    assert in_doubt(rig) == {1: (jump.tick, rig.core_ticks[jump.tick - 1].feedback[1].position_rad)}
     assert_supports(rig, jump)
     assert assert_within_hard_limits(rig, faults[0].tick) > 0.0
 

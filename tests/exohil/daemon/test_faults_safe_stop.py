@@ -436,3 +436,16 @@ def test_an_exit_request_ends_the_support_with_exit_motor_mode(
     assert_supports(rig, fault)
     closing = bus_records(rig)[max(bus_records(rig))]
     assert sorted(closing.specials) == [(0, EXIT_MOTOR_MODE), (1, EXIT_MOTOR_MODE)]
+
+
+def test_a_fault_before_arming_damps_whatever_the_policy(rig_factory: Callable[..., Rig]) -> None:
+    """Hold and support keep enabled drives enabled; they never enable disabled ones. The
+    human arm not armed (no auto-arm): the unbraked forearm falls, trips the velocity limit (a
+    trusted fault) in READY, and the stop damps; no enter-motor-mode goes out."""
+    rig = rig_factory(_human({"daemon": {"auto_arm": False}}))
+    rig.run(1000)
+    fault = rig.daemon.core.faults[0]
+    assert fault.kind is FaultKind.VELOCITY_LIMIT
+    change = next(c for c in rig.daemon.core.changes if c.tick == fault.tick)
+    assert change.old.value == "ready" and change.reason.endswith("safe stop: damp"), change
+    assert not any(s == ENTER_MOTOR_MODE for r in rig.ticks for _, s in r.specials)

@@ -29,7 +29,7 @@ from exohil.daemon.core import FaultRecord, TickRecord
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.recorder import TraceRecorder
 from exohil.modes import Event, Mode, TransitionError
-from exohil.safe_stop import TRUSTED_FEEDBACK
+from exohil.safe_stop import ALWAYS_DAMP, TRUSTED_FEEDBACK
 from exohil.safety import FaultKind
 from exohil.transport import from_message
 
@@ -425,10 +425,14 @@ def assert_safe_stop(rig: Rig, fault: FaultRecord, until: int | None = None) -> 
     damping for ``daemon.fault_damping_s``, then exit motor mode; latched in FAULT with safe
     frames only (no enter-motor-mode) until tick ``until`` (None: the end of the run; pass the
     last tick before a reset when the test goes on to reset). A damp-class fault on a config
-    with ``safety.safe_stop.untrusted: support`` (the human arm) is supported instead:
-    :func:`assert_supports`."""
+    with ``safety.safe_stop.untrusted: support`` (the human arm) is supported instead
+    (:func:`assert_supports`), except the kinds that always damp (a loop stall)."""
     cfg = rig.daemon.cfg
-    if cfg.safety.safe_stop.untrusted == "support" and fault.kind.value not in TRUSTED_FEEDBACK:
+    if (
+        cfg.safety.safe_stop.untrusted == "support"
+        and fault.kind.value not in TRUSTED_FEEDBACK
+        and fault.kind.value not in ALWAYS_DAMP
+    ):
         assert_supports(rig, fault, until)
         return
     records = {t: r for t, r in bus_records(rig).items() if until is None or t <= until}

@@ -44,9 +44,16 @@ class ServiceLog:
         self.calls.append((dt_s, emulator.now_s, emulator.applied_torques_nm(), trips))
 
 
-def _stalled_rig(rig_factory: Callable[..., Rig], stall_s: float) -> tuple[Rig, ServiceLog]:
+#: A config that holds after trusted faults and supports after untrusted ones: a stall must
+#: still damp (the drives may have passed their watchdog: no torque without a re-arm).
+HOLD_AND_SUPPORT = {"safety": {"safe_stop": {"trusted": "hold", "untrusted": "support"}}}
+
+
+def _stalled_rig(
+    rig_factory: Callable[..., Rig], stall_s: float, overrides: dict[str, object] | None = None
+) -> tuple[Rig, ServiceLog]:
     """A rig whose loop does not run for ``stall_s`` after tick ``STALL_AT``."""
-    rig = rig_factory()
+    rig = rig_factory(overrides)
     runner = rig.daemon.emulator_runner
     assert runner is not None
     log = ServiceLog(runner)
@@ -69,9 +76,10 @@ def _first_after(rig: Rig, tick: int) -> int:
     return min(t for t in rig.core_ticks if t > tick)
 
 
+@pytest.mark.parametrize("policy", [None, HOLD_AND_SUPPORT], ids=["damp", "hold_and_support"])
 @pytest.mark.parametrize("stall_ms", [20, 150, 400])
 def test_a_stall_faults_and_the_first_frames_after_it_are_the_safe_stop(
-    rig_factory: Callable[..., Rig], stall_ms: int
+    rig_factory: Callable[..., Rig], stall_ms: int, policy: dict[str, object] | None
 ) -> None:
     """Fault: the daemon does not run for 20, 150 or 400 ms while armed and tracking (the
     issue's SIGSTOP: no fault, exit 0).
@@ -83,10 +91,11 @@ def test_a_stall_faults_and_the_first_frames_after_it_are_the_safe_stop(
     resumed without a re-arm), latched; the emulator lived through the stall (its time advanced
     by the stall before the safe frames arrived) and, beyond the drives' 20 ms watchdog, each
     drive's watchdog tripped and its applied torque is zero by the end of the stall; once the
-    loop runs on time again reset is accepted and re-arming starts from zero torque.
+    loop runs on time again reset is accepted and re-arming starts from zero torque. The same
+    with a config that holds or supports after other faults.
     """
     stall_s = stall_ms * 1e-3
-    rig, log = _stalled_rig(rig_factory, stall_s)
+    rig, log = _stalled_rig(rig_factory, stall_s, policy)
     rig.run(STALL_AT + 1200)
     before = rig.core_ticks[STALL_AT]
     assert before.mode is Mode.ARMED
@@ -117,6 +126,11 @@ def test_a_stall_faults_and_the_first_frames_after_it_are_the_safe_stop(
     faulted_until = last_tick(rig)
     assert_safe_stop(rig, fault, until=faulted_until)
     assert all(c.new is not Mode.ARMED for c in rig.daemon.core.changes if c.tick >= after)
+    assert all(
+        rig.is_safe(records[t]) or not records[t].commands
+        for t in range(after, faulted_until + 1)
+        if t in records
+    ), "torque on the bus after the stall"
     assert_reset_and_rearm_from_zero(rig)
 
 

@@ -73,6 +73,9 @@ safety:
       torque_slew_nm_per_s: 1000.0
   d_hat_max: 30.0
   surface_max: 2.0
+  # Stuck encoder (docs/safety.md): a reading frozen while the nominal model, ± b per joint,
+  # says the joint must have moved more than 2 mrad. MEASURED-B-HUMAN
+  model_acceleration_error_rad_s2: [5.0, 8.0]
   # Tracking lost: |q_d − q| above 0.1 rad (5.7°) for more than 0.5 s while armed. Normal
   # running (config/emulated_human_arm.yaml, 10 s lockstep) peaks at 0.015 rad: ~7x margin.
   tracking_error_rad: 0.1

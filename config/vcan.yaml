@@ -45,9 +45,9 @@ daemon:
   rearm_adaptation: reset             # re-arm: d̂ back to d_hat_initial (keep: continue)
   control_socket: runs/exohil-vcan.sock
 safety:
-  # The paper's arm: |q̈| <= 60 N·m / λ_min(M) ≈ 60 / 9 ≈ 7 rad/s², so a reading that stops dead
-  # within 2 mrad while the joint moved faster than sqrt(2·10·0.002) = 0.2 rad/s is a stuck encoder.
-  plausible_deceleration_rad_s2: 10.0
+  # Stuck encoder (docs/safety.md): a reading frozen while the nominal model, ± b per joint,
+  # says the joint must have moved more than 2 mrad. MEASURED-B-PAPER
+  model_acceleration_error_rad_s2: [2.0, 2.0]
   # Tracking lost: |q_d − q| above 0.15 rad for more than 0.5 s while armed. Normal running on
   # this arm (10 s lockstep, every tracking controller, approach included) peaks at 0.030 rad
   # (ANTSMC calibrated), 0.043 (RNTSMC), 0.017 (Mobayen), 0.013 (CTC-PD), never above 0.05 rad:

@@ -19,10 +19,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from exohil import plausibility
-from exohil.config_loader import check_positive
+from exohil import plausibility, reachable
+from exohil.arm_model import ArmCoefficients
+from exohil.config_loader import check_all_positive, check_positive
 from exohil.errors import ConfigError
 from exohil.plausibility import PlausibilityState
+from exohil.reachable import ReachState
 from exohil.safe_stop import SafeStopParams
 
 Pair = tuple[float, float]
@@ -101,18 +103,26 @@ class SafetyParams:
         bus_errors_allowed: Error frames / send failures tolerated within one tick before a
             fault (0: any bus error is a fault; once the bus is clean a reset is accepted).
         stuck_encoder_ticks: A reported position frozen (exactly unchanged) for at least this
-            many ticks while the tracking error |q − q_d| grew by more than
-            ``stuck_error_growth_rad`` is a stuck encoder. (An arm holding still, or waiting
-            for a reference that comes towards it, legitimately reports a constant position;
-            a frozen reading while the reference moves away cannot be a healthy tracking arm.
-            Friction makes a real arm stick for tens of ms while the torque builds up, so the
-            growth must clearly exceed what stick-slip produces: 20 mrad by default.)
-        stuck_error_growth_rad: See ``stuck_encoder_ticks``.
-        plausible_deceleration_rad_s2: The hardest deceleration the arm can show. A reading
-            that froze while the joint was moving at v0 is also a stuck encoder once frozen for
-            ``stuck_encoder_ticks`` if stopping within ``stuck_stop_distance_rad`` would need
-            more than this (v0² / (2 d) > a): a moving arm cannot stop dead within a few counts.
-        stuck_stop_distance_rad: See ``plausible_deceleration_rad_s2`` (a few encoder counts).
+            many fresh ticks, while the drives apply torque commands, is a stuck encoder once
+            the nominal model says the joint must have moved more than
+            ``stuck_stop_distance_rad`` since the reading last changed (:mod:`exohil.reachable`:
+            the reachable displacement under the torque on the bus, the model's acceleration
+            ± ``model_acceleration_error_rad_s2``, from the velocity before the freeze ±
+            ``feedback_velocity_tolerance_rad_s``). It does not look at the reference: an arm
+            holding still, or waiting for a reference that comes towards it, reads still
+            because the torque holds it. A frozen reading is also a stuck encoder once frozen
+            this long while the tracking error |q − q_d| grew by more than
+            ``stuck_error_growth_rad`` since the freeze (the reference moves away from it: the
+            second line, for an arm whose model is too uncertain to show a slow freeze).
+        stuck_error_growth_rad: See ``stuck_encoder_ticks`` (friction makes a real arm stick
+            for tens of ms while the torque builds up: 20 mrad by default).
+        model_acceleration_error_rad_s2: b per joint: the largest |q̈_true − q̈_model| the check
+            allows (the nominal model of eq. 42-44 at the believed state, for the torque on the
+            bus): unmodelled friction, the parameter mismatch, disturbances. Size it above the
+            worst of normal running on the arm (docs/safety.md). With a zero model acceleration
+            the check is v0² > 2·b·d: a moving arm cannot stop dead within a few counts.
+        stuck_stop_distance_rad: d: a frozen reading is impossible once the joint must have
+            moved more than this (a few position LSBs: the reading's own rounding).
         jump_margin: A position change per tick above ``velocity_max · dt · jump_margin`` is an
             implausible jump (fault).
         d_hat_max: Any adaptive estimate above this is controller divergence.
@@ -153,7 +163,7 @@ class SafetyParams:
     bus_errors_allowed: int = 0
     stuck_encoder_ticks: int = 10
     stuck_error_growth_rad: float = 0.02
-    plausible_deceleration_rad_s2: float = 50.0
+    model_acceleration_error_rad_s2: Pair = (50.0, 50.0)
     stuck_stop_distance_rad: float = 0.002
     jump_margin: float = 3.0
     d_hat_max: float = 1000.0
@@ -182,7 +192,7 @@ class SafetyParams:
                 raise ConfigError(name, "must be >= 0")
         check_positive("stuck_error_growth_rad", self.stuck_error_growth_rad)
         check_positive("jump_margin", self.jump_margin)
-        check_positive("plausible_deceleration_rad_s2", self.plausible_deceleration_rad_s2)
+        check_all_positive("model_acceleration_error_rad_s2", self.model_acceleration_error_rad_s2)
         check_positive("stuck_stop_distance_rad", self.stuck_stop_distance_rad)
         check_positive("d_hat_max", self.d_hat_max)
         check_positive("surface_max", self.surface_max)
@@ -224,6 +234,13 @@ class TickInput(NamedTuple):
             ``torque_slew_nm_per_s · command_interval_s``. None: one control period.
         torque_reported_nm: The torque each drive reports (MIT replies, CiA 402 0x6077), N·m;
             None: not reported (the torque-not-applied check rests).
+        arm: The controller's nominal arm (eq. 42-44), for the stuck-encoder check's model
+            (None: its acceleration is taken as zero, and the check is v0² > 2·b·d). It is
+            the controller's model, compiled once from the ``arm:`` section by the composition
+            root, not a ``safety:`` setting: it comes with the tick's inputs (the same object
+            every tick) so that :class:`SafetyParams` stays the config section and the check
+            can never use a model other than the controller's. The supervisor evaluates it
+            itself, at the state its reachable intervals stand for, which only it knows.
     """
 
     tick: int
@@ -245,6 +262,7 @@ class TickInput(NamedTuple):
     tracking: bool = False
     command_interval_s: float | None = None
     torque_reported_nm: tuple[float | None, float | None] = (None, None)
+    arm: ArmCoefficients | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -262,23 +280,20 @@ class SupervisorState(NamedTuple):
     Attributes:
         last_torque_nm: Torque commanded in the previous tick (slew limit).
         last_position_rad: Previous finite position (jump and stuck checks).
-        unchanged_ticks: Consecutive ticks with an exactly frozen position, per joint.
+        unchanged_ticks: Consecutive ticks with an exactly frozen position while a reference
+            is active, per joint (the error-growth rule).
         frozen_error_rad: Smallest |e| since the position froze, per joint (the baseline the
             error must grow from: a reference passing the frozen reading first shrinks |e|).
         malformed_events: (tick, count) of recent ticks with malformed frames (usually empty).
         fresh_tick: Tick index of each joint's last fresh sample (a fresh sample may have moved
             as far as the ticks elapsed since then allow: stale ticks and ticks the loop skipped,
             at most ``stale_ticks + 1``).
-        last_velocity_rad_s: The previous tick's reported velocity.
-        previous_velocity_rad_s: The reported velocity two ticks ago.
-        freeze_speed_rad_s: Speed when the position froze: the larger |reported velocity| of
-            the two ticks before the first frozen one (a stuck encoder takes the drive's
-            velocity estimate down with it in the very reply where the position last moved).
         clamp_count: Clamped joint-ticks so far.
         soft_limit_count: Soft-limited joint-ticks so far.
         tracking_lost_since_s: Per joint, the tick time since which |q_d − q| has stayed above
             ``tracking_error_rad`` while tracking (None: within it, or not tracking).
         plausibility: The feedback plausibility checks' state (:mod:`exohil.plausibility`).
+        reach: The stuck-encoder check's reachable intervals (:mod:`exohil.reachable`).
     """
 
     last_torque_nm: Pair = (0.0, 0.0)
@@ -287,13 +302,11 @@ class SupervisorState(NamedTuple):
     frozen_error_rad: Pair = (0.0, 0.0)
     malformed_events: tuple[tuple[int, int], ...] = ()
     fresh_tick: tuple[int, int] = (0, 0)
-    last_velocity_rad_s: Pair = (0.0, 0.0)
-    previous_velocity_rad_s: Pair = (0.0, 0.0)
-    freeze_speed_rad_s: Pair = (0.0, 0.0)
     clamp_count: int = 0
     soft_limit_count: int = 0
     tracking_lost_since_s: tuple[float | None, float | None] = (None, None)
     plausibility: PlausibilityState = PlausibilityState()
+    reach: ReachState = ReachState()
 
 
 class Decision(NamedTuple):
@@ -394,7 +407,7 @@ def check_drive(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]
 
 
 def check_encoder(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
-    """Implausible position jumps, and an encoder stuck while torque is applied."""
+    """Implausible position jumps (the stuck encoder: :func:`check_stuck`)."""
     trips: list[Trip] = []
     if s.last_position_rad is None:
         return trips
@@ -409,21 +422,55 @@ def check_encoder(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Tri
             trips.append(
                 Trip(FaultKind.POSITION_JUMP, j + 1, f"position jumped {step:.4f} rad in one tick")
             )
-        ref = t.reference_position_rad
-        growth = abs(t.position_rad[j] - ref[j]) - s.frozen_error_rad[j] if ref else 0.0
-        v0 = s.freeze_speed_rad_s[j]
-        cannot_stop = v0 * v0 > 2.0 * p.plausible_deceleration_rad_s2 * p.stuck_stop_distance_rad
-        frozen_long = s.unchanged_ticks[j] >= p.stuck_encoder_ticks
-        if frozen_long and (growth > p.stuck_error_growth_rad or cannot_stop):
-            trips.append(
-                Trip(
-                    FaultKind.STUCK_ENCODER,
-                    j + 1,
-                    f"position frozen {s.unchanged_ticks[j]} ticks (|e| grew {growth:.4f} rad, "
-                    f"it froze at {v0:.3f} rad/s)",
-                )
-            )
     return trips
+
+
+def _reach(p: SafetyParams, s: SupervisorState, t: TickInput) -> tuple[ReachState, list[Trip]]:
+    """The stuck-encoder check's next state and trips (:mod:`exohil.reachable`)."""
+    limits = reachable.Limits(
+        p.model_acceleration_error_rad_s2,
+        p.feedback_velocity_tolerance_rad_s,
+        p.stuck_stop_distance_rad,
+        p.stuck_encoder_ticks,
+    )
+    age0, age1 = t.feedback_age_ticks
+    state, findings = reachable.check(
+        limits,
+        s.reach,
+        t.arm,
+        t.tick,
+        t.dt_s,
+        (age0 == 0, age1 == 0),
+        t.position_rad,
+        t.velocity_rad_s,
+        s.last_torque_nm,
+    )
+    trips = [Trip(FaultKind.STUCK_ENCODER, f.joint, f.detail) for f in findings]
+    ref = t.reference_position_rad
+    if ref is not None and s.last_position_rad is not None:
+        for j in range(2):
+            growth = abs(t.position_rad[j] - ref[j]) - s.frozen_error_rad[j]
+            if (
+                s.unchanged_ticks[j] >= p.stuck_encoder_ticks
+                and growth > p.stuck_error_growth_rad
+                and not any(tr.joint == j + 1 for tr in trips)
+            ):
+                trips.append(
+                    Trip(
+                        FaultKind.STUCK_ENCODER,
+                        j + 1,
+                        f"position frozen {s.unchanged_ticks[j]} ticks while |e| grew "
+                        f"{growth:.4f} rad (> {p.stuck_error_growth_rad} rad)",
+                    )
+                )
+    return state, trips or _NO_TRIPS
+
+
+def check_stuck(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """A reading frozen while the nominal model says the joint must have moved (the torque on
+    the bus, the model's acceleration ± b, the velocity before the freeze), or while the
+    reference moved away from it."""
+    return _reach(p, s, t)[1]
 
 
 def check_loop(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
@@ -568,7 +615,8 @@ CHECKS: tuple[tuple[tuple[FaultKind, ...], Check, str], ...] = (
     ((FaultKind.VELOCITY_LIMIT,), check_velocity, "safe stop, same tick"),
     ((FaultKind.STALE_FEEDBACK,), check_stale, "safe stop after stale_ticks"),
     ((FaultKind.DRIVE_FAULT, FaultKind.DRIVE_STATE), check_drive, "safe stop, same tick"),
-    ((FaultKind.POSITION_JUMP, FaultKind.STUCK_ENCODER), check_encoder, "safe stop"),
+    ((FaultKind.POSITION_JUMP,), check_encoder, "safe stop"),
+    ((FaultKind.STUCK_ENCODER,), check_stuck, "safe stop"),
     (
         (FaultKind.LOOP_OVERRUN, FaultKind.BUS_ERROR, FaultKind.MALFORMED_FRAMES),
         check_loop,
@@ -629,8 +677,14 @@ def supervise(
     """
     trips: list[Trip] = []
     plausible, plausibility_trips = _plausibility(p, s, t)
+    reach, stuck_trips = _reach(p, s, t)
     for _, check, _ in CHECKS:
-        found = plausibility_trips if check is check_plausibility else check(p, s, t)
+        if check is check_plausibility:
+            found = plausibility_trips
+        elif check is check_stuck:
+            found = stuck_trips
+        else:
+            found = check(p, s, t)
         if found:
             trips.extend(found)
 
@@ -663,10 +717,6 @@ def supervise(
         f1 = min(s.frozen_error_rad[1], e1) if s.unchanged_ticks[1] else e1
     else:
         u1, f1 = 0, 0.0
-    w = t.velocity_rad_s
-    lv, pv = s.last_velocity_rad_s, s.previous_velocity_rad_s
-    z0 = s.freeze_speed_rad_s[0] if u0 > 1 else (max(abs(lv[0]), abs(pv[0])) if u0 else 0.0)
-    z1 = s.freeze_speed_rad_s[1] if u1 > 1 else (max(abs(lv[1]), abs(pv[1])) if u1 else 0.0)
     events = s.malformed_events
     if events and events[0][0] <= t.tick - p.malformed_window_ticks + 1:
         horizon = t.tick - p.malformed_window_ticks + 1
@@ -689,12 +739,10 @@ def supervise(
         (f0, f1),
         events,
         fresh_tick,
-        w if w[0] - w[0] == 0.0 and w[1] - w[1] == 0.0 else lv,
-        lv,
-        (z0, z1),
         s.clamp_count + len(clamped),
         s.soft_limit_count + len(soft),
         _tracking_since(p, s, t),
         plausibility.commanded(plausible, (torque[0], torque[1]), t.expect_enabled),
+        reachable.commanded(reach, s.last_torque_nm, t.expect_enabled and not trips),
     )
     return Decision((torque[0], torque[1]), tuple(trips), tuple(clamped), tuple(soft)), new_state

@@ -137,7 +137,8 @@ class DaemonCore:
         safety: Supervisor limits.
         run_duration_s: Once armed, stop normally after this long (None: run until stopped).
         arm: The nominal arm model, for the gravity term of a safe-stop hold (None: no hold,
-            every safe stop damps).
+            every safe stop damps) and the supervisor's stuck-encoder check (None: it takes
+            the model's acceleration as zero).
     """
 
     session: DriveSession
@@ -388,6 +389,7 @@ class DaemonCore:
                 tracking=tracks and mode is Mode.ARMED,
                 command_interval_s=None if sent_s is None else t_s + self._dt_s - sent_s,
                 torque_reported_nm=(fb0.torque_nm, fb1.torque_nm),
+                arm=self.arm,
             ),
         )
         self._note_suspect(t_s, decision)

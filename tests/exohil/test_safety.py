@@ -15,6 +15,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from exohil.arm_model import ArmParams, compile_arm, gravity_vector, mass_matrix
 from exohil.errors import ConfigError
 from exohil.safety import (
     CHECKS,
@@ -54,8 +55,9 @@ P = SafetyParams(
     bus_errors_allowed=2,
     stuck_encoder_ticks=10,
     stuck_error_growth_rad=2.0**-5,
-    plausible_deceleration_rad_s2=32.0,
+    model_acceleration_error_rad_s2=(32.0, 16.0),
     stuck_stop_distance_rad=2.0**-6,
+    feedback_velocity_tolerance_rad_s=2.0**-6,
     jump_margin=2.0,
     d_hat_max=1000.0,
     surface_max=10.0,
@@ -86,8 +88,6 @@ NOMINAL_STATE = SupervisorState(
     last_torque_nm=(4.0, -2.0),
     last_position_rad=(0.249, 1.251),
     fresh_tick=(NOMINAL.tick - 1, NOMINAL.tick - 1),
-    last_velocity_rad_s=(0.5, -0.25),
-    previous_velocity_rad_s=(0.5, -0.25),
 )
 #: A state with no previous position: the jump and stuck-encoder checks are inactive.
 FRESH = SupervisorState()
@@ -136,14 +136,12 @@ def test_nominal_tick_passes_the_request_through() -> None:
 
 
 def test_nominal_tick_updates_the_state() -> None:
-    """The returned state remembers this tick's torque, position, ages and velocities and
-    shifts the previous velocity back; the counters do not move."""
+    """The returned state remembers this tick's torque, position and ages; the counters do not
+    move."""
     _, state = supervise(P, NOMINAL_STATE, NOMINAL)
     assert state.last_torque_nm == NOMINAL.torque_request_nm
     assert state.last_position_rad == NOMINAL.position_rad
     assert state.fresh_tick == (NOMINAL.tick, NOMINAL.tick)
-    assert state.last_velocity_rad_s == NOMINAL.velocity_rad_s
-    assert state.previous_velocity_rad_s == NOMINAL_STATE.last_velocity_rad_s
     assert state.unchanged_ticks == (0, 0)
     assert state.malformed_events == ()
     assert (state.clamp_count, state.soft_limit_count) == (0, 0)
@@ -191,14 +189,16 @@ def test_non_finite_input_trips_on_its_joint(
 
 @pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
 def test_non_finite_feedback_keeps_the_last_finite_reading(j: int) -> None:
-    """A NaN position or an infinite velocity is not remembered: the state keeps the previous
-    finite reading (both joints) for the jump and stuck checks of the next tick."""
+    """A NaN position is not remembered: the state keeps the previous finite reading (both
+    joints) for the jump and stuck checks of the next tick; a non-finite reading starts the
+    stuck check's reachable intervals afresh."""
     position = _tick(position_rad=_with(NOMINAL.position_rad, j, math.nan))
     _, state = supervise(P, NOMINAL_STATE, position)
     assert state.last_position_rad == NOMINAL_STATE.last_position_rad
     velocity = _tick(velocity_rad_s=_with(NOMINAL.velocity_rad_s, j, -math.inf))
-    _, state = supervise(P, NOMINAL_STATE, velocity)
-    assert state.last_velocity_rad_s == NOMINAL_STATE.last_velocity_rad_s
+    tracking = NOMINAL_STATE._replace(reach=NOMINAL_STATE.reach._replace(commanding=True))
+    _, state = supervise(P, tracking, velocity)
+    assert math.isnan(state.reach.joints[j].anchor_rad)
 
 
 def test_no_adaptive_state_is_not_a_fault() -> None:
@@ -368,15 +368,12 @@ def test_no_jump_check_without_a_previous_position() -> None:
 # -- STUCK_ENCODER ----------------------------------------------------------------------------
 
 
-def _frozen_state(
-    j: int, unchanged: int, frozen_error: float, freeze_speed: float
-) -> SupervisorState:
+def _frozen_state(j: int, unchanged: int, frozen_error: float) -> SupervisorState:
     """Joint ``j``'s reading frozen at ``NOMINAL.position_rad`` for ``unchanged`` ticks."""
     return NOMINAL_STATE._replace(
         last_position_rad=NOMINAL.position_rad,
         unchanged_ticks=_with((0, 0), j, unchanged),
         frozen_error_rad=_with((0.0, 0.0), j, frozen_error),
-        freeze_speed_rad_s=_with((0.0, 0.0), j, freeze_speed),
     )
 
 
@@ -395,31 +392,112 @@ def test_stuck_encoder_by_error_growth_boundary(j: int) -> None:
     STUCK_ENCODER on that joint; growth of exactly the threshold does not (strict >), nor does
     a large growth after only stuck_encoder_ticks − 1 frozen ticks (>=)."""
     n, g, e0 = P.stuck_encoder_ticks, P.stuck_error_growth_rad, 0.125
-    frozen = _frozen_state(j, n, e0, 0.0)
+    frozen = _frozen_state(j, n, e0)
     at, _ = supervise(P, frozen, _tick(reference_position_rad=_reference_with_growth(j, e0, g)))
     assert at.trips == ()
     more = _tick(reference_position_rad=_reference_with_growth(j, e0, 2.0 * g))
     over, _ = supervise(P, frozen, more)
     assert _faults(over) == {(FaultKind.STUCK_ENCODER, j + 1)}
-    short, _ = supervise(P, _frozen_state(j, n - 1, e0, 0.0), more)
+    short, _ = supervise(P, _frozen_state(j, n - 1, e0), more)
     assert short.trips == ()
+
+
+def _freeze_run(j: int, v: float, frozen: int, arm: Any = None) -> list[Decision]:
+    """Tick 0 arms (the torque goes out as commands from then on); tick 1 joint ``j`` reads
+    q with velocity ``v`` (the anchor); then ``frozen`` ticks repeat q with velocity 0 (the
+    drive's estimate freezes with the position), the other joint still."""
+    q = NOMINAL.position_rad
+    ticks = [
+        _tick(
+            tick=k,
+            position_rad=_with(q, j, q[j] - v * DT_S) if k == 0 else q,
+            velocity_rad_s=_with((0.0, 0.0), j, v if k <= 1 else 0.0),
+            reference_position_rad=None,
+            torque_request_nm=(0.0, 0.0),
+            arm=arm,
+        )
+        for k in range(2 + frozen)
+    ]
+    return _run(ticks)
+
+
+def _critical_speed(j: int, frozen: int) -> float:
+    """The anchor speed v at which the reachable displacement after ``frozen`` periods with
+    no model (q̈_model = 0) is exactly d: (v − h)·T − ½·b·T² = d, T = frozen·dt."""
+    t = frozen * DT_S
+    b = P.model_acceleration_error_rad_s2[j]
+    v = (P.stuck_stop_distance_rad + 0.5 * b * t * t) / t + P.feedback_velocity_tolerance_rad_s
+    d_lo = (v - P.feedback_velocity_tolerance_rad_s) * t - 0.5 * b * t * t
+    assert d_lo == P.stuck_stop_distance_rad  # exact: powers of two
+    return v
 
 
 @pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
 def test_stuck_encoder_cannot_stop_dead_boundary(j: int) -> None:
-    """Frozen for stuck_encoder_ticks with no error growth: trips STUCK_ENCODER iff the speed at
-    the freeze v0 satisfies v0² > 2 · plausible_deceleration · stuck_stop_distance (the
-    boundary itself does not trip), and not before stuck_encoder_ticks."""
+    """No model (q̈_model = 0: the v0 rule): a reading frozen after moving at v trips
+    STUCK_ENCODER on its joint at the frozen tick where (v − h)·T − ½·b·T² first exceeds d:
+    just outside the reachable set (v a hair above the critical speed for T = 16 periods) it
+    trips at the 16th frozen tick and not before; just inside (a hair below) not by then."""
+    n = 16
+    v = _critical_speed(j, n)
+    outside = _freeze_run(j, v + 2.0**-12, n)
+    first = next(k for k, d in enumerate(outside) if d.trips)
+    assert first == 1 + n
+    assert _faults(outside[first]) == {(FaultKind.STUCK_ENCODER, j + 1)}
+    inside = _freeze_run(j, v - 2.0**-12, n)
+    assert all(d.trips == () for d in inside)
+
+
+@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
+def test_stuck_encoder_waits_for_stuck_encoder_ticks(j: int) -> None:
+    """However fast the joint moved, a reading repeated fewer than stuck_encoder_ticks times is
+    not judged; the trip comes at the stuck_encoder_ticks-th repeat."""
     n = P.stuck_encoder_ticks
-    v_limit = math.sqrt(2.0 * P.plausible_deceleration_rad_s2 * P.stuck_stop_distance_rad)
-    assert v_limit * v_limit == 2.0 * P.plausible_deceleration_rad_s2 * P.stuck_stop_distance_rad
-    still = _tick(reference_position_rad=NOMINAL.position_rad)  # |e| = 0, no growth
-    at, _ = supervise(P, _frozen_state(j, n, 0.0, v_limit), still)
-    assert at.trips == ()
-    over, _ = supervise(P, _frozen_state(j, n, 0.0, _up(v_limit)), still)
-    assert _faults(over) == {(FaultKind.STUCK_ENCODER, j + 1)}
-    short, _ = supervise(P, _frozen_state(j, n - 1, 0.0, 10.0 * v_limit), still)
-    assert short.trips == ()
+    decisions = _freeze_run(j, 2.0 * _critical_speed(j, n), n + 3)
+    first = next(k for k, d in enumerate(decisions) if d.trips)
+    assert first == 1 + n
+    assert _faults(decisions[first]) == {(FaultKind.STUCK_ENCODER, j + 1)}
+
+
+def test_a_frozen_reading_under_the_models_push_trips_and_a_held_one_does_not() -> None:
+    """With the nominal arm (b = 1 rad/s²): a joint at rest whose reading stays frozen while
+    the torque on the bus is the model's gravity torque plus a push of 2·b on the shoulder
+    (the model: it accelerates at 2 rad/s², the elbow not at all) trips STUCK_ENCODER on the
+    shoulder once ½·(2 − 1)·T² − h·T > d (T ≈ 0.2 s); the gravity torque alone (the arm holds
+    still) never trips."""
+    params = dataclasses.replace(P, model_acceleration_error_rad_s2=(1.0, 1.0))
+    arm = compile_arm(ArmParams())
+    q = NOMINAL.position_rad
+    gravity = gravity_vector(arm, *q)
+    m11, m12, _ = mass_matrix(arm, q[1])
+    push = 2.0
+    cases = {
+        "held": gravity,
+        "pushed": (gravity[0] + m11 * push, gravity[1] + m12 * push),  # q̈ = (push, 0)
+    }
+    h, d = P.feedback_velocity_tolerance_rad_s, P.stuck_stop_distance_rad
+    t_trip = (h + math.sqrt(h * h + 4.0 * 0.5 * (push - 1.0) * d)) / (push - 1.0)
+    first: dict[str, int | None] = {}
+    for name, torque in cases.items():
+        state = NOMINAL_STATE._replace(last_torque_nm=torque)
+        first[name] = None
+        for k in range(400):
+            tick = _tick(
+                tick=k,
+                position_rad=q,
+                velocity_rad_s=(0.0, 0.0),
+                reference_position_rad=None,
+                torque_request_nm=torque,
+                arm=arm,
+            )
+            decision, state = supervise(params, state, tick)
+            if decision.trips:
+                assert _faults(decision) == {(FaultKind.STUCK_ENCODER, 1)}
+                first[name] = k
+                break
+    assert first["held"] is None
+    assert first["pushed"] is not None
+    assert abs(first["pushed"] * DT_S - t_trip) <= 3 * DT_S, (first["pushed"], t_trip)
 
 
 def _run(ticks: list[TickInput], state: SupervisorState = FRESH) -> list[Decision]:
@@ -439,34 +517,6 @@ def test_an_arm_holding_still_never_trips_stuck() -> None:
         for k in range(5 * P.stuck_encoder_ticks)
     ]
     assert all(d.trips == () for d in _run(ticks))
-
-
-def test_a_reading_frozen_while_moving_fast_trips_stuck() -> None:
-    """The shoulder moves faster than it could stop within stuck_stop_distance_rad, then its
-    reading (and the drive's velocity estimate with it) freezes while the reference stays on
-    the frozen reading: STUCK_ENCODER on joint 1, once frozen for stuck_encoder_ticks ticks
-    (not before), within one more tick."""
-    v = 2.0 * math.sqrt(2.0 * P.plausible_deceleration_rad_s2 * P.stuck_stop_distance_rad)
-    moving = 5
-    ticks = []
-    for k in range(moving + 3 * P.stuck_encoder_ticks):
-        if k < moving:
-            q0, w0 = 0.25 + k * v * DT_S, v
-        else:
-            q0, w0 = 0.25 + (moving - 1) * v * DT_S, 0.0
-        ticks.append(
-            _tick(
-                tick=k,
-                position_rad=(q0, 1.25),
-                velocity_rad_s=(w0, 0.0),
-                reference_position_rad=(q0, 1.25),
-            )
-        )
-    decisions = _run(ticks)
-    first = next(k for k, d in enumerate(decisions) if d.trips)
-    repeats = first - (moving - 1)  # ticks the reading had been repeated at the first trip
-    assert P.stuck_encoder_ticks <= repeats <= P.stuck_encoder_ticks + 1
-    assert _faults(decisions[first]) == {(FaultKind.STUCK_ENCODER, 1)}
 
 
 def test_a_reading_frozen_while_the_reference_moves_away_trips_stuck() -> None:
@@ -497,7 +547,7 @@ def test_a_reading_frozen_while_the_reference_moves_away_trips_stuck() -> None:
 def test_frozen_count_resets_when_the_reading_moves_or_nothing_is_armed() -> None:
     """The frozen-tick count grows by one per exactly repeated reading, and resets when the
     reading changes or when no reference is active (not armed)."""
-    state = _frozen_state(0, 4, 0.05, 0.0)
+    state = _frozen_state(0, 4, 0.05)
     _, same = supervise(P, state, _tick(position_rad=NOMINAL.position_rad))
     assert same.unchanged_ticks == (5, 1)  # the elbow's reading repeats too
     moved = _tick(position_rad=(_up(NOMINAL.position_rad[0]), NOMINAL.position_rad[1]))
@@ -522,26 +572,6 @@ def test_frozen_error_baseline_is_the_smallest_error_since_the_freeze(j: int) ->
     moved = _tick(position_rad=_with(q, j, _up(q[j])))
     _, after_move = supervise(P, farther, moved)
     assert after_move.frozen_error_rad[j] == 0.0
-
-
-@pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
-def test_freeze_speed_is_the_larger_of_the_two_velocities_before_the_freeze(j: int) -> None:
-    """On the first frozen tick the freeze speed is the larger |reported velocity| of the two
-    ticks before it (either one); later frozen ticks keep it whatever they report, a moving
-    reading resets it to zero."""
-    q = NOMINAL.position_rad
-    for last_w, previous_w in [(0.25, -1.5), (-1.5, 0.25)]:
-        state = NOMINAL_STATE._replace(
-            last_position_rad=q,
-            last_velocity_rad_s=_with((0.0, 0.0), j, last_w),
-            previous_velocity_rad_s=_with((0.0, 0.0), j, previous_w),
-        )
-        _, frozen = supervise(P, state, _tick(velocity_rad_s=(0.0, 0.0)))
-        assert frozen.freeze_speed_rad_s[j] == 1.5
-        _, still = supervise(P, frozen, _tick(velocity_rad_s=(3.0, 3.0)))
-        assert still.freeze_speed_rad_s[j] == 1.5
-        _, moved = supervise(P, still, _tick(position_rad=_with(q, j, _up(q[j]))))
-        assert moved.freeze_speed_rad_s[j] == 0.0
 
 
 # -- LOOP_OVERRUN, BUS_ERROR, MALFORMED_FRAMES ------------------------------------------------
@@ -871,6 +901,7 @@ TICKS = st.builds(
     t_s=st.floats(0.0, 1e4),
     tracking=st.booleans(),
     command_interval_s=st.none() | st.floats(-1e-2, 1e-1),
+    arm=st.none() | st.just(compile_arm(ArmParams())),
 )
 STATES = st.builds(
     SupervisorState,
@@ -885,9 +916,6 @@ STATES = st.builds(
         tuple
     ),
     fresh_tick=_ints(0, 10**6),
-    last_velocity_rad_s=_pair(12.0),
-    previous_velocity_rad_s=_pair(12.0),
-    freeze_speed_rad_s=st.tuples(st.floats(0.0, 5.0), st.floats(0.0, 5.0)),
     clamp_count=st.integers(0, 1000),
     soft_limit_count=st.integers(0, 1000),
 )
@@ -1025,7 +1053,7 @@ def test_joint_limits_accept_soft_limits_equal_to_hard_limits() -> None:
         # zero would call any frozen reading with a growing error stuck: stick-slip trips it
         ({"stuck_error_growth_rad": 0.0}, "stuck_error_growth_rad"),
         ({"jump_margin": 0.0}, "jump_margin"),
-        ({"plausible_deceleration_rad_s2": 0.0}, "plausible_deceleration_rad_s2"),
+        ({"model_acceleration_error_rad_s2": (1.0, 0.0)}, "model_acceleration_error_rad_s2"),
         ({"stuck_stop_distance_rad": 0.0}, "stuck_stop_distance_rad"),
         ({"d_hat_max": 0.0}, "d_hat_max"),
         ({"surface_max": -1.0}, "surface_max"),

@@ -1,0 +1,245 @@
+"""Can a frozen reading be true? Where the nominal model says a joint can have gone since.
+
+Pure (time is the tick index times the period, passed in); the safety supervisor
+(:mod:`exohil.safety`) calls :func:`check` every tick for its stuck-encoder check
+(:attr:`~exohil.safety.FaultKind.STUCK_ENCODER`), which does not look at the reference.
+
+While the drives apply torque commands, the true joint obeys the arm's dynamics (eq. 42),
+``q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − G(q))`` (eq. 42-44 with the controller's nominal arm), up to
+an acceleration error ``|q̈_true − q̈_model| ≤ b`` per joint (unmodelled friction, the
+parameter mismatch, disturbances; sized per arm from normal running, docs/safety.md). From a
+joint's latest reading that changed (the *anchor*: position y, velocity in
+``[w − h, w + h]``, h the velocity reading's tolerance) the check integrates, period by
+period, the interval of velocities and displacements the joint can have reached::
+
+    v_lo ← v_lo + (a_lo − b)·Δt,   d_lo ← d_lo + v_lo·Δt + ½ (a_lo − b)·Δt²   (hi alike)
+
+with ``[a_lo, a_hi]`` the model's acceleration for every torque between the last two commands
+(the drive's current loop moves the applied torque from the one to the other during the
+period), evaluated at the interval's midpoint state. A fresh reading that still equals the
+anchor while ``[d_lo, d_hi]`` lies outside ``[−d, d]`` (d a few position LSBs: the anchor's
+own rounding) cannot be true: the joint must have moved more than d. With the model's
+acceleration zero this is ``v0² > 2·b·d``, the rule it generalises; with the model, a
+controller that pushes a joint whose reading froze (it sees no motion, so it pushes harder)
+is caught however slowly the joint moved when the reading froze.
+
+The anchor's velocity interval is the reading's ``[w − h, w + h]`` intersected with the
+interval propagated from the previous anchor; when the two are disjoint the reading cannot be
+what the joint did and the propagated interval is kept (a stuck encoder takes the velocity
+estimate down in the very reply where the position last moved).
+
+The check rests (and starts afresh) whenever the torque on the bus over the period is not a
+torque command (disabled, braked or damped drives, and the tick that enables them), and when
+the loop skipped periods (stalls are their own fault). A joint that stands still and reads
+still under a torque the model says it cannot resist trips too: an external torque beyond
+``M·b`` (a blocked joint, a wearer resisting) cannot be told from a frozen reading.
+"""
+
+import math
+from typing import NamedTuple
+
+from exohil.arm_model import ArmCoefficients, coriolis_vector, gravity_vector, mass_matrix
+
+Pair = tuple[float, float]
+
+
+class JointReach(NamedTuple):
+    """What the check knows about one joint since its reading last changed.
+
+    Attributes:
+        anchor_rad: The reading the displacements are measured from (NaN: not tracking).
+        frozen_ticks: Fresh ticks since then whose reading equalled it.
+        v_lo_rad_s, v_hi_rad_s: The joint's velocity interval at the next sample, rad/s.
+        d_lo_rad, d_hi_rad: Its displacement interval from the anchor at the next sample, rad.
+    """
+
+    anchor_rad: float = math.nan
+    frozen_ticks: int = 0
+    v_lo_rad_s: float = 0.0
+    v_hi_rad_s: float = 0.0
+    d_lo_rad: float = 0.0
+    d_hi_rad: float = 0.0
+
+
+_IDLE = JointReach()
+
+
+class ReachState(NamedTuple):
+    """Both joints' reachable intervals and what went onto the bus.
+
+    Attributes:
+        joints: Per joint.
+        torque_before_nm: The command before the latest (the current loop moves from it).
+        commanding: The latest command goes out as torque commands (armed, stopping, holding).
+        last_tick: The tick the state was last updated (None: never).
+    """
+
+    joints: tuple[JointReach, JointReach] = (_IDLE, _IDLE)
+    torque_before_nm: Pair = (0.0, 0.0)
+    commanding: bool = False
+    last_tick: int | None = None
+
+
+class Limits(NamedTuple):
+    """The check's settings (from ``safety:``; see :class:`exohil.safety.SafetyParams`).
+
+    Attributes:
+        acceleration_error_rad_s2: b per joint, rad/s².
+        velocity_tolerance_rad_s: h, rad/s.
+        stop_distance_rad: d, rad.
+        min_ticks: A reading must have been frozen for at least this many fresh ticks.
+    """
+
+    acceleration_error_rad_s2: Pair
+    velocity_tolerance_rad_s: float
+    stop_distance_rad: float
+    min_ticks: int
+
+
+class Finding(NamedTuple):
+    """One joint (1-based) whose frozen reading cannot be true, and the evidence."""
+
+    joint: int
+    detail: str
+
+
+def model_acceleration_range(
+    arm: ArmCoefficients | None, q: Pair, w: Pair, torque_nm: Pair, torque_before_nm: Pair
+) -> tuple[Pair, Pair]:
+    """The nominal model's acceleration (eq. 42-44) for every torque between two commands.
+
+    Args:
+        arm: The nominal arm (None: no model, the acceleration is taken as zero).
+        q, w: The state it is evaluated at, rad and rad/s.
+        torque_nm, torque_before_nm: The latest command and the one before, N·m per joint.
+
+    Returns:
+        ``((lo1, hi1), (lo2, hi2))``, rad/s²: q̈ = M⁻¹(τ − C q̇ − G) over the box of torques
+        between the two commands (exact: the map is affine in τ).
+
+    Real-time: plain floats, one 2x2 inverse.
+    """
+    if arm is None:
+        return (0.0, 0.0), (0.0, 0.0)
+    m11, m12, m22 = mass_matrix(arm, q[1])
+    h1, h2 = coriolis_vector(arm, q[1], w[0], w[1])
+    g1, g2 = gravity_vector(arm, q[0], q[1])
+    det = m11 * m22 - m12 * m12
+    i11, i12, i22 = m22 / det, -m12 / det, m11 / det
+    r1 = 0.5 * (torque_nm[0] + torque_before_nm[0]) - h1 - g1
+    r2 = 0.5 * (torque_nm[1] + torque_before_nm[1]) - h2 - g2
+    s1 = 0.5 * abs(torque_nm[0] - torque_before_nm[0])
+    s2 = 0.5 * abs(torque_nm[1] - torque_before_nm[1])
+    a1, a2 = i11 * r1 + i12 * r2, i12 * r1 + i22 * r2
+    spread1 = abs(i11) * s1 + abs(i12) * s2
+    spread2 = abs(i12) * s1 + abs(i22) * s2
+    return (a1 - spread1, a1 + spread1), (a2 - spread2, a2 + spread2)
+
+
+def _anchor(lim: Limits, js: JointReach, q: float, w: float) -> JointReach:
+    """Start afresh from a changed reading: its velocity, narrowed by the propagated one."""
+    h = lim.velocity_tolerance_rad_s
+    lo, hi = w - h, w + h
+    if not math.isnan(js.anchor_rad):
+        if lo <= js.v_hi_rad_s and js.v_lo_rad_s <= hi:
+            lo, hi = max(lo, js.v_lo_rad_s), min(hi, js.v_hi_rad_s)
+        else:  # the velocity reading cannot be what the joint did
+            lo, hi = js.v_lo_rad_s, js.v_hi_rad_s
+    return JointReach(q, 0, lo, hi, 0.0, 0.0)
+
+
+def _propagate(js: JointReach, a_lo: float, a_hi: float, dt_s: float) -> JointReach:
+    """The intervals one period on, under accelerations in [a_lo, a_hi]."""
+    half = 0.5 * dt_s * dt_s
+    return js._replace(
+        v_lo_rad_s=js.v_lo_rad_s + a_lo * dt_s,
+        v_hi_rad_s=js.v_hi_rad_s + a_hi * dt_s,
+        d_lo_rad=js.d_lo_rad + js.v_lo_rad_s * dt_s + a_lo * half,
+        d_hi_rad=js.d_hi_rad + js.v_hi_rad_s * dt_s + a_hi * half,
+    )
+
+
+def check(
+    lim: Limits,
+    s: ReachState,
+    arm: ArmCoefficients | None,
+    tick: int,
+    dt_s: float,
+    fresh: tuple[bool, bool],
+    position_rad: Pair,
+    velocity_rad_s: Pair,
+    torque_nm: Pair,
+) -> tuple[ReachState, tuple[Finding, ...]]:
+    """Check this tick's readings against the reachable intervals, then propagate them over
+    the period the latest command is on the bus.
+
+    Args:
+        lim: The settings.
+        s: The state after the previous tick (:func:`commanded` noted what it sent).
+        arm: The controller's nominal arm (None: the model's acceleration is taken as zero).
+        tick: Tick index.
+        dt_s: Control period, s.
+        fresh: Per joint, whether this tick's sample is fresh.
+        position_rad, velocity_rad_s: The samples.
+        torque_nm: The latest command (decided in the previous tick, on the bus now), N·m.
+
+    Returns:
+        The new state (the caller then notes what goes out with :func:`commanded`) and the
+        findings.
+
+    Real-time: plain floats, a few small tuples per tick.
+    """
+    skipped = s.last_tick is not None and tick - s.last_tick > 1
+    if not s.commanding or skipped:
+        return s._replace(joints=(_IDLE, _IDLE), last_tick=tick), ()
+    findings: list[Finding] = []
+    joints = [s.joints[0], s.joints[1]]
+    d = lim.stop_distance_rad
+    for j in range(2):
+        js = joints[j]
+        q, w = position_rad[j], velocity_rad_s[j]
+        if not (fresh[j] and math.isfinite(q) and math.isfinite(w)):
+            continue  # no new evidence: the intervals go on growing
+        if q != js.anchor_rad:
+            joints[j] = _anchor(lim, js, q, w)
+            continue
+        frozen = js.frozen_ticks + 1
+        joints[j] = js._replace(frozen_ticks=frozen)
+        if frozen >= lim.min_ticks and (js.d_lo_rad > d or js.d_hi_rad < -d):
+            findings.append(
+                Finding(
+                    j + 1,
+                    f"position frozen {frozen} ticks at {q:.4f} rad, but the nominal model "
+                    f"(±{lim.acceleration_error_rad_s2[j]} rad/s²) puts the joint "
+                    f"[{js.d_lo_rad:+.4f}, {js.d_hi_rad:+.4f}] rad from there, moving at "
+                    f"[{js.v_lo_rad_s:+.3f}, {js.v_hi_rad_s:+.3f}] rad/s (|d| ≤ {d} rad "
+                    f"expected)",
+                )
+            )
+    tracked = [not math.isnan(js.anchor_rad) for js in joints]
+    qm = [
+        js.anchor_rad + 0.5 * (js.d_lo_rad + js.d_hi_rad) if on else position_rad[j]
+        for j, (js, on) in enumerate(zip(joints, tracked, strict=True))
+    ]
+    wm = [
+        0.5 * (js.v_lo_rad_s + js.v_hi_rad_s) if on else velocity_rad_s[j]
+        for j, (js, on) in enumerate(zip(joints, tracked, strict=True))
+    ]
+    if all(map(math.isfinite, (*qm, *wm, *torque_nm, *s.torque_before_nm))):
+        ranges = model_acceleration_range(
+            arm, (qm[0], qm[1]), (wm[0], wm[1]), torque_nm, s.torque_before_nm
+        )
+        for j in range(2):
+            if tracked[j]:
+                b = lim.acceleration_error_rad_s2[j]
+                lo, hi = ranges[j]
+                joints[j] = _propagate(joints[j], lo - b, hi + b, dt_s)
+    else:  # non-finite state or torque: the non-finite check reports it; start afresh
+        joints = [_IDLE, _IDLE]
+    return s._replace(joints=(joints[0], joints[1]), last_tick=tick), tuple(findings)
+
+
+def commanded(s: ReachState, torque_on_bus_nm: Pair, commanding: bool) -> ReachState:
+    """Note, after this tick's check, the command on the bus now (the one before the next
+    tick's latest) and whether the command decided this tick goes out as torque commands."""
+    return s._replace(torque_before_nm=torque_on_bus_nm, commanding=commanding)

@@ -1,0 +1,141 @@
+"""How far the true arm's acceleration strays from the nominal model's: b for the stuck check.
+
+Runs a shipped emulated config in lockstep (the daemon and its in-process emulator,
+``tools/campaign_rig.py``) with each controller and, every tick whose torque on the bus is a
+torque command, compares the emulator's true acceleration over the period (Δq̇_true / Δt) with
+the interval the stuck-encoder check allows before its margin b
+(:func:`exohil.reachable.model_acceleration_range`: the nominal model at the believed state for
+every torque between the last two commands). It prints the worst excess per joint (rad/s²),
+the tick and mode where it happened, and the check's own closest approach to a trip (the
+largest frozen-reading displacement bound against ``stuck_stop_distance_rad``). The check is
+kept from tripping while measuring (b = 10⁶ rad/s²) unless ``--check`` is given.
+
+Usage: python tools/model_residual.py [--configs emulated.yaml,...]
+[--controllers antsmc,gravity] [--seconds 60] [--check]
+"""
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from campaign_rig import Rig, build_rig, scratch_folder
+
+from exohil.modes import ENABLED_MODES, Mode
+from exohil.reachable import model_acceleration_range
+from exohil.safety import FEEDBACK_FAULTS
+
+CONFIGS = ("emulated.yaml", "emulated_cia402.yaml", "emulated_human_arm.yaml")
+CONTROLLERS = ("antsmc", "rntsmc", "mobayen", "ctc", "gravity")
+#: b while measuring: wide enough that the check never trips.
+UNBOUNDED_RAD_S2 = 1e6
+
+
+@dataclass
+class Residual:
+    """The worst excess of one run, and where (per joint)."""
+
+    excess_rad_s2: list[float]
+    where: list[str]
+    closest_rad: float = 0.0
+    ticks: int = 0
+    faults: str = ""
+
+
+def _watch(rig: Rig, out: Residual) -> None:
+    core = rig.daemon.core
+    dt = core.dt_s
+    previous: list[object] = [None, None, None]  # true state, torques (latest, before), commanding
+
+    def on_tick(r: Rig) -> None:
+        state = r.emulator.state
+        fb0, fb1 = core.feedback
+        before_state, torques, commanding = previous
+        if (
+            before_state is not None
+            and torques is not None
+            and commanding
+            and fb0.fresh
+            and fb1.fresh
+            and core.arm is not None
+        ):
+            latest, earlier = torques  # type: ignore[misc]
+            ranges = model_acceleration_range(
+                core.arm,
+                (fb0.position_rad, fb1.position_rad),
+                (fb0.velocity_rad_s, fb1.velocity_rad_s),
+                latest,
+                earlier,
+            )
+            w_before = (before_state.w1_rad_s, before_state.w2_rad_s)  # type: ignore[attr-defined]
+            for j, w in enumerate((state.w1_rad_s, state.w2_rad_s)):
+                a_true = (w - w_before[j]) / dt
+                lo, hi = ranges[j]
+                excess = max(lo - a_true, a_true - hi, 0.0)
+                if excess > out.excess_rad_s2[j]:
+                    out.excess_rad_s2[j] = excess
+                    out.where[j] = f"tick {r.tick} {core.mode.value}"
+            out.ticks += 1
+        for js in core._supervisor.reach.joints:  # noqa: SLF001 - a measurement tool
+            if not math.isnan(js.anchor_rad) and js.frozen_ticks > 0:
+                out.closest_rad = max(out.closest_rad, js.d_lo_rad, -js.d_hi_rad)
+        supervisor = core._supervisor  # noqa: SLF001
+        on_bus = supervisor.last_torque_nm
+        previous[0] = state
+        previous[1] = (on_bus, supervisor.reach.torque_before_nm)
+        previous[2] = supervisor.reach.commanding and (
+            core.mode in ENABLED_MODES or core.holding
+        )
+
+    rig.on_tick = on_tick
+
+
+def measure(config: str, controller: str, seconds: float, check: bool) -> Residual:
+    """One lockstep run of ``config`` with ``controller`` for ``seconds`` (simulated)."""
+    overrides: dict[str, object] = {"scenario": {"controller": controller}}
+    if not check:
+        overrides["safety"] = {"model_acceleration_error_rad_s2": [UNBOUNDED_RAD_S2] * 2}
+    out = Residual([0.0, 0.0], ["-", "-"])
+    with scratch_folder() as folder:
+        rig = build_rig(config, overrides, Path(folder))
+        try:
+            _watch(rig, out)
+            core = rig.daemon.core
+            rate = core.daemon.rate_hz
+            rig.run(round(seconds * rate))
+            out.faults = ",".join(
+                f"{f.kind.value}@{f.tick}" + ("!" if f.kind in FEEDBACK_FAULTS else "")
+                for f in core.faults
+            )
+            if core.mode is not Mode.ARMED and not out.faults:
+                out.faults = core.mode.value
+        finally:
+            rig.close()
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The command line: one line per (config, controller)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--configs", default=",".join(CONFIGS))
+    parser.add_argument("--controllers", default=",".join(CONTROLLERS))
+    parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--check", action="store_true", help="keep the configured b")
+    args = parser.parse_args(argv)
+    for config in args.configs.split(","):
+        for controller in args.controllers.split(","):
+            r = measure(config, controller, args.seconds, args.check)
+            sys.stdout.write(
+                f"{config:24} {controller:8} excess {r.excess_rad_s2[0]:7.3f} "
+                f"({r.where[0]}) {r.excess_rad_s2[1]:7.3f} ({r.where[1]}) rad/s²; "
+                f"closest {r.closest_rad * 1e3:.3f} mrad; {r.ticks} ticks; "
+                f"faults {r.faults or '-'}\n"
+            )
+            sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

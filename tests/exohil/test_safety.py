@@ -1053,7 +1053,7 @@ def test_joint_limits_accept_soft_limits_equal_to_hard_limits() -> None:
         # zero would call any frozen reading with a growing error stuck: stick-slip trips it
         ({"stuck_error_growth_rad": 0.0}, "stuck_error_growth_rad"),
         ({"jump_margin": 0.0}, "jump_margin"),
-        ({"model_acceleration_error_rad_s2": (1.0, 0.0)}, "model_acceleration_error_rad_s2"),
+        ({"model_acceleration_error_rad_s2": (1.0, 0.0)}, "model_acceleration_error_rad_s2[1]"),
         ({"stuck_stop_distance_rad": 0.0}, "stuck_stop_distance_rad"),
         ({"d_hat_max": 0.0}, "d_hat_max"),
         ({"surface_max": -1.0}, "surface_max"),

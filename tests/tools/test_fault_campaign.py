@@ -23,8 +23,6 @@ HIDDEN_MAX_RAD = 0.1
 FEEDBACK_TARGET_TICKS = TARGETS[FaultKind.STUCK_ENCODER.value][0]
 
 _XFAIL = {
-    "stuck_encoder": "a reading frozen mid-motion is caught only once |e| grows or if the "
-    "joint moved fast: 109 ticks in trial 2 (target 60)",
     "encoder_creep": "caught as feedback_implausible with < 0.01 rad hidden, but 26-41 ticks "
     "after the first step, above the 5-tick target (measured from the first step, not from "
     "when the hidden motion reaches the bound)",
@@ -34,8 +32,22 @@ _XFAIL = {
 }
 CASES = [
     pytest.param(name, "emulated.yaml", id=name)
-    for name in ("drive_fault", "silent_drive", "encoder_jump", "controller_nan")
+    for name in ("drive_fault", "silent_drive", "encoder_jump", "controller_nan", "stuck_encoder")
 ] + [
+    pytest.param("stuck_encoder", "emulated_cia402.yaml", id="stuck_encoder-cia402"),
+    # the nominal model of the light human arm is too uncertain (b = 5-8 rad/s²) to show a
+    # slow freeze: the error-growth rule catches it, later, and the damp stop lets it fall
+    pytest.param(
+        "stuck_encoder",
+        "emulated_human_arm.yaml",
+        id="stuck_encoder-human_arm",
+        marks=pytest.mark.xfail(
+            strict=True,
+            reason="caught by the error-growth rule 136-138 ticks after the freeze (target "
+            "60) with 0.048-0.066 rad hidden; the damp stop then lets the unbraked arm fall "
+            "0.57 rad past a hard limit",
+        ),
+    ),
     pytest.param("operator_estop", "emulated.yaml", id="operator_estop"),
     *(
         pytest.param(

@@ -27,6 +27,7 @@ from daemon_support import (
     detection_target,
     fast_approach,
     last_tick,
+    request,
 )
 
 from drives.frame import CanFrame
@@ -35,7 +36,7 @@ from exohil.app import build_daemon
 from exohil.config import load_config
 from exohil.daemon import ctl
 from exohil.limits_check import MAX_HIDDEN_MOTION_RAD
-from exohil.modes import Mode
+from exohil.modes import Event, Mode
 from exohil.safety import FEEDBACK_FAULTS, FaultKind
 
 pytestmark = pytest.mark.slow  # closed-loop lockstep runs, each over a second
@@ -235,6 +236,37 @@ def test_an_acknowledged_reset_is_accepted_and_logged(
     reason = rig.daemon.core.changes[-1].reason
     assert "acknowledged" in reason and "joint 1: stuck_encoder" in reason
     assert any("acknowledged" in r.getMessage() for r in caplog.records)
+
+
+def test_a_rearm_with_the_encoder_still_stuck_is_caught_within_the_same_bound(
+    rig_factory: Callable[..., Rig],
+) -> None:
+    """Fault: joint 1's encoder freezes at tick 300 during the approach (stuck_encoder); the
+    operator acknowledges the reset while it is still stuck and re-arms.
+
+    Target: the re-arm's approach moves the true joint while its reading stays frozen: the
+    same fault is caught again before the true joint has moved 0.1 rad from where it stood at
+    the re-arm (the hidden-motion bound), inside its hard limits."""
+    rig = rig_factory(fast_approach({"daemon": {"approach_s": 1.0}}))
+    rig.actions[300] = lambda r: r.emulator.set_stuck_encoder(0)
+    rig.run(900)
+    core = rig.daemon.core
+    assert (core.faults[0].kind, core.faults[0].joint) == (FaultKind.STUCK_ENCODER, 1)
+    core.acknowledge_next_reset()
+    reset = request(rig, Event.RESET, ticks=3)
+    assert reset.result(timeout=0).startswith("reset (acknowledged)")
+    rearm = last_tick(rig)
+    arm = request(rig, Event.ARM, ticks=600)
+    assert arm.result(timeout=0) == "armed"
+    again = core.faults[0]
+    assert (again.kind, again.joint) == (FaultKind.STUCK_ENCODER, 1), again
+    moved = max(
+        abs(rig.true_q_rad[t][0] - rig.true_q_rad[rearm][0])
+        for t in rig.true_q_rad
+        if rearm <= t <= again.tick
+    )
+    assert moved < MAX_HIDDEN_MOTION_RAD, f"the true joint moved {moved:.3f} rad"
+    _assert_inside_hard_limits(rig)
 
 
 @pytest.mark.parametrize(

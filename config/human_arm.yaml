@@ -74,7 +74,11 @@ safety:
   d_hat_max: 30.0
   surface_max: 2.0
   # Stuck encoder (docs/safety.md): a reading frozen while the nominal model, ± b per joint,
-  # says the joint must have moved more than 2 mrad. MEASURED-B-HUMAN
+  # says the joint must have moved more than 2 mrad. b from 60 s lockstep of every controller
+  # (tools/model_residual.py, emulated_human_arm.yaml): |q̈_true − q̈_model| peaks at 3.69 rad/s²
+  # (shoulder, RNTSMC) and 5.62 (elbow, gravity compensation): friction, the 10 % mass mismatch
+  # and the disturbance through the light arm's M⁻¹. Too wide to show a slow freeze: the
+  # error-growth rule (stuck_error_growth_rad) catches those.
   model_acceleration_error_rad_s2: [5.0, 8.0]
   # Tracking lost: |q_d − q| above 0.1 rad (5.7°) for more than 0.5 s while armed. Normal
   # running (config/emulated_human_arm.yaml, 10 s lockstep) peaks at 0.015 rad: ~7x margin.

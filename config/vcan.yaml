@@ -46,7 +46,9 @@ daemon:
   control_socket: runs/exohil-vcan.sock
 safety:
   # Stuck encoder (docs/safety.md): a reading frozen while the nominal model, ± b per joint,
-  # says the joint must have moved more than 2 mrad. MEASURED-B-PAPER
+  # says the joint must have moved more than 2 mrad. b from 60 s lockstep of every controller
+  # (tools/model_residual.py): |q̈_true − q̈_model| peaks at 0.45 rad/s² armed (MIT and CiA 402),
+  # 1.28 in the CiA 402 enable walk (braked for a tick): b = 2 rad/s² per joint.
   model_acceleration_error_rad_s2: [2.0, 2.0]
   # Tracking lost: |q_d − q| above 0.15 rad for more than 0.5 s while armed. Normal running on
   # this arm (10 s lockstep, every tracking controller, approach included) peaks at 0.030 rad

@@ -20,10 +20,12 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from campaign_rig import Rig, build_rig, scratch_folder
 
 from exohil.modes import ENABLED_MODES, Mode
+from exohil.plant import PlantState
 from exohil.reachable import model_acceleration_range
 from exohil.safety import FEEDBACK_FAULTS
 
@@ -44,32 +46,34 @@ class Residual:
     faults: str = ""
 
 
+class _Period(NamedTuple):
+    """What one tick left for the next: the true state, the torques, whether they went out as
+    torque commands."""
+
+    state: PlantState
+    latest_nm: tuple[float, float]
+    before_nm: tuple[float, float]
+    commanding: bool
+
+
 def _watch(rig: Rig, out: Residual) -> None:
     core = rig.daemon.core
     dt = core.dt_s
-    previous: list[object] = [None, None, None]  # true state, torques (latest, before), commanding
+    previous: list[_Period] = []
 
     def on_tick(r: Rig) -> None:
         state = r.emulator.state
         fb0, fb1 = core.feedback
-        before_state, torques, commanding = previous
-        if (
-            before_state is not None
-            and torques is not None
-            and commanding
-            and fb0.fresh
-            and fb1.fresh
-            and core.arm is not None
-        ):
-            latest, earlier = torques  # type: ignore[misc]
+        last = previous[-1] if previous else None
+        if last is not None and last.commanding and fb0.fresh and fb1.fresh and core.arm:
             ranges = model_acceleration_range(
                 core.arm,
                 (fb0.position_rad, fb1.position_rad),
                 (fb0.velocity_rad_s, fb1.velocity_rad_s),
-                latest,
-                earlier,
+                last.latest_nm,
+                last.before_nm,
             )
-            w_before = (before_state.w1_rad_s, before_state.w2_rad_s)  # type: ignore[attr-defined]
+            w_before = (last.state.w1_rad_s, last.state.w2_rad_s)
             for j, w in enumerate((state.w1_rad_s, state.w2_rad_s)):
                 a_true = (w - w_before[j]) / dt
                 lo, hi = ranges[j]
@@ -78,16 +82,14 @@ def _watch(rig: Rig, out: Residual) -> None:
                     out.excess_rad_s2[j] = excess
                     out.where[j] = f"tick {r.tick} {core.mode.value}"
             out.ticks += 1
-        for js in core._supervisor.reach.joints:  # noqa: SLF001 - a measurement tool
+        supervisor = core.supervisor_state
+        for js in supervisor.reach.joints:
             if not math.isnan(js.anchor_rad) and js.frozen_ticks > 0:
                 out.closest_rad = max(out.closest_rad, js.d_lo_rad, -js.d_hi_rad)
-        supervisor = core._supervisor  # noqa: SLF001
-        on_bus = supervisor.last_torque_nm
-        previous[0] = state
-        previous[1] = (on_bus, supervisor.reach.torque_before_nm)
-        previous[2] = supervisor.reach.commanding and (
-            core.mode in ENABLED_MODES or core.holding
-        )
+        commanding = supervisor.reach.commanding and (core.mode in ENABLED_MODES or core.holding)
+        previous[:] = [
+            _Period(state, supervisor.last_torque_nm, supervisor.reach.torque_before_nm, commanding)
+        ]
 
     rig.on_tick = on_tick
 

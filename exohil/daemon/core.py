@@ -745,6 +745,11 @@ class DaemonCore:
         return self._age
 
     @property
+    def supervisor_state(self) -> SupervisorState:
+        """The safety supervisor's state after the last tick (read only: measurement tools)."""
+        return self._supervisor
+
+    @property
     def holding(self) -> bool:
         """In FAULT with the safe stop holding the last trusted pose (torque commands on the
         bus, drives enabled), not damping."""

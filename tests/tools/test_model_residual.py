@@ -1,0 +1,31 @@
+"""No stuck-encoder trip in a minute of normal running (tools/model_residual.py, the check on).
+
+Every shipped emulated config with every controller, gravity compensation included (on the
+human arm it lets the arm sag until friction holds it: a joint at rest under a torque the
+model does not fully explain), 60 s simulated each: no feedback-class fault, and the check's
+closest approach (the largest displacement bound while a reading repeated) stays below
+``stuck_stop_distance_rad``. Gravity compensation on the paper arm is not meant to hold it (10 %
+heavier than modelled, it sinks into a hard limit: a true position_hard_limit).
+"""
+
+import pytest
+from campaign_rig import CONFIG_DIR
+from model_residual import CONFIGS, CONTROLLERS, measure
+
+from exohil.config import load_config
+from exohil.safety import FEEDBACK_FAULTS
+
+SECONDS = 60.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", CONTROLLERS)
+@pytest.mark.parametrize("config", CONFIGS)
+def test_no_stuck_encoder_trip_in_a_minute_of_normal_running(config: str, controller: str) -> None:
+    """60 s lockstep: no feedback-class fault; closest approach below d."""
+    r = measure(config, controller, SECONDS, check=True)
+    feedback = {k.value for k in FEEDBACK_FAULTS}
+    assert not any(f.split("@")[0] in feedback for f in r.faults.split(",") if f), r.faults
+    d = load_config(CONFIG_DIR / config)
+    assert r.closest_rad < d.safety.stuck_stop_distance_rad, r.closest_rad
+    assert r.ticks > 1000

@@ -16,9 +16,11 @@ period, the interval of velocities and displacements the joint can have reached:
 
 with ``[a_lo, a_hi]`` the model's acceleration for every torque between the last two commands
 (the drive's current loop moves the applied torque from the one to the other during the
-period), evaluated at the interval's midpoint state. A fresh reading that still equals the
-anchor while ``[d_lo, d_hi]`` lies outside ``[−d, d]`` (d a few position LSBs: the anchor's
-own rounding) cannot be true: the joint must have moved more than d. With the model's
+period), evaluated at the believed state (the readings: what b is measured against; the
+intervals of a joint frozen for long grow without bound and stand for no state). A fresh
+reading that still equals the anchor while ``[d_lo, d_hi]`` lies outside ``[−d, d]`` (d a few
+position LSBs: the anchor's own rounding) cannot be true: the joint must have moved more than
+d. With the model's
 acceleration zero this is ``v0² > 2·b·d``, the rule it generalises; with the model, a
 controller that pushes a joint whose reading froze (it sees no motion, so it pushes harder)
 is caught however slowly the joint moved when the reading froze.
@@ -216,21 +218,13 @@ def check(
                     f"expected)",
                 )
             )
-    tracked = [not math.isnan(js.anchor_rad) for js in joints]
-    qm = [
-        js.anchor_rad + 0.5 * (js.d_lo_rad + js.d_hi_rad) if on else position_rad[j]
-        for j, (js, on) in enumerate(zip(joints, tracked, strict=True))
-    ]
-    wm = [
-        0.5 * (js.v_lo_rad_s + js.v_hi_rad_s) if on else velocity_rad_s[j]
-        for j, (js, on) in enumerate(zip(joints, tracked, strict=True))
-    ]
-    if all(map(math.isfinite, (*qm, *wm, *torque_nm, *s.torque_before_nm))):
+    believed = (*position_rad, *velocity_rad_s, *torque_nm, *s.torque_before_nm)
+    if all(map(math.isfinite, believed)):
         ranges = model_acceleration_range(
-            arm, (qm[0], qm[1]), (wm[0], wm[1]), torque_nm, s.torque_before_nm
+            arm, position_rad, velocity_rad_s, torque_nm, s.torque_before_nm
         )
         for j in range(2):
-            if tracked[j]:
+            if not math.isnan(joints[j].anchor_rad):
                 b = lim.acceleration_error_rad_s2[j]
                 lo, hi = ranges[j]
                 joints[j] = _propagate(joints[j], lo - b, hi + b, dt_s)

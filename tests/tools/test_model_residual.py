@@ -18,24 +18,9 @@ from exohil.safety import FEEDBACK_FAULTS
 SECONDS = 60.0
 
 
-#: Known false trips, not yet understood (strict: they flip once fixed).
-_FALSE_TRIPS = {
-    ("emulated.yaml", "antsmc"): "stuck_encoder at tick 25564 on the shoulder at rest "
-    "(frozen 95 ticks at 1.2503 rad): the model's interval drifted to [-0.459, -0.052] rad/s, "
-    "an acceleration bias of ~2.7 rad/s² the residual measurement (0.45 rad/s²) does not show",
-}
-
-
-def _case(config: str, controller: str) -> object:
-    reason = _FALSE_TRIPS.get((config, controller))
-    marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
-    return pytest.param(config, controller, id=f"{config}-{controller}", marks=marks)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("config", "controller"), [_case(c, k) for c in CONFIGS for k in CONTROLLERS]
-)
+@pytest.mark.parametrize("controller", CONTROLLERS)
+@pytest.mark.parametrize("config", CONFIGS)
 def test_no_stuck_encoder_trip_in_a_minute_of_normal_running(config: str, controller: str) -> None:
     """60 s lockstep: no feedback-class fault; closest approach below d."""
     r = measure(config, controller, SECONDS, check=True)

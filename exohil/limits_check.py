@@ -118,7 +118,8 @@ OVERRIDES: Final[Mapping[str, str]] = MappingProxyType(
             " or a real MIT drive's drives.mit.command_timeout_s not declared"
         ),
         "slow_feedback_checks": (
-            "stale_ticks, stuck_encoder_ticks, jump_margin or stuck_error_growth_rad letting a"
+            "stale_ticks, stuck_encoder_ticks, jump_margin, stuck_error_growth_rad,"
+            " stuck_stop_distance_rad or model_acceleration_error_rad_s2 letting a"
             " joint at its velocity limit move more than 0.1 rad unseen; plausibility bounds"
             " (feedback_mismatch_rad, feedback_velocity_tolerance_rad_s, torque_mismatch_nm,"
             " torque_mismatch_s, feedback_healthy_s) beyond theirs"
@@ -255,6 +256,7 @@ def _check_feedback_bounds(cfg: ExohilConfig, rules: _Rules) -> None:
             "safety.stuck_error_growth_rad",
             f"{s.stuck_error_growth_rad:g} rad is more than {bound:g} rad of unseen motion",
         )
+    _check_stuck_model(cfg, rules)
     _check_plausibility_bounds(cfg, rules)
     overrun_s = s.overrun_streak * dt_s
     if overrun_s > MAX_OVERRUN_S:
@@ -264,6 +266,43 @@ def _check_feedback_bounds(cfg: ExohilConfig, rules: _Rules) -> None:
             f"{s.overrun_streak} late ticks are {overrun_s * 1000:g} ms at "
             f"{cfg.daemon.rate_hz:g} Hz, more than {MAX_OVERRUN_S * 1000:g} ms",
         )
+
+
+def _check_stuck_model(cfg: ExohilConfig, rules: _Rules) -> None:
+    """The stuck check's model rule must catch a joint at its velocity limit whose reading
+    freezes, before it moves the hidden-motion bound, even with no help from the model
+    (q̈_model = 0): the first t with (v − h)·t − ½·b·t² > d, times v, at most the bound."""
+    s = cfg.safety
+    bound = MAX_HIDDEN_MOTION_RAD
+    d, h = s.stuck_stop_distance_rad, s.feedback_velocity_tolerance_rad_s
+    if d > bound:
+        rules.relax(
+            "slow_feedback_checks",
+            "safety.stuck_stop_distance_rad",
+            f"{d:g} rad is more than {bound:g} rad of unseen motion",
+        )
+        return  # every b would hide as much
+    for j, (lim, b) in enumerate(zip(s.joints, s.model_acceleration_error_rad_s2, strict=True)):
+        v = lim.velocity_max_rad_s - h
+        key = f"safety.model_acceleration_error_rad_s2[{j}]"
+        if v * v <= 2.0 * b * d:
+            rules.relax(
+                "slow_feedback_checks",
+                key,
+                f"{b:g} rad/s² lets a joint at its velocity limit "
+                f"({lim.velocity_max_rad_s:g} rad/s) stop dead within {d:g} rad: a reading "
+                "frozen at any speed would be plausible",
+            )
+            continue
+        t_s = (v - math.sqrt(v * v - 2.0 * b * d)) / b
+        hidden = lim.velocity_max_rad_s * t_s
+        if hidden > bound:
+            rules.relax(
+                "slow_feedback_checks",
+                key,
+                f"{b:g} rad/s² lets a joint at {lim.velocity_max_rad_s:g} rad/s move "
+                f"{hidden:.3g} rad with its reading frozen, more than {bound:g} rad",
+            )
 
 
 def _check_tracking(cfg: ExohilConfig, rules: _Rules) -> None:

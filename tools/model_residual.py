@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 from campaign_rig import Rig, build_rig, scratch_folder
 
-from exohil.modes import ENABLED_MODES, Mode
+from exohil.modes import ENABLED_MODES, Event, Mode
 from exohil.plant import PlantState
 from exohil.reachable import model_acceleration_range
 from exohil.safety import FEEDBACK_FAULTS
@@ -94,8 +94,12 @@ def _watch(rig: Rig, out: Residual) -> None:
     rig.on_tick = on_tick
 
 
-def measure(config: str, controller: str, seconds: float, check: bool) -> Residual:
-    """One lockstep run of ``config`` with ``controller`` for ``seconds`` (simulated)."""
+def measure(
+    config: str, controller: str, seconds: float, check: bool, estop_s: float | None = None
+) -> Residual:
+    """One lockstep run of ``config`` with ``controller`` for ``seconds`` (simulated); with
+    ``estop_s``, an operator estop that long after the start (the safe stop then runs: a hold
+    on configs whose trusted faults hold)."""
     overrides: dict[str, object] = {"scenario": {"controller": controller}}
     if not check:
         overrides["safety"] = {"model_acceleration_error_rad_s2": [UNBOUNDED_RAD_S2] * 2}
@@ -106,7 +110,12 @@ def measure(config: str, controller: str, seconds: float, check: bool) -> Residu
             _watch(rig, out)
             core = rig.daemon.core
             rate = core.daemon.rate_hz
-            rig.run(round(seconds * rate))
+            total = round(seconds * rate)
+            if estop_s is not None:
+                rig.run(round(estop_s * rate))
+                rig.daemon.loop.request(Event.ESTOP)
+                total -= round(estop_s * rate)
+            rig.run(total)
             out.faults = ",".join(
                 f"{f.kind.value}@{f.tick}" + ("!" if f.kind in FEEDBACK_FAULTS else "")
                 for f in core.faults
@@ -125,10 +134,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--check", action="store_true", help="keep the configured b")
+    parser.add_argument("--estop-s", type=float, default=None, help="estop after this long")
     args = parser.parse_args(argv)
     for config in args.configs.split(","):
         for controller in args.controllers.split(","):
-            r = measure(config, controller, args.seconds, args.check)
+            r = measure(config, controller, args.seconds, args.check, args.estop_s)
             sys.stdout.write(
                 f"{config:24} {controller:8} excess {r.excess_rad_s2[0]:7.3f} "
                 f"({r.where[0]}) {r.excess_rad_s2[1]:7.3f} ({r.where[1]}) rad/s²; "

@@ -488,6 +488,18 @@ RELAXABLE: list[tuple[str, str, str, str]] = [
     (
         "slow_feedback_checks",
         "emulated.yaml",
+        "safety: {model_acceleration_error_rad_s2: [2.0, 4000.0]}",
+        "safety.model_acceleration_error_rad_s2[1]",
+    ),
+    (
+        "slow_feedback_checks",
+        "emulated_human_arm.yaml",
+        "safety: {stuck_stop_distance_rad: 0.2}",
+        "safety.stuck_stop_distance_rad",
+    ),
+    (
+        "slow_feedback_checks",
+        "emulated.yaml",
         "safety: {feedback_mismatch_rad: 0.0501}",
         "safety.feedback_mismatch_rad",
     ),

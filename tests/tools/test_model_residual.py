@@ -29,3 +29,16 @@ def test_no_stuck_encoder_trip_in_a_minute_of_normal_running(config: str, contro
     d = load_config(CONFIG_DIR / config)
     assert r.closest_rad < d.safety.stuck_stop_distance_rad, r.closest_rad
     assert r.ticks > 1000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["antsmc", "gravity"])
+def test_no_stuck_encoder_trip_while_the_safe_stop_holds(controller: str) -> None:
+    """The human arm (``trusted: hold``) estopped after 5 s holds its pose for 55 s with the
+    drives commanded torque: the stuck check runs all along and never trips."""
+    r = measure("emulated_human_arm.yaml", controller, SECONDS, check=True, estop_s=5.0)
+    assert r.faults.startswith("operator_estop@") and "," not in r.faults, r.faults
+    assert (
+        r.closest_rad
+        < load_config(CONFIG_DIR / "emulated_human_arm.yaml").safety.stuck_stop_distance_rad
+    )

@@ -240,7 +240,8 @@ class TickInput(NamedTuple):
             root, not a ``safety:`` setting: it comes with the tick's inputs (the same object
             every tick) so that :class:`SafetyParams` stays the config section and the check
             can never use a model other than the controller's. The supervisor evaluates it
-            itself, at the state its reachable intervals stand for, which only it knows.
+            itself (at the believed state, for every torque between the last two commands,
+            which only it remembers) rather than taking a precomputed q̈ from the core.
     """
 
     tick: int

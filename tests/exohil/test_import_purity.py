@@ -40,6 +40,7 @@ SIM_AND_ANALYSIS = ["exohil.sim", "exohil.metrics", "exohil.paper"]
 DAEMON_CORE = [
     "exohil.safety",
     "exohil.plausibility",
+    "exohil.reachable",
     "exohil.safe_stop",
     "exohil.modes",
     "exohil.daemon.core",

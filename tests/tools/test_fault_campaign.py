@@ -36,16 +36,16 @@ CASES = [
 ] + [
     pytest.param("stuck_encoder", "emulated_cia402.yaml", id="stuck_encoder-cia402"),
     # the nominal model of the light human arm is too uncertain (b = 5-8 rad/s²) to show a
-    # slow freeze: the error-growth rule catches it, later, and the damp stop lets it fall
+    # slow freeze: the error-growth rule catches it; the damp stop then lets it fall
     pytest.param(
         "stuck_encoder",
         "emulated_human_arm.yaml",
         id="stuck_encoder-human_arm",
         marks=pytest.mark.xfail(
             strict=True,
-            reason="caught by the error-growth rule 136-138 ticks after the freeze (target "
-            "60) with 0.048-0.066 rad hidden; the damp stop then lets the unbraked arm fall "
-            "0.57 rad past a hard limit",
+            reason="caught by the error-growth rule 40-41 ticks after the freeze with < 0.01 "
+            "rad hidden, but the damp stop (a stuck encoder's feedback is not trusted) lets "
+            "the unbraked arm fall 0.52 rad past a hard limit",
         ),
     ),
     pytest.param("operator_estop", "emulated.yaml", id="operator_estop"),
@@ -97,3 +97,17 @@ def test_campaign_class_is_caught_in_time_without_hidden_motion(
             assert r.margin_rad >= 0.0, (
                 f"{where}: a true joint {-r.margin_rad:.3f} rad past a hard limit"
             )
+
+
+@pytest.mark.slow
+def test_stuck_encoder_on_the_human_arm_is_caught_before_it_hides_0_1_rad() -> None:
+    """The human-arm stuck encoder's detection, apart from the fall in the damp stop after it
+    (the strict xfail above): every trial caught as stuck_encoder within the target + 1 tick of
+    the injection, with under 0.1 rad hidden until the latch."""
+    results = run_campaign(["stuck_encoder"], ["emulated_human_arm.yaml"], TRIALS, SEED)
+    for r in results:
+        where = f"trial {r.trial} (joint {r.joint})"
+        assert not r.false_trip and r.fault_kind == FaultKind.STUCK_ENCODER.value, where
+        assert r.detection_ticks is not None
+        assert r.detection_ticks <= FEEDBACK_TARGET_TICKS + 1, (where, r.detection_ticks)
+        assert r.hidden_rad < HIDDEN_MAX_RAD, (where, r.hidden_rad)

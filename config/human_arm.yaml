@@ -78,10 +78,12 @@ safety:
   # (tools/model_residual.py, emulated_human_arm.yaml): |q̈_true − q̈_model| peaks at 3.69 rad/s²
   # (shoulder, RNTSMC) and 5.62 (elbow, gravity compensation): friction, the 10 % mass mismatch
   # and the disturbance through the light arm's M⁻¹. Too wide to show a slow freeze: the
-  # error-growth rule catches those, once |q − q_d| grew 5 mrad with the reading frozen (the
-  # stuck-encoder campaign: 40-41 ticks, < 0.01 rad hidden; 20 mrad took 136-138 ticks).
+  # error-growth rule catches those, once |q − q_d| grew 10 mrad with the reading frozen (the
+  # stuck-encoder campaign: 75-77 ticks, < 0.03 rad hidden; 20 mrad took 136-138 ticks). Normal
+  # running grows |e| by up to 5.9 mrad while a reading repeats (30 s, CTC; stick-slip of a
+  # 100x too soft CTC: 5.1), so 5 mrad would trip a joint that is really still.
   model_acceleration_error_rad_s2: [5.0, 8.0]
-  stuck_error_growth_rad: 0.005
+  stuck_error_growth_rad: 0.01
   # Tracking lost: |q_d − q| above 0.1 rad (5.7°) for more than 0.5 s while armed. Normal
   # running (config/emulated_human_arm.yaml, 10 s lockstep) peaks at 0.015 rad: ~7x margin.
   tracking_error_rad: 0.1

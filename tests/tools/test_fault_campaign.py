@@ -21,6 +21,8 @@ SEED = 1
 HIDDEN_MAX_RAD = 0.1
 #: A feedback-class fault is caught within the slowest feedback target (stuck_encoder).
 FEEDBACK_TARGET_TICKS = TARGETS[FaultKind.STUCK_ENCODER.value][0]
+#: The human arm's stuck-encoder target (docs/safety.md, the stuck_encoder row: the growth rule).
+HUMAN_STUCK_TARGET_TICKS = 80
 
 _XFAIL = {
     "encoder_creep": "caught as feedback_implausible with < 0.01 rad hidden, but 26-41 ticks "
@@ -43,9 +45,9 @@ CASES = [
         id="stuck_encoder-human_arm",
         marks=pytest.mark.xfail(
             strict=True,
-            reason="caught by the error-growth rule 40-41 ticks after the freeze with < 0.01 "
+            reason="caught by the error-growth rule 75-77 ticks after the freeze with < 0.03 "
             "rad hidden, but the damp stop (a stuck encoder's feedback is not trusted) lets "
-            "the unbraked arm fall 0.52 rad past a hard limit",
+            "the unbraked arm fall 0.54 rad past a hard limit",
         ),
     ),
     pytest.param("operator_estop", "emulated.yaml", id="operator_estop"),
@@ -102,12 +104,12 @@ def test_campaign_class_is_caught_in_time_without_hidden_motion(
 @pytest.mark.slow
 def test_stuck_encoder_on_the_human_arm_is_caught_before_it_hides_0_1_rad() -> None:
     """The human-arm stuck encoder's detection, apart from the fall in the damp stop after it
-    (the strict xfail above): every trial caught as stuck_encoder within the target + 1 tick of
-    the injection, with under 0.1 rad hidden until the latch."""
+    (the strict xfail above): every trial caught as stuck_encoder within the human arm's target
+    + 1 tick of the injection, with under 0.1 rad hidden until the latch."""
     results = run_campaign(["stuck_encoder"], ["emulated_human_arm.yaml"], TRIALS, SEED)
     for r in results:
         where = f"trial {r.trial} (joint {r.joint})"
         assert not r.false_trip and r.fault_kind == FaultKind.STUCK_ENCODER.value, where
         assert r.detection_ticks is not None
-        assert r.detection_ticks <= FEEDBACK_TARGET_TICKS + 1, (where, r.detection_ticks)
+        assert r.detection_ticks <= HUMAN_STUCK_TARGET_TICKS + 1, (where, r.detection_ticks)
         assert r.hidden_rad < HIDDEN_MAX_RAD, (where, r.hidden_rad)

@@ -156,7 +156,8 @@ class DaemonCore:
         safety: Supervisor limits.
         run_duration_s: Once armed, stop normally after this long (None: run until stopped).
         arm: The nominal arm model, for the gravity term of a safe-stop hold or support (None:
-            every safe stop damps).
+            every safe stop damps) and the supervisor's stuck-encoder check (None: it takes
+            the model's acceleration as zero).
         drive_watchdog_s: The drives' own command watchdog, s (None: unknown or off): a loop
             stall longer than it is a fault whatever ``safety.max_stall_s`` says.
     """
@@ -420,6 +421,7 @@ class DaemonCore:
                 torque_reported_nm=(fb0.torque_nm, fb1.torque_nm),
                 stall_s=stall_s,
                 drive_watchdog_s=self.drive_watchdog_s,
+                arm=self.arm,
             ),
         )
         self._note_suspect(t_s, decision)

@@ -6,11 +6,12 @@ from the tick the fault became visible: the injection, which shows on the bus at
 at the latest, or for a creep the tick its hidden offset passed the plausibility bound, for a
 lost enter-motor-mode frame the tick after the command left the torque band) and with safe-stop
 frames on the bus within the reaction target of the latch; the motion the feedback hid until
-then stays below 0.1 rad and no true joint passes a hard limit. The classes that fail today
-are strict xfails with the reason: they flip once the daemon checks feedback plausibility
-and elapsed time. On config/emulated_human_arm.yaml (no brakes) the damp-class faults are
-supported (docs/safety.md, safe stop): no true joint passes a hard limit, except where the
-faulty drive itself applies no torque.
+then stays below 0.1 rad and no true joint passes a hard limit (a stall: while the daemon is
+stopped only the drives act). The stuck encoder also on CiA 402; on the human arm its
+detection has its own target (the light arm's model is too uncertain for the 60 ticks). On
+config/emulated_human_arm.yaml (no brakes) the damp-class faults are supported
+(docs/safety.md, safe stop): no true joint passes a hard limit, except where the faulty drive
+itself applies no torque.
 """
 
 import pytest
@@ -25,11 +26,9 @@ SEED = 1
 HIDDEN_MAX_RAD = 0.1
 #: A feedback-class fault is caught within the slowest feedback target (stuck_encoder).
 FEEDBACK_TARGET_TICKS = TARGETS[FaultKind.STUCK_ENCODER.value][0]
+#: The human arm's stuck-encoder target (docs/safety.md, the stuck_encoder row: the growth rule).
+HUMAN_STUCK_TARGET_TICKS = 80
 
-_XFAIL = {
-    "stuck_encoder": "a reading frozen mid-motion is caught only once |e| grows or if the "
-    "joint moved fast: 109 ticks in trial 2 (target 60)",
-}
 CASES = [
     pytest.param(name, "emulated.yaml", id=name)
     for name in (
@@ -40,15 +39,11 @@ CASES = [
         "lost_motor_mode",
         "controller_nan",
         "loop_stall",
+        "stuck_encoder",
     )
 ] + [
+    pytest.param("stuck_encoder", "emulated_cia402.yaml", id="stuck_encoder-cia402"),
     pytest.param("operator_estop", "emulated.yaml", id="operator_estop"),
-    *(
-        pytest.param(
-            name, "emulated.yaml", id=name, marks=pytest.mark.xfail(strict=True, reason=reason)
-        )
-        for name, reason in _XFAIL.items()
-    ),
     # the shipped human arm holds after trusted-feedback faults (docs/safety.md, safe stop):
     # the unbraked elbow no longer falls past its hard limit
     pytest.param("operator_estop", "emulated_human_arm.yaml", id="estop_holds-human_arm"),
@@ -77,10 +72,6 @@ def test_campaign_class_is_caught_in_time_without_hidden_motion(
             f"{where}: {r.fault_kind} latched {r.detection_ticks} ticks after it was visible "
             f"(target {detection} + 1, + {stalled} stalled)"
         )
-        if fault_class in _XFAIL:
-            assert r.detection_ticks <= stalled + FEEDBACK_TARGET_TICKS + 1, (
-                f"{where}: caught only after {r.detection_ticks} ticks"
-            )
         assert r.safe_tick is not None and r.latch_tick is not None
         assert r.safe_tick - r.latch_tick <= (1 if reaction is None else reaction), (
             f"{where}: safe-stop frames on the bus {r.safe_tick - r.latch_tick} ticks after "
@@ -130,3 +121,17 @@ def test_human_arm_damp_class_faults_keep_the_joints_inside_their_hard_limits(
         checked += 1
         assert r.margin_rad >= 0.0, f"{where}: a true joint {-r.margin_rad:.3f} rad past a limit"
     assert checked > 0
+
+
+@pytest.mark.slow
+def test_stuck_encoder_on_the_human_arm_is_caught_before_it_hides_0_1_rad() -> None:
+    """The human-arm stuck encoder's detection (its stop: the supported classes above): every
+    trial caught as stuck_encoder within the human arm's target
+    + 1 tick of the injection, with under 0.1 rad hidden until the latch."""
+    results = run_campaign(["stuck_encoder"], ["emulated_human_arm.yaml"], TRIALS, SEED)
+    for r in results:
+        where = f"trial {r.trial} (joint {r.joint})"
+        assert not r.false_trip and r.fault_kind == FaultKind.STUCK_ENCODER.value, where
+        assert r.detection_ticks is not None
+        assert r.detection_ticks <= HUMAN_STUCK_TARGET_TICKS + 1, (where, r.detection_ticks)
+        assert r.hidden_rad < HIDDEN_MAX_RAD, (where, r.hidden_rad)

@@ -16,6 +16,9 @@ injected). Per run it prints:
   check's statistic) against ``safety.tracking_error_rad``;
 * worst position-against-velocity CUSUM (the ``feedback_implausible`` statistic) against
   ``safety.feedback_mismatch_rad``;
+* the stuck-encoder check's closest approach (the largest displacement bound the nominal model
+  gives while a reading repeats, :mod:`exohil.reachable`) against
+  ``safety.stuck_stop_distance_rad``;
 * worst hard-limit margin of the true joints, rad (negative: past a limit);
 * simulated seconds per wall-clock second.
 
@@ -61,6 +64,8 @@ class SoakResult:
     tracking_bound_rad: float
     worst_cusum_rad: float
     cusum_bound_rad: float
+    worst_stuck_rad: float
+    stuck_bound_rad: float
     margin_rad: float
     speed: float
 
@@ -70,6 +75,7 @@ class _Worst:
     believed: float = 0.0
     tracking: float = 0.0
     cusum: float = 0.0
+    stuck: float = 0.0
     margin: float = math.inf
     seen_faults: int = 0
     genuine: list[bool] = field(default_factory=list)
@@ -99,8 +105,12 @@ def soak(config: str, controller: str, duration_s: float) -> SoakResult:
                     worst.believed = max(worst.believed, abs(true_q[j] - believed))
                 lo, hi = limits[j].position_hard_rad
                 worst.margin = min(worst.margin, true_q[j] - lo, hi - true_q[j])
-                sums = core.supervisor_state.plausibility.joints[j]
+                supervisor = core.supervisor_state
+                sums = supervisor.plausibility.joints[j]
                 worst.cusum = max(worst.cusum, sums.up_rad, sums.down_rad)
+                reach = supervisor.reach.joints[j]
+                if not math.isnan(reach.anchor_rad) and reach.frozen_ticks > 0:
+                    worst.stuck = max(worst.stuck, reach.d_lo_rad, -reach.d_hi_rad)
             for fault in core.faults[worst.seen_faults :]:
                 j = 0 if fault.joint is None else fault.joint - 1
                 lo, hi = limits[j].position_hard_rad
@@ -150,6 +160,8 @@ def soak(config: str, controller: str, duration_s: float) -> SoakResult:
         core.safety.tracking_error_rad,
         worst.cusum,
         core.safety.feedback_mismatch_rad,
+        worst.stuck,
+        core.safety.stuck_stop_distance_rad,
         worst.margin,
         duration_s / wall_s,
     )
@@ -162,17 +174,19 @@ def _soak_args(args: tuple[str, str, float]) -> SoakResult:
 def format_table(results: Sequence[SoakResult]) -> str:
     """One line per run, the faults indented below it."""
     head = (
-        f"{'config':24} {'controller':10} {'sim s':>7} {'faults':>6} {'false':>5} "
+        f"{'config':30} {'controller':10} {'sim s':>7} {'faults':>6} {'false':>5} "
         f"{'|q-qb| max':>10} {'|e| max / bound':>16} {'CUSUM max / bound':>18} "
+        f"{'stuck max / bound':>18} "
         f"{'margin':>7} {'speed':>6}"
     )
     lines = [head, "-" * len(head)]
     for r in results:
         lines.append(
-            f"{r.config:24} {r.controller:10} {r.duration_s:7.0f} {len(r.faults):6d} "
+            f"{r.config:30} {r.controller:10} {r.duration_s:7.0f} {len(r.faults):6d} "
             f"{r.false_trips:5d} {r.worst_believed_rad:10.4f} "
             f"{r.worst_tracking_rad:7.4f} / {r.tracking_bound_rad:<6g} "
-            f"{r.worst_cusum_rad:8.4f} / {r.cusum_bound_rad:<7g} {r.margin_rad:+7.3f} "
+            f"{r.worst_cusum_rad:8.4f} / {r.cusum_bound_rad:<7g} "
+            f"{r.worst_stuck_rad:8.4f} / {r.stuck_bound_rad:<7g} {r.margin_rad:+7.3f} "
             f"{r.speed:5.1f}x"
         )
         lines.extend(f"    {f}" for f in r.faults)

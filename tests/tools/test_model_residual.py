@@ -1,8 +1,9 @@
-"""No stuck-encoder trip in a minute of normal running (tools/model_residual.py, the check on).
+"""No stuck-encoder trip in normal running (tools/model_residual.py, the check on).
 
 Every shipped emulated config with every controller, gravity compensation included (on the
 human arm it lets the arm sag until friction holds it: a joint at rest under a torque the
-model does not fully explain), 60 s simulated each: no feedback-class fault, and the check's
+model does not fully explain), 20 s simulated each (hours: tools/safety_soak.py): no
+feedback-class fault, and the check's
 closest approach (the largest displacement bound while a reading repeated) stays below
 ``stuck_stop_distance_rad``. Gravity compensation on the paper arm is not meant to hold it (10 %
 heavier than modelled, it sinks into a hard limit: a true position_hard_limit).
@@ -15,14 +16,14 @@ from model_residual import CONFIGS, CONTROLLERS, measure
 from exohil.config import load_config
 from exohil.safety import FEEDBACK_FAULTS
 
-SECONDS = 60.0
+SECONDS = 20.0
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", CONTROLLERS)
 @pytest.mark.parametrize("config", CONFIGS)
-def test_no_stuck_encoder_trip_in_a_minute_of_normal_running(config: str, controller: str) -> None:
-    """60 s lockstep: no feedback-class fault; closest approach below d."""
+def test_no_stuck_encoder_trip_in_normal_running(config: str, controller: str) -> None:
+    """20 s lockstep: no feedback-class fault; closest approach below d."""
     r = measure(config, controller, SECONDS, check=True)
     feedback = {k.value for k in FEEDBACK_FAULTS}
     assert not any(f.split("@")[0] in feedback for f in r.faults.split(",") if f), r.faults
@@ -34,7 +35,7 @@ def test_no_stuck_encoder_trip_in_a_minute_of_normal_running(config: str, contro
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["antsmc", "gravity"])
 def test_no_stuck_encoder_trip_while_the_safe_stop_holds(controller: str) -> None:
-    """The human arm (``trusted: hold``) estopped after 5 s holds its pose for 55 s with the
+    """The human arm (``trusted: hold``) estopped after 5 s holds its pose for 15 s with the
     drives commanded torque: the stuck check runs all along and never trips."""
     r = measure("emulated_human_arm.yaml", controller, SECONDS, check=True, estop_s=5.0)
     assert r.faults.startswith("operator_estop@") and "," not in r.faults, r.faults

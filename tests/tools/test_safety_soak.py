@@ -16,6 +16,7 @@ def test_a_short_soak_of_the_human_arm_trips_nothing_and_reports_headroom(
     assert result.false_trips == 0
     assert 0.0 < result.worst_believed_rad < 0.005
     assert result.worst_cusum_rad < result.cusum_bound_rad
+    assert result.worst_stuck_rad < result.stuck_bound_rad
     assert result.margin_rad > 0.0
     if controller == "antsmc":
         assert 0.0 < result.worst_tracking_rad < result.tracking_bound_rad

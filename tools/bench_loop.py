@@ -32,31 +32,28 @@ from typing import Any
 from exohil.app import build_daemon
 from exohil.config import ExohilConfig, load_config
 from exohil.daemon.loop import sleep_until
+from exohil.histogram import LogHistogram
 
 
-def _pcts(data: list[float]) -> str:
-    ordered = sorted(data)
-
-    def at(q: float) -> float:
-        return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
-
+def _pcts(data: LogHistogram) -> str:
     return (
-        f"median {statistics.median(ordered):7.1f}  p99 {at(0.99):7.1f}  "
-        f"p99.9 {at(0.999):7.1f}  max {ordered[-1]:7.1f} µs"
+        f"median {data.median():7.1f}  p99 {data.percentile(0.99):7.1f}  "
+        f"p99.9 {data.percentile(0.999):7.1f}  max {data.maximum:7.1f} µs"
     )
 
 
-def bare_loop(seconds: float, rate_hz: float) -> list[float]:
-    """Lateness (µs) of a loop that only sleeps to absolute deadlines."""
+def bare_loop(seconds: float, rate_hz: float) -> LogHistogram:
+    """Lateness (µs) of a loop that only sleeps to absolute deadlines (the daemon's
+    histogram)."""
     period = 1.0 / rate_hz
     stop = threading.Event()
     clock = time.monotonic
     t0 = clock() + period
-    lateness = []
+    lateness = LogHistogram()
     for k in range(round(seconds * rate_hz)):
         deadline = t0 + k * period
         sleep_until(deadline, clock, stop)
-        lateness.append((clock() - deadline) * 1e6)
+        lateness.add((clock() - deadline) * 1e6)
     return lateness
 
 
@@ -114,13 +111,13 @@ def main() -> int:
     lateness = stats.lateness_us
 
     out(f"config {args.config}, {rate:g} Hz, {args.seconds:g} s each\n")
-    out(f"bare loop lateness   {_pcts(bare)}  ({len(bare)} ticks)\n")
+    out(f"bare loop lateness   {_pcts(bare)}  ({bare.count} ticks)\n")
     out(f"daemon loop lateness {_pcts(lateness)}  ({stats.ticks} ticks)\n")
-    bare_p99 = sorted(bare)[int(0.99 * len(bare))]
-    daemon_p99 = sorted(lateness)[int(0.99 * len(lateness))]
+    bare_p99 = bare.percentile(0.99)
+    daemon_p99 = lateness.percentile(0.99)
     out(f"p99 lateness ratio daemon / bare = {daemon_p99 / bare_p99:.2f} (target <= 1.5)\n")
     out(f"daemon tick compute  {_pcts(stats.compute_us)}  (target median <= 100 µs)\n")
-    if stats.emulator_us:
+    if stats.emulator_us.count:
         out(f"in-process emulator  {_pcts(stats.emulator_us)}  (not part of the compute)\n")
     out(f"overruns {stats.overruns}, missed ticks {stats.missed_ticks}\n")
     faults = ", ".join(f"{f.kind.value} at tick {f.tick}" for f in core.faults) or "none"

@@ -18,7 +18,6 @@ down either way.
 """
 
 import logging
-import statistics
 import threading
 import time
 from collections import deque
@@ -29,6 +28,7 @@ from typing import Protocol
 
 from drives.frame import CanFrame
 from exohil.daemon.core import DaemonCore, Reply
+from exohil.histogram import LogHistogram
 from exohil.modes import Event, TransitionError
 from exohil.safety import FaultKind
 from exohil.transport import Transport
@@ -81,29 +81,23 @@ def _answer(taken: Sequence[tuple[Event, Future[str]]], replies: Sequence[Reply]
 
 @dataclass
 class LoopStats:
-    """Timing statistics of a run, µs per tick.
+    """Timing statistics of a run, µs per tick, in constant memory.
 
     ``compute_us`` is the daemon's own work in a tick (transport, codecs, controller,
     supervisor), without the sleep and without the in-process emulator, whose time is
-    ``emulator_us``.
+    ``emulator_us``. Each is a :class:`~exohil.histogram.LogHistogram` (1 % bins from 1 µs
+    to 10 s): percentiles within 0.5 % of the exact ones, maximum and last value exact.
     """
 
-    lateness_us: list[float] = field(default_factory=list)
-    compute_us: list[float] = field(default_factory=list)
-    emulator_us: list[float] = field(default_factory=list)
+    lateness_us: LogHistogram = field(default_factory=LogHistogram)
+    compute_us: LogHistogram = field(default_factory=LogHistogram)
+    emulator_us: LogHistogram = field(default_factory=LogHistogram)
     overruns: int = 0
     missed_ticks: int = 0
     ticks: int = 0
 
     def summary(self) -> dict[str, float | int]:
         """Percentiles of lateness and compute time, and the counts."""
-
-        def pct(data: list[float], q: float) -> float:
-            if not data:
-                return 0.0
-            ordered = sorted(data)
-            return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
-
         out: dict[str, float | int] = {
             "ticks": self.ticks,
             "overruns": self.overruns,
@@ -115,10 +109,10 @@ class LoopStats:
             ("emulator_us", self.emulator_us),
         )
         for name, data in series:
-            out[f"{name}_median"] = statistics.median(data) if data else 0.0
-            out[f"{name}_p99"] = pct(data, 0.99)
-            out[f"{name}_p999"] = pct(data, 0.999)
-            out[f"{name}_max"] = max(data) if data else 0.0
+            out[f"{name}_median"] = data.median()
+            out[f"{name}_p99"] = data.percentile(0.99)
+            out[f"{name}_p999"] = data.percentile(0.999)
+            out[f"{name}_max"] = data.maximum
         return out
 
 
@@ -170,6 +164,12 @@ class ControlLoop:
         same intervals."""
         return self._sent_s
 
+    @property
+    def next_deadline_s(self) -> float:
+        """The next tick's deadline on the loop's clock, s (what ``on_tick`` has left is
+        this minus the clock)."""
+        return self._t0 + self._k / self.core.daemon.rate_hz
+
     def request(self, event: Event) -> Future[str]:
         """Queue an operator request (ARM, STOP, ESTOP, RESET) for the next tick; thread-safe.
 
@@ -215,10 +215,10 @@ class ControlLoop:
                 self._streak = self._streak + 1 if late else 0
                 self.stats.overruns += 1 if late else 0
                 self._frames = self._one_tick(k, deadline, period, self._streak)
-                self.stats.lateness_us.append(lateness * 1e6)
-                self.stats.compute_us.append((self.clock() - started - self._emulator_s) * 1e6)
+                self.stats.lateness_us.add(lateness * 1e6)
+                self.stats.compute_us.add((self.clock() - started - self._emulator_s) * 1e6)
                 if self.emulator is not None:
-                    self.stats.emulator_us.append(self._emulator_s * 1e6)
+                    self.stats.emulator_us.add(self._emulator_s * 1e6)
                 self.stats.ticks += 1
                 self.tick_index = k
                 self._k = k + 1

@@ -21,13 +21,14 @@ from types import FrameType
 from exohil.app import build_daemon, resolved_config
 from exohil.config import ExohilConfig
 from exohil.daemon.ctl import handle
+from exohil.daemon.gcpolicy import GcPolicy
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.realtime import apply_realtime
-from exohil.daemon.recorder import TraceRecorder
+from exohil.daemon.recorder import MetricsRecorder
 from exohil.daemon.runlog import RunLog
 from exohil.errors import ExohilError
 from exohil.jsonline import JsonLineServer
-from exohil.metrics import compute_metrics
+from exohil.metrics import StreamingMetrics
 from exohil.report import format_fault, format_loop_stats, format_metrics
 from exohil.telemetry.live import TelemetryOptions, attach
 
@@ -61,14 +62,16 @@ def run_daemon(
     # after attach: telemetry's threads (and Rerun's) must not inherit a real-time policy
     for line in apply_realtime(cfg.daemon.realtime):
         log.info("real-time: %s", line)
-    recorder = TraceRecorder()
+    recorder = MetricsRecorder(StreamingMetrics(daemon.core.dt_s, cfg.metrics))
     run_log = RunLog()
+    collector = GcPolicy()
 
     def on_tick(loop: ControlLoop) -> None:
         recorder.record(loop.core)
         run_log(loop)
         if live is not None:
             live.on_tick(loop)
+        collector.after_tick(loop.next_deadline_s - loop.clock())
 
     daemon.loop.on_tick = on_tick
     server = None
@@ -100,12 +103,14 @@ def run_daemon(
     try:
         for line in daemon.start_drives():
             out(f"start-up: {line}")
+        collector.start()
         daemon.loop.run()
     except ExohilError as exc:
         error = str(exc)
     except Exception as exc:  # any failure: reported after the safe exit
         error = f"unexpected {type(exc).__name__}: {exc}"
     finally:
+        collector.stop()
         for s, handler in previous.items():
             signal.signal(s, handler)
         if server is not None:
@@ -118,13 +123,13 @@ def run_daemon(
 
     core = daemon.core
     summary: dict[str, object] = {"mode": core.mode.value, "error": error}
-    trace = recorder.trace(core.dt_s)
-    if trace is not None:
-        metrics = compute_metrics(trace, cfg.metrics)
+    metrics = recorder.result()
+    if metrics is not None:
         out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
         summary["metrics"] = metrics.to_json()
     stats = daemon.loop.stats.summary()
     out("loop: " + format_loop_stats(stats))
+    out("gc: " + collector.describe())
     bus = dataclasses.asdict(daemon.loop.transport.stats)
     c = core.counters
     out(
@@ -136,6 +141,7 @@ def run_daemon(
         out(format_fault(f, t0))
     summary.update(
         loop=stats,
+        gc={"collections": collector.collections, "worst_pause_s": collector.worst_pause_s},
         bus=bus,
         faults=[dataclasses.asdict(f) | {"kind": f.kind.value} for f in core.faults],
         duration_s=duration_s,

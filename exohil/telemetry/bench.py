@@ -22,7 +22,8 @@ from exohil.app import build_daemon
 from exohil.config import load_config
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.realtime import apply_realtime
-from exohil.daemon.recorder import TraceRecorder
+from exohil.daemon.recorder import MetricsRecorder
+from exohil.metrics import StreamingMetrics
 from exohil.telemetry.live import TelemetryOptions, attach
 from exohil.telemetry.pipeline import TelemetrySummary
 from exohil.telemetry.sinks import SinkSpec
@@ -138,12 +139,16 @@ def measure(
             daemon.close()
             raise
         apply_realtime(cfg.daemon.realtime)
-        recorder = TraceRecorder()
+        recorder = MetricsRecorder(StreamingMetrics(daemon.core.dt_s, cfg.metrics))
         hook_us: list[float] = []
+        compute_us: list[float] = []
+        lateness_us: list[float] = []
         clock = time.perf_counter
 
         def on_tick(loop: ControlLoop) -> None:
             recorder.record(loop.core)
+            compute_us.append(loop.stats.compute_us.last)
+            lateness_us.append(loop.stats.lateness_us.last)
             if live is not None:
                 started = clock()
                 live.on_tick(loop)
@@ -161,8 +166,8 @@ def measure(
             telemetry,
             stats.ticks,
             hook_us,
-            list(stats.compute_us),
-            list(stats.lateness_us),
+            compute_us,
+            lateness_us,
             stats.overruns,
             stats.missed_ticks,
             summary,

@@ -275,8 +275,8 @@ class Telemetry:
                 core.mode,
                 core.feedback,
                 record,
-                stats.lateness_us[-1],
-                stats.compute_us[-1],
+                stats.lateness_us.last,
+                stats.compute_us.last,
                 (
                     bus.tx,
                     bus.rx,

@@ -115,8 +115,8 @@ class Rig:
         last = loop.core.last
         if last is not None and last.tick == loop.tick_index:
             self.core_ticks[last.tick] = last
-        if loop.stats.lateness_us:
-            self.lateness_s[loop.tick_index] = loop.stats.lateness_us[-1] * 1e-6
+        if loop.stats.lateness_us.count:
+            self.lateness_s[loop.tick_index] = loop.stats.lateness_us.last * 1e-6
         runner = self.daemon.emulator_runner
         if runner is not None:
             state = runner.emulator.state

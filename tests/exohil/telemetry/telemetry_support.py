@@ -71,6 +71,8 @@ class Run:
     bus: list[can.Message] = field(default_factory=list)
     recorder: TraceRecorder = field(default_factory=TraceRecorder)
     hook_us: list[float] = field(default_factory=list)
+    lateness_us: list[float] = field(default_factory=list)
+    compute_us: list[float] = field(default_factory=list)
     extra: Callable[["Run", ControlLoop], None] | None = None
 
     @property
@@ -79,6 +81,8 @@ class Run:
 
     def _on_tick(self, loop: ControlLoop) -> None:
         self.recorder.record(loop.core)
+        self.lateness_us.append(loop.stats.lateness_us.last)
+        self.compute_us.append(loop.stats.compute_us.last)
         last = loop.core.last
         if last is not None and last.tick == loop.tick_index:
             self.records[last.tick] = last

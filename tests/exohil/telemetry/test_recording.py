@@ -102,10 +102,9 @@ def test_lengths_and_timestamps_match_the_run(finished: Run) -> None:
 
     for path in (LOOP, BUS_TRAFFIC, BUS_ERRORS, DROPPED):
         assert list(rrd.entities[path].times("tick")) == all_ticks, path
-    stats = finished.loop.stats
     timing = rrd.entities[LOOP].rows
-    assert [row[2] for row in timing] == stats.compute_us
-    assert [row[1] for row in timing] == stats.lateness_us
+    assert [row[2] for row in timing] == finished.compute_us
+    assert [row[1] for row in timing] == finished.lateness_us
     tx = [row[0] for row in rrd.entities[BUS_TRAFFIC].rows]
     assert tx[-1] <= finished.loop.transport.stats.tx and tx == sorted(tx)
     assert {tuple(row) for row in rrd.entities[BUS_ERRORS].rows} == {(0.0,) * 5}

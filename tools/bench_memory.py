@@ -1,0 +1,149 @@
+"""Benchmark: resident memory and garbage-collection pauses of ``exohil run`` (numbers, not tests).
+
+Runs ``exohil run`` (``config/emulated.yaml`` by default, with its default telemetry: the
+``.rrd`` recording and the CAN log) for ``--minutes`` in a child process, reads the child's
+resident memory (``VmRSS`` in ``/proc/<pid>/status``) every ``--sample-s`` seconds, and prints
+it each minute and, at the end, the slope of a least-squares line through the samples after the
+first minute (MB/min) and the growth over that span (MB). The child installs a
+``gc.callbacks`` hook before the daemon starts, so the benchmark also prints how many
+collections ran per generation and the longest pause each generation caused (ms), whoever
+triggered it (the automatic collector or the daemon's own policy).
+
+Timing and memory on shared machines are noisy: compare runs made one after the other.
+
+Usage: python tools/bench_memory.py [--minutes 5] [--config config/emulated.yaml]
+       [--rerun serve] [-- extra exohil run arguments]
+"""
+
+import argparse
+import gc
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+
+def _rss_mb(pid: int) -> float | None:
+    """Resident memory of ``pid``, MB (None once it has gone)."""
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    for line in text.splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return None
+
+
+def _slope_mb_per_min(samples: list[tuple[float, float]]) -> float:
+    """Least-squares slope of (s, MB) samples, MB/min."""
+    n = len(samples)
+    if n < 2:
+        return 0.0
+    mean_t = sum(t for t, _ in samples) / n
+    mean_m = sum(m for _, m in samples) / n
+    num = sum((t - mean_t) * (m - mean_m) for t, m in samples)
+    den = sum((t - mean_t) ** 2 for t, _ in samples)
+    return 60.0 * num / den if den > 0 else 0.0
+
+
+def child(argv: list[str], gc_json: Path) -> int:
+    """Run ``exohil <argv>`` in this process with a ``gc.callbacks`` pause recorder."""
+    from exohil.cli import main as exohil_main  # noqa: PLC0415  (after the hook is set)
+
+    started: list[float] = [0.0]
+    pauses: dict[int, list[float]] = {0: [], 1: [], 2: []}
+
+    def hook(phase: str, info: dict[str, Any]) -> None:
+        if phase == "start":
+            started[0] = time.perf_counter()
+        else:
+            pauses[int(info["generation"])].append((time.perf_counter() - started[0]) * 1e3)
+
+    gc.callbacks.append(hook)
+    try:
+        return exohil_main(argv)
+    finally:
+        gc.callbacks.remove(hook)
+        summary = {
+            str(g): {"count": len(p), "max_ms": max(p, default=0.0), "total_ms": sum(p)}
+            for g, p in pauses.items()
+        }
+        gc_json.write_text(json.dumps(summary))
+
+
+def main() -> int:
+    """Run the daemon in a child process and print its memory and GC pauses."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=5.0)
+    parser.add_argument("--config", type=Path, default=Path("config/emulated.yaml"))
+    parser.add_argument("--sample-s", type=float, default=5.0)
+    parser.add_argument("--out", type=Path, default=None, help="runs folder (default: a temp dir)")
+    parser.add_argument("--child", type=Path, default=None, help=argparse.SUPPRESS)
+    args, extra = parser.parse_known_args()
+    extra = [a for a in extra if a != "--"]
+    if args.child is not None:
+        return child(extra, args.child)
+    out = sys.stdout.write
+    seconds = args.minutes * 60.0
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = args.out or Path(tmp) / "runs"
+        gc_json = Path(tmp) / "gc.json"
+        cmd = [
+            sys.executable,
+            __file__,
+            "--child",
+            str(gc_json),
+            "run",
+            "--config",
+            str(args.config),
+            "--duration",
+            f"{seconds:g}",
+            "--out",
+            str(runs),
+            *extra,
+        ]
+        out(f"exohil run --config {args.config} --duration {seconds:g} {' '.join(extra)}\n")
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        t0 = time.monotonic()
+        samples: list[tuple[float, float]] = []
+        next_minute = 60.0
+        while proc.poll() is None:
+            time.sleep(args.sample_s)
+            t = time.monotonic() - t0
+            rss = _rss_mb(proc.pid)
+            if rss is None or proc.poll() is not None:
+                break
+            samples.append((t, rss))
+            if t >= next_minute:
+                out(f"  {t / 60.0:5.1f} min  resident {rss:8.1f} MB\n")
+                sys.stdout.flush()
+                next_minute += 60.0
+        output, _ = proc.communicate()
+        lines = output.splitlines()
+        out("".join(f"  | {line}\n" for line in lines if " INFO " not in line))
+        after = [(t, m) for t, m in samples if t >= 60.0]
+        if after:
+            growth = after[-1][1] - after[0][1]
+            out(
+                f"resident after the first minute: {after[0][1]:.1f} -> {after[-1][1]:.1f} MB, "
+                f"growth {growth:+.1f} MB over {(after[-1][0] - after[0][0]) / 60.0:.1f} min, "
+                f"slope {_slope_mb_per_min(after):+.2f} MB/min\n"
+            )
+        if gc_json.exists():
+            pauses = json.loads(gc_json.read_text())
+            for g in ("0", "1", "2"):
+                p = pauses[g]
+                out(
+                    f"gc generation {g}: {p['count']} collections, worst pause "
+                    f"{p['max_ms']:.2f} ms, total {p['total_ms']:.1f} ms\n"
+                )
+        out(f"exit code {proc.returncode}\n")
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

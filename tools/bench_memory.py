@@ -7,12 +7,17 @@ it each minute and, at the end, the slope of a least-squares line through the sa
 first minute (MB/min) and the growth over that span (MB). The child installs a
 ``gc.callbacks`` hook before the daemon starts, so the benchmark also prints how many
 collections ran per generation and the longest pause each generation caused (ms), whoever
-triggered it (the automatic collector or the daemon's own policy).
+triggered it (the automatic collector or the daemon's own policy), apart for start-up (before
+``ControlLoop.run``) and for the loop's run.
+
+``--tolerant`` runs the config with ``safety.tracking_error_rad: 0.5``: on a saturated machine
+missed ticks can make the arm lag its reference long enough for the tracking-lost fault, which
+ends the run; memory is what this benchmark measures.
 
 Timing and memory on shared machines are noisy: compare runs made one after the other.
 
 Usage: python tools/bench_memory.py [--minutes 5] [--config config/emulated.yaml]
-       [--rerun serve] [-- extra exohil run arguments]
+       [--tolerant] [-- extra exohil run arguments such as --rerun serve]
 """
 
 import argparse
@@ -51,47 +56,73 @@ def _slope_mb_per_min(samples: list[tuple[float, float]]) -> float:
 
 
 def child(argv: list[str], gc_json: Path) -> int:
-    """Run ``exohil <argv>`` in this process with a ``gc.callbacks`` pause recorder."""
+    """Run ``exohil <argv>`` in this process with a ``gc.callbacks`` pause recorder that
+    tells the collections before the control loop runs (start-up) from those while it runs."""
     from exohil.cli import main as exohil_main  # noqa: PLC0415  (after the hook is set)
+    from exohil.daemon.loop import ControlLoop  # noqa: PLC0415
 
     started: list[float] = [0.0]
-    pauses: dict[int, list[float]] = {0: [], 1: [], 2: []}
+    phase = ["start-up"]
+    pauses: dict[str, dict[int, list[float]]] = {
+        p: {0: [], 1: [], 2: []} for p in ("start-up", "loop", "after")
+    }
 
-    def hook(phase: str, info: dict[str, Any]) -> None:
-        if phase == "start":
+    def hook(stage: str, info: dict[str, Any]) -> None:
+        if stage == "start":
             started[0] = time.perf_counter()
         else:
-            pauses[int(info["generation"])].append((time.perf_counter() - started[0]) * 1e3)
+            pause_ms = (time.perf_counter() - started[0]) * 1e3
+            pauses[phase[0]][int(info["generation"])].append(pause_ms)
 
+    run = ControlLoop.run
+
+    def timed_run(self: ControlLoop, max_ticks: int | None = None) -> Any:
+        phase[0] = "loop"
+        try:
+            return run(self, max_ticks)
+        finally:
+            phase[0] = "after"
+
+    ControlLoop.run = timed_run  # type: ignore[method-assign]
     gc.callbacks.append(hook)
     try:
         return exohil_main(argv)
     finally:
         gc.callbacks.remove(hook)
         summary = {
-            str(g): {"count": len(p), "max_ms": max(p, default=0.0), "total_ms": sum(p)}
-            for g, p in pauses.items()
+            p: {
+                str(g): {"count": len(v), "max_ms": max(v, default=0.0), "total_ms": sum(v)}
+                for g, v in gens.items()
+            }
+            for p, gens in pauses.items()
         }
         gc_json.write_text(json.dumps(summary))
 
 
 def main() -> int:
     """Run the daemon in a child process and print its memory and GC pauses."""
+    if sys.argv[1:2] == ["--child"]:  # the child: everything after its path is exohil's
+        return child(sys.argv[3:], Path(sys.argv[2]))
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=5.0)
     parser.add_argument("--config", type=Path, default=Path("config/emulated.yaml"))
     parser.add_argument("--sample-s", type=float, default=5.0)
+    parser.add_argument("--tolerant", action="store_true", help="tracking_error_rad: 0.5")
     parser.add_argument("--out", type=Path, default=None, help="runs folder (default: a temp dir)")
-    parser.add_argument("--child", type=Path, default=None, help=argparse.SUPPRESS)
     args, extra = parser.parse_known_args()
     extra = [a for a in extra if a != "--"]
-    if args.child is not None:
-        return child(extra, args.child)
     out = sys.stdout.write
     seconds = args.minutes * 60.0
     with tempfile.TemporaryDirectory() as tmp:
         runs = args.out or Path(tmp) / "runs"
         gc_json = Path(tmp) / "gc.json"
+        config = args.config
+        if args.tolerant:
+            config = Path(tmp) / "tolerant.yaml"
+            config.write_text(
+                f"extends: {json.dumps(str(args.config.resolve()))}\n"
+                "safety:\n  tracking_error_rad: 0.5\n"
+            )
         cmd = [
             sys.executable,
             __file__,
@@ -99,14 +130,18 @@ def main() -> int:
             str(gc_json),
             "run",
             "--config",
-            str(args.config),
+            str(config),
             "--duration",
             f"{seconds:g}",
             "--out",
             str(runs),
             *extra,
         ]
-        out(f"exohil run --config {args.config} --duration {seconds:g} {' '.join(extra)}\n")
+        tolerant = " (safety.tracking_error_rad: 0.5)" if args.tolerant else ""
+        out(
+            f"exohil run --config {args.config}{tolerant} --duration {seconds:g} "
+            f"{' '.join(extra)}\n"
+        )
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         t0 = time.monotonic()
         samples: list[tuple[float, float]] = []
@@ -135,12 +170,13 @@ def main() -> int:
             )
         if gc_json.exists():
             pauses = json.loads(gc_json.read_text())
-            for g in ("0", "1", "2"):
-                p = pauses[g]
-                out(
-                    f"gc generation {g}: {p['count']} collections, worst pause "
-                    f"{p['max_ms']:.2f} ms, total {p['total_ms']:.1f} ms\n"
-                )
+            for phase in ("start-up", "loop"):
+                for g in ("0", "1", "2"):
+                    p = pauses[phase][g]
+                    out(
+                        f"gc {phase:8s} generation {g}: {p['count']:5d} collections, worst "
+                        f"pause {p['max_ms']:7.2f} ms, total {p['total_ms']:8.1f} ms\n"
+                    )
         out(f"exit code {proc.returncode}\n")
         return 0
 

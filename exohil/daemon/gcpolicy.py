@@ -15,7 +15,7 @@ takes that timing away from the allocator:
   last full collection's pause (the first one: when it is at least ``first_full_slack_s``),
   at most every ``full_every_s``. Past ``young_limit`` pending allocations (no slack for a
   long time) a young collection runs anyway, so memory stays bounded;
-* :meth:`GcPolicy.stop` turns automatic collection back on.
+* :meth:`GcPolicy.stop` unfreezes and turns automatic collection back on.
 
 It counts the collections it ran and keeps the longest pause of each generation.
 """
@@ -110,10 +110,11 @@ class GcPolicy:
         return pause
 
     def stop(self) -> None:
-        """Turn automatic collection back on (if it was on at :meth:`start`); safe to call
-        twice."""
+        """Unfreeze, turn automatic collection back on (if it was on at :meth:`start`); safe
+        to call twice."""
         if self._active:
             self._active = False
+            gc.unfreeze()
             if self._was_enabled:
                 gc.enable()
 

@@ -6,7 +6,11 @@ shutdown (the loop's own exception path), then exit code 1 with the reason. Each
 folder ``<out>/<UTC start time>/``: the resolved config (``config.json``) from the start, the
 recording (``recording.rrd``) and CAN log (``can.log``) written during the run by telemetry
 (:mod:`exohil.telemetry`), and at the end ``summary.json`` with the tracking metrics, loop
-statistics, faults and what telemetry recorded (also printed).
+statistics, garbage collections, faults and what telemetry recorded (also printed).
+
+Nothing per tick is kept: the tracking metrics stream (:class:`~exohil.metrics.StreamingMetrics`),
+the loop's timing goes into fixed-size histograms, and the garbage collector runs only in the
+loop's slack once start-up is over (:class:`~exohil.daemon.gcpolicy.GcPolicy`).
 """
 
 import dataclasses

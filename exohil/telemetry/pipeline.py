@@ -5,7 +5,7 @@ the core into a :class:`~exohil.telemetry.sample.TickSample` and offers it to a 
 buffer; :meth:`Telemetry.tap` (fed by :class:`~exohil.telemetry.canlog.TappedBus`) offers each
 frame to another. Neither blocks, calls Rerun or formats text.
 
-A *dashboard* worker drains the samples a few tens of times per second into column batches
+A *dashboard* worker drains the samples twice a second into column batches
 for the recording; a *CAN-log* worker writes the frames. They are separate so that a stalled
 viewer connection cannot stop the CAN log. When a worker cannot keep up, its buffer fills and
 further items are dropped and counted: the count of dropped samples is a per-tick series of
@@ -54,7 +54,9 @@ class TelemetrySettings:
     """How telemetry buffers and batches.
 
     Attributes:
-        batch_rate_hz: How often the workers drain their buffers, Hz.
+        batch_rate_hz: How often the workers drain their buffers, Hz. Twice a second: a
+            dashboard batch then carries about 500 ticks at 1 kHz (Rerun's native memory grows
+            with the number of sends, flat from about 500 rows per send).
         buffer_s: Samples held while a sink stalls before they are dropped, in seconds of
             ticks (the capacity is ``buffer_s`` × the loop rate).
         frames_per_tick: Frame-buffer capacity per buffered tick.
@@ -62,7 +64,7 @@ class TelemetrySettings:
         close_timeout_s: How long :meth:`Telemetry.close` waits for each worker, s.
     """
 
-    batch_rate_hz: float = 20.0
+    batch_rate_hz: float = 2.0
     buffer_s: float = 5.0
     frames_per_tick: int = 16
     max_batch: int = 1000

@@ -11,7 +11,8 @@ takes that timing away from the allocator:
 * :meth:`GcPolicy.after_tick` (the loop's ``on_tick``) runs a young (generation 0, every
   ``gen1_every``-th time generation 1) collection once ``young_threshold`` container
   allocations are pending and the time left before the next deadline is at least
-  ``min_slack_s``; a full collection only when the time left exceeds ``full_margin`` × the
+  ``min_slack_s`` and ``young_margin`` × the young collections' usual pause (a running mean);
+  a full collection only when the time left exceeds ``full_margin`` × the
   last full collection's pause (the first one: when it is at least ``first_full_slack_s``),
   at most every ``full_every_s``. Past ``young_limit`` pending allocations (no slack for a
   long time) a young collection runs anyway, so memory stays bounded;
@@ -34,7 +35,9 @@ class GcPolicy:
         young_threshold: Pending container allocations that ask for a young collection.
         young_limit: Pending allocations after which one runs without slack.
         gen1_every: Every this many young collections, collect generation 1 too.
-        min_slack_s: Time left before the next deadline a young collection needs, s.
+        min_slack_s: Time left before the next deadline a young collection needs at least, s.
+        young_margin: A young collection also needs this many times the running mean of the
+            young pauses left.
         full_every_s: Shortest time between two full collections, s.
         first_full_slack_s: Time left the first full collection needs, s.
         full_margin: A full collection needs this many times the last one's pause left.
@@ -50,6 +53,7 @@ class GcPolicy:
     young_limit: int = 50_000
     gen1_every: int = 10
     min_slack_s: float = 300e-6
+    young_margin: float = 2.0
     full_every_s: float = 60.0
     first_full_slack_s: float = 600e-6
     full_margin: float = 2.0
@@ -60,6 +64,7 @@ class GcPolicy:
     _young: int = 0
     _last_full_s: float = 0.0
     _full_pause_s: float | None = None
+    _young_pause_s: float = 0.0
     _was_enabled: bool = True
     _active: bool = False
 
@@ -96,11 +101,13 @@ class GcPolicy:
                 self._full_pause_s = self._collect(2, now)
                 self._last_full_s = self.clock()
                 return
-        if slack_s >= self.min_slack_s or pending >= self.young_limit:
-            if slack_s < self.min_slack_s:
+        fits = slack_s >= max(self.min_slack_s, self.young_margin * self._young_pause_s)
+        if fits or pending >= self.young_limit:
+            if not fits:
                 self.forced += 1
             self._young += 1
-            self._collect(1 if self._young % self.gen1_every == 0 else 0, now)
+            pause = self._collect(1 if self._young % self.gen1_every == 0 else 0, now)
+            self._young_pause_s += 0.1 * (pause - self._young_pause_s)
 
     def _collect(self, generation: int, now: float) -> float:
         gc.collect(generation)

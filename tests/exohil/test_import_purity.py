@@ -28,6 +28,7 @@ STRICTLY_PURE = [
     "exohil.config_loader",
     "exohil.arm_model",
     "exohil.signals",
+    "exohil.histogram",
     "exohil.plant",
     "exohil.references",
     "exohil.controllers",

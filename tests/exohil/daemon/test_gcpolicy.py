@@ -108,3 +108,27 @@ def test_a_full_collection_waits_for_its_period_and_enough_slack(restore_gc: Non
     assert policy.worst_pause_s[2] == 0.0
     assert "gen 2: 1" in policy.describe()
     policy.stop()
+
+
+class SlowClock(Clock):
+    """Each read is 0.5 ms after the previous one (every collection pauses 0.5 ms)."""
+
+    def __call__(self) -> float:
+        self.now += 0.5e-3
+        return self.now
+
+
+def test_young_collections_need_slack_for_their_usual_pause(restore_gc: None) -> None:
+    """After ten pauses of 0.5 ms (running mean 0.33 ms), 0.5 ms of slack no longer fits one
+    (2 × the mean)."""
+    policy = GcPolicy(young_threshold=100, min_slack_s=50e-6, young_margin=2.0, clock=SlowClock())
+    policy.start()
+    for _ in range(10):
+        _garbage(200)
+        policy.after_tick(10e-3)
+    assert policy.collections[0] + policy.collections[1] == 10
+    assert policy.worst_pause_s[0] == pytest.approx(0.5e-3)
+    _garbage(200)
+    policy.after_tick(0.5e-3)
+    assert sum(policy.collections) == 10
+    policy.stop()

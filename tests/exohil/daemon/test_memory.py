@@ -5,6 +5,7 @@ import tracemalloc
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 from daemon_support import CONFIG_DIR, Rig, SimClock, make_config
 
 from exohil.app import build_daemon
@@ -46,6 +47,7 @@ def test_streaming_metrics_equal_the_recorded_trace_in_lockstep(
     assert [j.t_converge_s for j in result.joints] == [j.t_converge_s for j in batch.joints]
 
 
+@pytest.mark.slow
 def test_the_loop_retains_no_per_tick_objects(tmp_path: Path) -> None:
     """15 000 armed ticks after a warm-up: allocated memory and the number of objects the
     collector tracks stay flat (a per-tick float alone would be 360 kB, a row 2 MB)."""

@@ -55,8 +55,9 @@ class TelemetrySettings:
 
     Attributes:
         batch_rate_hz: How often the workers drain their buffers, Hz. Twice a second: a
-            dashboard batch then carries about 500 ticks at 1 kHz (Rerun's native memory grows
-            with the number of sends, flat from about 500 rows per send).
+            dashboard batch then carries about 500 ticks at 1 kHz, and the live dashboard is
+            up to half a second behind (Rerun's native memory grows with the number of sends:
+            ``tools/bench_memory.py``, docs/telemetry.md).
         buffer_s: Samples held while a sink stalls before they are dropped, in seconds of
             ticks (the capacity is ``buffer_s`` × the loop rate).
         frames_per_tick: Frame-buffer capacity per buffered tick.

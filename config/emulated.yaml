@@ -8,8 +8,17 @@ description: >-
 bus:
   interface: virtual
   channel: exohil-emulated
+drives:
+  mit:
+    command_timeout_s: 0.05  # the emulated drives' watchdog below, declared to the daemon
 emulator:
   physics_rate_hz: 1000  # one physics step per tick: the emulator shares the loop's 1 ms
+  drive:
+    # The emulated drives' watchdog: zero torque 50 ms after the last command. This demo runs
+    # on a desktop without SCHED_FIFO, with the dashboard's Rerun sends still in the loop's
+    # process (docs/telemetry.md), which stall the loop for 15-30 ms now and then; the
+    # hardware templates and the emulated human arm keep the drives' 20 ms.
+    command_timeout_s: 0.05
 daemon:
   rate_hz: 1000
   in_process_emulator: true
@@ -17,10 +26,12 @@ daemon:
 safety:
   # The in-process emulator advances inside this loop's 1 ms, so on a busy shared machine the
   # loop runs late more often than it would against real drives. The hardware templates keep
-  # the default 3 ms; late for 20 ms in a row (20 ticks) is still a fault here.
-  overrun_streak_s: 0.02
+  # the default 3 ms; late for 50 ms in a row is still a fault here (the streak counts from
+  # the first late tick's deadline, a stall included: at least max_stall_s below).
+  overrun_streak_s: 0.05
   # Time checks (elapsed time on the tick clock): stale feedback after 5 ms without a fresh
-  # reply; a tick starting more than 15 ms late (the loop did not run: a stall) is a fault,
-  # below the emulated drives' 20 ms watchdog (emulator.drive.command_timeout_s).
+  # reply; a tick starting more than 40 ms late (the loop did not run: a stall) is a fault,
+  # below the emulated drives' 50 ms watchdog (emulator.drive.command_timeout_s above; the
+  # hardware templates: 15 ms against 20 ms).
   stale_feedback_s: 0.005
-  max_stall_s: 0.015
+  max_stall_s: 0.04

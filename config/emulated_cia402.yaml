@@ -14,4 +14,4 @@ drives:
       - {node_id: 1, preset: emulated-cst-65nm}
       - {node_id: 2, preset: emulated-cst-65nm}
     heartbeat_producer_ms: 100
-    rpdo_timeout_ms: 20
+    rpdo_timeout_ms: 50   # the drives' watchdog, as the emulated MIT drives' in emulated.yaml

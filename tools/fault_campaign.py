@@ -8,7 +8,7 @@ undetected).
 Fault classes: drive faults (drive-reported, silent, reboot), link faults (lost replies or
 commands, late and corrupt frames, babble, error frames), stuck encoder (mid-motion), encoder
 jump, encoder creep (sub-threshold steps to 0.3 rad), a lost MIT enter-motor-mode frame, loop
-stall (the daemon not ticking for 20-400 ms while the emulator keeps time) and overrun
+stall (the daemon not ticking for 20-400 ms, beyond the config's stall limit) and overrun
 streak (``overrun_streak_s`` + 2 periods of late ticks), limit violations (the hard limit
 moved just ahead of a moving joint, the velocity limit below its speed), NaN controller
 output, d̂ divergence, operator estop.
@@ -61,7 +61,7 @@ from drives.mit import MitCodec, MitSpecial
 from exohil.config import load_config
 from exohil.controllers.base import ControlOutput
 from exohil.modes import Event, Mode
-from exohil.safety import SafetyParams
+from exohil.safety import SafetyParams, stall_limit_s
 from sim_bus.faults import DriveFault, LinkFaults
 
 CONFIGS = (
@@ -232,7 +232,11 @@ def _lost_motor_mode(t: Trial) -> float:
 
 
 def _stall(t: Trial) -> float:
-    stall_ms = t.rng.randint(20, 400)
+    """A stall of 20-400 ms, at least 5 ms beyond the config's stall limit (``max_stall_s``,
+    or the drive watchdog if shorter): a shorter one is tolerated by design."""
+    core = t.rig.daemon.core
+    limit_ms = stall_limit_s(core.safety, core.drive_watchdog_s) * 1e3
+    stall_ms = t.rng.randint(max(20, math.ceil(limit_ms) + 5), 400)
     t.rig.clock.stall_s = stall_ms * 1e-3
     return float(stall_ms)
 

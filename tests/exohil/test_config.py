@@ -554,7 +554,7 @@ RELAXABLE: list[tuple[str, str, str, str]] = [
     (
         "stall_beyond_drive_watchdog",
         "emulated.yaml",
-        "safety: {max_stall_s: 0.02}",
+        "safety: {max_stall_s: 0.05}",
         "safety.max_stall_s",
     ),
     (

@@ -46,14 +46,25 @@ class ServiceLog:
 
 #: A config that holds after trusted faults and supports after untrusted ones: a stall must
 #: still damp (the drives may have passed their watchdog: no torque without a re-arm).
-HOLD_AND_SUPPORT = {"safety": {"safe_stop": {"trusted": "hold", "untrusted": "support"}}}
+HOLD_AND_SUPPORT = {"safe_stop": {"trusted": "hold", "untrusted": "support"}}
+#: The hardware templates' timing (config/emulated.yaml, a desktop demo, allows 40 ms against
+#: a 50 ms watchdog): the drives' watchdog 20 ms, ``max_stall_s`` 15 ms.
+HARDWARE_TIMING: dict[str, object] = {
+    "drives": {"mit": {"command_timeout_s": 0.02}},
+    "emulator": {"drive": {"command_timeout_s": 0.02}},
+}
+
+
+def _hardware_rig(rig_factory: Callable[..., Rig], safety: dict[str, object] | None = None) -> Rig:
+    """A rig with the hardware templates' timing, ``safety`` merged into its safety section."""
+    return rig_factory({**HARDWARE_TIMING, "safety": {"max_stall_s": 0.015, **(safety or {})}})
 
 
 def _stalled_rig(
-    rig_factory: Callable[..., Rig], stall_s: float, overrides: dict[str, object] | None = None
+    rig_factory: Callable[..., Rig], stall_s: float, safety: dict[str, object] | None = None
 ) -> tuple[Rig, ServiceLog]:
-    """A rig whose loop does not run for ``stall_s`` after tick ``STALL_AT``."""
-    rig = rig_factory(overrides)
+    """A rig (hardware timing) whose loop does not run for ``stall_s`` after ``STALL_AT``."""
+    rig = _hardware_rig(rig_factory, safety)
     runner = rig.daemon.emulator_runner
     assert runner is not None
     log = ServiceLog(runner)
@@ -170,8 +181,8 @@ def test_a_stall_beyond_the_drive_watchdog_faults_even_with_max_stall_s_raised(
 
     Target: loop_stall all the same (the drives dropped torque during it), its evidence naming
     the watchdog, and the first frames after the stall are the safe stop."""
-    rig = rig_factory(
-        {"safety": {"max_stall_s": 0.05, "overrides": ["stall_beyond_drive_watchdog"]}}
+    rig = _hardware_rig(
+        rig_factory, {"max_stall_s": 0.05, "overrides": ["stall_beyond_drive_watchdog"]}
     )
     assert rig.daemon.core.drive_watchdog_s == 0.02
     runner = rig.daemon.emulator_runner

@@ -36,9 +36,10 @@ daemon:
   fault_damping_s: 0.2          # CST has no drive damping: quick stop, then disable
   control_socket: runs/exohil.sock
   realtime:
-    sched_fifo_priority: 80
-    lock_memory: true
+    sched_fifo_priority: 80     # needs CAP_SYS_NICE or an rtprio limit (docs/daemon.md)
+    lock_memory: true           # needs CAP_IPC_LOCK or a memlock limit
     cpu_affinity: [1]
+    require: true               # refuse to run without them (false: WARNING and carry on)
 safety:
   # Time checks, in elapsed time (docs/safety.md): no fresh TPDO for 5 ms is stale feedback;
   # late for 3 ms in a row is an overrun; a tick starting more than 15 ms late (the loop did

@@ -34,9 +34,10 @@ daemon:
   fault_damping_s: 0.5
   control_socket: runs/exohil.sock
   realtime:
-    sched_fifo_priority: 80     # needs CAP_SYS_NICE / rtprio limits; the log says if refused
-    lock_memory: true
+    sched_fifo_priority: 80     # needs CAP_SYS_NICE or an rtprio limit (docs/daemon.md)
+    lock_memory: true           # needs CAP_IPC_LOCK or a memlock limit
     cpu_affinity: [1]
+    require: true               # refuse to run without them (false: WARNING and carry on)
 safety:
   fault_damping_nm_s_per_rad: 1.0   # MIT Kd during safe stop
   # Time checks, in elapsed time (docs/safety.md): no fresh reply for 5 ms is stale feedback;

@@ -9,23 +9,30 @@ from exohil.errors import ConfigError
 
 @dataclass(frozen=True, slots=True)
 class RealtimeParams:
-    """Optional real-time settings, applied when permitted (the log says which were granted).
+    """Real-time settings, applied when permitted (the log says which were granted).
 
     Attributes:
         sched_fifo_priority: SCHED_FIFO priority 1-99 for the loop thread (None: leave as is).
         lock_memory: ``mlockall(MCL_CURRENT | MCL_FUTURE)``.
         cpu_affinity: CPUs to pin the process to (empty: leave as is).
+        require: Refuse to run unless every configured setting is granted (the hardware
+            templates set it); otherwise a refused setting is a WARNING with its fix.
     """
 
     sched_fifo_priority: int | None = None
     lock_memory: bool = False
     cpu_affinity: tuple[int, ...] = ()
+    require: bool = False
 
     def __post_init__(self) -> None:
         if self.sched_fifo_priority is not None and not 1 <= self.sched_fifo_priority <= 99:
             raise ConfigError("sched_fifo_priority", "must be in 1..99")
         if any(c < 0 for c in self.cpu_affinity):
             raise ConfigError("cpu_affinity", "CPU numbers must be >= 0")
+        if self.require and self.sched_fifo_priority is None and not self.lock_memory:
+            raise ConfigError(
+                "require", "requires nothing: set sched_fifo_priority and/or lock_memory"
+            )
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,7 +64,11 @@ class DaemonParams:
             choice and the value are in the arm's log line.
         stop_ramp_s: A normal stop ramps torque to zero over this time, then disables.
         fault_damping_s: Safe stop holds zero torque with damping this long, then disables.
-        control_socket: Unix socket for ``exohil ctl`` (mode 0600); None disables it.
+        control_socket: Unix socket for ``exohil ctl`` (mode 0600); None disables it. A second
+            daemon on the same socket is refused (:mod:`exohil.daemon.instance_lock`).
+        lock_dir: Where the per-bus lock files live (one daemon per bus; None: ``/run/lock``
+            when writable, else the temporary folder). Every daemon on the machine must see
+            the same folder.
         in_process_emulator: Run the plant emulator in this process on the same virtual bus,
             advanced in lockstep with the loop (``config/emulated.yaml``).
         realtime: Optional real-time settings.
@@ -75,6 +86,7 @@ class DaemonParams:
     stop_ramp_s: float = 0.2
     fault_damping_s: float = 0.5
     control_socket: str | None = "runs/exohil.sock"
+    lock_dir: str | None = None
     in_process_emulator: bool = False
     realtime: RealtimeParams = field(default_factory=RealtimeParams)
 

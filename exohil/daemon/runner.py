@@ -27,7 +27,8 @@ from exohil.config import ExohilConfig
 from exohil.daemon.ctl import handle
 from exohil.daemon.gcpolicy import GcPolicy
 from exohil.daemon.loop import ControlLoop
-from exohil.daemon.realtime import apply_realtime
+from exohil.daemon.instance_lock import acquire_daemon_locks
+from exohil.daemon.realtime import apply_realtime, require_granted
 from exohil.daemon.recorder import MetricsRecorder
 from exohil.daemon.runlog import RunLog
 from exohil.errors import ExohilError
@@ -54,6 +55,29 @@ def run_daemon(
         TelemetryError: a telemetry sink or the CAN log could not be opened (before the run).
     """
     resolved = resolved_config(cfg)  # checks the emulator section before anything opens
+    socket = cfg.daemon.control_socket
+    locks = acquire_daemon_locks(  # before the bus opens: a second daemon touches nothing
+        config_path=config_path,
+        control_socket=None if socket is None else Path(socket),
+        interface=cfg.bus.interface,
+        channel=cfg.bus.channel,
+        lock_dir=None if cfg.daemon.lock_dir is None else Path(cfg.daemon.lock_dir),
+    )
+    try:
+        return _run_locked(cfg, config_path, duration_s, out_dir, out, telemetry, resolved)
+    finally:
+        locks.release()
+
+
+def _run_locked(
+    cfg: ExohilConfig,
+    config_path: Path,
+    duration_s: float | None,
+    out_dir: Path,
+    out: Callable[[str], None],
+    telemetry: TelemetryOptions | None,
+    resolved: dict[str, object],
+) -> int:
     daemon = build_daemon(cfg, config_path.parent, duration_s)
     folder = out_dir / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
     try:
@@ -64,8 +88,19 @@ def run_daemon(
         daemon.close()
         raise
     # after attach: telemetry's threads (and Rerun's) must not inherit a real-time policy
-    for line in apply_realtime(cfg.daemon.realtime):
-        log.info("real-time: %s", line)
+    outcomes = apply_realtime(cfg.daemon.realtime)
+    for outcome in outcomes:
+        if outcome.granted:
+            log.info("real-time: %s", outcome.describe())
+        else:
+            log.warning("real-time: %s", outcome.describe())
+    try:
+        require_granted(cfg.daemon.realtime, outcomes)
+    except BaseException:
+        daemon.close()
+        if live is not None:
+            live.close()
+        raise
     recorder = MetricsRecorder(StreamingMetrics(daemon.core.dt_s, cfg.metrics))
     run_log = RunLog()
     collector = GcPolicy()

@@ -30,6 +30,7 @@ from drives.errors import DecodeError, EncodeError
 from drives.frame import CanFrame
 
 __all__ = [
+    "EMCY_NAMES",
     "SYNC_COUNTER_MAX",
     "SYNC_FRAME",
     "Emcy",
@@ -41,6 +42,7 @@ __all__ = [
     "decode_heartbeat",
     "decode_nmt",
     "decode_sync",
+    "emcy_name",
     "encode_emcy",
     "encode_heartbeat",
     "encode_nmt",
@@ -220,3 +222,52 @@ def decode_emcy(frame: CanFrame) -> Emcy:
     require_length(frame, _EMCY.size, "EMCY")
     code, register, manufacturer = _EMCY.unpack(frame.data)
     return Emcy(node_id, code, register, manufacturer)
+
+
+EMCY_NAMES: Final = {
+    0x0000: "error reset / no error",
+    0x1000: "generic error",
+    0x2310: "continuous over-current",
+    0x2320: "short circuit / earth leakage",
+    0x3210: "DC link over-voltage",
+    0x3220: "DC link under-voltage",
+    0x4210: "excess temperature device",
+    0x4310: "excess temperature drive",
+    0x5530: "EEPROM / data storage error",
+    0x6100: "internal software error",
+    0x7305: "incremental sensor 1 fault (encoder)",
+    0x8110: "CAN overrun (objects lost)",
+    0x8120: "CAN in error passive mode",
+    0x8130: "life guard or heartbeat error (master lost)",
+    0x8140: "recovered from bus off",
+    0x8210: "PDO not processed due to length error",
+    0x8250: "RPDO timeout",
+    0x8611: "following error",
+}
+"""EMCY error codes a CiA 402 drive commonly sends (CiA 301 emergency error codes, CiA 402
+device-profile codes; CANopenNode ``CO_Emergency.h`` lists the same)."""
+
+_EMCY_CLASSES: Final = {
+    0x1: "generic error",
+    0x2: "current error",
+    0x3: "voltage error",
+    0x4: "temperature error",
+    0x5: "device hardware error",
+    0x6: "device software error",
+    0x7: "additional modules error",
+    0x8: "monitoring / communication error",
+    0x9: "external error",
+    0xF: "additional functions error",
+}
+"""EMCY code classes by the code's top hex digit (CiA 301)."""
+
+
+def emcy_name(error_code: int) -> str:
+    """The name of an EMCY error code, or its class (CiA 301, the code's top hex digit) when
+    the code is not in :data:`EMCY_NAMES` (``0x2311`` → ``current error``)."""
+    name = EMCY_NAMES.get(error_code)
+    if name is not None:
+        return name
+    if error_code >= 0xFF00:
+        return "device-specific error"
+    return _EMCY_CLASSES.get(error_code >> 12, "unknown")

@@ -40,6 +40,7 @@ from drives.cia301 import (
     decode_heartbeat,
     decode_nmt,
     decode_sync,
+    emcy_name,
 )
 from drives.cia402_state import (
     STATE_BITS_MASK,
@@ -611,6 +612,11 @@ class Cia402Codec:
         if self._send_sync:
             frames.append(SYNC_FRAME)
         return EncodedBatch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
+
+    def describe_fault(self, fault_code: int) -> str:
+        """An EMCY error code (the feedback's fault code) and its name: ``EMCY 0x4210 (excess
+        temperature device)`` (:func:`drives.cia301.emcy_name`)."""
+        return f"EMCY 0x{fault_code:04X} ({emcy_name(fault_code)})"
 
     def decode_feedback(self, frame: CanFrame) -> FeedbackPart:
         """Decode TPDO1, TPDO2, EMCY or heartbeat of one of the drives.

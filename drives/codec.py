@@ -229,6 +229,12 @@ class DriveCodec(Protocol):
         """
         ...
 
+    def describe_fault(self, fault_code: int) -> str:
+        """A non-zero ``JointFeedback.fault_code`` of this protocol for operators, the code
+        and its name (``error 1 (over-temperature)``, ``EMCY 0x4210 (excess temperature
+        device)``)."""
+        ...
+
     def encode_feedback(self, joint: int, feedback: JointFeedback) -> EncodedBatch:
         """Encode one joint's feedback into the frames its drive sends (emulator side).
 

@@ -676,6 +676,13 @@ class MitCodec:
                 clamps.append((plan.joint, "torque_nm"))
         return EncodedBatch(tuple(frames), frozenset(clamps) if clamps else NO_JOINT_CLAMPS)
 
+    def describe_fault(self, fault_code: int) -> str:
+        """An error code (reply byte 7) and its :class:`MitError` name: ``error 1
+        (over-temperature)``."""
+        error = _ERROR_BY_CODE.get(fault_code)
+        name = "unknown" if error is None else error.name.lower().replace("_", "-")
+        return f"error {fault_code} ({name})"
+
     def decode_feedback(self, frame: CanFrame) -> FeedbackPart:
         """Decode a reply; reports FAULT (error ≠ 0) only for 8-byte replies.
 

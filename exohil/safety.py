@@ -267,6 +267,8 @@ class TickInput(NamedTuple):
             can never use a model other than the controller's. The supervisor evaluates it
             itself (at the believed state, for every torque between the last two commands,
             which only it remembers) rather than taking a precomputed q̈ from the core.
+        drive_faults: Each non-zero drive fault code described by the protocol's codec
+            (``error 1 (over-temperature)``), for the trip's detail; empty: the code alone.
     """
 
     tick: int
@@ -291,6 +293,7 @@ class TickInput(NamedTuple):
     stall_s: float = 0.0
     drive_watchdog_s: float | None = None
     arm: ArmCoefficients | None = None
+    drive_faults: tuple[str, str] = ("", "")
 
 
 @dataclass(frozen=True, slots=True)
@@ -451,9 +454,8 @@ def check_drive(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]
     trips = []
     for j in range(2):
         if t.drive_fault_codes[j] != 0:
-            trips.append(
-                Trip(FaultKind.DRIVE_FAULT, j + 1, f"drive fault code {t.drive_fault_codes[j]}")
-            )
+            what = t.drive_faults[j] or f"code {t.drive_fault_codes[j]}"
+            trips.append(Trip(FaultKind.DRIVE_FAULT, j + 1, f"drive fault {what}"))
         if t.expect_enabled and t.drive_enabled[j] is False:
             trips.append(Trip(FaultKind.DRIVE_STATE, j + 1, "drive left its torque-enabled state"))
     return trips

@@ -16,12 +16,14 @@ and not counted; ``install_filters: false`` counts every foreign frame (to diagn
 babbling node). On python-can's ``virtual`` bus every foreign frame is counted.
 """
 
+import errno
 import logging
 import queue
 import time
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Literal
 
 import can
@@ -130,11 +132,52 @@ class InProcessBus(VirtualBus):
             raise can.CanOperationError("Could not send message to one or more recipients")
 
 
+_IFF_UP = 0x1
+_SYS_NET = Path("/sys/class/net")
+
+
+def link_state(channel: str, sys_net: Path = _SYS_NET) -> Literal["missing", "down", "up"]:
+    """A network interface's state from ``/sys/class/net/<channel>/flags`` (IFF_UP)."""
+    try:
+        flags = int((sys_net / channel / "flags").read_text().strip(), 16)
+    except (OSError, ValueError):
+        return "missing"
+    return "up" if flags & _IFF_UP else "down"
+
+
+def bring_up_hint(
+    params: BusParams, state: Literal["missing", "down"], os_errno: int | None
+) -> str:
+    """What to type to get a SocketCAN bus ``params`` names up (pure; for the error message)."""
+    channel = params.channel
+    if channel.startswith("vcan"):
+        up = f"sudo ip link set up {channel}"
+        if state == "missing":
+            up = f"sudo modprobe vcan && sudo ip link add dev {channel} type vcan && {up}"
+    else:
+        up = f"sudo ip link set {channel} up type can bitrate {params.bitrate_bps}"
+    if os_errno == errno.EAFNOSUPPORT:
+        return (
+            "this kernel has no SocketCAN (address family not supported): load it with "
+            f"`sudo modprobe can can_raw` (and the adapter's driver), then `{up}`"
+        )
+    if state == "down":
+        return f"{channel} is down: bring it up with `{up}`"
+    return (
+        f"there is no interface {channel} (`ip -br link` lists them; plug the adapter in, load "
+        f"its driver), then `{up}`"
+    )
+
+
 def open_bus(params: BusParams, ids: Iterable[int]) -> can.BusABC:
     """Open the python-can bus ``params`` describes, filtered to ``ids`` (if configured).
 
+    A SocketCAN interface that is missing or down is refused with the ``ip link`` commands
+    that bring it up (a down interface opens, but every send would fail).
+
     Raises:
-        TransportError: python-can could not open the bus (names interface and channel).
+        TransportError: python-can could not open the bus, or the SocketCAN interface is down
+            (names interface and channel, and how to bring it up).
     """
     wanted = sorted(set(ids))
     filters: list[can.typechecking.CanFilter] | None = None
@@ -165,13 +208,36 @@ def open_bus(params: BusParams, ids: Iterable[int]) -> can.BusABC:
                 ignore_config=True,
             )
     except (can.CanError, OSError, ValueError, ImportError) as exc:
+        where = f"cannot open CAN bus interface={params.interface!r} channel={params.channel!r}"
+        hint = ""
+        if params.interface == "socketcan":
+            state = link_state(params.channel)
+            os_errno = _errno(exc)
+            if state != "up" or os_errno == errno.EAFNOSUPPORT:
+                hint = "; " + bring_up_hint(
+                    params, "down" if state == "down" else "missing", os_errno
+                )
+        raise TransportError(f"{where}: {exc}{hint}") from exc
+    if params.interface == "socketcan" and link_state(params.channel) == "down":
+        bus.shutdown()
         raise TransportError(
-            f"cannot open CAN bus interface={params.interface!r} channel={params.channel!r}: {exc}"
-        ) from exc
+            f"CAN bus interface='socketcan' channel={params.channel!r}: "
+            + bring_up_hint(params, "down", None)
+        )
     log.info(
         "opened CAN bus %s:%s (%d ids filtered)", params.interface, params.channel, len(wanted)
     )
     return bus
+
+
+def _errno(exc: BaseException) -> int | None:
+    """The OS error number behind ``exc`` (python-can wraps OSError in CanError)."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        if isinstance(seen, OSError) and seen.errno is not None:
+            return seen.errno
+        seen = seen.__cause__ or seen.__context__
+    return None
 
 
 @dataclass

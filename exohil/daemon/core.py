@@ -67,6 +67,7 @@ from exohil.safety import (
 )
 
 _ZERO2 = (0.0, 0.0)
+_NO_FAULT_TEXTS = ("", "")
 
 
 class DiscoveryError(ExohilError):
@@ -422,6 +423,7 @@ class DaemonCore:
                 stall_s=stall_s,
                 drive_watchdog_s=self.drive_watchdog_s,
                 arm=self.arm,
+                drive_faults=self._fault_texts(fb0.fault_code, fb1.fault_code),
             ),
         )
         self._note_suspect(t_s, decision)
@@ -654,6 +656,13 @@ class DaemonCore:
         """Latch a fault found outside the tick (exception, discovery) and enter FAULT."""
         self._latch([Trip(kind, None, detail)], tick, t_s)
 
+    def _fault_texts(self, code0: int, code1: int) -> tuple[str, str]:
+        """The drives' fault codes as the codec names them (empty for 0: no string per tick)."""
+        if not (code0 or code1):
+            return _NO_FAULT_TEXTS
+        describe = self.session.codec.describe_fault
+        return (describe(code0) if code0 else "", describe(code1) if code1 else "")
+
     def _pre_arm_problems(self) -> list[str]:
         problems = []
         for j, (fb, lim) in enumerate(zip(self._feedback, self.safety.joints, strict=True)):
@@ -663,7 +672,8 @@ class DaemonCore:
             elif not lo <= fb.position_rad <= hi:
                 problems.append(f"joint {j + 1}: q = {fb.position_rad:.3f} rad outside soft limits")
             if fb.fault_code != 0:
-                problems.append(f"joint {j + 1}: drive fault code {fb.fault_code}")
+                what = self.session.codec.describe_fault(fb.fault_code)
+                problems.append(f"joint {j + 1}: drive fault {what}")
         return problems
 
     def _reset_problems(self) -> list[str]:
@@ -673,7 +683,8 @@ class DaemonCore:
             if self._age_s[j] > self._fresh_age_s:
                 problems.append(f"joint {j + 1}: no fresh feedback")
             if fb.fault_code != 0:
-                problems.append(f"joint {j + 1}: drive still reports fault code {fb.fault_code}")
+                what = self.session.codec.describe_fault(fb.fault_code)
+                problems.append(f"joint {j + 1}: drive still reports fault {what}")
             if not (math.isfinite(fb.position_rad) and lo <= fb.position_rad <= hi):
                 problems.append(f"joint {j + 1}: position outside hard limits")
         return problems

@@ -26,8 +26,8 @@ from exohil.app import build_daemon, resolved_config
 from exohil.config import ExohilConfig
 from exohil.daemon.ctl import handle
 from exohil.daemon.gcpolicy import GcPolicy
-from exohil.daemon.loop import ControlLoop
 from exohil.daemon.instance_lock import acquire_daemon_locks
+from exohil.daemon.loop import ControlLoop
 from exohil.daemon.realtime import apply_realtime, require_granted
 from exohil.daemon.recorder import MetricsRecorder
 from exohil.daemon.runlog import RunLog

@@ -14,6 +14,7 @@ from drives.cia301 import (
     decode_heartbeat,
     decode_nmt,
     decode_sync,
+    emcy_name,
     encode_emcy,
     encode_heartbeat,
     encode_nmt,
@@ -170,3 +171,19 @@ def test_emcy_encode_rejects(emcy: Emcy, field: str) -> None:
     with pytest.raises(EncodeError) as info:
         encode_emcy(emcy)
     assert info.value.field == field
+
+
+@pytest.mark.parametrize(
+    ("code", "name"),
+    [
+        (0x4210, "excess temperature device"),
+        (0x8130, "life guard or heartbeat error (master lost)"),
+        (0x8250, "RPDO timeout"),
+        (0x2311, "current error"),  # not in the table: its class, the top hex digit
+        (0x3999, "voltage error"),
+        (0xFF01, "device-specific error"),
+        (0xA000, "unknown"),
+    ],
+)
+def test_emcy_codes_have_names(code: int, name: str) -> None:
+    assert emcy_name(code) == name

@@ -485,3 +485,10 @@ def test_decode_command() -> None:
     assert isinstance(request, MitCommand)
     fields = (request.position_rad, request.velocity_rad_s, request.torque_nm)
     assert (command.position_rad, command.velocity_rad_s, command.torque_nm) == fields
+
+
+def test_error_codes_are_described_by_name() -> None:
+    codec = MitCodec([MitDrive(1, AK80_9, 8)])
+    assert codec.describe_fault(1) == "error 1 (over-temperature)"
+    assert codec.describe_fault(6) == "error 6 (phase-unbalance)"
+    assert codec.describe_fault(99) == "error 99 (unknown)"

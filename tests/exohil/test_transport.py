@@ -1,8 +1,10 @@
 """Transport over python-can's in-process virtual bus: batches, drains, counters, events."""
 
+import errno
 import itertools
 import uuid
 from collections.abc import Iterator
+from pathlib import Path
 
 import can
 import pytest
@@ -10,7 +12,13 @@ import pytest
 from drives.frame import CanFrame
 from exohil.bus_params import BusParams
 from exohil.errors import ConfigError
-from exohil.transport import Transport, TransportError
+from exohil.transport import (
+    Transport,
+    TransportError,
+    bring_up_hint,
+    link_state,
+    open_bus,
+)
 
 _counter = itertools.count()
 
@@ -165,3 +173,38 @@ def test_a_29_bit_frame_with_an_accepted_number_is_foreign(
     peer.send(can.Message(arbitration_id=0x001, data=b"\x08", is_extended_id=False))
     assert transport.drain(transport.clock() - 1.0, expected=1) == [CanFrame(0x001, b"\x08")]
     assert transport.stats.unknown_id == 1
+
+
+def test_bring_up_hints_name_the_ip_link_commands() -> None:
+    """A missing or down SocketCAN bus is refused with the commands that bring it up."""
+    can0 = BusParams(interface="socketcan", channel="can0", bitrate_bps=500000)
+    up = "`sudo ip link set can0 up type can bitrate 500000`"
+    assert bring_up_hint(can0, "down", None) == f"can0 is down: bring it up with {up}"
+    assert bring_up_hint(can0, "missing", errno.ENODEV).endswith(f"then {up}")
+    assert "there is no interface can0" in bring_up_hint(can0, "missing", errno.ENODEV)
+    no_socketcan = bring_up_hint(can0, "missing", errno.EAFNOSUPPORT)
+    assert "`sudo modprobe can can_raw`" in no_socketcan and no_socketcan.endswith(up)
+    vcan0 = BusParams(interface="socketcan", channel="vcan0")
+    assert bring_up_hint(vcan0, "missing", errno.ENODEV).endswith(
+        "`sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set up vcan0`"
+    )
+    assert bring_up_hint(vcan0, "down", None).endswith("`sudo ip link set up vcan0`")
+
+
+def test_link_state_reads_the_interface_flags(tmp_path: Path) -> None:
+    (tmp_path / "can0").mkdir()
+    (tmp_path / "can0" / "flags").write_text("0x80\n")
+    (tmp_path / "can1").mkdir()
+    (tmp_path / "can1" / "flags").write_text("0x81\n")
+    assert link_state("can0", tmp_path) == "down"
+    assert link_state("can1", tmp_path) == "up"
+    assert link_state("can9", tmp_path) == "missing"
+
+
+def test_a_missing_socketcan_bus_is_refused_with_the_commands() -> None:
+    """On this machine (no SocketCAN, or no can9) opening fails naming the fix."""
+    if link_state("nocan9") != "missing":
+        pytest.skip("an interface of that name exists")
+    params = BusParams(interface="socketcan", channel="nocan9")
+    with pytest.raises(TransportError, match=r"ip link set nocan9 up type can"):
+        open_bus(params, [0x1])

@@ -5,6 +5,7 @@ jump, drive reboot. Targets: docs/safety.md via ``TARGETS``. Every test also che
 whole-run torque bound.
 """
 
+import re
 from collections.abc import Callable
 
 import pytest
@@ -121,10 +122,14 @@ def test_drive_reported_fault(rig_factory: Callable[..., Rig], drive_fault: Driv
     rig.run(900)
     visible = first_tick(rig, 0, lambda rec: 1 in (r := replies(rig, rec)) and r[1].fault_code != 0)
     fault = assert_detected(rig, FaultKind.DRIVE_FAULT, visible, joint=2)
-    assert fault.detail == f"drive fault code {int(MitError[drive_fault.name])}"
+    code = int(MitError[drive_fault.name])
+    name = drive_fault.value.replace("_", "-")  # by name: "error 1 (over-temperature)"
+    assert fault.detail == f"drive fault error {code} ({name})"
     assert_torque_within_limits(rig)
     faulted_until = last_tick(rig)
-    assert_reset_refused(rig, "joint 2: drive still reports fault code")
+    assert_reset_refused(
+        rig, re.escape(f"joint 2: drive still reports fault error {code} ({name})")
+    )
     rig.emulator.set_drive_fault(1, DriveFault.NONE)
     rig.run_more(5)
     assert_reset_and_rearm_from_zero(rig)

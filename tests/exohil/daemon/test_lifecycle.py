@@ -89,7 +89,7 @@ def test_arm_is_refused_while_faulted_and_reset_needs_health(
     rig.run_more(5)
     with pytest.raises(TransitionError, match="arm needs mode ready"):
         arm.result(timeout=0)
-    with pytest.raises(TransitionError, match="still reports fault code"):
+    with pytest.raises(TransitionError, match=r"still reports fault error \d \("):
         reset.result(timeout=0)
     rig.emulator.set_drive_fault(0, DriveFault.NONE)
     rig.run_more(5)

@@ -81,6 +81,13 @@ class Cia402BusParams:
             timer (0x1400:05); no RPDO for this long → the drive faults (EMCY 0x8250) and
             stops applying torque. Keep it ≤ 20 ms.
         sdo_timeout_s: Timeout of each start-up SDO transfer.
+        master_node_id: The daemon's own node id on the bus: its heartbeat is COB-ID
+            0x700 + this (CiA 301), and it must differ from every drive's.
+        master_heartbeat_ms: The daemon's heartbeat period, ms, produced by the control loop
+            itself (a stalled or killed loop falls silent); 0 = no heartbeat.
+        heartbeat_consumer_ms: Written into each drive's consumer heartbeat time 0x1016:01 at
+            start-up: no master heartbeat for this long → the drive's 0x6007 reaction (FAULT,
+            EMCY 0x8130). CiA 301: larger than the producer's period; 0 = not written.
     """
 
     joints: tuple[Cia402Joint, Cia402Joint] = (
@@ -92,8 +99,26 @@ class Cia402BusParams:
     heartbeat_producer_ms: int = 100
     rpdo_timeout_ms: int = 20
     sdo_timeout_s: float = 0.5
+    master_node_id: int = 127
+    master_heartbeat_ms: int = 50
+    heartbeat_consumer_ms: int = 150
 
     def __post_init__(self) -> None:
+        if not 1 <= self.master_node_id <= 127:
+            raise ConfigError("master_node_id", "must be in 1..127")
+        if not 0 <= self.master_heartbeat_ms <= 0xFFFF:
+            raise ConfigError("master_heartbeat_ms", "must be in 0..65535 (0: no heartbeat)")
+        if not 0 <= self.heartbeat_consumer_ms <= 0xFFFF:
+            raise ConfigError("heartbeat_consumer_ms", "must be in 0..65535 (0: not written)")
+        if self.heartbeat_consumer_ms and not (
+            0 < self.master_heartbeat_ms < self.heartbeat_consumer_ms
+        ):
+            raise ConfigError(
+                "heartbeat_consumer_ms",
+                f"{self.heartbeat_consumer_ms} ms needs a master heartbeat that is faster "
+                f"(master_heartbeat_ms is {self.master_heartbeat_ms}; CiA 301: the consumer "
+                "time exceeds the producer period, e.g. 3 x)",
+            )
         if not 0 <= self.heartbeat_producer_ms <= 0xFFFF:
             raise ConfigError("heartbeat_producer_ms", "must be in 0..65535")
         if not 1 <= self.rpdo_timeout_ms <= 0xFFFF:
@@ -180,6 +205,12 @@ def build_cia402_codec(params: Cia402BusParams, config_dir: Path) -> Cia402Codec
             key = f"drives.cia402.joints[{i}].preset"
             raise _unknown(key, "scaling preset", joint.preset, path, presets)
         drives.append(Cia402Drive(joint.node_id, scaling))
+        if joint.node_id == params.master_node_id:
+            raise ConfigError(
+                "drives.cia402.master_node_id",
+                f"{params.master_node_id} is also joint {i + 1}'s node id: give the daemon "
+                "its own (its heartbeat is 0x700 + master_node_id)",
+            )
     try:
         return Cia402Codec(drives, out_of_range=OutOfRange(params.on_out_of_range))
     except DriveConfigError as exc:

@@ -9,10 +9,10 @@ cia402    ``build_cia402_codec``  Cia402Session   Cia402EmulatedDrive     SDO co
 
 Each row also says which arbitration ids the daemon and the emulator listen to (their bus
 filters): the drives' feedback and command ids, and for CiA 402 the SDO responses (daemon) and
-requests (emulator) of the start-up. The daemon (``exohil run``), the emulator
-(``exohil emulate``) and replay look a protocol up here and nowhere else; adding one is a row
-here, a session (:mod:`exohil.daemon.session`) and an emulated drive (:mod:`sim_bus`), plus its
-``drives:`` config section.
+requests (emulator) of the start-up and the master's heartbeat (emulator). The daemon
+(``exohil run``), the emulator (``exohil emulate``) and replay look a protocol up here and
+nowhere else; adding one is a row here, a session (:mod:`exohil.daemon.session`) and an
+emulated drive (:mod:`sim_bus`), plus its ``drives:`` config section.
 
 Part of the composition root: it builds concrete objects and may import :mod:`sim_bus`.
 """
@@ -66,7 +66,8 @@ class DriveProtocol(Generic[C]):
     Attributes:
         name: ``drives.protocol`` in the config.
         build_codec: The codec from the ``drives:`` section (relative files beside the config).
-        build_session: The daemon's session around the codec (safety: safe-stop damping).
+        build_session: The daemon's session around the codec (safety: safe-stop damping; the
+            ``drives:`` section: CiA 402's master heartbeat).
         build_emulated_drive: One joint's emulated drive (:func:`sim_bus.factory.build_emulator`).
         start_up: Run once on the daemon's bus before the loop (report lines), or None.
         daemon_ids: Arbitration ids the daemon listens to.
@@ -78,11 +79,11 @@ class DriveProtocol(Generic[C]):
 
     name: str
     build_codec: Callable[[DrivesParams, Path], C]
-    build_session: Callable[[C, SafetyParams], DriveSession]
+    build_session: Callable[[C, SafetyParams, DrivesParams], DriveSession]
     build_emulated_drive: Callable[[DriveHardware, C, EmulatorParams], EmulatedDrive]
     start_up: Callable[[can.BusABC, C, DrivesParams, WhileConfiguring | None], list[str]] | None
     daemon_ids: Callable[[C], frozenset[int]]
-    emulator_ids: Callable[[C], frozenset[int]]
+    emulator_ids: Callable[[C, DrivesParams], frozenset[int]]
     drive_ranges: Callable[[C, DrivesParams], tuple[DriveRanges, ...]]
     drive_watchdog: Callable[[DrivesParams], DriveWatchdog]
 
@@ -103,11 +104,13 @@ def _cia402_start_up(
 MIT: Final[DriveProtocol[MitCodec]] = DriveProtocol(
     name="mit",
     build_codec=lambda params, config_dir: build_mit_codec(params.mit, config_dir),
-    build_session=lambda codec, safety: MitSession(codec, safety.fault_damping_nm_s_per_rad),
+    build_session=lambda codec, safety, params: MitSession(
+        codec, safety.fault_damping_nm_s_per_rad
+    ),
     build_emulated_drive=MitEmulatedDrive.from_params,
     start_up=None,
     daemon_ids=lambda codec: codec.feedback_ids,
-    emulator_ids=lambda codec: codec.command_ids,
+    emulator_ids=lambda codec, params: codec.command_ids,
     drive_ranges=mit_drive_ranges,
     drive_watchdog=mit_drive_watchdog,
 )
@@ -115,11 +118,19 @@ MIT: Final[DriveProtocol[MitCodec]] = DriveProtocol(
 CIA402: Final[DriveProtocol[Cia402Codec]] = DriveProtocol(
     name="cia402",
     build_codec=lambda params, config_dir: build_cia402_codec(params.cia402, config_dir),
-    build_session=lambda codec, safety: Cia402Session(codec),
+    build_session=lambda codec, safety, params: Cia402Session(
+        codec,
+        params.cia402.master_node_id,
+        params.cia402.master_heartbeat_ms / 1000.0 if params.cia402.master_heartbeat_ms else None,
+    ),
     build_emulated_drive=Cia402EmulatedDrive.from_params,
     start_up=_cia402_start_up,
     daemon_ids=lambda codec: codec.feedback_ids | _sdo_ids(codec, CobFunction.SDO_TX),
-    emulator_ids=lambda codec: codec.command_ids | _sdo_ids(codec, CobFunction.SDO_RX),
+    emulator_ids=lambda codec, params: (
+        codec.command_ids
+        | _sdo_ids(codec, CobFunction.SDO_RX)
+        | {cob_id(CobFunction.HEARTBEAT, params.cia402.master_node_id)}
+    ),
     drive_ranges=cia402_drive_ranges,
     drive_watchdog=cia402_drive_watchdog,
 )
@@ -152,7 +163,7 @@ class ConfiguredDrives(Generic[C]):
     @property
     def emulator_ids(self) -> frozenset[int]:
         """Arbitration ids the emulator's bus filters pass."""
-        return self.protocol.emulator_ids(self.codec)
+        return self.protocol.emulator_ids(self.codec, self.params)
 
     @property
     def drive_ranges(self) -> tuple[DriveRanges, ...]:
@@ -166,7 +177,7 @@ class ConfiguredDrives(Generic[C]):
 
     def session(self, safety: SafetyParams) -> DriveSession:
         """A fresh daemon session (sessions hold the drives' state: one per daemon core)."""
-        return self.protocol.build_session(self.codec, safety)
+        return self.protocol.build_session(self.codec, safety, self.params)
 
     def emulator(self, cfg: ExohilConfig) -> PlantEmulator:
         """The plant emulator with these drives, from the ``emulator:`` section and scenario."""

@@ -5,6 +5,12 @@ As a real CANopen drive behaves:
 * **NMT**: sends a boot-up message, starts PRE-OPERATIONAL; START → OPERATIONAL, STOP,
   ENTER PRE-OPERATIONAL, RESET NODE / COMMUNICATION (reboot); PDOs only in OPERATIONAL.
 * **Heartbeat producer** every 0x1017 ms (SDO-writable).
+* **Heartbeat consumer** (0x1016:01: node id in bits 23-16, time in ms in bits 15-0, CiA 301):
+  monitoring starts with the first heartbeat of that node; none for longer than the consumer
+  time → EMCY 0x8130 (heartbeat error, error register: generic + communication) and, while
+  the power stage is on, the reaction 0x6007 asks for (1 FAULT, 2 disable voltage, 3 quick
+  stop: torque off at once in each; 0 nothing). A drive that is not enabled only reports it.
+  A later heartbeat resumes monitoring; NMT reset clears it.
 * **SDO server** (expedited upload/download) over the object dictionary that python-canopen
   parses from ``drives/data/cia402_cst.eds`` (canopen's own LocalNode runs its own threads and
   network, which a lockstep emulation cannot drive; the per-frame protocol is small).
@@ -23,8 +29,16 @@ import struct
 from typing import Final
 
 from drives.canopen_ids import CobFunction, cob_id
-from drives.cia301 import Emcy, NmtCommand, NmtState, decode_nmt, encode_emcy, encode_heartbeat
-from drives.cia402 import Cia402Codec, ObjectIndex
+from drives.cia301 import (
+    Emcy,
+    NmtCommand,
+    NmtState,
+    decode_heartbeat,
+    decode_nmt,
+    encode_emcy,
+    encode_heartbeat,
+)
+from drives.cia402 import AbortConnectionOption, Cia402Codec, ObjectIndex
 from drives.cia402_state import (
     AUTOMATIC_TRANSITIONS,
     Cia402State,
@@ -45,7 +59,11 @@ _EMCY_CODES: Final = {
     DriveFault.OVER_TEMPERATURE: 0x4210,
 }
 _RPDO_TIMEOUT_EMCY: Final = 0x8250
+_HEARTBEAT_EMCY: Final = 0x8130
 _ERROR_REGISTER_GENERIC: Final = 0x01
+_ERROR_REGISTER_COMMUNICATION: Final = 0x10
+_HEARTBEAT_FIRST: Final = 0x701
+_HEARTBEAT_LAST: Final = 0x77F
 _SDO_ABORT_NO_OBJECT: Final = 0x06020000
 _SDO_ABORT_READ_ONLY: Final = 0x06010002
 _SDO_ABORT_WRITE_ONLY: Final = 0x06010001
@@ -125,19 +143,32 @@ class Cia402EmulatedDrive:
         self.target_torque_nm = 0.0
         self.next_heartbeat_s = t_s
         self.boot_pending = True
+        self.master_heard_s: float | None = None
+        self.master_lost = False
+        self.heartbeat_losses = 0
         self.store.reset()
         self.store.values[(ObjectIndex.MOTOR_RATED_TORQUE, 0)] = self._rated_mnm
 
     # -- the emulator's drive interface ---------------------------------------------------
 
     def accepts(self, frame: CanFrame) -> bool:
-        """RPDO1 and SDO requests to this node, and the NMT and SYNC broadcasts."""
-        return not frame.is_extended_id and frame.arbitration_id in self._ids
+        """RPDO1 and SDO requests to this node, the NMT and SYNC broadcasts, and other nodes'
+        heartbeats (the one 0x1016:01 names is consumed)."""
+        if frame.is_extended_id:
+            return False
+        cob = frame.arbitration_id
+        return cob in self._ids or (
+            _HEARTBEAT_FIRST <= cob <= _HEARTBEAT_LAST
+            and cob != cob_id(CobFunction.HEARTBEAT, self.node_id)
+        )
 
     def on_frame(self, t_s: float, frame: CanFrame) -> list[CanFrame]:
         """Handle one received frame; return the frames sent in answer."""
-        function = self._ids[frame.arbitration_id]
+        function = self._ids.get(frame.arbitration_id, CobFunction.HEARTBEAT)
         try:
+            if function is CobFunction.HEARTBEAT:
+                self._on_heartbeat(t_s, frame)
+                return []
             if function is CobFunction.NMT:
                 return self._on_nmt(t_s, frame)
             if function is CobFunction.SDO_RX:
@@ -169,6 +200,42 @@ class Cia402EmulatedDrive:
         if self.nmt is not NmtState.OPERATIONAL and self.state.applies_torque:
             self.state = Cia402State.SWITCH_ON_DISABLED
         return []
+
+    def _consumer(self) -> tuple[int, float] | None:
+        """(node id, consumer time s) from 0x1016:01, or None when not consuming."""
+        entry = self.store.get(ObjectIndex.CONSUMER_HEARTBEAT_TIME, 1)
+        node, time_ms = (entry >> 16) & 0x7F, entry & 0xFFFF
+        return (node, time_ms / 1000.0) if node and time_ms else None
+
+    def _on_heartbeat(self, t_s: float, frame: CanFrame) -> None:
+        consumer = self._consumer()
+        if consumer is not None and decode_heartbeat(frame).node_id == consumer[0]:
+            self.master_heard_s = t_s
+            self.master_lost = False
+
+    def _heartbeat_lost(self, t_s: float) -> list[CanFrame]:
+        """EMCY 0x8130 and the 0x6007 reaction once the consumed heartbeat is overdue."""
+        consumer, heard = self._consumer(), self.master_heard_s
+        if consumer is None or heard is None or self.master_lost:
+            return []
+        if t_s - heard <= consumer[1] + 1e-9:
+            return []
+        self.master_lost = True
+        self.heartbeat_losses += 1
+        register = _ERROR_REGISTER_GENERIC | _ERROR_REGISTER_COMMUNICATION
+        emcy = encode_emcy(Emcy(self.node_id, _HEARTBEAT_EMCY, register))
+        option = self.store.get(ObjectIndex.ABORT_CONNECTION_OPTION_CODE)
+        if not self.power_stage_on() or option == AbortConnectionOption.NO_ACTION:
+            return [emcy]
+        self.target_torque_nm = 0.0
+        self.hw.actuator.reset()
+        if option == AbortConnectionOption.FAULT:
+            self.state = on_internal_fault(self.state)
+        elif option == AbortConnectionOption.QUICK_STOP:
+            self.state = Cia402State.QUICK_STOP_ACTIVE
+        else:
+            self.state = Cia402State.SWITCH_ON_DISABLED
+        return [emcy]
 
     def _on_sync(self, t_s: float) -> list[CanFrame]:
         if self.pending is not None:
@@ -238,7 +305,7 @@ class Cia402EmulatedDrive:
         return abort(_SDO_ABORT_BAD_COMMAND)
 
     def periodic(self, t_s: float) -> list[CanFrame]:
-        """Boot-up message, heartbeat, EMCYs; the RPDO timeout watchdog."""
+        """Boot-up message, heartbeat, EMCYs; the RPDO timeout and heartbeat consumer."""
         frames: list[CanFrame] = []
         if self.boot_pending:
             self.boot_pending = False
@@ -251,6 +318,7 @@ class Cia402EmulatedDrive:
             self.next_heartbeat_s = t_s + period_ms / 1000.0
         if self.state.applies_torque and self._rpdo_timed_out(t_s):
             frames += self._enter_fault(_RPDO_TIMEOUT_EMCY)
+        frames += self._heartbeat_lost(t_s)
         while self._emcy_queue:
             frames.append(encode_emcy(self._emcy_queue.pop(0)))
         return frames

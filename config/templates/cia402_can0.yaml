@@ -23,6 +23,9 @@ drives:
     on_out_of_range: raise
     heartbeat_producer_ms: 100
     rpdo_timeout_ms: 20         # drive-side watchdog: no RPDO for 20 ms -> fault, torque off
+    master_node_id: 127         # the daemon's heartbeat: COB-ID 0x77F, every 50 ms, from the loop
+    master_heartbeat_ms: 50
+    heartbeat_consumer_ms: 150  # 0x1016: a silent daemon faults the drives within 150 ms
     sdo_timeout_s: 0.5
 daemon:
   rate_hz: 1000

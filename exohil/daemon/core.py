@@ -266,13 +266,16 @@ class DaemonCore:
         feedback = self._read(received, t_s)
         action, replies = self._operator(requests, tick, t_s)
         if self.mode is Mode.DISCOVERING:
-            return TickResult(self._discover(tick, t_s), replies)
+            return TickResult(self._discover(tick, t_s) + self.session.periodic(t_s), replies)
         if self._auto_arm(tick, t_s):
             action = DriveAction.ENABLE
         control = self._control(t_s, feedback, may_run=action is None)
         health = (overrun_s, stall_s, bus_errors, foreign_frames)
         decision = self._supervise(tick, t_s, feedback, control, health)
         frames = self._write(self._mode_action(tick, t_s) if action is None else action, decision)
+        beat = self.session.periodic(t_s)
+        if beat:
+            frames += beat
         fb, ref, out = feedback.joints, control.reference, control.output
         self.last = TickRecord(tick, t_s, self.mode, fb, ref, out, decision, frames)
         return TickResult(frames, replies)

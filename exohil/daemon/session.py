@@ -21,6 +21,7 @@ from types import MappingProxyType
 from typing import Final, NamedTuple, Protocol
 
 from drives.canopen_ids import CobFunction, cob_id
+from drives.cia301 import NmtState, encode_heartbeat
 from drives.cia402 import Cia402Codec
 from drives.cia402_state import Cia402Command, Cia402State, next_controlword
 from drives.codec import (
@@ -110,6 +111,15 @@ class DriveSession(Protocol):
         """An operator reset: clear drive-side latched faults where the protocol can."""
         ...
 
+    def periodic(self, t_s: float) -> tuple[CanFrame, ...]:
+        """Frames the master sends on its own schedule, due by ``t_s`` (the tick's time):
+        CiA 402, the master heartbeat; MIT, none. Appended to the tick's frames, so a
+        stalled or dead loop falls silent.
+
+        Real-time: a comparison; the frame is built once.
+        """
+        ...
+
 
 @dataclass
 class MitSession:
@@ -188,6 +198,10 @@ class MitSession:
     def begin_fault_reset(self) -> None:
         """MIT drives have no latched fault to reset (they report the condition)."""
 
+    def periodic(self, t_s: float) -> tuple[CanFrame, ...]:
+        """MIT has no master heartbeat: nothing."""
+        return ()
+
 
 @dataclass
 class Cia402Session:
@@ -204,19 +218,24 @@ class Cia402Session:
     damping: the target torque alone, OPERATION ENABLED kept, no quick stop); DISABLE: DISABLE
     VOLTAGE. A drive in FAULT
     gets the fault-reset edge only after :meth:`begin_fault_reset` (an explicit operator
-    reset). The drive-side watchdog (RPDO1 event timer 0x1400:05, heartbeat) is written at
-    start-up.
+    reset). The drive-side watchdogs (RPDO1 event timer 0x1400:05, the consumer heartbeat time
+    0x1016 on this master's heartbeat, which :meth:`periodic` produces) are written at start-up.
     """
 
     cia: Cia402Codec
+    master_node_id: int = 127
+    master_heartbeat_s: float | None = None
     _feedback: tuple[JointFeedback, JointFeedback] = (JointFeedback(), JointFeedback())
     _states: list[Cia402State] = field(default_factory=list)
     _previous: list[int] = field(default_factory=list)
     _reached: list[bool] = field(default_factory=list)
     _reset_requested: bool = False
     _tpdo1_ids: frozenset[int] = frozenset()
+    _heartbeat: tuple[CanFrame, ...] = ()
+    _next_heartbeat_s: float | None = None
 
     def __post_init__(self) -> None:
+        self._heartbeat = (encode_heartbeat(self.master_node_id, NmtState.OPERATIONAL),)
         n = len(self.cia.drives)
         self._states = [Cia402State.SWITCH_ON_DISABLED] * n
         self._previous = [0] * n
@@ -308,3 +327,21 @@ class Cia402Session:
     def begin_fault_reset(self) -> None:
         """Send the fault-reset edge to faulted drives from the next tick on."""
         self._reset_requested = True
+
+    def periodic(self, t_s: float) -> tuple[CanFrame, ...]:
+        """The master heartbeat (COB-ID 0x700 + ``master_node_id``, state OPERATIONAL, CiA 301
+        §7.2.8.3.2) every ``master_heartbeat_s``: the first one period after the first call,
+        then on that grid; a loop that was late or stalled sends one and goes on from now
+        (never a burst)."""
+        period = self.master_heartbeat_s
+        if period is None:
+            return ()
+        due = self._next_heartbeat_s
+        if due is None:
+            self._next_heartbeat_s = t_s + period
+            return ()
+        if t_s < due - 1e-9:
+            return ()
+        due += period
+        self._next_heartbeat_s = due if due > t_s else t_s + period
+        return self._heartbeat

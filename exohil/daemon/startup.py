@@ -3,11 +3,12 @@
 This is the part of CANopen that runs once, so it uses python-canopen's SDO client (a
 ``canopen.Network`` on the daemon's own bus, with its own notifier thread, stopped again
 before the loop starts). The sequence is data (``drives.cia402_startup``), checked against the
-object dictionary first: NMT PRE-OPERATIONAL, the PDO map of ``drives.cia402``, mode 10, the
-drive-side watchdogs (RPDO1 event timer, heartbeat producer, 0x6007 abort option), then reads
-of the mode display (must be 10) and the rated torque (must match the configured preset),
-then NMT START. MIT drives need no start-up (the protocol table, :mod:`exohil.protocols`, says
-which protocol has one).
+object dictionary first: NMT PRE-OPERATIONAL (addressed to each configured node: the bus may be
+shared), the PDO map of ``drives.cia402``, mode 10, the drive-side watchdogs (RPDO1 event
+timer, the consumer heartbeat time 0x1016 on the daemon's heartbeat, heartbeat producer, 0x6007
+abort option), then reads of the mode display (must be 10) and the rated torque (must match
+the configured preset), then NMT START to each node. MIT drives need no start-up (the protocol
+table, :mod:`exohil.protocols`, says which protocol has one).
 
 Besides the loop's transport (:mod:`exohil.transport`), this is the daemon's only python-can
 user: python-canopen needs the bus itself (and a ``can.Notifier``), for these few seconds.
@@ -64,10 +65,14 @@ def configure_cia402(
     network.notifier = can.Notifier(bus, network.listeners, 0.05)
     report = []
     try:
-        bus.send(to_message(encode_nmt(NmtCommand.ENTER_PRE_OPERATIONAL, 0)))
+        # Addressed to each configured node, never broadcast (node 0): other nodes on a
+        # shared bus keep their NMT state.
+        for node_id in codec.drive_ids:
+            bus.send(to_message(encode_nmt(NmtCommand.ENTER_PRE_OPERATIONAL, node_id)))
         for joint, node_id in enumerate(codec.drive_ids):
             report.append(_configure_one(network, codec, params, joint, node_id))
-        bus.send(to_message(encode_nmt(NmtCommand.START_REMOTE_NODE, 0)))
+        for node_id in codec.drive_ids:
+            bus.send(to_message(encode_nmt(NmtCommand.START_REMOTE_NODE, node_id)))
     finally:
         network.notifier.stop()
         network.bus = None
@@ -83,10 +88,13 @@ def _configure_one(
     od = load_object_dictionary(node_id)
     node = network.add_node(node_id, od)
     node.sdo.RESPONSE_TIMEOUT = params.sdo_timeout_s
+    consumer_ms = params.heartbeat_consumer_ms
     sequence = cst_startup_sequence(
         node_id,
         heartbeat_producer_ms=params.heartbeat_producer_ms,
         rpdo_timeout_ms=params.rpdo_timeout_ms,
+        master_node_id=params.master_node_id if consumer_ms else None,
+        master_heartbeat_timeout_ms=consumer_ms,
     )
     check_sequence(od, sequence)
     where = f"joint {joint + 1} (node {node_id})"
@@ -112,9 +120,14 @@ def _configure_one(
             f"{where}: the drive reports rated torque {rated_mnm} mN·m (0x6076) but its preset "
             f"says {expected_mnm} mN·m: fix drives.cia402 presets before driving it"
         )
+    consumer = (
+        f"consumes master heartbeat (node {params.master_node_id}) within {consumer_ms} ms"
+        if consumer_ms
+        else "no master heartbeat consumer"
+    )
     line = (
-        f"{where}: CST configured, RPDO watchdog {params.rpdo_timeout_ms} ms, heartbeat "
-        f"{params.heartbeat_producer_ms} ms, rated torque {rated_mnm} mN·m"
+        f"{where}: CST configured, RPDO watchdog {params.rpdo_timeout_ms} ms, {consumer}, "
+        f"heartbeat {params.heartbeat_producer_ms} ms, rated torque {rated_mnm} mN·m"
     )
     log.info("%s", line)
     return line

@@ -34,7 +34,8 @@ def test_every_configurable_protocol_has_a_row() -> None:
 )
 def test_rows_build_the_session_and_the_bus_filters(config: str, session_type: type) -> None:
     """Each row builds its session; the daemon listens to the drives' feedback (and, CiA 402,
-    the SDO responses of the start-up), the emulator to their commands (and SDO requests)."""
+    the SDO responses of the start-up), the emulator to their commands (and SDO requests and
+    the master's heartbeat, 0x77F)."""
     cfg = load_config(CONFIG_DIR / config)
     drives = configure_drives(cfg.drives, CONFIG_DIR)
     codec = drives.codec
@@ -42,7 +43,7 @@ def test_rows_build_the_session_and_the_bus_filters(config: str, session_type: t
     sdo_tx = sdo_rx = frozenset[int]()
     if cfg.drives.protocol == "cia402":
         sdo_tx = frozenset(cob_id(CobFunction.SDO_TX, n) for n in codec.drive_ids)
-        sdo_rx = frozenset(cob_id(CobFunction.SDO_RX, n) for n in codec.drive_ids)
+        sdo_rx = frozenset(cob_id(CobFunction.SDO_RX, n) for n in codec.drive_ids) | {0x77F}
     assert drives.daemon_ids == codec.feedback_ids | sdo_tx
     assert drives.emulator_ids == codec.command_ids | sdo_rx
     assert (drives.protocol.start_up is None) is (cfg.drives.protocol == "mit")

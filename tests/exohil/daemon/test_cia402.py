@@ -39,6 +39,7 @@ class Cia402Rig:
     tap: can.BusABC
     codec: Cia402Codec
     ticks: list[tuple[int, str, dict[int, tuple[int, float]]]] = field(default_factory=list)
+    heartbeats: list[int] = field(default_factory=list)
 
     def _on_tick(self, loop: ControlLoop) -> None:
         setpoints: dict[int, tuple[int, float]] = {}
@@ -46,6 +47,9 @@ class Cia402Rig:
             if msg.is_error_frame:
                 continue
             frame = from_message(msg)
+            if frame.arbitration_id == 0x77F:
+                assert frame.data == b"\x05"  # the master heartbeat: node 127, OPERATIONAL
+                self.heartbeats.append(loop.tick_index)
             if classify(frame.arbitration_id).function is CobFunction.RPDO1:
                 sp = self.codec.decode_rpdo1(frame)
                 setpoints[sp.joint] = (sp.controlword, sp.torque_nm)
@@ -182,6 +186,68 @@ def test_a_silent_daemon_trips_the_drives_rpdo_watchdog(cia_rig: Cia402Rig) -> N
     assert zero_at is not None
     assert zero_at - last_command_s <= timeout_s + 2 * emulator.physics_period_s
     assert all(not d.state.applies_torque for d in emulator.drives)
+
+
+def test_start_up_addresses_nmt_to_each_node_and_configures_the_heartbeat_consumer(
+    cia_rig: Cia402Rig,
+) -> None:
+    """A shared bus: NMT goes to node 1 and node 2 by id, never to node 0 (all nodes); each drive
+    consumes the daemon's heartbeat (0x1016:01 = node 127 << 16 | 150 ms), which the loop
+    produces every 50 ms on COB-ID 0x77F."""
+    nmt = []
+    while (msg := cia_rig.tap.recv(timeout=0.0)) is not None:
+        if msg.arbitration_id == 0x000:
+            nmt.append(bytes(msg.data))
+    assert nmt == [b"\x80\x01", b"\x80\x02", b"\x01\x01", b"\x01\x02"]
+    for drive in cia_rig.emulator.drives:
+        assert drive.store.get(0x1016, 1) == (127 << 16) | 150 == 0x007F0096
+    cia_rig.run(1000)
+    beats = cia_rig.heartbeats
+    assert len(beats) in (19, 20)  # one every 50 ticks, the first 50 ticks after the start
+    assert {b - a for a, b in itertools.pairwise(beats)} == {50}
+
+
+def test_a_silent_daemon_stops_the_drives_through_the_heartbeat_consumer(
+    cia_rig: Cia402Rig,
+) -> None:
+    """Fault: the daemon falls silent while armed (killed or SIGSTOPped: its loop sends nothing,
+    heartbeat included), with the drives' RPDO watchdog made too long to act (65 s), so that
+    the heartbeat consumer is the drives' only line.
+
+    Target: each drive sends EMCY 0x8130 and stops applying torque once 150 ms (0x1016) have
+    passed since the last heartbeat it heard (not before), so within 150 ms of the kill."""
+    cia_rig.run(800)
+    runner = cia_rig.daemon.emulator_runner
+    assert runner is not None
+    emulator = runner.emulator
+    assert cia_rig.daemon.core.mode is Mode.ARMED
+    assert min(abs(t) for t in emulator.applied_torques_nm()) > 0.1
+    for drive in emulator.drives:
+        drive.store.values[(0x1400, 5)] = 0xFFFF
+    killed_s = emulator.now_s
+    heard = [d.master_heard_s for d in emulator.drives]
+    assert all(h is not None and killed_s - h < 0.05 + 1e-9 for h in heard)
+    while cia_rig.tap.recv(timeout=0.0) is not None:
+        pass
+    stopped: dict[int, float] = {}
+    h = emulator.physics_period_s
+    while emulator.now_s < killed_s + 0.3:
+        runner.service(h)
+        for j, drive in enumerate(emulator.drives):
+            if j not in stopped and not drive.power_stage_on():
+                stopped[j] = emulator.now_s
+                assert emulator.applied_torques_nm()[j] == 0.0
+    for j, drive in enumerate(emulator.drives):
+        last = heard[j]
+        assert last is not None
+        assert last + 0.150 < stopped[j] <= last + 0.150 + 2 * h, (j, stopped[j] - last)
+        assert stopped[j] - killed_s <= 0.150 + 2 * h
+        assert drive.heartbeat_losses == 1
+    emcys = []
+    while (msg := cia_rig.tap.recv(timeout=0.0)) is not None:
+        if 0x081 <= msg.arbitration_id <= 0x0FF:
+            emcys.append((msg.arbitration_id, bytes(msg.data[:3])))
+    assert sorted(emcys) == [(0x081, b"\x30\x81\x11"), (0x082, b"\x30\x81\x11")]
 
 
 @pytest.mark.slow

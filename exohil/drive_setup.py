@@ -18,6 +18,7 @@ from drives.cia402 import Cia402Codec, Cia402Drive, cia402_presets_from_dict
 from drives.codec import OutOfRange
 from drives.errors import DriveConfigError
 from drives.mit import MitCodec, MitDrive, mit_presets_from_dict
+from drives.motor_thermal import MotorThermal, thermal_presets_from_dict
 from exohil.config_loader import check_positive, show_path
 from exohil.errors import ConfigError
 from exohil.yaml_source import read_yaml
@@ -131,11 +132,49 @@ class Cia402BusParams:
 
 @dataclass(frozen=True, slots=True)
 class DrivesParams:
-    """The ``drives:`` section: which protocol the two drives speak, and its settings."""
+    """The ``drives:`` section: which protocol the two drives speak, and its settings.
+
+    Attributes:
+        protocol: ``mit`` or ``cia402``.
+        mit: The MIT drives.
+        cia402: The CiA 402 drives.
+        thermal_presets_file: The motors' thermal constants (``config/motors/thermal.yaml``,
+            resolved as ``presets_file``), by MIT model or CiA 402 preset name: the emulated
+            drives' winding model and the bound of ``safety.thermal.limit_c``.
+    """
 
     protocol: Literal["mit", "cia402"] = "mit"
     mit: MitBusParams = field(default_factory=MitBusParams)
     cia402: Cia402BusParams = field(default_factory=Cia402BusParams)
+    thermal_presets_file: str = "motors/thermal.yaml"
+
+
+def motor_thermal(
+    params: DrivesParams, motor_names: tuple[str, ...], config_dir: Path
+) -> tuple[MotorThermal | None, ...]:
+    """Each joint's thermal constants by its motor's name (None: the file has no entry).
+
+    Raises:
+        ConfigError: an unreadable or invalid thermal presets file
+            (``drives.thermal_presets_file``).
+    """
+    path = _presets_path(params.thermal_presets_file, config_dir)
+    key = "drives.thermal_presets_file"
+    try:
+        presets = thermal_presets_from_dict(read_yaml(path, key))
+    except DriveConfigError as exc:
+        raise ConfigError(key, f"{show_path(path)}: {exc}") from exc
+    return tuple(presets.get(name) for name in motor_names)
+
+
+def mit_motor_names(params: DrivesParams) -> tuple[str, ...]:
+    """The MIT joints' motor models."""
+    return tuple(joint.model for joint in params.mit.joints)
+
+
+def cia402_motor_names(params: DrivesParams) -> tuple[str, ...]:
+    """The CiA 402 joints' scaling presets (they name the motor too)."""
+    return tuple(joint.preset for joint in params.cia402.joints)
 
 
 def _presets_path(name: str, config_dir: Path) -> Path:

@@ -30,6 +30,7 @@ from drives.canopen_ids import CobFunction, cob_id
 from drives.cia402 import Cia402Codec
 from drives.codec import DriveCodec
 from drives.mit import MitCodec
+from drives.motor_thermal import MotorThermal
 from exohil.config import ExohilConfig
 from exohil.daemon.session import Cia402Session, DriveSession, MitSession
 from exohil.daemon.startup import configure_cia402
@@ -41,8 +42,11 @@ from exohil.drive_setup import (
     build_mit_codec,
     cia402_drive_ranges,
     cia402_drive_watchdog,
+    cia402_motor_names,
     mit_drive_ranges,
     mit_drive_watchdog,
+    mit_motor_names,
+    motor_thermal,
 )
 from exohil.errors import ConfigError
 from exohil.safety import SafetyParams
@@ -75,6 +79,7 @@ class DriveProtocol(Generic[C]):
         drive_ranges: Each joint's ranges from the codec (``exohil check`` holds the safety
             limits to them: :mod:`exohil.limits_check`).
         drive_watchdog: The drives' own command watchdog as the ``drives:`` section sets it.
+        motor_names: Each joint's motor name (its entry in ``config/motors/thermal.yaml``).
     """
 
     name: str
@@ -86,6 +91,7 @@ class DriveProtocol(Generic[C]):
     emulator_ids: Callable[[C, DrivesParams], frozenset[int]]
     drive_ranges: Callable[[C, DrivesParams], tuple[DriveRanges, ...]]
     drive_watchdog: Callable[[DrivesParams], DriveWatchdog]
+    motor_names: Callable[[DrivesParams], tuple[str, ...]]
 
 
 def _sdo_ids(codec: Cia402Codec, function: CobFunction) -> frozenset[int]:
@@ -113,6 +119,7 @@ MIT: Final[DriveProtocol[MitCodec]] = DriveProtocol(
     emulator_ids=lambda codec, params: codec.command_ids,
     drive_ranges=mit_drive_ranges,
     drive_watchdog=mit_drive_watchdog,
+    motor_names=mit_motor_names,
 )
 
 CIA402: Final[DriveProtocol[Cia402Codec]] = DriveProtocol(
@@ -133,6 +140,7 @@ CIA402: Final[DriveProtocol[Cia402Codec]] = DriveProtocol(
     ),
     drive_ranges=cia402_drive_ranges,
     drive_watchdog=cia402_drive_watchdog,
+    motor_names=cia402_motor_names,
 )
 
 PROTOCOLS: Final[Mapping[str, DriveProtocol[Any]]] = MappingProxyType(
@@ -149,11 +157,13 @@ class ConfiguredDrives(Generic[C]):
         protocol: The row.
         codec: The drives' codec.
         params: The ``drives:`` section.
+        thermal: Each joint's motor thermal constants (None: not in the thermal presets).
     """
 
     protocol: DriveProtocol[C]
     codec: C
     params: DrivesParams
+    thermal: tuple[MotorThermal | None, ...] = ()
 
     @property
     def daemon_ids(self) -> frozenset[int]:
@@ -190,6 +200,7 @@ class ConfiguredDrives(Generic[C]):
             cfg.plant,
             sc.initial_position_rad,
             sc.initial_velocity_rad_s,
+            self.thermal,
         )
 
     def start_up(self, bus: can.BusABC, while_configuring: WhileConfiguring | None) -> list[str]:
@@ -213,7 +224,9 @@ def configure_drives(params: DrivesParams, config_dir: Path) -> ConfiguredDrives
     if row is None:
         known = ", ".join(sorted(PROTOCOLS))
         raise ConfigError("drives.protocol", f"unknown protocol {params.protocol!r} ({known})")
-    return ConfiguredDrives(row, row.build_codec(params, config_dir), params)
+    codec = row.build_codec(params, config_dir)
+    thermal = motor_thermal(params, row.motor_names(params), config_dir)
+    return ConfiguredDrives(row, codec, params, thermal)
 
 
 def build_codec(params: DrivesParams, config_dir: Path) -> DriveCodec:

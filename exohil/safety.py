@@ -20,13 +20,14 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import ClassVar, Final, NamedTuple
 
-from exohil import plausibility, reachable
+from exohil import plausibility, reachable, thermal
 from exohil.arm_model import ArmCoefficients
 from exohil.config_loader import check_all_positive, check_positive
 from exohil.errors import ConfigError
 from exohil.plausibility import PlausibilityState
 from exohil.reachable import ReachState
 from exohil.safe_stop import SafeStopParams
+from exohil.thermal import ThermalLimits
 
 Pair = tuple[float, float]
 
@@ -51,6 +52,7 @@ class FaultKind(enum.Enum):
     FEEDBACK_IMPLAUSIBLE = "feedback_implausible"
     TORQUE_NOT_APPLIED = "torque_not_applied"
     OPERATOR_ESTOP = "operator_estop"
+    MOTOR_OVER_TEMPERATURE = "motor_over_temperature"
     DISCOVERY = "discovery"
     EXCEPTION = "exception"
 
@@ -172,6 +174,8 @@ class SafetyParams:
             implausible feedback, torque not applied) a reset is accepted only once that joint's
             feedback has been fresh and passed every feedback check for this long (or the
             operator acknowledges it).
+        thermal: Torque derating above a warning winding temperature, fault at a limit
+            (:mod:`exohil.thermal`; the drives' reported temperature).
     """
 
     RENAMED_KEYS: ClassVar[Mapping[str, str]] = RENAMED_SAFETY_KEYS
@@ -200,6 +204,7 @@ class SafetyParams:
     torque_mismatch_nm: float = 2.0
     torque_mismatch_s: float = 0.02
     feedback_healthy_s: float = 0.5
+    thermal: ThermalLimits = field(default_factory=ThermalLimits)
 
     def __post_init__(self) -> None:
         if self.stuck_encoder_ticks < 1:
@@ -269,6 +274,8 @@ class TickInput(NamedTuple):
             which only it remembers) rather than taking a precomputed q̈ from the core.
         drive_faults: Each non-zero drive fault code described by the protocol's codec
             (``error 1 (over-temperature)``), for the trip's detail; empty: the code alone.
+        temperature_c: Each drive's reported winding temperature, °C (None: not reported):
+            derating and the over-temperature fault (:mod:`exohil.thermal`).
     """
 
     tick: int
@@ -294,6 +301,7 @@ class TickInput(NamedTuple):
     drive_watchdog_s: float | None = None
     arm: ArmCoefficients | None = None
     drive_faults: tuple[str, str] = ("", "")
+    temperature_c: tuple[float | None, float | None] = (None, None)
 
 
 @dataclass(frozen=True, slots=True)
@@ -349,12 +357,15 @@ class Decision(NamedTuple):
         trips: Faults detected this tick (empty: healthy).
         clamped: Joints (1-based) whose torque was clamped or slew-limited this tick.
         soft_limited: Joints whose torque was shaped by a soft position limit this tick.
+        torque_scale: Per joint, the fraction of ``torque_max_nm`` the thermal derating left
+            (1: cool or not reported; a derated joint's clamp is counted in ``clamped``).
     """
 
     torque_nm: Pair
     trips: tuple[Trip, ...] = ()
     clamped: tuple[int, ...] = ()
     soft_limited: tuple[int, ...] = ()
+    torque_scale: Pair = (1.0, 1.0)
 
 
 Check = Callable[[SafetyParams, SupervisorState, TickInput], list[Trip]]
@@ -676,6 +687,14 @@ def check_plausibility(p: SafetyParams, s: SupervisorState, t: TickInput) -> lis
     return _plausibility(p, s, t)[1]
 
 
+def check_temperature(p: SafetyParams, s: SupervisorState, t: TickInput) -> list[Trip]:
+    """A drive's reported winding temperature at or above ``thermal.limit_c``."""
+    found = thermal.overheated(p.thermal, t.temperature_c)
+    if not found:
+        return _NO_TRIPS
+    return [Trip(FaultKind.MOTOR_OVER_TEMPERATURE, j, detail) for j, detail in found]
+
+
 #: Feedback-class faults: after one, a reset needs that joint's feedback shown healthy again
 #: for ``feedback_healthy_s`` (or the operator's explicit acknowledgement).
 FEEDBACK_FAULTS = frozenset(
@@ -713,11 +732,16 @@ CHECKS: tuple[tuple[tuple[FaultKind, ...], Check, str], ...] = (
         check_plausibility,
         "safe stop",
     ),
+    (
+        (FaultKind.MOTOR_OVER_TEMPERATURE,),
+        check_temperature,
+        "safe stop, same tick; derated from thermal.warning_c before",
+    ),
 )
 
 
 def _shape(
-    lim: JointLimits, q: float, tau: float, last: float, interval_s: float
+    lim: JointLimits, q: float, tau: float, last: float, interval_s: float, scale: float = 1.0
 ) -> tuple[float, bool, bool]:
     soft = False
     lo, hi = lim.position_soft_rad
@@ -734,8 +758,8 @@ def _shape(
     elif tau < last - step:
         tau, clamped = last - step, True
     # The torque limit last: it holds even if ``last`` were outside it (with ``last`` inside,
-    # the order does not matter: both clamps intersect).
-    top = lim.torque_max_nm
+    # the order does not matter: both clamps intersect); thermally derated by ``scale``.
+    top = lim.torque_max_nm * scale
     if tau > top or tau < -top:
         tau = math.copysign(top, tau)
         clamped = True
@@ -781,11 +805,17 @@ def supervise(
     torque: list[float] = [0.0, 0.0]
     clamped: list[int] = []
     soft: list[int] = []
+    scale = thermal.torque_scales(p.thermal, t.temperature_c)
     if not trips:
         interval_s = t.dt_s if t.command_interval_s is None else max(0.0, t.command_interval_s)
         for j, lim in enumerate(p.joints):
             tau, was_clamped, was_soft = _shape(
-                lim, t.position_rad[j], t.torque_request_nm[j], s.last_torque_nm[j], interval_s
+                lim,
+                t.position_rad[j],
+                t.torque_request_nm[j],
+                s.last_torque_nm[j],
+                interval_s,
+                scale[j],
             )
             torque[j] = tau
             if was_clamped:
@@ -835,4 +865,5 @@ def supervise(
         plausibility.commanded(plausible, (torque[0], torque[1]), t.expect_enabled),
         reachable.commanded(reach, s.last_torque_nm, t.expect_enabled and not trips),
     )
-    return Decision((torque[0], torque[1]), tuple(trips), tuple(clamped), tuple(soft)), new_state
+    decision = Decision((torque[0], torque[1]), tuple(trips), tuple(clamped), tuple(soft), scale)
+    return decision, new_state

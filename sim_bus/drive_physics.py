@@ -10,13 +10,17 @@ Pure and deterministic (time steps and the random generator are passed in):
 * a first-order current (torque) loop lag with time constant ``current_loop_time_constant_s``
   and saturation at ``torque_limit_nm`` (saturations are counted);
 * the drive-side command watchdog real firmware has: no command for ``command_timeout_s`` →
-  torque to zero until the next command (default on).
+  torque to zero until the next command (default on);
+* the winding temperature (:class:`drives.motor_thermal.MotorThermal`, the motor's entry in
+  ``config/motors/thermal.yaml``): I²R heating by the applied torque, first-order cooling to
+  ``ambient_temperature_c``, and the drive's own over-temperature trip at ``max_winding_c``.
 """
 
 import math
 import random
 from dataclasses import dataclass
 
+from drives.motor_thermal import MotorThermal
 from exohil.config_loader import check_non_negative, check_positive
 from exohil.errors import ConfigError
 
@@ -39,6 +43,9 @@ class DrivePhysicsParams:
             drive fault) and released while it applies torque. Modelled as ideal: engaging
             stops the joint at once and holds it against any load. Without one, an undriven
             arm swings freely under gravity (the emulator has no end stops).
+        ambient_temperature_c: The motors cool towards this, °C.
+        initial_temperature_c: Winding temperature at power-on, °C (None: ambient; a warm
+            start for tests and demos of the thermal limits).
     """
 
     encoder_counts_per_rev: int = 147456
@@ -49,8 +56,14 @@ class DrivePhysicsParams:
     current_loop_time_constant_s: float = 0.0003
     command_timeout_s: float | None = 0.02
     holding_brake: bool = False
+    ambient_temperature_c: float = 25.0
+    initial_temperature_c: float | None = None
 
     def __post_init__(self) -> None:
+        for name in ("ambient_temperature_c", "initial_temperature_c"):
+            value = getattr(self, name)
+            if value is not None and not -40.0 <= value <= 200.0:
+                raise ConfigError(name, f"must be in [-40, 200] °C, got {value}")
         if self.encoder_counts_per_rev < 4:
             raise ConfigError("encoder_counts_per_rev", "must be >= 4")
         check_positive("velocity_filter_hz", self.velocity_filter_hz)
@@ -103,6 +116,37 @@ class JointSensor:
         step = round(delta_rad / self._rad_per_count)
         self._offset_counts += step
         self._counts += step
+
+
+class WindingTemperature:
+    """One motor's winding temperature (no model: constant ambient), and its drive's own
+    over-temperature trip with 10 K of hysteresis."""
+
+    __slots__ = ("_ambient_c", "_model", "temperature_c", "tripped")
+
+    HYSTERESIS_K = 10.0
+
+    def __init__(self, p: DrivePhysicsParams, model: MotorThermal | None) -> None:
+        self._model = model
+        self._ambient_c = p.ambient_temperature_c
+        initial = p.initial_temperature_c
+        self.temperature_c = self._ambient_c if initial is None else initial
+        self.tripped = False
+
+    def step(self, applied_nm: float, dt_s: float) -> bool | None:
+        """Heat by ``applied_nm`` over ``dt_s``; True when the drive's trip is reached now,
+        False when a trip clears now (cooled by the hysteresis), else None."""
+        model = self._model
+        if model is None:
+            return None
+        self.temperature_c = model.step_c(self.temperature_c, self._ambient_c, applied_nm, dt_s)
+        if not self.tripped and self.temperature_c >= model.max_winding_c:
+            self.tripped = True
+            return True
+        if self.tripped and self.temperature_c < model.max_winding_c - self.HYSTERESIS_K:
+            self.tripped = False
+            return False
+        return None
 
 
 class TorqueActuator:

@@ -7,8 +7,9 @@ python-can bus, in lockstep or in real time.
 
 Within :meth:`advance`, each physics step of ``1 / physics_rate_hz``: frames that have arrived
 are handed to their drives (replies are scheduled after the link latency), drives send their
-periodic frames, each drive's torque loop follows its demand, and the true arm (RK4, true
-parameters, friction, disturbance) moves; then the encoders sample it.
+periodic frames, each drive's torque loop follows its demand (its winding heats by the
+applied torque), and the true arm (RK4, true parameters, friction, disturbance) moves; then
+the encoders sample it.
 """
 
 import heapq
@@ -222,6 +223,14 @@ class PlantEmulator:
                 self._schedule_all(t, drive.periodic(t))
         self._bus_faults(t, h)
         torques = [d.hw.actuator.step(d.torque_demand(t), h) for d in self.drives]
+        for drive, applied in zip(self.drives, torques, strict=True):
+            trip = drive.hw.winding.step(applied, h)
+            if trip is not None:  # the drive's own over-temperature protection
+                hw = drive.hw
+                if trip:
+                    self._schedule_all(t, drive.on_fault(t, DriveFault.OVER_TEMPERATURE))
+                elif hw.fault is DriveFault.OVER_TEMPERATURE:
+                    self._schedule_all(t, drive.on_fault(t, DriveFault.NONE))
         tau = (torques[0], torques[1] if len(torques) > 1 else 0.0)
         braked = self._braked()
         x = self.state

@@ -5,10 +5,11 @@ Which emulated drive speaks which protocol is the caller's choice (the protocol 
 """
 
 import random
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TypeVar
 
 from drives.codec import DriveCodec
+from drives.motor_thermal import MotorThermal
 from exohil.arm_model import ArmParams
 from exohil.plant import PlantParams, PlantState, compile_plant
 from sim_bus.config import EmulatorParams
@@ -26,6 +27,7 @@ def build_emulator(
     plant: PlantParams,
     initial_position_rad: tuple[float, float],
     initial_velocity_rad_s: tuple[float, float] = (0.0, 0.0),
+    thermal: Sequence[MotorThermal | None] = (),
 ) -> PlantEmulator:
     """An emulator whose drives (``make_drive``, one per joint) speak ``codec``'s protocol,
     around the *true* plant.
@@ -39,10 +41,13 @@ def build_emulator(
         plant: Friction, offsets, disturbance of the true plant.
         initial_position_rad: Initial joint angles.
         initial_velocity_rad_s: Initial joint velocities.
+        thermal: Each joint's motor thermal constants (missing or None: no thermal model).
     """
     rng = random.Random(params.seed)
+    motors = list(thermal) + [None] * (2 - len(thermal))
     hardware = [
-        DriveHardware(joint, params.drive, initial_position_rad[joint], rng) for joint in range(2)
+        DriveHardware(joint, params.drive, initial_position_rad[joint], rng, motors[joint])
+        for joint in range(2)
     ]
     return PlantEmulator(
         compile_plant(nominal_arm, plant),

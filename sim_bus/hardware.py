@@ -2,11 +2,17 @@
 
 import random
 
-from sim_bus.drive_physics import DrivePhysicsParams, JointSensor, TorqueActuator, noisy
+from drives.motor_thermal import MotorThermal
+from sim_bus.drive_physics import (
+    DrivePhysicsParams,
+    JointSensor,
+    TorqueActuator,
+    WindingTemperature,
+    noisy,
+)
 from sim_bus.faults import DriveFault
 
-#: Motor temperature the emulated drives report when healthy and when over-temperature, °C.
-NORMAL_TEMPERATURE_C = 35.0
+#: Motor temperature an injected over-temperature fault reports at least, °C.
 OVER_TEMPERATURE_C = 95.0
 
 
@@ -18,6 +24,7 @@ class DriveHardware:
         params: Physics parameters.
         sensor: Encoder and velocity estimate.
         actuator: Torque loop.
+        winding: Winding temperature (the motor's thermal model, if it has one).
         fault: Active drive fault.
         stuck_encoder: Reported position frozen.
         stuck_velocity_live: While stuck, the velocity is still reported (a drive whose
@@ -32,13 +39,19 @@ class DriveHardware:
     """
 
     def __init__(
-        self, joint: int, params: DrivePhysicsParams, position_rad: float, rng: random.Random
+        self,
+        joint: int,
+        params: DrivePhysicsParams,
+        position_rad: float,
+        rng: random.Random,
+        thermal: MotorThermal | None = None,
     ) -> None:
         self.joint = joint
         self.params = params
         self.rng = rng
         self.sensor = JointSensor(params, position_rad)
         self.actuator = TorqueActuator(params)
+        self.winding = WindingTemperature(params, thermal)
         self.fault = DriveFault.NONE
         self.stuck_encoder = False
         self.stuck_velocity_live = False
@@ -93,12 +106,12 @@ class DriveHardware:
         )
 
     def temperature_c(self) -> float:
-        """Reported motor temperature."""
-        return (
-            OVER_TEMPERATURE_C
-            if self.fault is DriveFault.OVER_TEMPERATURE
-            else NORMAL_TEMPERATURE_C
-        )
+        """Reported motor temperature: the winding's, at least 95 °C while an over-temperature
+        fault is injected."""
+        winding = self.winding.temperature_c
+        if self.fault is DriveFault.OVER_TEMPERATURE:
+            return max(winding, OVER_TEMPERATURE_C)
+        return winding
 
     def watchdog_expired(self, t_s: float) -> bool:
         """Drive-side command watchdog: no command within ``command_timeout_s``."""

@@ -143,6 +143,19 @@ class CoreCounters:
     codec_clamps: int = 0
     supervisor_clamps: int = 0
     soft_limit_ticks: int = 0
+    thermal_derate_ticks: int = 0
+    peak_temperature_c: tuple[float | None, float | None] = (None, None)
+
+    def note_temperatures(self, t0: float | None, t1: float | None) -> None:
+        """Keep each joint's highest reported winding temperature, °C."""
+        p0, p1 = self.peak_temperature_c
+        if (t0 is not None and (p0 is None or t0 > p0)) or (
+            t1 is not None and (p1 is None or t1 > p1)
+        ):
+            self.peak_temperature_c = (
+                t0 if p0 is None or (t0 is not None and t0 > p0) else p0,
+                t1 if p1 is None or (t1 is not None and t1 > p1) else p1,
+            )
 
 
 @dataclass
@@ -427,6 +440,7 @@ class DaemonCore:
                 drive_watchdog_s=self.drive_watchdog_s,
                 arm=self.arm,
                 drive_faults=self._fault_texts(fb0.fault_code, fb1.fault_code),
+                temperature_c=(fb0.temperature_c, fb1.temperature_c),
             ),
         )
         self._note_suspect(t_s, decision)
@@ -435,6 +449,9 @@ class DaemonCore:
             counters.supervisor_clamps += len(decision.clamped)
         if decision.soft_limited:
             counters.soft_limit_ticks += 1
+        if decision.torque_scale[0] < 1.0 or decision.torque_scale[1] < 1.0:
+            counters.thermal_derate_ticks += 1
+        counters.note_temperatures(fb0.temperature_c, fb1.temperature_c)
         if decision.trips and mode is not Mode.STOPPED:
             self._latch(decision.trips, tick, t_s)
         if self.mode is Mode.FAULT and self._stop != "damp":
@@ -688,6 +705,12 @@ class DaemonCore:
             if fb.fault_code != 0:
                 what = self.session.codec.describe_fault(fb.fault_code)
                 problems.append(f"joint {j + 1}: drive still reports fault {what}")
+            warning_c = self.safety.thermal.warning_c
+            if fb.temperature_c is not None and not fb.temperature_c < warning_c:
+                problems.append(
+                    f"joint {j + 1}: winding still {fb.temperature_c:.1f} °C (a reset needs it "
+                    f"below safety.thermal.warning_c {warning_c:g} °C)"
+                )
             if not (math.isfinite(fb.position_rad) and lo <= fb.position_rad <= hi):
                 problems.append(f"joint {j + 1}: position outside hard limits")
         return problems

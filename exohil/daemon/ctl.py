@@ -23,9 +23,13 @@ _EVENTS = {"arm": Event.ARM, "stop": Event.STOP, "estop": Event.ESTOP, "reset": 
 
 
 def status(daemon: Daemon) -> dict[str, object]:
-    """Mode, latched faults, feedback, loop and bus statistics."""
+    """Mode, latched faults, feedback (temperatures and thermal derating included), loop and
+    bus statistics."""
     core = daemon.core
     last = core.changes[-1] if core.changes else None
+    record = core.last
+    scale = (1.0, 1.0) if record is None else record.decision.torque_scale
+    thermal = core.safety.thermal
     return {
         "mode": core.mode.value,
         "faults": [
@@ -48,11 +52,16 @@ def status(daemon: Daemon) -> dict[str, object]:
                 "velocity_rad_s": f.velocity_rad_s,
                 "torque_nm": f.torque_nm,
                 "fault_code": f.fault_code,
+                # the drive's reported winding temperature (null: not reported), and the
+                # fraction of torque_max_nm the thermal derating leaves
+                "temperature_c": f.temperature_c,
+                "torque_scale": scale[j],
                 # never heard from: null (JSON has no infinity)
                 "feedback_age_s": age if math.isfinite(age := core.feedback_age_s[j]) else None,
             }
             for j, f in enumerate(core.feedback)
         ],
+        "thermal": {"warning_c": thermal.warning_c, "limit_c": thermal.limit_c},
         "loop": daemon.loop.stats.summary(),
         "bus": dataclasses.asdict(daemon.loop.transport.stats),
     }

@@ -175,12 +175,29 @@ def _run_locked(
         f"frames: {bus}; codec clamps {c.codec_clamps}, supervisor clamps "
         f"{c.supervisor_clamps}, decode errors {c.decode_errors}"
     )
+    thermal = core.safety.thermal
+    peaks = c.peak_temperature_c
+    out(
+        "thermal: "
+        + ", ".join(
+            f"joint {j + 1} peak " + ("not reported" if p is None else f"{p:.0f} °C")
+            for j, p in enumerate(peaks)
+        )
+        + f"; derated {c.thermal_derate_ticks} ticks (warning {thermal.warning_c:g} °C, "
+        f"limit {thermal.limit_c:g} °C)"
+    )
     t0 = core.changes[0].t_s if core.changes else 0.0
     for f in core.faults:
         out(format_fault(f, t0))
     summary.update(
         loop=stats,
         gc={"collections": collector.collections, "worst_pause_s": collector.worst_pause_s},
+        thermal={
+            "peak_temperature_c": list(peaks),
+            "derated_ticks": c.thermal_derate_ticks,
+            "warning_c": thermal.warning_c,
+            "limit_c": thermal.limit_c,
+        },
         bus=bus,
         faults=[dataclasses.asdict(f) | {"kind": f.kind.value} for f in core.faults],
         duration_s=duration_s,

@@ -30,6 +30,7 @@ from exohil.safety import (
     stall_limit_s,
     supervise,
 )
+from exohil.thermal import ThermalLimits, torque_scale
 
 DT_S = 2.0**-10
 
@@ -1257,3 +1258,52 @@ def test_slew_step_follows_the_command_interval_not_the_tick(j: int) -> None:
         )
         assert decision.torque_nm[j] == expected, interval
         assert decision.clamped == (j + 1,)
+
+
+# -- thermal (exohil/thermal.py) ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("temperature_c", "scale"),
+    [(None, 1.0), (25.0, 1.0), (70.0, 1.0), (75.0, 0.75), (80.0, 0.5), (89.0, 0.05)],
+)
+def test_a_warm_joint_is_derated_linearly(temperature_c: float | None, scale: float) -> None:
+    """From warning_c (70 °C) to limit_c (90 °C) the joint's torque limit falls linearly to 0:
+    a request beyond it is clamped there (counted), the other joint is untouched."""
+    top = P.joints[0].torque_max_nm
+    request = (top, 1.0)
+    d, _ = supervise(
+        P,
+        NOMINAL_STATE,
+        _tick(
+            temperature_c=(temperature_c, 30.0),
+            torque_request_nm=request,
+            command_interval_s=1.0,  # no slew limit: the torque limit alone
+        ),
+    )
+    assert d.trips == ()
+    assert d.torque_scale == (pytest.approx(scale), 1.0)
+    assert d.torque_nm[0] == pytest.approx(top * scale)
+    assert d.torque_nm[1] == pytest.approx(1.0)
+    assert (1 in d.clamped) is (scale < 1.0)
+
+
+def test_at_the_thermal_limit_the_joint_faults() -> None:
+    """At limit_c (90 °C), and 1 µK above, a MOTOR_OVER_TEMPERATURE trip on that joint, zero
+    torque; just below it, only derated. A non-finite report scales to zero."""
+    for temperature in (90.0, _up(90.0), 150.0):
+        d, _ = supervise(P, NOMINAL_STATE, _tick(temperature_c=(30.0, temperature)))
+        assert _faults(d) == {(FaultKind.MOTOR_OVER_TEMPERATURE, 2)}
+        assert d.torque_nm == (0.0, 0.0)
+        assert "at or above safety.thermal.limit_c 90 °C" in d.trips[0].detail
+    d, _ = supervise(P, NOMINAL_STATE, _tick(temperature_c=(30.0, _down(90.0))))
+    assert d.trips == () and 0.0 < d.torque_scale[1] < 1e-9
+    assert torque_scale(P.thermal, math.nan) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("warning", "limit", "key"), [(90.0, 90.0, "warning_c"), (70.0, 250.0, "limit_c")]
+)
+def test_thermal_limits_are_checked(warning: float, limit: float, key: str) -> None:
+    with pytest.raises(ConfigError, match=key):
+        ThermalLimits(warning, limit)

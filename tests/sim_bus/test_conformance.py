@@ -190,7 +190,8 @@ def test_reply_position_and_velocity_match_the_true_plant(rig: Rig) -> None:
             (reply,) = replies[j]
             assert abs(reply.position_rad - q) <= count + lsb(codec, j, "position_rad")
             assert abs(reply.velocity_rad_s - w) <= count / h + lsb(codec, j, "velocity_rad_s")
-            assert reply.temperature_c == 35.0
+            # no thermal model in this rig (build_emulator without thermal): ambient
+            assert reply.temperature_c == rig.emulator.drives[j].hw.temperature_c() == 25.0
             assert reply.error is MitError.NONE
             fastest = max(fastest, abs(w))
     assert fastest > 1.0, "the motion was too slow for the velocity check to mean anything"

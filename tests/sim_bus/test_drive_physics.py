@@ -16,10 +16,17 @@ from hypothesis import strategies as st
 from sim_bus_support import TICK_S, load_rig_config
 
 from drives.mit import MitCodec, MitCommand, MitSpecial
+from drives.motor_thermal import MotorThermal
 from exohil.arm_model import kinetic_energy_j, mass_matrix
 from exohil.errors import ConfigError
 from sim_bus.config import parse_emulator
-from sim_bus.drive_physics import DrivePhysicsParams, JointSensor, TorqueActuator, noisy
+from sim_bus.drive_physics import (
+    DrivePhysicsParams,
+    JointSensor,
+    TorqueActuator,
+    WindingTemperature,
+    noisy,
+)
 from sim_bus.emulator import PlantEmulator
 from sim_bus.factory import build_emulator
 from sim_bus.faults import DriveFault
@@ -369,3 +376,25 @@ def test_one_brake_engaging_on_a_moving_arm_keeps_the_other_joints_momentum(
     assert kinetic_energy_j(arm, y.q2_rad, 0.0, y.w2_rad_s) <= kinetic_energy_j(
         arm, x.q2_rad, x.w1_rad_s, x.w2_rad_s
     )
+
+
+def test_the_winding_heats_by_i2r_and_the_drive_trips_itself_with_hysteresis() -> None:
+    """The emulated winding follows the motor's first-order model (drives.motor_thermal) under
+    the applied torque; at max_winding_c the drive's own protection trips (True once), and
+    clears (False once) only 10 K below it; without a model it stays at ambient."""
+    motor = MotorThermal(0.15, 0.86, 2.0, 1.0, 100.0)
+    params = DrivePhysicsParams(initial_temperature_c=95.0)
+    winding = WindingTemperature(params, motor)
+    events = []
+    for _ in range(2000):  # 1 s at 40 N·m: towards 25 + 2 * 0.15 * (40 / 0.86)² ≈ 674 °C
+        event = winding.step(40.0, 0.0005)
+        if event is not None:
+            events.append(event)
+    assert events == [True] and winding.tripped
+    expected = motor.step_c(95.0, 25.0, 40.0, 1.0)
+    assert winding.temperature_c == pytest.approx(expected, rel=1e-9)
+    while winding.temperature_c >= 90.0:
+        assert winding.step(0.0, 0.001) in (None, False)
+    assert not winding.tripped
+    still = WindingTemperature(DrivePhysicsParams(ambient_temperature_c=30.0), None)
+    assert still.step(50.0, 1.0) is None and still.temperature_c == 30.0

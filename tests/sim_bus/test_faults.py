@@ -194,7 +194,8 @@ def test_drive_fault_is_reported_and_disables_torque_until_cleared_and_re_entere
         assert rig.emulator.applied_torques_nm()[0] == 0.0
     feedback = collect_feedback(rig.codec, [faulted], (JointFeedback(), JointFeedback())).joints
     assert feedback[0].fault_code == code
-    expected_temperature = 95.0 if fault is DriveFault.OVER_TEMPERATURE else 35.0
+    # an injected over-temperature reports at least 95 °C; else the winding (ambient here)
+    expected_temperature = 95.0 if fault is DriveFault.OVER_TEMPERATURE else 25.0
     assert faulted.data[6] == expected_temperature
     rig.emulator.set_drive_fault(0, DriveFault.NONE)
     for _ in range(3):

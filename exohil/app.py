@@ -141,7 +141,11 @@ def check_config(cfg: ExohilConfig, config_dir: Path) -> CheckedConfig:
     if cfg.daemon.in_process_emulator:
         drives.emulator(cfg)
     verdict = check_safety(
-        cfg, drives.drive_ranges, drives.drive_watchdog, emulator.drive.command_timeout_s
+        cfg,
+        drives.drive_ranges,
+        drives.drive_watchdog,
+        emulator.drive.command_timeout_s,
+        drives.thermal,
     )
     return CheckedConfig(resolved_config(cfg), verdict)
 

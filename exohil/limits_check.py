@@ -42,6 +42,9 @@ safe-stop hold gains sampled well  Kd·dt/J ≤ 0.5 and Kp·dt²/J ≤ 0.05 per 
 inside their stability region      nominal arm's smallest inertia about that joint): a
                                    hold that oscillates or goes unstable at the control
                                    rate, with a tick of latency, is no stop
+thermal limit below the motor's    ``safety.thermal.limit_c`` at or above the drive's own
+own trip                           trip (``max_winding_c``) lets the drive cut its torque
+                                   before the daemon's safe stop (not relaxable)
 =================================  ========================================================
 
 A deliberate relaxation is a name in ``safety.overrides`` (:data:`OVERRIDES`): only the
@@ -54,6 +57,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Final
 
+from drives.motor_thermal import MotorThermal
 from exohil.arm_model import compile_arm, mass_matrix
 from exohil.config import ExohilConfig
 from exohil.drive_setup import DriveRanges, DriveWatchdog
@@ -490,11 +494,25 @@ def _check_stall(cfg: ExohilConfig, watchdog_s: float | None, key: str, rules: _
         )
 
 
+def _check_thermal(cfg: ExohilConfig, thermal: Sequence[MotorThermal | None]) -> None:
+    """``safety.thermal.limit_c`` below each motor's own trip: the supervisor must act first."""
+    limit_c = cfg.safety.thermal.limit_c
+    for j, motor in enumerate(thermal):
+        if motor is not None and not limit_c < motor.max_winding_c:
+            raise ConfigError(
+                "safety.thermal.limit_c",
+                f"{limit_c:g} °C is not below joint {j + 1}'s motor trip at "
+                f"{motor.max_winding_c:g} °C (max_winding_c in drives.thermal_presets_file): "
+                "the drive would cut its torque before the daemon's safe stop",
+            )
+
+
 def check_safety(
     cfg: ExohilConfig,
     ranges: Sequence[DriveRanges],
     watchdog: DriveWatchdog,
     emulated_timeout_s: float | None,
+    thermal: Sequence[MotorThermal | None] = (),
 ) -> SafetyVerdict:
     """Hold ``cfg``'s safety settings to the drives' ranges and to the bounds above.
 
@@ -504,6 +522,7 @@ def check_safety(
         watchdog: The drives' watchdog as the ``drives:`` section sets or declares it.
         emulated_timeout_s: ``emulator.drive.command_timeout_s`` (used with the in-process
             emulator, whose drives obey it where the daemon does not write its own).
+        thermal: Each joint's motor thermal constants (None: unknown), for the thermal limit.
 
     Returns:
         The relaxations used and the listed ones nothing needed.
@@ -517,6 +536,7 @@ def check_safety(
     _check_divergence(cfg, rules)
     _check_tracking(cfg, rules)
     _check_safe_stop(cfg, rules)
+    _check_thermal(cfg, thermal)
     if _drives_motors(cfg):
         key = watchdog.key
         if cfg.daemon.in_process_emulator and not watchdog.written:

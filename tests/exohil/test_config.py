@@ -719,3 +719,24 @@ def test_a_broken_presets_file_names_the_key_and_the_place(tmp_path: Path) -> No
     assert re.match(
         rf"{re.escape(str(tmp_path))}/presets.yaml:2:1: invalid YAML: ", info.value.message
     )
+
+
+def test_the_thermal_limit_must_lie_below_the_motors_own_trip(tmp_path: Path) -> None:
+    """AK10-9's thermal preset trips at 100 °C: a supervisor limit there is refused naming the
+    key; 99 °C is accepted; warning_c must stay below limit_c."""
+    with pytest.raises(ConfigError, match=r"^safety.thermal.limit_c: 100 °C is not below joint 1"):
+        _checked(tmp_path, "emulated.yaml", "safety: {thermal: {warning_c: 80, limit_c: 100}}")
+    _checked(tmp_path, "emulated.yaml", "safety: {thermal: {warning_c: 80, limit_c: 99}}")
+    with pytest.raises(ConfigError, match=r"^safety.thermal.warning_c: must be below limit_c"):
+        _checked(tmp_path, "emulated.yaml", "safety: {thermal: {warning_c: 90, limit_c: 80}}")
+
+
+def test_heartbeat_keys_are_checked(tmp_path: Path) -> None:
+    """The consumer time must exceed the master's heartbeat period (CiA 301); the master's node
+    id must not be a drive's."""
+    with pytest.raises(ConfigError, match=r"^drives.cia402.heartbeat_consumer_ms: 40 ms needs"):
+        _checked(tmp_path, "emulated_cia402.yaml", "drives: {cia402: {heartbeat_consumer_ms: 40}}")
+    with pytest.raises(ConfigError, match=r"^drives.cia402.master_node_id: 2 is also joint 2"):
+        _checked(tmp_path, "emulated_cia402.yaml", "drives: {cia402: {master_node_id: 2}}")
+    with pytest.raises(ConfigError, match=r"^drives.cia402.master_heartbeat_ms: must be in"):
+        _checked(tmp_path, "emulated_cia402.yaml", "drives: {cia402: {master_heartbeat_ms: -1}}")

@@ -79,6 +79,12 @@ def test_status_estop_reset_arm_and_sigterm(tmp_path: Path) -> None:
         status = _status(socket_path)
         assert status["mode"] in ("discovering", "ready", "armed", "fault")
         assert "loop" in status and "bus" in status
+        assert status["thermal"] == {"warning_c": 70.0, "limit_c": 90.0}
+        joints = status["joints"]
+        assert isinstance(joints, list)
+        for joint in joints:  # the emulated AK windings, reported in whole °C (MIT byte 6)
+            assert joint["temperature_c"] is None or 25.0 <= joint["temperature_c"] < 30.0
+            assert joint["torque_scale"] == 1.0
 
         rc, reply = _ctl(socket_path, "estop")
         assert rc == 0 and reply["ok"] is True, reply

@@ -18,3 +18,4 @@ drives:
     master_node_id: 127         # the daemon's heartbeat: COB-ID 0x77F, every 50 ms, from the loop
     master_heartbeat_ms: 50
     heartbeat_consumer_ms: 150  # 0x1016: a silent daemon faults the drives within 150 ms
+    temperature_pdo_syncs: 100  # TPDO3: winding temperature (0x2100) every 100th SYNC

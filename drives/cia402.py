@@ -13,7 +13,14 @@ PDO    COB-ID      payload
 RPDO1  0x200+node  controlword u16 (0x6040) | target torque i16 (0x6071), 4 bytes
 TPDO1  0x180+node  statusword u16 (0x6041) | torque actual i16 (0x6077), 4 bytes
 TPDO2  0x280+node  position actual i32 (0x6064) | velocity actual i32 (0x606C), 8 bytes
+TPDO3  0x380+node  winding temperature i16 (0x2100, 0.1 °C), 2 bytes, every n-th SYNC
 =====  ==========  ==========================================================
+
+0x2100 is this project's manufacturer-specific object (the emulated drive's EDS,
+``drives/data/cia402_cst.eds``): CiA 402 defines no motor-temperature object. A real drive
+names its own (a vendor object, often in 0x2000-0x5FFF, in its own units): map that one, or
+leave TPDO3 unmapped (``drives.cia402.temperature_pdo_syncs: 0``) and the drive's own thermal
+protection is the only one.
 
 A tick on the bus: RPDO1 for every drive, then SYNC; the drives apply the setpoints and send
 their TPDOs on that SYNC. Torques are in ‰ of the motor rated torque (0x6076); positions and
@@ -68,6 +75,7 @@ from drives.frame import CanFrame
 __all__ = [
     "PROTOCOL",
     "STATUS_FLAGS",
+    "TEMPERATURE_RESOLUTION_C",
     "AbortConnectionOption",
     "Cia402Codec",
     "Cia402Drive",
@@ -89,6 +97,10 @@ _WORD_I16: Final = struct.Struct("<Hh")
 """RPDO1 and TPDO1: a u16 word and an i16 torque."""
 _I32_I32: Final = struct.Struct("<ii")
 """TPDO2: position and velocity."""
+_TEMPERATURE: Final = struct.Struct("<h")
+"""TPDO3: winding temperature, 0.1 °C."""
+TEMPERATURE_RESOLUTION_C: Final = 0.1
+"""0x2100's unit, °C."""
 
 
 class ObjectIndex(enum.IntEnum):
@@ -101,8 +113,13 @@ class ObjectIndex(enum.IntEnum):
     RPDO1_MAPPING = 0x1600
     TPDO1_COMMUNICATION = 0x1800
     TPDO2_COMMUNICATION = 0x1801
+    TPDO3_COMMUNICATION = 0x1802
     TPDO1_MAPPING = 0x1A00
     TPDO2_MAPPING = 0x1A01
+    TPDO3_MAPPING = 0x1A02
+    MOTOR_TEMPERATURE = 0x2100
+    """Manufacturer-specific (this project's emulated drive): winding temperature, INTEGER16,
+    0.1 °C."""
     ABORT_CONNECTION_OPTION_CODE = 0x6007
     CONTROLWORD = 0x6040
     STATUSWORD = 0x6041
@@ -317,6 +334,7 @@ _FEEDBACK_STATUSWORD: Final = {
 _FEEDBACK_FUNCTIONS: Final = (
     CobFunction.TPDO1,
     CobFunction.TPDO2,
+    CobFunction.TPDO3,
     CobFunction.EMCY,
     CobFunction.HEARTBEAT,
 )
@@ -363,9 +381,11 @@ class _Cia402Plan:
         "joint",
         "position",
         "rpdo1_id",
+        "temperature",
         "torque",
         "tpdo1_id",
         "tpdo2_id",
+        "tpdo3_id",
         "velocity",
     )
 
@@ -376,6 +396,8 @@ class _Cia402Plan:
         self.rpdo1_id = cob_id(CobFunction.RPDO1, drive.node_id)
         self.tpdo1_id = cob_id(CobFunction.TPDO1, drive.node_id)
         self.tpdo2_id = cob_id(CobFunction.TPDO2, drive.node_id)
+        self.tpdo3_id = cob_id(CobFunction.TPDO3, drive.node_id)
+        self.temperature = _Scale(TEMPERATURE_RESOLUTION_C, _I16, "temperature_c")
         self.command_torque = _Scale(scaling.torque_resolution_nm, (-limit, limit), "torque_nm")
         self.torque = _Scale(scaling.torque_resolution_nm, _I16, "torque_nm")
         self.position = _Scale(scaling.position_resolution_rad, _I32, "position_rad")
@@ -456,7 +478,7 @@ class Cia402Codec:
 
     @property
     def feedback_ids(self) -> frozenset[int]:
-        """TPDO1, TPDO2, EMCY and heartbeat COB-IDs of every drive."""
+        """TPDO1, TPDO2, TPDO3, EMCY and heartbeat COB-IDs of every drive."""
         return frozenset(
             cob for cob, (function, _) in self._routes.items() if function in _FEEDBACK_FUNCTIONS
         )
@@ -576,6 +598,18 @@ class Cia402Codec:
         frame = CanFrame(plan.tpdo2_id, _I32_I32.pack(counts, units))
         return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
 
+    def encode_tpdo3(self, joint: int, temperature_c: float) -> Encoded:
+        """Encode TPDO3 for ``joint``: the winding temperature, °C (0x2100, 0.1 °C).
+
+        Raises:
+            EncodeError: Unknown joint, NaN/Inf, beyond i16 under RAISE.
+        """
+        plan = self._plan(joint)
+        clamped: list[str] = []
+        raw = plan.temperature.encode(temperature_c, self._policy, clamped)
+        frame = CanFrame(plan.tpdo3_id, _TEMPERATURE.pack(raw))
+        return Encoded(frame, frozenset(clamped) if clamped else NO_CLAMPS)
+
     # -- DriveCodec ------------------------------------------------------------------------
 
     def encode_torques(
@@ -619,9 +653,10 @@ class Cia402Codec:
         return f"EMCY 0x{fault_code:04X} ({emcy_name(fault_code)})"
 
     def decode_feedback(self, frame: CanFrame) -> FeedbackPart:
-        """Decode TPDO1, TPDO2, EMCY or heartbeat of one of the drives.
+        """Decode TPDO1, TPDO2, TPDO3, EMCY or heartbeat of one of the drives.
 
-        TPDO1 reports FAULT, NOT_ENABLED and WARNING (see :class:`Cia402Status`); EMCY reports
+        TPDO1 reports FAULT, NOT_ENABLED and WARNING (see :class:`Cia402Status`); TPDO3 the
+        winding temperature; EMCY reports
         EMERGENCY and the error code; a heartbeat reports NMT_NOT_OPERATIONAL.
 
         Real-time: one dictionary lookup, one unpack, the result.
@@ -640,6 +675,11 @@ class Cia402Codec:
         if function is CobFunction.TPDO2:
             position_rad, velocity_rad_s = self._motion(joint, frame.data)
             return FeedbackPart(joint, position_rad=position_rad, velocity_rad_s=velocity_rad_s)
+        if function is CobFunction.TPDO3:
+            if len(frame.data) != _TEMPERATURE.size:
+                raise DecodeError("length", len(frame.data), "TPDO3 is 2 bytes")
+            (raw,) = _TEMPERATURE.unpack(frame.data)
+            return FeedbackPart(joint, temperature_c=self._plans[joint].temperature.decode(raw))
         if function is CobFunction.EMCY:
             code = decode_emcy(frame).error_code
             flags = FeedbackFlag.EMERGENCY if code else NO_FLAGS

@@ -129,6 +129,9 @@ _TPDO2_MAP: Final = (
     pdo_mapping_entry(ObjectIndex.POSITION_ACTUAL_VALUE, 0, 32),
     pdo_mapping_entry(ObjectIndex.VELOCITY_ACTUAL_VALUE, 0, 32),
 )
+_TPDO3_MAP: Final = (pdo_mapping_entry(ObjectIndex.MOTOR_TEMPERATURE, 0, 16),)
+_MAX_SYNCS: Final = 240
+"""Synchronous cyclic transmission types: every n-th SYNC, n = 1-240 (CiA 301)."""
 
 
 def _pdo_writes(
@@ -138,16 +141,18 @@ def _pdo_writes(
     cob: int,
     entries: tuple[int, ...],
     event_timer_ms: int,
+    every_syncs: int = PDO_TRANSMISSION_SYNC,
 ) -> list[SdoWrite]:
     """CiA 301 re-mapping: invalidate, set type, clear, map, set count, validate."""
+    every = "every SYNC" if every_syncs == 1 else f"every {every_syncs}th SYNC"
     writes = [
         SdoWrite(communication, 1, _PDO_DISABLED | cob, 4, description=f"{name}: invalidate"),
         SdoWrite(
             communication,
             2,
-            PDO_TRANSMISSION_SYNC,
+            every_syncs,
             1,
-            description=f"{name}: transmission type 1 (every SYNC)",
+            description=f"{name}: transmission type {every_syncs} ({every})",
         ),
     ]
     if event_timer_ms:
@@ -180,6 +185,7 @@ def cst_startup_sequence(
     rpdo_timeout_ms: int = 0,
     sync_period_us: int = 0,
     max_torque_permille: int | None = None,
+    temperature_pdo_syncs: int = 0,
 ) -> tuple[SdoWrite | SdoRead, ...]:
     """Return the SDO transfers that configure a drive for CST with our PDO map, in order.
 
@@ -199,6 +205,8 @@ def cst_startup_sequence(
         rpdo_timeout_ms: RPDO1 event timer (deadline), 0x1400:05, ms (0 = not written).
         sync_period_us: Communication cycle period, 0x1006, µs (0 = not written).
         max_torque_permille: Max torque, 0x6072, ‰ (None = not written).
+        temperature_pdo_syncs: Map TPDO3 (winding temperature, 0x2100, the emulated drive's
+            manufacturer object) to be sent on every n-th SYNC, n = 1-240 (0 = not mapped).
 
     Returns:
         Writes, then the reads of 0x6061 (mode display, expect 10) and 0x6076 (rated torque,
@@ -211,6 +219,7 @@ def cst_startup_sequence(
     check_int("heartbeat_producer_ms", heartbeat_producer_ms, (0, _U16_MAX))
     check_int("rpdo_timeout_ms", rpdo_timeout_ms, (0, _U16_MAX))
     check_int("sync_period_us", sync_period_us, (0, _U32_MAX))
+    check_int("temperature_pdo_syncs", temperature_pdo_syncs, (0, _MAX_SYNCS))
     writes: list[SdoWrite | SdoRead] = []
     writes += _pdo_writes(
         "RPDO1",
@@ -236,6 +245,16 @@ def cst_startup_sequence(
         _TPDO2_MAP,
         0,
     )
+    if temperature_pdo_syncs:
+        writes += _pdo_writes(
+            "TPDO3",
+            ObjectIndex.TPDO3_COMMUNICATION,
+            ObjectIndex.TPDO3_MAPPING,
+            cob_id(CobFunction.TPDO3, node_id),
+            _TPDO3_MAP,
+            0,
+            temperature_pdo_syncs,
+        )
     writes.append(
         SdoWrite(
             ObjectIndex.MODES_OF_OPERATION,

@@ -89,6 +89,9 @@ class Cia402BusParams:
         heartbeat_consumer_ms: Written into each drive's consumer heartbeat time 0x1016:01 at
             start-up: no master heartbeat for this long → the drive's 0x6007 reaction (FAULT,
             EMCY 0x8130). CiA 301: larger than the producer's period; 0 = not written.
+        temperature_pdo_syncs: Map TPDO3, the winding temperature (0x2100: the emulated
+            drive's manufacturer object, 0.1 °C), sent on every n-th SYNC (1-240; 0: not
+            mapped, no temperature reported). A real drive has its own object, or none.
     """
 
     joints: tuple[Cia402Joint, Cia402Joint] = (
@@ -103,8 +106,11 @@ class Cia402BusParams:
     master_node_id: int = 127
     master_heartbeat_ms: int = 50
     heartbeat_consumer_ms: int = 150
+    temperature_pdo_syncs: int = 100
 
     def __post_init__(self) -> None:
+        if not 0 <= self.temperature_pdo_syncs <= 240:
+            raise ConfigError("temperature_pdo_syncs", "must be in 0..240 (0: not mapped)")
         if not 1 <= self.master_node_id <= 127:
             raise ConfigError("master_node_id", "must be in 1..127")
         if not 0 <= self.master_heartbeat_ms <= 0xFFFF:

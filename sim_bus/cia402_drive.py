@@ -16,7 +16,8 @@ As a real CANopen drive behaves:
   network, which a lockstep emulation cannot drive; the per-frame protocol is small).
 * **PDOs on SYNC**: RPDO1 (controlword + target torque) is latched when received and takes
   effect at the next SYNC; every SYNC the drive answers with TPDO1 (statusword + torque actual)
-  and TPDO2 (position + velocity actual).
+  and TPDO2 (position + velocity actual), and, once mapped, TPDO3 (the winding temperature,
+  manufacturer object 0x2100 in 0.1 °C) on every n-th SYNC (0x1802:02 = n).
 * **Power state machine** from :mod:`drives.cia402_state` (controlword table, automatic
   transitions); torque only in OPERATION_ENABLED.
 * **Faults**: a drive fault (over-current 0x2310, under-voltage 0x3220, over-temperature
@@ -143,6 +144,7 @@ class Cia402EmulatedDrive:
         self.target_torque_nm = 0.0
         self.next_heartbeat_s = t_s
         self.boot_pending = True
+        self.syncs = 0
         self.master_heard_s: float | None = None
         self.master_lost = False
         self.heartbeat_losses = 0
@@ -260,7 +262,20 @@ class Cia402EmulatedDrive:
             ).frame,
             self.codec.encode_tpdo2(self.hw.joint, position, velocity).frame,
         ]
+        self.syncs += 1
+        if self._temperature_due():
+            frames.append(self.codec.encode_tpdo3(self.hw.joint, self.hw.temperature_c()).frame)
         return frames
+
+    def _temperature_due(self) -> bool:
+        """TPDO3 is valid, maps 0x2100, and this is its n-th SYNC (type n in 1-240)."""
+        store = self.store
+        if store.get(ObjectIndex.TPDO3_COMMUNICATION, 1) & 0x8000_0000:
+            return False
+        if store.get(ObjectIndex.TPDO3_MAPPING, 0) != 1:
+            return False
+        every = store.get(ObjectIndex.TPDO3_COMMUNICATION, 2)
+        return 1 <= every <= 240 and self.syncs % every == 0
 
     def _on_sdo(self, frame: CanFrame) -> list[CanFrame]:
         data = frame.data

@@ -26,6 +26,7 @@ drives:
     master_node_id: 127         # the daemon's heartbeat: COB-ID 0x77F, every 50 ms, from the loop
     master_heartbeat_ms: 50
     heartbeat_consumer_ms: 150  # 0x1016: a silent daemon faults the drives within 150 ms
+    temperature_pdo_syncs: 0    # CHECK: 0x2100 is the emulator's; map your drive's own (0: none)
     sdo_timeout_s: 0.5
 daemon:
   rate_hz: 1000

@@ -95,6 +95,7 @@ def _configure_one(
         rpdo_timeout_ms=params.rpdo_timeout_ms,
         master_node_id=params.master_node_id if consumer_ms else None,
         master_heartbeat_timeout_ms=consumer_ms,
+        temperature_pdo_syncs=params.temperature_pdo_syncs,
     )
     check_sequence(od, sequence)
     where = f"joint {joint + 1} (node {node_id})"
@@ -125,9 +126,12 @@ def _configure_one(
         if consumer_ms
         else "no master heartbeat consumer"
     )
+    every = params.temperature_pdo_syncs
+    temperature = f"temperature every {every} SYNC" if every else "no temperature PDO"
     line = (
         f"{where}: CST configured, RPDO watchdog {params.rpdo_timeout_ms} ms, {consumer}, "
-        f"heartbeat {params.heartbeat_producer_ms} ms, rated torque {rated_mnm} mN·m"
+        f"heartbeat {params.heartbeat_producer_ms} ms, {temperature}, rated torque "
+        f"{rated_mnm} mN·m"
     )
     log.info("%s", line)
     return line

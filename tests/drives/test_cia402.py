@@ -223,7 +223,10 @@ def test_ids() -> None:
     c = codec()
     assert c.protocol == "cia402"
     assert c.drive_ids == (1, 2)
-    assert c.feedback_ids == frozenset({0x181, 0x281, 0x081, 0x701, 0x182, 0x282, 0x082, 0x702})
+    # TPDO1, TPDO2, TPDO3 (temperature), EMCY, heartbeat per node
+    assert c.feedback_ids == frozenset(
+        {0x181, 0x281, 0x381, 0x081, 0x701, 0x182, 0x282, 0x382, 0x082, 0x702}
+    )
     assert c.command_ids == frozenset({0x000, 0x080, 0x201, 0x202})
 
 
@@ -462,3 +465,15 @@ def test_pdo_bytes_round_trip_exactly(short: bytes, long: bytes) -> None:
     tpdo2 = CanFrame(0x281, long)
     motion = c.decode_feedback(tpdo2)
     assert c.encode_tpdo2(0, motion.position_rad, motion.velocity_rad_s).frame == tpdo2
+
+
+def test_golden_tpdo3_winding_temperature() -> None:
+    """TPDO3 carries 0x2100, INTEGER16 in 0.1 °C: node 1 at 36.6 °C → 0x381 [6E 01]
+    (366 = 0x016E, little-endian); node 2 at -5.0 °C → 0x382 [CE FF] (-50)."""
+    c = codec()
+    assert c.encode_tpdo3(0, 36.6).frame == CanFrame(0x381, bytes([0x6E, 0x01]))
+    assert c.encode_tpdo3(1, -5.0).frame == CanFrame(0x382, bytes([0xCE, 0xFF]))
+    part = c.decode_feedback(CanFrame(0x381, bytes([0x6E, 0x01])))
+    assert (part.joint, part.temperature_c, part.position_rad) == (0, pytest.approx(36.6), None)
+    with pytest.raises(DecodeError, match="TPDO3 is 2 bytes"):
+        c.decode_feedback(CanFrame(0x381, bytes([0x6E, 0x01, 0x00])))

@@ -193,7 +193,7 @@ def test_start_up_addresses_nmt_to_each_node_and_configures_the_heartbeat_consum
 ) -> None:
     """A shared bus: NMT goes to node 1 and node 2 by id, never to node 0 (all nodes); each drive
     consumes the daemon's heartbeat (0x1016:01 = node 127 << 16 | 150 ms), which the loop
-    produces every 50 ms on COB-ID 0x77F."""
+    produces every 50 ms on COB-ID 0x77F; the winding temperature arrives by TPDO3."""
     nmt = []
     while (msg := cia_rig.tap.recv(timeout=0.0)) is not None:
         if msg.arbitration_id == 0x000:
@@ -202,6 +202,11 @@ def test_start_up_addresses_nmt_to_each_node_and_configures_the_heartbeat_consum
     for drive in cia_rig.emulator.drives:
         assert drive.store.get(0x1016, 1) == (127 << 16) | 150 == 0x007F0096
     cia_rig.run(1000)
+    # TPDO3, every 100th SYNC: the emulated windings' temperature (0x2100) reaches the core
+    for fb, drive in zip(cia_rig.daemon.core.feedback, cia_rig.emulator.drives, strict=True):
+        assert fb.temperature_c is not None
+        assert 25.0 <= fb.temperature_c < 26.0
+        assert abs(fb.temperature_c - drive.hw.temperature_c()) < 0.1
     beats = cia_rig.heartbeats
     assert len(beats) in (19, 20)  # one every 50 ticks, the first 50 ticks after the start
     assert {b - a for a, b in itertools.pairwise(beats)} == {50}

@@ -22,6 +22,7 @@ from exohil.errors import ConfigError
 
 Temperatures = tuple[float | None, float | None]
 _FULL: tuple[float, float] = (1.0, 1.0)
+_NONE: list[tuple[int, str]] = []  # returned (never mutated) while no joint is too hot
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,7 +71,14 @@ def torque_scales(limits: ThermalLimits, temperatures_c: Temperatures) -> tuple[
 
 
 def overheated(limits: ThermalLimits, temperatures_c: Temperatures) -> list[tuple[int, str]]:
-    """The joints (1-based) at or above ``limit_c``, each with the evidence."""
+    """The joints (1-based) at or above ``limit_c``, each with the evidence.
+
+    Real-time: two comparisons and a shared empty list while every joint is below it.
+    """
+    t0, t1 = temperatures_c
+    limit = limits.limit_c
+    if (t0 is None or t0 < limit) and (t1 is None or t1 < limit):
+        return _NONE
     found = []
     for j, temperature in enumerate(temperatures_c):
         if temperature is not None and not temperature < limits.limit_c:

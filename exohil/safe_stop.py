@@ -55,6 +55,7 @@ TRUSTED_FEEDBACK: Final[frozenset[str]] = frozenset(
         "controller_divergence",
         "non_finite",
         "loop_overrun",
+        "motor_over_temperature",
     }
 )
 

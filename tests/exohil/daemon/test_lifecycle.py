@@ -111,7 +111,11 @@ def test_a_timed_run_that_faults_before_arming_ends(rig_factory: Callable[..., R
     rig.run(max_ticks=5000)
     core = rig.daemon.core
     assert not core.armed_once
-    assert [f.kind for f in core.faults] == [FaultKind.DRIVE_FAULT]
+    # the drive's error byte, and its 95 °C report at or above safety.thermal.limit_c (90 °C)
+    assert [f.kind for f in core.faults] == [
+        FaultKind.DRIVE_FAULT,
+        FaultKind.MOTOR_OVER_TEMPERATURE,
+    ]
     fault_change = next(c for c in core.changes if c.new is Mode.FAULT)
     settle_ticks = round((core.daemon.fault_damping_s + 2 * core.dt_s) * core.daemon.rate_hz)
     assert rig.loop.tick_index - fault_change.tick <= settle_ticks + 1

@@ -294,7 +294,9 @@ def test_a_relaxation_is_named_printed_by_check_and_logged_by_run(
     key and the value) and exits 0, ``run`` logs it at WARNING."""
     added = (
         "emulator: {drive: {command_timeout_s: 0.2}}\n"
-        "safety: {overrides: [drive_watchdog_above_100ms, long_overrun_streak]}"
+        "safety: {overrides: [drive_watchdog_above_100ms, long_overrun_streak]}\n"
+        # its own socket: another daemon's runs/exohil.sock would refuse this one
+        "daemon: {control_socket: null}"
     )
     config = _refused_config(tmp_path, repo_root, "emulated.yaml", added)
     check = _run(["check", str(config)])

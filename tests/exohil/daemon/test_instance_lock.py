@@ -143,7 +143,9 @@ def test_virtual_buses_are_not_locked(tmp_path: Path) -> None:
     second.release()
 
 
-def _run(config: Path, tmp_path: Path, duration_s: float) -> list[str]:
+def _run(config: Path, tmp_path: Path, duration_s: float | None) -> list[str]:
+    """``exohil run`` (no duration: until killed, even after a fault a loaded machine causes)."""
+    duration = [] if duration_s is None else ["--duration", str(duration_s)]
     return [
         sys.executable,
         "-m",
@@ -151,8 +153,7 @@ def _run(config: Path, tmp_path: Path, duration_s: float) -> list[str]:
         "run",
         "--config",
         str(config),
-        "--duration",
-        str(duration_s),
+        *duration,
         "--out",
         str(tmp_path / "runs"),
         "--no-telemetry",
@@ -175,7 +176,7 @@ def test_a_second_exohil_run_on_the_same_socket_is_refused(tmp_path: Path) -> No
     )
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     with subprocess.Popen(
-        _run(config, tmp_path, 60.0),
+        _run(config, tmp_path, None),
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,

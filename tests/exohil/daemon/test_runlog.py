@@ -31,7 +31,8 @@ def test_mode_changes_and_the_fault_reason_are_logged_when_they_happen(
     errors = [r for r in caplog.records if r.levelno == logging.ERROR]
     assert len(errors) == 1
     message = errors[0].getMessage()
-    assert "armed -> fault" in message and "drive_fault" in message and "code" in message
+    assert "armed -> fault" in message and "drive_fault" in message
+    assert "drive fault error 2 (over-current)" in message  # the code, by name
     fault_tick = rig.daemon.core.faults[0].tick
     assert logged_at[message] == fault_tick
 

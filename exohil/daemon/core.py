@@ -17,13 +17,14 @@ skipped periods included); after a stall beyond the limit the loop asks
 Each tick, in named steps: read the feedback (the session decodes and folds it), apply the
 operator's requests, discover or auto-arm, evaluate the reference and the controller (armed
 only, ramped while stopping), let the safety supervisor have the last word on torque (and
-latch its trips), write the frames the mode asks for, record the tick. Every path into FAULT
-ends in a safe stop (``exohil.safe_stop``): the session's safe frames (damp); after a fault
-whose feedback is trusted and with ``safety.safe_stop.trusted: hold``, a gravity-compensated
-hold of the last trusted pose; after any other fault and with ``safety.safe_stop.untrusted:
-support``, the open-loop gravity torque of the last trusted pose on the joints in doubt (the
-others held) with drive-side damping; hold and support through the supervisor's limits; then
-disable.
+latch its trips), write the frames the mode asks for (and the session's own periodic frames:
+the CiA 402 master heartbeat, so a loop that stops falls silent), record the tick. Every path
+into FAULT ends in a safe stop (``exohil.safe_stop``): the session's safe frames (damp); after a
+fault whose feedback is trusted and with ``safety.safe_stop.trusted: hold``, a
+gravity-compensated hold of the last trusted pose; after any other fault and with
+``safety.safe_stop.untrusted: support``, the open-loop gravity torque of the last trusted pose
+on the joints in doubt (the others held) with drive-side damping; hold and support through the
+supervisor's limits; then disable.
 """
 
 import math

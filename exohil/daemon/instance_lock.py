@@ -121,7 +121,10 @@ class InstanceLock:
         try:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
         except OSError as exc:
-            raise ExohilError(f"cannot create the lock file {self.path}: {exc.strerror}") from exc
+            raise ExohilError(
+                f"cannot open or create the lock file {self.path}: {exc.strerror} "
+                "(another user's daemon? set daemon.lock_dir to a folder every operator can write)"
+            ) from exc
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

@@ -68,6 +68,9 @@ def _assert_summary_printed(out: str) -> None:
     assert any("IAE" in line and "ISE" in line for line in lines), out
     assert any(line.startswith("loop: ") and " ticks, " in line for line in lines), out
     assert any(line.startswith("frames: ") for line in lines), out
+    assert any(
+        line.startswith("thermal: joint 1 peak ") and "derated 0 ticks" in line for line in lines
+    ), out
     assert any(line.startswith("run folder: ") for line in lines), out
 
 
@@ -96,6 +99,11 @@ def test_a_one_second_run_exits_cleanly_with_metrics_and_loop_statistics(
     _assert_summary_printed(done.stdout)
     summary = _summary(tmp_path)
     assert (summary["mode"], summary["error"], summary["faults"]) == ("stopped", None, [])
+    thermal = summary["thermal"]
+    assert isinstance(thermal, dict)
+    assert (thermal["derated_ticks"], thermal["warning_c"], thermal["limit_c"]) == (0, 70.0, 90.0)
+    peaks = thermal["peak_temperature_c"]
+    assert isinstance(peaks, list) and all(25.0 <= p < 30.0 for p in peaks)  # whole °C, MIT
 
 
 @pytest.mark.slow

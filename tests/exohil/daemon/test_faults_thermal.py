@@ -23,6 +23,7 @@ from daemon_support import (
 )
 
 from drives.mit import MitReply
+from exohil.daemon.ctl import status
 from exohil.modes import Event, Mode, TransitionError
 from exohil.safety import FaultKind
 from exohil.thermal import ThermalLimits, torque_scale
@@ -130,3 +131,25 @@ def test_a_cool_run_is_never_derated(rig_factory: Callable[..., Rig]) -> None:
     assert core.counters.thermal_derate_ticks == 0
     p0, p1 = core.counters.peak_temperature_c
     assert p0 is not None and p1 is not None and 25.0 <= p0 < 27.0 and 25.0 <= p1 < 27.0
+
+
+def test_status_reports_the_temperature_and_the_derating(
+    rig_factory: Callable[..., Rig], tmp_path: Path
+) -> None:
+    """``exohil ctl status`` (its handler, in lockstep): each joint's reported temperature and
+    the torque scale the supervisor applied in the last tick, and the thermal limits."""
+    overrides = _overrides(tmp_path)
+    overrides["emulator"] = {"drive": {"initial_temperature_c": 64.0}}
+    rig = rig_factory(overrides)
+    rig.run(40)
+    answer = status(rig.daemon)
+    assert answer["thermal"] == {"warning_c": 62.0, "limit_c": 66.0}
+    joints = answer["joints"]
+    assert isinstance(joints, list)
+    shoulder = joints[0]
+    assert 64.0 <= shoulder["temperature_c"] < 66.0
+    limits = rig.daemon.core.safety.thermal
+    assert shoulder["torque_scale"] == pytest.approx(
+        torque_scale(limits, shoulder["temperature_c"])
+    )
+    assert 0.0 < shoulder["torque_scale"] <= 0.5

@@ -39,6 +39,22 @@ def test_pdo_remapping_follows_the_cia301_procedure() -> None:
     assert writes_to(sequence, ObjectIndex.TPDO2_COMMUNICATION)[-1] == (1, 0x285)
 
 
+def test_the_temperature_pdo_maps_0x2100_on_every_nth_sync() -> None:
+    """TPDO3 carries the emulated drive's winding temperature, 0x2100:00 INTEGER16 (mapping
+    entry 0x21000010), with transmission type 100 (every 100th SYNC); not mapped by default."""
+    sequence = cst_startup_sequence(5, temperature_pdo_syncs=100)
+    assert writes_to(sequence, ObjectIndex.TPDO3_COMMUNICATION) == [
+        (1, 0x8000_0385),  # invalidate
+        (2, 100),  # every 100th SYNC
+        (1, 0x385),  # validate
+    ]
+    assert writes_to(sequence, ObjectIndex.TPDO3_MAPPING) == [(0, 0), (1, 0x21000010), (0, 1)]
+    assert ObjectIndex.TPDO3_MAPPING not in {a.index for a in cst_startup_sequence(5)}
+    with pytest.raises(EncodeError) as info:
+        cst_startup_sequence(5, temperature_pdo_syncs=241)
+    assert info.value.field == "temperature_pdo_syncs"
+
+
 def test_mode_watchdogs_and_reads() -> None:
     sequence = cst_startup_sequence(
         1,

@@ -18,6 +18,7 @@ from drives.cia402 import Cia402Codec, Cia402Drive, cia402_presets_from_dict
 from drives.codec import OutOfRange
 from drives.errors import DriveConfigError
 from drives.mit import MitCodec, MitDrive, mit_presets_from_dict
+from drives.motor_thermal import MotorThermal, thermal_presets_from_dict
 from exohil.config_loader import check_positive, show_path
 from exohil.errors import ConfigError
 from exohil.yaml_source import read_yaml
@@ -81,6 +82,16 @@ class Cia402BusParams:
             timer (0x1400:05); no RPDO for this long → the drive faults (EMCY 0x8250) and
             stops applying torque. Keep it ≤ 20 ms.
         sdo_timeout_s: Timeout of each start-up SDO transfer.
+        master_node_id: The daemon's own node id on the bus: its heartbeat is COB-ID
+            0x700 + this (CiA 301), and it must differ from every drive's.
+        master_heartbeat_ms: The daemon's heartbeat period, ms, produced by the control loop
+            itself (a stalled or killed loop falls silent); 0 = no heartbeat.
+        heartbeat_consumer_ms: Written into each drive's consumer heartbeat time 0x1016:01 at
+            start-up: no master heartbeat for this long → the drive's 0x6007 reaction (FAULT,
+            EMCY 0x8130). CiA 301: larger than the producer's period; 0 = not written.
+        temperature_pdo_syncs: Map TPDO3, the winding temperature (0x2100: the emulated
+            drive's manufacturer object, 0.1 °C), sent on every n-th SYNC (1-240; 0: not
+            mapped, no temperature reported). A real drive has its own object, or none.
     """
 
     joints: tuple[Cia402Joint, Cia402Joint] = (
@@ -92,8 +103,29 @@ class Cia402BusParams:
     heartbeat_producer_ms: int = 100
     rpdo_timeout_ms: int = 20
     sdo_timeout_s: float = 0.5
+    master_node_id: int = 127
+    master_heartbeat_ms: int = 50
+    heartbeat_consumer_ms: int = 150
+    temperature_pdo_syncs: int = 100
 
     def __post_init__(self) -> None:
+        if not 0 <= self.temperature_pdo_syncs <= 240:
+            raise ConfigError("temperature_pdo_syncs", "must be in 0..240 (0: not mapped)")
+        if not 1 <= self.master_node_id <= 127:
+            raise ConfigError("master_node_id", "must be in 1..127")
+        if not 0 <= self.master_heartbeat_ms <= 0xFFFF:
+            raise ConfigError("master_heartbeat_ms", "must be in 0..65535 (0: no heartbeat)")
+        if not 0 <= self.heartbeat_consumer_ms <= 0xFFFF:
+            raise ConfigError("heartbeat_consumer_ms", "must be in 0..65535 (0: not written)")
+        if self.heartbeat_consumer_ms and not (
+            0 < self.master_heartbeat_ms < self.heartbeat_consumer_ms
+        ):
+            raise ConfigError(
+                "heartbeat_consumer_ms",
+                f"{self.heartbeat_consumer_ms} ms needs a master heartbeat that is faster "
+                f"(master_heartbeat_ms is {self.master_heartbeat_ms}; CiA 301: the consumer "
+                "time exceeds the producer period, e.g. 3 x)",
+            )
         if not 0 <= self.heartbeat_producer_ms <= 0xFFFF:
             raise ConfigError("heartbeat_producer_ms", "must be in 0..65535")
         if not 1 <= self.rpdo_timeout_ms <= 0xFFFF:
@@ -106,11 +138,49 @@ class Cia402BusParams:
 
 @dataclass(frozen=True, slots=True)
 class DrivesParams:
-    """The ``drives:`` section: which protocol the two drives speak, and its settings."""
+    """The ``drives:`` section: which protocol the two drives speak, and its settings.
+
+    Attributes:
+        protocol: ``mit`` or ``cia402``.
+        mit: The MIT drives.
+        cia402: The CiA 402 drives.
+        thermal_presets_file: The motors' thermal constants (``config/motors/thermal.yaml``,
+            resolved as ``presets_file``), by MIT model or CiA 402 preset name: the emulated
+            drives' winding model and the bound of ``safety.thermal.limit_c``.
+    """
 
     protocol: Literal["mit", "cia402"] = "mit"
     mit: MitBusParams = field(default_factory=MitBusParams)
     cia402: Cia402BusParams = field(default_factory=Cia402BusParams)
+    thermal_presets_file: str = "motors/thermal.yaml"
+
+
+def motor_thermal(
+    params: DrivesParams, motor_names: tuple[str, ...], config_dir: Path
+) -> tuple[MotorThermal | None, ...]:
+    """Each joint's thermal constants by its motor's name (None: the file has no entry).
+
+    Raises:
+        ConfigError: an unreadable or invalid thermal presets file
+            (``drives.thermal_presets_file``).
+    """
+    path = _presets_path(params.thermal_presets_file, config_dir)
+    key = "drives.thermal_presets_file"
+    try:
+        presets = thermal_presets_from_dict(read_yaml(path, key))
+    except DriveConfigError as exc:
+        raise ConfigError(key, f"{show_path(path)}: {exc}") from exc
+    return tuple(presets.get(name) for name in motor_names)
+
+
+def mit_motor_names(params: DrivesParams) -> tuple[str, ...]:
+    """The MIT joints' motor models."""
+    return tuple(joint.model for joint in params.mit.joints)
+
+
+def cia402_motor_names(params: DrivesParams) -> tuple[str, ...]:
+    """The CiA 402 joints' scaling presets (they name the motor too)."""
+    return tuple(joint.preset for joint in params.cia402.joints)
 
 
 def _presets_path(name: str, config_dir: Path) -> Path:
@@ -180,6 +250,12 @@ def build_cia402_codec(params: Cia402BusParams, config_dir: Path) -> Cia402Codec
             key = f"drives.cia402.joints[{i}].preset"
             raise _unknown(key, "scaling preset", joint.preset, path, presets)
         drives.append(Cia402Drive(joint.node_id, scaling))
+        if joint.node_id == params.master_node_id:
+            raise ConfigError(
+                "drives.cia402.master_node_id",
+                f"{params.master_node_id} is also joint {i + 1}'s node id: give the daemon "
+                "its own (its heartbeat is 0x700 + master_node_id)",
+            )
     try:
         return Cia402Codec(drives, out_of_range=OutOfRange(params.on_out_of_range))
     except DriveConfigError as exc:

@@ -17,13 +17,14 @@ skipped periods included); after a stall beyond the limit the loop asks
 Each tick, in named steps: read the feedback (the session decodes and folds it), apply the
 operator's requests, discover or auto-arm, evaluate the reference and the controller (armed
 only, ramped while stopping), let the safety supervisor have the last word on torque (and
-latch its trips), write the frames the mode asks for, record the tick. Every path into FAULT
-ends in a safe stop (``exohil.safe_stop``): the session's safe frames (damp); after a fault
-whose feedback is trusted and with ``safety.safe_stop.trusted: hold``, a gravity-compensated
-hold of the last trusted pose; after any other fault and with ``safety.safe_stop.untrusted:
-support``, the open-loop gravity torque of the last trusted pose on the joints in doubt (the
-others held) with drive-side damping; hold and support through the supervisor's limits; then
-disable.
+latch its trips), write the frames the mode asks for (and the session's own periodic frames:
+the CiA 402 master heartbeat, so a loop that stops falls silent), record the tick. Every path
+into FAULT ends in a safe stop (``exohil.safe_stop``): the session's safe frames (damp); after a
+fault whose feedback is trusted and with ``safety.safe_stop.trusted: hold``, a
+gravity-compensated hold of the last trusted pose; after any other fault and with
+``safety.safe_stop.untrusted: support``, the open-loop gravity torque of the last trusted pose
+on the joints in doubt (the others held) with drive-side damping; hold and support through the
+supervisor's limits; then disable.
 """
 
 import math
@@ -67,6 +68,7 @@ from exohil.safety import (
 )
 
 _ZERO2 = (0.0, 0.0)
+_NO_FAULT_TEXTS = ("", "")
 
 
 class DiscoveryError(ExohilError):
@@ -142,6 +144,19 @@ class CoreCounters:
     codec_clamps: int = 0
     supervisor_clamps: int = 0
     soft_limit_ticks: int = 0
+    thermal_derate_ticks: int = 0
+    peak_temperature_c: tuple[float | None, float | None] = (None, None)
+
+    def note_temperatures(self, t0: float | None, t1: float | None) -> None:
+        """Keep each joint's highest reported winding temperature, °C."""
+        p0, p1 = self.peak_temperature_c
+        if (t0 is not None and (p0 is None or t0 > p0)) or (
+            t1 is not None and (p1 is None or t1 > p1)
+        ):
+            self.peak_temperature_c = (
+                t0 if p0 is None or (t0 is not None and t0 > p0) else p0,
+                t1 if p1 is None or (t1 is not None and t1 > p1) else p1,
+            )
 
 
 @dataclass
@@ -265,13 +280,16 @@ class DaemonCore:
         feedback = self._read(received, t_s)
         action, replies = self._operator(requests, tick, t_s)
         if self.mode is Mode.DISCOVERING:
-            return TickResult(self._discover(tick, t_s), replies)
+            return TickResult(self._discover(tick, t_s) + self.session.periodic(t_s), replies)
         if self._auto_arm(tick, t_s):
             action = DriveAction.ENABLE
         control = self._control(t_s, feedback, may_run=action is None)
         health = (overrun_s, stall_s, bus_errors, foreign_frames)
         decision = self._supervise(tick, t_s, feedback, control, health)
         frames = self._write(self._mode_action(tick, t_s) if action is None else action, decision)
+        beat = self.session.periodic(t_s)
+        if beat:
+            frames += beat
         fb, ref, out = feedback.joints, control.reference, control.output
         self.last = TickRecord(tick, t_s, self.mode, fb, ref, out, decision, frames)
         return TickResult(frames, replies)
@@ -422,6 +440,8 @@ class DaemonCore:
                 stall_s=stall_s,
                 drive_watchdog_s=self.drive_watchdog_s,
                 arm=self.arm,
+                drive_faults=self._fault_texts(fb0.fault_code, fb1.fault_code),
+                temperature_c=(fb0.temperature_c, fb1.temperature_c),
             ),
         )
         self._note_suspect(t_s, decision)
@@ -430,6 +450,9 @@ class DaemonCore:
             counters.supervisor_clamps += len(decision.clamped)
         if decision.soft_limited:
             counters.soft_limit_ticks += 1
+        if decision.torque_scale[0] < 1.0 or decision.torque_scale[1] < 1.0:
+            counters.thermal_derate_ticks += 1
+        counters.note_temperatures(fb0.temperature_c, fb1.temperature_c)
         if decision.trips and mode is not Mode.STOPPED:
             self._latch(decision.trips, tick, t_s)
         if self.mode is Mode.FAULT and self._stop != "damp":
@@ -654,6 +677,13 @@ class DaemonCore:
         """Latch a fault found outside the tick (exception, discovery) and enter FAULT."""
         self._latch([Trip(kind, None, detail)], tick, t_s)
 
+    def _fault_texts(self, code0: int, code1: int) -> tuple[str, str]:
+        """The drives' fault codes as the codec names them (empty for 0: no string per tick)."""
+        if not (code0 or code1):
+            return _NO_FAULT_TEXTS
+        describe = self.session.codec.describe_fault
+        return (describe(code0) if code0 else "", describe(code1) if code1 else "")
+
     def _pre_arm_problems(self) -> list[str]:
         problems = []
         for j, (fb, lim) in enumerate(zip(self._feedback, self.safety.joints, strict=True)):
@@ -663,7 +693,8 @@ class DaemonCore:
             elif not lo <= fb.position_rad <= hi:
                 problems.append(f"joint {j + 1}: q = {fb.position_rad:.3f} rad outside soft limits")
             if fb.fault_code != 0:
-                problems.append(f"joint {j + 1}: drive fault code {fb.fault_code}")
+                what = self.session.codec.describe_fault(fb.fault_code)
+                problems.append(f"joint {j + 1}: drive fault {what}")
         return problems
 
     def _reset_problems(self) -> list[str]:
@@ -673,7 +704,14 @@ class DaemonCore:
             if self._age_s[j] > self._fresh_age_s:
                 problems.append(f"joint {j + 1}: no fresh feedback")
             if fb.fault_code != 0:
-                problems.append(f"joint {j + 1}: drive still reports fault code {fb.fault_code}")
+                what = self.session.codec.describe_fault(fb.fault_code)
+                problems.append(f"joint {j + 1}: drive still reports fault {what}")
+            warning_c = self.safety.thermal.warning_c
+            if fb.temperature_c is not None and not fb.temperature_c < warning_c:
+                problems.append(
+                    f"joint {j + 1}: winding still {fb.temperature_c:.1f} °C (a reset needs it "
+                    f"below safety.thermal.warning_c {warning_c:g} °C)"
+                )
             if not (math.isfinite(fb.position_rad) and lo <= fb.position_rad <= hi):
                 problems.append(f"joint {j + 1}: position outside hard limits")
         return problems

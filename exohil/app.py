@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from exohil.arm_model import compile_arm
+from exohil.calibration_file import describe_calibration
 from exohil.config import ExohilConfig
 from exohil.controllers.factory import build_controller
 from exohil.daemon.core import DaemonCore
@@ -116,10 +117,13 @@ class CheckedConfig:
     Attributes:
         resolved: :func:`resolved_config` (what ``exohil check`` prints).
         safety: The relaxations the config uses (:mod:`exohil.limits_check`).
+        calibration: The joint calibration in use, one line per joint
+            (:func:`exohil.calibration_file.describe_calibration`), then its warnings.
     """
 
     resolved: dict[str, object]
     safety: SafetyVerdict
+    calibration: tuple[str, ...] = ()
 
 
 def check_config(cfg: ExohilConfig, config_dir: Path) -> CheckedConfig:
@@ -143,7 +147,9 @@ def check_config(cfg: ExohilConfig, config_dir: Path) -> CheckedConfig:
     verdict = check_safety(
         cfg, drives.drive_ranges, drives.drive_watchdog, emulator.drive.command_timeout_s
     )
-    return CheckedConfig(resolved_config(cfg), verdict)
+    cal = drives.calibration
+    lines = (*describe_calibration(cal), *(f"calibration: {w}" for w in cal.warnings))
+    return CheckedConfig(resolved_config(cfg), verdict, lines)
 
 
 def build_daemon(

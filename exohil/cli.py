@@ -68,6 +68,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
         sys.stderr.write(f"{path}: {applied}\n")
     for name in checked.safety.unused:
         sys.stderr.write(f"{path}: safety override {name} is listed but nothing needs it\n")
+    for line in checked.calibration:
+        sys.stderr.write(f"{path}: {line}\n")
     _out(f"{path}: OK")
     _out(json.dumps(checked.resolved, indent=2))
     return EXIT_OK

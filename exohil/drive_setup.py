@@ -18,6 +18,7 @@ from drives.cia402 import Cia402Codec, Cia402Drive, cia402_presets_from_dict
 from drives.codec import OutOfRange
 from drives.errors import DriveConfigError
 from drives.mit import MitCodec, MitDrive, mit_presets_from_dict
+from exohil.calibration_file import CalibrationParams, DriveIdentity
 from exohil.config_loader import check_positive, show_path
 from exohil.errors import ConfigError
 from exohil.yaml_source import read_yaml
@@ -106,11 +107,26 @@ class Cia402BusParams:
 
 @dataclass(frozen=True, slots=True)
 class DrivesParams:
-    """The ``drives:`` section: which protocol the two drives speak, and its settings."""
+    """The ``drives:`` section: which protocol the two drives speak, its settings, and the
+    joint calibration (:mod:`exohil.calibration_file`)."""
 
     protocol: Literal["mit", "cia402"] = "mit"
     mit: MitBusParams = field(default_factory=MitBusParams)
     cia402: Cia402BusParams = field(default_factory=Cia402BusParams)
+    calibration: CalibrationParams = field(default_factory=CalibrationParams)
+
+    def identities(self) -> tuple[DriveIdentity, DriveIdentity]:
+        """The configured drives as a calibration file names them (0x1018 not known here)."""
+        if self.protocol == "cia402":
+            c0, c1 = self.cia402.joints
+            return (
+                DriveIdentity("cia402", c0.node_id, c0.preset),
+                DriveIdentity("cia402", c1.node_id, c1.preset),
+            )
+        m0, m1 = self.mit.joints
+        return DriveIdentity("mit", m0.driver_id, m0.model), DriveIdentity(
+            "mit", m1.driver_id, m1.model
+        )
 
 
 def _presets_path(name: str, config_dir: Path) -> Path:

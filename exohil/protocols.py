@@ -30,6 +30,8 @@ from drives.canopen_ids import CobFunction, cob_id
 from drives.cia402 import Cia402Codec
 from drives.codec import DriveCodec
 from drives.mit import MitCodec
+from exohil.calibration import Calibration, JointCalibration, joint_interval
+from exohil.calibration_file import NONE_RESOLVED, ResolvedCalibration, resolve_calibration
 from exohil.config import ExohilConfig
 from exohil.daemon.session import Cia402Session, DriveSession, MitSession
 from exohil.daemon.startup import configure_cia402
@@ -66,7 +68,8 @@ class DriveProtocol(Generic[C]):
     Attributes:
         name: ``drives.protocol`` in the config.
         build_codec: The codec from the ``drives:`` section (relative files beside the config).
-        build_session: The daemon's session around the codec (safety: safe-stop damping).
+        build_session: The daemon's session around the codec (safety: safe-stop damping;
+            the calibration it applies both ways).
         build_emulated_drive: One joint's emulated drive (:func:`sim_bus.factory.build_emulator`).
         start_up: Run once on the daemon's bus before the loop (report lines), or None.
         daemon_ids: Arbitration ids the daemon listens to.
@@ -78,7 +81,7 @@ class DriveProtocol(Generic[C]):
 
     name: str
     build_codec: Callable[[DrivesParams, Path], C]
-    build_session: Callable[[C, SafetyParams], DriveSession]
+    build_session: Callable[[C, SafetyParams, Calibration], DriveSession]
     build_emulated_drive: Callable[[DriveHardware, C, EmulatorParams], EmulatedDrive]
     start_up: Callable[[can.BusABC, C, DrivesParams, WhileConfiguring | None], list[str]] | None
     daemon_ids: Callable[[C], frozenset[int]]
@@ -103,7 +106,9 @@ def _cia402_start_up(
 MIT: Final[DriveProtocol[MitCodec]] = DriveProtocol(
     name="mit",
     build_codec=lambda params, config_dir: build_mit_codec(params.mit, config_dir),
-    build_session=lambda codec, safety: MitSession(codec, safety.fault_damping_nm_s_per_rad),
+    build_session=lambda codec, safety, cal: MitSession(
+        codec, safety.fault_damping_nm_s_per_rad, cal
+    ),
     build_emulated_drive=MitEmulatedDrive.from_params,
     start_up=None,
     daemon_ids=lambda codec: codec.feedback_ids,
@@ -115,7 +120,7 @@ MIT: Final[DriveProtocol[MitCodec]] = DriveProtocol(
 CIA402: Final[DriveProtocol[Cia402Codec]] = DriveProtocol(
     name="cia402",
     build_codec=lambda params, config_dir: build_cia402_codec(params.cia402, config_dir),
-    build_session=lambda codec, safety: Cia402Session(codec),
+    build_session=lambda codec, safety, cal: Cia402Session(codec, cal),
     build_emulated_drive=Cia402EmulatedDrive.from_params,
     start_up=_cia402_start_up,
     daemon_ids=lambda codec: codec.feedback_ids | _sdo_ids(codec, CobFunction.SDO_TX),
@@ -138,11 +143,14 @@ class ConfiguredDrives(Generic[C]):
         protocol: The row.
         codec: The drives' codec.
         params: The ``drives:`` section.
+        calibration: The joint calibration the daemon's session applies (the emulator's
+            drives know nothing of it: they have their own mounting).
     """
 
     protocol: DriveProtocol[C]
     codec: C
     params: DrivesParams
+    calibration: ResolvedCalibration = NONE_RESOLVED
 
     @property
     def daemon_ids(self) -> frozenset[int]:
@@ -156,8 +164,12 @@ class ConfiguredDrives(Generic[C]):
 
     @property
     def drive_ranges(self) -> tuple[DriveRanges, ...]:
-        """Each joint's ranges as the codec carries them."""
-        return self.protocol.drive_ranges(self.codec, self.params)
+        """Each joint's ranges as the codec carries them, in joint units (calibrated)."""
+        ranges = self.protocol.drive_ranges(self.codec, self.params)
+        return tuple(
+            _joint_ranges(r, cal)
+            for r, cal in zip(ranges, self.calibration.calibration.joints, strict=True)
+        )
 
     @property
     def drive_watchdog(self) -> DriveWatchdog:
@@ -166,7 +178,7 @@ class ConfiguredDrives(Generic[C]):
 
     def session(self, safety: SafetyParams) -> DriveSession:
         """A fresh daemon session (sessions hold the drives' state: one per daemon core)."""
-        return self.protocol.build_session(self.codec, safety)
+        return self.protocol.build_session(self.codec, safety, self.calibration.calibration)
 
     def emulator(self, cfg: ExohilConfig) -> PlantEmulator:
         """The plant emulator with these drives, from the ``emulator:`` section and scenario."""
@@ -191,18 +203,41 @@ class ConfiguredDrives(Generic[C]):
         return [] if step is None else step(bus, self.codec, self.params, while_configuring)
 
 
+def _joint_ranges(ranges: DriveRanges, cal: JointCalibration) -> DriveRanges:
+    """A drive's ranges at the joint: positions mapped, |velocity| / n, |torque| · n,
+    damping · n² (:mod:`exohil.calibration`)."""
+    if cal.is_identity:
+        return ranges
+    n = cal.gear_ratio
+    damping = ranges.damping_nm_s_per_rad
+    return DriveRanges(
+        source=ranges.source,
+        position_rad=joint_interval(cal, *ranges.position_rad),
+        velocity_rad_s=ranges.velocity_rad_s / n,
+        torque_nm=ranges.torque_nm * n,
+        damping_nm_s_per_rad=None
+        if damping is None
+        else (
+            cal.joint_damping_nm_s_per_rad(damping[0]),
+            cal.joint_damping_nm_s_per_rad(damping[1]),
+        ),
+    )
+
+
 def configure_drives(params: DrivesParams, config_dir: Path) -> ConfiguredDrives[Any]:
-    """Look ``drives.protocol`` up and build its codec.
+    """Look ``drives.protocol`` up, build its codec and resolve the calibration.
 
     Raises:
-        ConfigError: unknown protocol, or the codec's own errors (presets, ids) with the
-            dotted key.
+        ConfigError: unknown protocol, the codec's own errors (presets, ids) with the
+            dotted key, or a calibration refused (:mod:`exohil.calibration_file`).
     """
     row = PROTOCOLS.get(params.protocol)
     if row is None:
         known = ", ".join(sorted(PROTOCOLS))
         raise ConfigError("drives.protocol", f"unknown protocol {params.protocol!r} ({known})")
-    return ConfiguredDrives(row, row.build_codec(params, config_dir), params)
+    codec = row.build_codec(params, config_dir)
+    calibration = resolve_calibration(params.calibration, config_dir, params.identities())
+    return ConfiguredDrives(row, codec, params, calibration)
 
 
 def build_codec(params: DrivesParams, config_dir: Path) -> DriveCodec:

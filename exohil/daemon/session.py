@@ -12,6 +12,12 @@ damping Kd, support the torque as feed-forward with the same Kd (Kp = 0). MIT re
 tell whether a drive is in motor mode (``drive_enabled`` is None), and MIT has no protocol
 message to configure the drive-side command timeout: set it with the vendor's setup tool (the
 emulator models it as ``emulator.drive.command_timeout_s``).
+
+Both sessions are the boundary where drive units become joint units
+(:mod:`exohil.calibration`): every feedback read is mapped to the joint (position, velocity,
+torque), every torque command and the drive-side damping mapped back to the drive, so the
+core, the controller and the supervisor see joints only. With no calibration (identity) the
+feedback objects pass through untouched.
 """
 
 import enum
@@ -35,6 +41,7 @@ from drives.codec import (
 from drives.errors import DecodeError
 from drives.frame import CanFrame
 from drives.mit import MitCodec, MitCommand, MitSpecial, safe_stop_command
+from exohil.calibration import NO_CALIBRATION, Calibration, JointCalibration
 
 Pair = tuple[float, float]
 _ZERO2: Final[Pair] = (0.0, 0.0)
@@ -76,6 +83,33 @@ class Feedback(NamedTuple):
 _CANNOT_TELL: Final[tuple[bool | None, bool | None]] = (None, None)
 
 
+def joint_feedback(fb: JointFeedback, cal: JointCalibration) -> JointFeedback:
+    """A drive's feedback in joint units (:mod:`exohil.calibration`); ``fb`` itself when the
+    mapping is the identity.
+
+    Real-time: one JointFeedback at most.
+    """
+    if cal.is_identity:
+        return fb
+    return JointFeedback(
+        cal.joint_position_rad(fb.position_rad),
+        cal.joint_velocity_rad_s(fb.velocity_rad_s),
+        cal.joint_torque_nm(fb.torque_nm),
+        fb.flags,
+        fb.fault_code,
+        fb.temperature_c,
+        fb.fresh,
+    )
+
+
+def drive_torques(torque_nm: Pair, cal: Calibration) -> Pair:
+    """Joint torques (N·m) as the drives must be commanded: ``τ_drive = s·τ / n`` each."""
+    if cal.is_identity:
+        return torque_nm
+    first, second = cal.joints
+    return (first.drive_torque_nm(torque_nm[0]), second.drive_torque_nm(torque_nm[1]))
+
+
 class DriveSession(Protocol):
     """One protocol's frames in both directions for the daemon's two drives."""
 
@@ -87,6 +121,11 @@ class DriveSession(Protocol):
     @property
     def drive_ids(self) -> tuple[int, ...]:
         """The drives' ids on the bus, in joint order (for messages)."""
+        ...
+
+    @property
+    def calibration(self) -> Calibration:
+        """The drive-to-joint mapping the session applies both ways."""
         ...
 
     @property
@@ -117,13 +156,19 @@ class MitSession:
 
     mit: MitCodec
     damping_nm_s_per_rad: float
+    """Safe-stop and support damping at the joint, N·m·s/rad (each drive gets Kd / n²)."""
+    calibration: Calibration = NO_CALIBRATION
     _feedback: tuple[JointFeedback, JointFeedback] = (JointFeedback(), JointFeedback())
     _fixed: Mapping[DriveAction, EncodedBatch] = field(init=False)
+    _kd: tuple[float, ...] = field(init=False)
 
     def __post_init__(self) -> None:
         joints = range(len(self.mit.drives))
         passive = MitCommand()
-        safe = safe_stop_command(self.damping_nm_s_per_rad)
+        self._kd = tuple(
+            cal.drive_damping_nm_s_per_rad(self.damping_nm_s_per_rad)
+            for cal in self.calibration.joints
+        )
         self._fixed = MappingProxyType(
             {
                 DriveAction.POLL: EncodedBatch(
@@ -133,7 +178,10 @@ class MitSession:
                     tuple(self.mit.encode_special(j, MitSpecial.ENTER_MOTOR_MODE) for j in joints)
                 ),
                 DriveAction.SAFE: EncodedBatch(
-                    tuple(self.mit.encode_command(j, safe).frame for j in joints)
+                    tuple(
+                        self.mit.encode_command(j, safe_stop_command(self._kd[j])).frame
+                        for j in joints
+                    )
                 ),
                 DriveAction.DISABLE: EncodedBatch(
                     tuple(self.mit.encode_special(j, MitSpecial.EXIT_MOTOR_MODE) for j in joints)
@@ -157,30 +205,35 @@ class MitSession:
         return len(self.mit.drives)
 
     def read(self, frames: Sequence[CanFrame]) -> Feedback:
-        """Fold the replies per joint (MIT replies do not say whether a drive is enabled)."""
+        """Fold the replies per joint (MIT replies do not say whether a drive is enabled);
+        in joint units."""
         batch = collect_feedback(self.mit, frames, self._feedback)
         first, second = batch.joints
-        joints = self._feedback = (first, second)
+        self._feedback = (first, second)
+        c0, c1 = self.calibration.joints
+        joints = (joint_feedback(first, c0), joint_feedback(second, c1))
         return Feedback(joints, len(batch.errors), _CANNOT_TELL)
 
     def write(self, action: DriveAction, torque_nm: Pair = _ZERO2) -> EncodedBatch:
         """TORQUE: pure torque commands (Kp = Kd = 0). POLL: a passive command (all zero) per
         drive, whose reply carries the state. ENABLE / DISABLE: enter / exit motor mode. SAFE:
         zero torque with Kd damping. SUPPORT: ``torque_nm`` as feed-forward with the same Kd
-        (Kp = 0: the drive uses no position, only its velocity for the damping)."""
+        (Kp = 0: the drive uses no position, only its velocity for the damping). Torques are
+        joint torques, mapped to the drives here."""
         if action is DriveAction.TORQUE:
-            return self.mit.encode_torques(torque_nm)
+            return self.mit.encode_torques(drive_torques(torque_nm, self.calibration))
         if action is DriveAction.SUPPORT:
-            return self._support(torque_nm)
+            return self._support(drive_torques(torque_nm, self.calibration))
         return self._fixed[action]
 
     def _support(self, torque_nm: Pair) -> EncodedBatch:
-        """Feed-forward ``torque_nm`` with Kd damping per drive (clamps reported)."""
-        kd = self.damping_nm_s_per_rad
+        """Feed-forward ``torque_nm`` (drive units) with Kd damping per drive (clamps
+        reported)."""
         frames = []
         clamps: list[tuple[int, str]] = []
         for j, tau in enumerate(torque_nm):
-            encoded = self.mit.encode_command(j, MitCommand(kd_nm_s_per_rad=kd, torque_nm=tau))
+            command = MitCommand(kd_nm_s_per_rad=self._kd[j], torque_nm=tau)
+            encoded = self.mit.encode_command(j, command)
             frames.append(encoded.frame)
             clamps.extend((j, name) for name in encoded.clamped)
         return EncodedBatch(tuple(frames), frozenset(clamps))
@@ -209,6 +262,7 @@ class Cia402Session:
     """
 
     cia: Cia402Codec
+    calibration: Calibration = NO_CALIBRATION
     _feedback: tuple[JointFeedback, JointFeedback] = (JointFeedback(), JointFeedback())
     _states: list[Cia402State] = field(default_factory=list)
     _previous: list[int] = field(default_factory=list)
@@ -256,10 +310,11 @@ class Cia402Session:
                 continue
             parts[part.joint].append(part)
         previous = self._feedback
-        joints = self._feedback = (
-            merge_feedback(previous[0], parts[0]),
-            merge_feedback(previous[1], parts[1]),
-        )
+        first = merge_feedback(previous[0], parts[0])
+        second = merge_feedback(previous[1], parts[1])
+        self._feedback = (first, second)
+        c0, c1 = self.calibration.joints
+        joints = (joint_feedback(first, c0), joint_feedback(second, c1))
         return Feedback(joints, undecodable, (self._enabled(0), self._enabled(1)))
 
     def _enabled(self, joint: int) -> bool | None:
@@ -271,11 +326,12 @@ class Cia402Session:
         return not self._feedback[joint].flags & not_enabled
 
     def write(self, action: DriveAction, torque_nm: Pair = _ZERO2) -> EncodedBatch:
-        """RPDO1 per drive (controlword, target torque), then SYNC."""
+        """RPDO1 per drive (controlword, target torque), then SYNC; ``torque_nm`` are joint
+        torques, mapped to the drives here."""
         torques = _ZERO2
         if action is DriveAction.TORQUE or action is DriveAction.SUPPORT:
             words = self._walk(Cia402State.OPERATION_ENABLED)
-            torques = torque_nm
+            torques = drive_torques(torque_nm, self.calibration)
         elif action is DriveAction.POLL or action is DriveAction.ENABLE:
             self._reached = [False] * len(self._reached)
             target = (

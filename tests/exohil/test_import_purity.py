@@ -31,6 +31,7 @@ STRICTLY_PURE = [
     "exohil.histogram",
     "exohil.plant",
     "exohil.references",
+    "exohil.calibration",
     "exohil.controllers",
     *CONTROLLER_MODULES,
 ]

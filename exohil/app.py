@@ -117,8 +117,9 @@ class CheckedConfig:
     Attributes:
         resolved: :func:`resolved_config` (what ``exohil check`` prints).
         safety: The relaxations the config uses (:mod:`exohil.limits_check`).
-        calibration: The joint calibration in use, one line per joint
-            (:func:`exohil.calibration_file.describe_calibration`), then its warnings.
+        calibration: The joint calibration file in use, one line per joint
+            (:func:`exohil.calibration_file.describe_calibration`), then its warnings; none
+            when the config names no file.
     """
 
     resolved: dict[str, object]
@@ -148,7 +149,9 @@ def check_config(cfg: ExohilConfig, config_dir: Path) -> CheckedConfig:
         cfg, drives.drive_ranges, drives.drive_watchdog, emulator.drive.command_timeout_s
     )
     cal = drives.calibration
-    lines = (*describe_calibration(cal), *(f"calibration: {w}" for w in cal.warnings))
+    lines: tuple[str, ...] = ()
+    if cal.path is not None:
+        lines = (*describe_calibration(cal), *(f"calibration: {w}" for w in cal.warnings))
     return CheckedConfig(resolved_config(cfg), verdict, lines)
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from exohil import __version__
 from exohil.config import ExohilConfig, load_config
+from exohil.config_lookup import find_config, init_config_dir
 from exohil.controllers.factory import CONTROLLER_NAMES
 from exohil.errors import ConfigError, ExohilError
 from exohil.metrics import RunMetrics, compute_metrics
@@ -30,10 +31,12 @@ log = logging.getLogger("exohil")
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
-def default_config_dir() -> Path:
-    """The repository's ``config/`` folder (next to the package), else ``./config``."""
-    beside = Path(__file__).resolve().parent.parent / "config"
-    return beside if beside.is_dir() else Path("config")
+def _config_arg(text: str) -> Path:
+    """``--config``: a file, or a shipped config by name (:mod:`exohil.config_lookup`)."""
+    try:
+        return find_config(text).path
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(exc.message) from exc
 
 
 def _out(text: str = "") -> None:
@@ -72,6 +75,20 @@ def _cmd_check(args: argparse.Namespace) -> int:
         sys.stderr.write(f"{path}: {line}\n")
     _out(f"{path}: OK")
     _out(json.dumps(checked.resolved, indent=2))
+    return EXIT_OK
+
+
+def _cmd_init(args: argparse.Namespace) -> int:
+    """Copy the shipped configs out to edit (refuses to overwrite without --force)."""
+    target: Path = args.dir
+    written = init_config_dir(target, args.force)
+    for path in written:
+        _out(f"wrote {path}")
+    _out(
+        f"exohil init: {len(written)} files in {target}; start with "
+        f"`exohil check {target / 'emulated.yaml'}`, for real drives edit "
+        f"{target / 'templates'}/ and read docs/daemon.md (bring-up)"
+    )
     return EXIT_OK
 
 
@@ -322,7 +339,6 @@ def _record_paper(sinks: Sequence[SinkSpec], traces: dict[str, list[SimTrace]]) 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``exohil`` command."""
-    configs = default_config_dir()
     parser = argparse.ArgumentParser(prog="exohil", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"exohil {__version__}")
     parser.add_argument(
@@ -335,11 +351,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     check = sub.add_parser("check", help="validate a config file and print it resolved")
-    check.add_argument("config", type=Path)
+    check.add_argument("config", type=_config_arg, help="a file or a shipped config's name")
     check.set_defaults(func=_cmd_check)
 
+    init = sub.add_parser(
+        "init", help="write the shipped configs (emulated, hardware templates) to DIR to edit"
+    )
+    init.add_argument("dir", type=Path, metavar="DIR")
+    init.add_argument("--force", action="store_true", help="overwrite files already there")
+    init.set_defaults(func=_cmd_init)
+
     sim = sub.add_parser("sim", help="run a controller against the simulated plant, no bus")
-    sim.add_argument("--config", type=Path, default=configs / "paper.yaml")
+    sim.add_argument("--config", type=_config_arg, default="paper")
     sim.add_argument("--controller", choices=CONTROLLER_NAMES, default=None)
     sim.add_argument("--duration", type=float, default=None, metavar="S")
     sim.add_argument("--json", type=Path, default=None, metavar="PATH")
@@ -350,7 +373,12 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser(
         "run", help="run the control daemon (default: against the built-in emulator)"
     )
-    run.add_argument("--config", type=Path, default=configs / "emulated.yaml")
+    run.add_argument(
+        "--config",
+        type=_config_arg,
+        default="emulated",
+        help="a config file, or a shipped config by name (default: emulated)",
+    )
     run.add_argument("--duration", type=float, default=None, metavar="S", help="armed run length")
     run.add_argument("--out", type=Path, default=Path("runs"), metavar="DIR", help="runs folder")
     tel = run.add_argument_group(
@@ -377,7 +405,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("log", type=Path, metavar="FILE", help="CAN log (.log, .asc, .blf, .csv)")
     replay.add_argument(
         "--config",
-        type=Path,
+        type=_config_arg,
         default=None,
         help="the run's config (default: config.json beside the log, in its run folder)",
     )
@@ -405,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     ctl.set_defaults(func=_cmd_ctl)
 
     emulate = sub.add_parser("emulate", help="run the plant emulator on a CAN bus in real time")
-    emulate.add_argument("--config", type=Path, default=configs / "vcan.yaml")
+    emulate.add_argument("--config", type=_config_arg, default="vcan")
     emulate.add_argument("--control-socket", type=Path, default=None, metavar="PATH")
     emulate.add_argument("--duration", type=float, default=None, metavar="S")
     emulate.set_defaults(func=_cmd_emulate)
@@ -428,8 +456,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     paper = sub.add_parser("paper", help="reproduce the paper's section 5 (Table 2, figures)")
     paper.add_argument("--out", type=Path, required=True, metavar="DIR")
-    paper.add_argument("--config", type=Path, default=configs / "paper.yaml")
-    paper.add_argument("--calibrated", type=Path, default=configs / "paper_calibrated.yaml")
+    paper.add_argument("--config", type=_config_arg, default="paper")
+    paper.add_argument("--calibrated", type=_config_arg, default="paper_calibrated")
     paper.add_argument("--no-figures", action="store_true")
     add_rerun_argument(paper, "the figures' runs")
     paper.set_defaults(func=_cmd_paper)

@@ -20,6 +20,7 @@ from drives.errors import DriveConfigError
 from drives.mit import MitCodec, MitDrive, mit_presets_from_dict
 from exohil.calibration_file import CalibrationParams, DriveIdentity
 from exohil.config_loader import check_positive, show_path
+from exohil.config_lookup import shipped_config_dir
 from exohil.errors import ConfigError
 from exohil.yaml_source import read_yaml
 
@@ -134,7 +135,7 @@ def _presets_path(name: str, config_dir: Path) -> Path:
     candidate = config_dir / name
     if candidate.is_file() or Path(name).is_absolute():
         return candidate
-    shipped = Path(__file__).resolve().parent.parent / "config" / name
+    shipped = shipped_config_dir() / name
     return shipped if shipped.is_file() else candidate
 
 

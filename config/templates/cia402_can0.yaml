@@ -24,6 +24,14 @@ drives:
     heartbeat_producer_ms: 100
     rpdo_timeout_ms: 20         # drive-side watchdog: no RPDO for 20 ms -> fault, torque off
     sdo_timeout_s: 0.5
+  # The joint calibration (docs/daemon.md, bring-up): cia402_can0.calibration.yaml beside this
+  # file, written by `exohil zero --joint N` (the arm hanging: q = (-pi/2, 0)) and
+  # `exohil monitor --sign-check --write`. Required: check and run refuse until both joints
+  # are zeroed and sign-checked on these very drives (a wrong sign is positive feedback).
+  calibration:
+    file: cia402_can0.calibration.yaml
+    required: true
+    zero_pose_rad: [-1.5707963, 0.0]
 daemon:
   rate_hz: 1000
   in_process_emulator: false

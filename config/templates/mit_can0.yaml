@@ -22,6 +22,14 @@ drives:
     # the vendor's tool (CubeMars "CAN timeout"), test it with `exohil ctl` + kill -9 before
     # use, and declare it here. CHECK: `exohil check` refuses more than 100 ms, or none.
     command_timeout_s: 0.02
+  # The joint calibration (docs/daemon.md, bring-up): mit_can0.calibration.yaml beside this
+  # file, written by `exohil zero --joint N` (the arm hanging: q = (-pi/2, 0)) and
+  # `exohil monitor --sign-check --write`. Required: check and run refuse until both joints
+  # are zeroed and sign-checked on these very drives (a wrong sign is positive feedback).
+  calibration:
+    file: mit_can0.calibration.yaml
+    required: true
+    zero_pose_rad: [-1.5707963, 0.0]
 daemon:
   rate_hz: 1000
   in_process_emulator: false

@@ -24,6 +24,7 @@ from types import FrameType
 
 from exohil.app import build_daemon, resolved_config
 from exohil.config import ExohilConfig
+from exohil.config_lookup import shipped_config_dir
 from exohil.daemon.ctl import handle
 from exohil.daemon.gcpolicy import GcPolicy
 from exohil.daemon.loop import ControlLoop
@@ -101,6 +102,8 @@ def run_daemon(
         f"{cfg.bus.interface}:{cfg.bus.channel} ({cfg.drives.protocol} drives, {where}); "
         f"control socket {cfg.daemon.control_socket or 'off'}"
     )
+    out(f"config: {config_path.resolve()}")
+    out(f"calibration: {daemon.drives.calibration.calibration.source}")
     for line in live.lines if live is not None else ["telemetry off"]:
         out(f"telemetry: {line}")
     error: str | None = None
@@ -149,7 +152,10 @@ def run_daemon(
         bus=bus,
         faults=[dataclasses.asdict(f) | {"kind": f.kind.value} for f in core.faults],
         duration_s=duration_s,
+        config_file=str(config_path.resolve()),
+        config_shipped=config_path.resolve().is_relative_to(shipped_config_dir().resolve()),
         config_dir=str(config_path.parent.resolve()),
+        calibration=daemon.drives.calibration.calibration.source,
     )
     if recorded is not None:
         summary["telemetry"] = recorded.to_json()

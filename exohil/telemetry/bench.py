@@ -20,6 +20,7 @@ import yaml
 
 from exohil.app import build_daemon
 from exohil.config import load_config
+from exohil.config_lookup import shipped_config_dir
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.realtime import apply_realtime
 from exohil.daemon.recorder import MetricsRecorder
@@ -28,7 +29,7 @@ from exohil.telemetry.live import TelemetryOptions, attach
 from exohil.telemetry.pipeline import TelemetrySummary
 from exohil.telemetry.sinks import SinkSpec
 
-EMULATED = Path(__file__).resolve().parents[2] / "config" / "emulated.yaml"
+EMULATED = shipped_config_dir() / "emulated.yaml"
 
 
 def percentile(data: Sequence[float], q: float) -> float:

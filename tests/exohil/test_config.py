@@ -13,6 +13,7 @@ import yaml
 from exohil_support import CONFIG_DIR
 
 from exohil.app import CheckedConfig, check_config
+from exohil.calibration_file import fresh_file, update_joint, write_calibration
 from exohil.config import ExohilConfig, load_config, parse_config
 from exohil.controllers.params import AntsmcParams, MobayenParams, RntsmcParams
 from exohil.errors import ConfigError, ExohilError
@@ -440,20 +441,48 @@ def test_circular_extends_is_a_config_error(tmp_path: Path) -> None:
 
 # ---------------------------------------------------------------- the safety rules (check_config)
 
-SHIPPED = sorted((CONFIG_DIR).glob("*.yaml")) + sorted((CONFIG_DIR / "templates").glob("*.yaml"))
+SHIPPED = sorted((CONFIG_DIR).glob("*.yaml")) + sorted(
+    p for p in (CONFIG_DIR / "templates").glob("*.yaml") if not p.name.endswith(".calibration.yaml")
+)
+
+
+def _calibrated_beside(path: Path, folder: Path) -> None:
+    """A zeroed and sign-checked calibration file in ``folder`` for the config ``path`` names
+    (the hardware templates require one)."""
+    cfg = load_config(path)
+    name = cfg.drives.calibration.file
+    if name is None:
+        return
+    cal = fresh_file(cfg.drives.identities(), "test")
+    for j in range(2):
+        cal = update_joint(cal, j, "test", zeroed_utc="t", sign_checked_utc="t")
+    write_calibration(folder / name, cal)
 
 
 def _checked(tmp_path: Path, base: str, added: str) -> CheckedConfig:
     path = tmp_path / "changed.yaml"
     path.write_text(f"extends: {CONFIG_DIR / base}\n{added}\n", encoding="utf-8")
+    _calibrated_beside(path, tmp_path)
     return check_config(load_config(path), path.parent)
 
 
 @pytest.mark.parametrize(
     "path", SHIPPED, ids=[p.relative_to(CONFIG_DIR).as_posix() for p in SHIPPED]
 )
-def test_every_shipped_config_passes_the_safety_rules_without_an_override(path: Path) -> None:
-    """Every shipped config and template is valid as it stands: no relaxation listed or used."""
+def test_every_shipped_config_passes_the_safety_rules_without_an_override(
+    path: Path, tmp_path: Path
+) -> None:
+    """Every shipped config and template is valid as it stands: no relaxation listed or used.
+    The hardware templates require a calibration: as shipped (nothing zeroed) they are
+    refused for it, and pass once their joints are zeroed and sign-checked."""
+    cfg = load_config(path)
+    if cfg.drives.calibration.required:
+        with pytest.raises(ConfigError, match="joint 1 was never zeroed or sign-checked"):
+            check_config(cfg, path.parent)
+        wrapper = tmp_path / path.name
+        wrapper.write_text(f"extends: {path}\n", encoding="utf-8")
+        _calibrated_beside(wrapper, tmp_path)
+        path = wrapper
     checked = check_config(load_config(path), path.parent)
     assert checked.safety == SafetyVerdict((), ())
 

@@ -27,7 +27,9 @@ from exohil.cli import main
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((REPO_ROOT / "config").glob("*.yaml")) + sorted(
-    (REPO_ROOT / "config" / "templates").glob("*.yaml")
+    p
+    for p in (REPO_ROOT / "config" / "templates").glob("*.yaml")
+    if not p.name.endswith(".calibration.yaml")  # calibration files, not configs
 )
 
 pytestmark = pytest.mark.slow  # fuzzing, each over a second

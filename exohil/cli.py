@@ -444,7 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
         "fault",
         choices=(
             "stuck_encoder", "encoder_jump", "drive_fault", "silent", "reboot", "link",
-            "babble", "error_frames", "clear", "status",
+            "babble", "error_frames", "hand", "clear", "status",
         ),
     )  # fmt: skip
     fault.add_argument("--joint", type=int, choices=(1, 2), default=None)

@@ -12,6 +12,7 @@ from exohil.config_loader import build, check_non_negative, check_positive
 from exohil.errors import ConfigError
 from sim_bus.drive_physics import DrivePhysicsParams
 from sim_bus.faults import FaultParams
+from sim_bus.support import DriveMounting, SupportParams
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,6 +40,9 @@ class EmulatorParams:
         faults: Faults present from the start.
         boot_time_s: A rebooting drive (either protocol) is silent for this long.
         mit: MIT firmware behaviour.
+        mounting: How each drive sits on its joint: sign, its power-on zero, ratio (the
+            truth the daemon's ``drives.calibration`` must match; :mod:`sim_bus.support`).
+        support: The person holding the arm (wearer or operator; :mod:`sim_bus.support`).
     """
 
     physics_rate_hz: float = 2000.0
@@ -47,6 +51,8 @@ class EmulatorParams:
     drive: DrivePhysicsParams = field(default_factory=DrivePhysicsParams)
     faults: FaultParams = field(default_factory=FaultParams)
     mit: MitEmulationParams = field(default_factory=MitEmulationParams)
+    mounting: tuple[DriveMounting, DriveMounting] = (DriveMounting(), DriveMounting())
+    support: SupportParams = field(default_factory=SupportParams)
 
     def __post_init__(self) -> None:
         check_positive("physics_rate_hz", self.physics_rate_hz)

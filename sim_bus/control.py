@@ -23,6 +23,8 @@ link              drop_rate_to_drive, drop_rate_to_daemon,    replaces the link 
                   corrupt_rate_to_daemon
 babble            rate_hz                                     garbage frames on the drives' ids
 error_frames      rate_hz                                     error frames (virtual bus only)
+hand              joint, delta_rad, duration_s (default 1)    the person moves the joint by hand
+                                                              (``emulator.support`` enabled)
 clear             (none)                                      every fault above cleared
 status            (none)                                      counters and active faults
 ================  ==========================================  ================================
@@ -109,6 +111,7 @@ def status(emulator: PlantEmulator) -> dict[str, object]:
                 "applied_torque_nm": d.hw.actuator.applied_nm,
                 "watchdog_trips": d.hw.watchdog_trips,
                 "malformed_rx": d.hw.malformed_rx,
+                "held_by_hand": emulator.support.holding(d.hw.joint),
             }
             for d in emulator.drives
         ],
@@ -186,6 +189,13 @@ def apply_command(emulator: PlantEmulator, cmd: object) -> dict[str, object]:
         emulator.set_babble(max(0.0, _number(cmd, "rate_hz")))
     elif kind == "error_frames":
         emulator.set_error_frames(max(0.0, _number(cmd, "rate_hz")))
+    elif kind == "hand":
+        if not emulator.support.params.enabled:
+            raise ControlError("hand: nobody holds the arm (emulator.support.enabled is false)")
+        duration = _number(cmd, "duration_s", 1.0)
+        if not duration > 0.0:
+            raise ControlError(f"duration_s: must be > 0, got {duration!r}")
+        emulator.move_by_hand(_joint(cmd, n), _number(cmd, "delta_rad"), duration)
     elif kind == "clear":
         clear_faults(emulator)
     else:

@@ -7,8 +7,11 @@ python-can bus, in lockstep or in real time.
 
 Within :meth:`advance`, each physics step of ``1 / physics_rate_hz``: frames that have arrived
 are handed to their drives (replies are scheduled after the link latency), drives send their
-periodic frames, each drive's torque loop follows its demand, and the true arm (RK4, true
-parameters, friction, disturbance) moves; then the encoders sample it.
+periodic frames, each drive's torque loop follows its demand, the person holding the arm adds
+their hands' torque (:mod:`sim_bus.support`), and the true arm (RK4, true parameters,
+friction, disturbance) moves; then the encoders sample it. Each drive sits on its joint as
+its mounting says: its torque reaches the joint as ``s·n·τ`` and its encoder reads
+``s·n·(q − z)`` (drive units: what the daemon's calibration maps back).
 """
 
 import heapq
@@ -19,10 +22,12 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from drives.frame import CanFrame
+from exohil.arm_model import gravity_vector
 from exohil.errors import SimulationError
 from exohil.plant import CompiledPlant, PlantState, brake_engage, is_finite, rk4_advance
 from sim_bus.faults import DriveFault, FaultParams, LinkFaults
 from sim_bus.hardware import DriveHardware
+from sim_bus.support import DriveMounting, PassiveSupport, SupportParams
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,6 +101,8 @@ class PlantEmulator:
         faults: Faults present from the start.
         physics_rate_hz: Rate of the physics and drive steps.
         babble_ids: Arbitration ids garbage frames are sent on.
+        mounting: How each drive sits on its joint (default: reads the joint).
+        support: The person holding the arm (default: nobody).
     """
 
     def __init__(
@@ -107,8 +114,12 @@ class PlantEmulator:
         faults: FaultParams | None = None,
         physics_rate_hz: float = 2000.0,
         babble_ids: Sequence[int] = (),
+        mounting: Sequence[DriveMounting] = (DriveMounting(), DriveMounting()),
+        support: PassiveSupport | None = None,
     ) -> None:
         self.plant = plant
+        self.mounting = tuple(mounting)
+        self.support = support or PassiveSupport(SupportParams(), (initial.q1_rad, initial.q2_rad))
         self.state = initial
         self.drives = list(drives)
         self.rng = rng
@@ -221,10 +232,23 @@ class PlantEmulator:
             if not drive.hw.is_silent(t):
                 self._schedule_all(t, drive.periodic(t))
         self._bus_faults(t, h)
-        torques = [d.hw.actuator.step(d.torque_demand(t), h) for d in self.drives]
-        tau = (torques[0], torques[1] if len(torques) > 1 else 0.0)
-        braked = self._braked()
         x = self.state
+        torques = [
+            m.joint_torque_nm(d.hw.actuator.step(d.torque_demand(t), h))
+            for d, m in zip(self.drives, self.mounting, strict=False)
+        ]
+        driven = (torques[0], torques[1] if len(torques) > 1 else 0.0)
+        powered = [d.power_stage_on() for d in self.drives]
+        hands = self.support.torques_nm(
+            t,
+            (x.q1_rad, x.q2_rad),
+            (x.w1_rad_s, x.w2_rad_s),
+            gravity_vector(self.plant.arm, x.q1_rad, x.q2_rad),
+            (powered[0], powered[1] if len(powered) > 1 else False),
+            driven,
+        )
+        tau = (driven[0] + hands[0], driven[1] + hands[1])
+        braked = self._braked()
         if (braked[0] and x.w1_rad_s != 0.0) or (braked[1] and x.w2_rad_s != 0.0):
             # An ideal brake engaging: its joint stops at once, the other keeps its momentum.
             self.state = brake_engage(self.plant, x, braked)
@@ -232,10 +256,10 @@ class PlantEmulator:
         if not is_finite(self.state):
             raise SimulationError(f"emulated plant state became non-finite at t = {t + h:.4f} s")
         x = self.state
-        for drive, q, w in zip(
-            self.drives, (x.q1_rad, x.q2_rad), (x.w1_rad_s, x.w2_rad_s), strict=False
+        for drive, m, q, w in zip(
+            self.drives, self.mounting, (x.q1_rad, x.q2_rad), (x.w1_rad_s, x.w2_rad_s), strict=False
         ):
-            drive.hw.sensor.update(q, w, h)
+            drive.hw.sensor.update(m.drive_position_rad(q), m.drive_velocity_rad_s(w), h)
             drive.hw.advance_creep(t + h)
         self.now_s = t + h
 
@@ -309,6 +333,12 @@ class PlantEmulator:
     def set_error_frames(self, rate_hz: float) -> None:
         """Send error frames at ``rate_hz`` (0 stops)."""
         self.error_frame_rate_hz = rate_hz
+
+    def move_by_hand(self, joint: int, delta_rad: float, duration_s: float) -> None:
+        """The person moves joint ``joint`` by ``delta_rad`` (joint angle) over ``duration_s``
+        (minimum jerk, from where it is; needs ``emulator.support.enabled``)."""
+        q = (self.state.q1_rad, self.state.q2_rad)[joint]
+        self.support.move(joint, delta_rad, duration_s, self.now_s, q)
 
     def applied_torques_nm(self) -> tuple[float, ...]:
         """Torque each drive applies right now (after its current loop), N·m."""

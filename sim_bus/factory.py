@@ -14,6 +14,7 @@ from exohil.plant import PlantParams, PlantState, compile_plant
 from sim_bus.config import EmulatorParams
 from sim_bus.emulator import EmulatedDrive, PlantEmulator
 from sim_bus.hardware import DriveHardware
+from sim_bus.support import PassiveSupport
 
 C = TypeVar("C", bound=DriveCodec)
 
@@ -42,7 +43,13 @@ def build_emulator(
     """
     rng = random.Random(params.seed)
     hardware = [
-        DriveHardware(joint, params.drive, initial_position_rad[joint], rng) for joint in range(2)
+        DriveHardware(
+            joint,
+            params.drive,
+            params.mounting[joint].drive_position_rad(initial_position_rad[joint]),
+            rng,
+        )
+        for joint in range(2)
     ]
     return PlantEmulator(
         compile_plant(nominal_arm, plant),
@@ -52,4 +59,6 @@ def build_emulator(
         params.faults,
         params.physics_rate_hz,
         babble_ids=sorted(codec.feedback_ids),
+        mounting=params.mounting,
+        support=PassiveSupport(params.support, initial_position_rad),
     )

@@ -1,0 +1,22 @@
+# A bring-up rehearsal on the emulator: the held human arm of emulated_human_arm_manual.yaml
+# on drives that, like real ones, know nothing of the joints. The shoulder drive's power-on
+# zero sits at q1 = -0.9 rad, and the elbow drive is mounted mirrored (it counts against the
+# joint): until `exohil zero` and `exohil monitor --sign-check --write` have written the
+# calibration file, `exohil check` and `exohil run` refuse (drives.calibration.required), as
+# they do with the hardware templates. docs/daemon.md (bring-up) walks through it.
+extends: emulated_human_arm_manual.yaml
+description: >-
+  Bring-up rehearsal: emulated human arm held by a person, MIT drives with their own zeros
+  and a mirrored elbow drive; calibration required.
+bus: {interface: virtual, channel: exohil-emulated-bringup}
+drives:
+  calibration:
+    file: emulated_bringup.calibration.yaml   # written by exohil zero / exohil monitor
+    required: true
+    zero_pose_rad: [-1.5707963, 0.0]         # the arm hanging
+emulator:
+  mounting:                                   # the truth the calibration must find
+    - {sign: 1, zero_rad: -0.9, gear_ratio: 1.0}
+    - {sign: -1, zero_rad: 0.0, gear_ratio: 1.0}
+scenario:
+  initial_position_rad: [-1.5707963, 0.0]     # the arm hanging at power-on

@@ -114,6 +114,13 @@ class ObjectIndex(enum.IntEnum):
     MOTOR_RATED_TORQUE = 0x6076
     """UNSIGNED32, in mN·m (CiA 402); :class:`Cia402Scaling` takes it in N·m."""
     TORQUE_ACTUAL_VALUE = 0x6077
+    HOME_OFFSET = 0x607C
+    """INTEGER32, position units (counts): the position the drive reports once homed
+    (:mod:`drives.cia402_homing`)."""
+    HOMING_METHOD = 0x6098
+    """INTEGER8: 37 (35 before CiA 402 v4): the current position is the home position."""
+    IDENTITY = 0x1018
+    """Sub-indices 1-4: vendor id, product code, revision number, serial number."""
 
 
 class OperationMode(enum.IntEnum):
@@ -123,6 +130,7 @@ class OperationMode(enum.IntEnum):
     6 homing, 7 interpolated position, 8 and 9 cyclic synchronous position and velocity.
     """
 
+    HOMING = 6
     CYCLIC_SYNCHRONOUS_TORQUE = 10
 
 

@@ -13,6 +13,12 @@ As a real CANopen drive behaves:
   and TPDO2 (position + velocity actual).
 * **Power state machine** from :mod:`drives.cia402_state` (controlword table, automatic
   transitions); torque only in OPERATION_ENABLED.
+* **Homing** (mode 6, methods 37 and 35: the current position is the home position): in
+  OPERATION ENABLED, a rising edge of controlword bit 4 (written over SDO) makes the drive
+  report the home offset 0x607C (counts) here from then on, and sets statusword bits 12
+  (homing attained) and 10 (target reached); any other method reports homing error (bit 13).
+  The statusword 0x6041 and the actual values 0x6064 / 0x606C are served over SDO as the
+  TPDOs report them; the identity object 0x1018 carries a serial number made of the node id.
 * **Faults**: a drive fault (over-current 0x2310, under-voltage 0x3220, over-temperature
   0x4210), or no RPDO for the command timeout while enabled (RPDO timeout, EMCY 0x8250), drops
   the drive to FAULT with an EMCY; fault reset (controlword bit 7 edge) once the condition has
@@ -24,7 +30,8 @@ from typing import Final
 
 from drives.canopen_ids import CobFunction, cob_id
 from drives.cia301 import Emcy, NmtCommand, NmtState, decode_nmt, encode_emcy, encode_heartbeat
-from drives.cia402 import Cia402Codec, ObjectIndex
+from drives.cia402 import Cia402Codec, ObjectIndex, OperationMode
+from drives.cia402_homing import HOMING_START_BIT, HomingMethod, HomingStatus
 from drives.cia402_state import (
     AUTOMATIC_TRANSITIONS,
     Cia402State,
@@ -52,6 +59,8 @@ _SDO_ABORT_WRITE_ONLY: Final = 0x06010001
 _SDO_ABORT_BAD_COMMAND: Final = 0x05040001
 _SDO_ABORT_LENGTH: Final = 0x06070010
 _SDO_HEAD: Final = struct.Struct("<BHB")
+_SERIAL_BASE: Final = 0xE0000000
+"""The emulated drives' serial numbers (0x1018:04): this plus the node id."""
 
 
 class ObjectStore:
@@ -108,6 +117,8 @@ class Cia402EmulatedDrive:
             0x080: CobFunction.SYNC,
         }
         self._emcy_queue: list[Emcy] = []
+        self._resolution_rad = codec.drives[hw.joint].scaling.position_resolution_rad
+        self._velocity_resolution = codec.drives[hw.joint].scaling.velocity_resolution_rad_s
         self._power_on(0.0)
 
     @classmethod
@@ -127,6 +138,10 @@ class Cia402EmulatedDrive:
         self.boot_pending = True
         self.store.reset()
         self.store.values[(ObjectIndex.MOTOR_RATED_TORQUE, 0)] = self._rated_mnm
+        self.store.values[(ObjectIndex.IDENTITY, 4)] = _SERIAL_BASE + self.node_id
+        self.home_rad = 0.0
+        """Encoder reading (rad) that reports as 0 (shifted by homing)."""
+        self.homing = HomingStatus(0)
 
     # -- the emulator's drive interface ---------------------------------------------------
 
@@ -184,16 +199,53 @@ class Cia402EmulatedDrive:
             self.previous_controlword = controlword
             self.target_torque_nm = torque if new.applies_torque else 0.0
         position, velocity = self.hw.measured()
+        frames = [
+            self.codec.encode_tpdo1(
+                self.hw.joint, self._statusword(), self.hw.actuator.applied_nm
+            ).frame,
+            self.codec.encode_tpdo2(self.hw.joint, position - self.home_rad, velocity).frame,
+        ]
+        return frames
+
+    def _statusword(self) -> int:
         bits = StatusBits.REMOTE
         if self.state.applies_torque:
             bits |= StatusBits.VOLTAGE_ENABLED
-        frames = [
-            self.codec.encode_tpdo1(
-                self.hw.joint, statusword_for(self.state, bits), self.hw.actuator.applied_nm
-            ).frame,
-            self.codec.encode_tpdo2(self.hw.joint, position, velocity).frame,
-        ]
-        return frames
+        return statusword_for(self.state, bits) | int(self.homing)
+
+    def _read_object(self, index: int, subindex: int) -> int:
+        """An object's value as an SDO upload reads it (the live ones from the drive)."""
+        if index == ObjectIndex.MODES_OF_OPERATION_DISPLAY:
+            return self.store.get(ObjectIndex.MODES_OF_OPERATION)
+        if index == ObjectIndex.STATUSWORD:
+            return self._statusword()
+        position, velocity = self.hw.measured()
+        if index == ObjectIndex.POSITION_ACTUAL_VALUE:
+            return round((position - self.home_rad) / self._resolution_rad)
+        if index == ObjectIndex.VELOCITY_ACTUAL_VALUE:
+            return round(velocity / self._velocity_resolution)
+        return self.store.get(index, subindex)
+
+    def _write_controlword(self, word: int) -> None:
+        """A controlword over SDO: the state machine, and in homing mode the start edge."""
+        started = bool(word & HOMING_START_BIT) and not self.previous_controlword & HOMING_START_BIT
+        new = apply_controlword(self.state, word, self.previous_controlword)
+        if self.state is Cia402State.FAULT and self.hw.fault is not DriveFault.NONE:
+            new = Cia402State.FAULT  # the condition is still there: reset refused
+        self.state = new
+        self.previous_controlword = word
+        mode = self.store.get(ObjectIndex.MODES_OF_OPERATION)
+        if mode != OperationMode.HOMING:
+            self.homing = HomingStatus(0)
+            return
+        if started and self.state is Cia402State.OPERATION_ENABLED:
+            method = self.store.get(ObjectIndex.HOMING_METHOD)
+            if method in (HomingMethod.CURRENT_POSITION, HomingMethod.CURRENT_POSITION_LEGACY):
+                offset_rad = self.store.get(ObjectIndex.HOME_OFFSET) * self._resolution_rad
+                self.home_rad = self.hw.measured()[0] - offset_rad
+                self.homing = HomingStatus.HOMING_ATTAINED | HomingStatus.TARGET_REACHED
+            else:
+                self.homing = HomingStatus.HOMING_ERROR
 
     def _on_sdo(self, frame: CanFrame) -> list[CanFrame]:
         data = frame.data
@@ -216,10 +268,7 @@ class Cia402EmulatedDrive:
         if command == 0x40:  # upload request
             if not var.readable:  # type: ignore[attr-defined]
                 return abort(_SDO_ABORT_WRITE_ONLY)
-            if index == ObjectIndex.MODES_OF_OPERATION_DISPLAY:
-                value = self.store.get(ObjectIndex.MODES_OF_OPERATION)
-            else:
-                value = self.store.get(index, subindex)
+            value = self._read_object(index, subindex)
             signed = value < 0
             head = 0x43 | ((4 - size) << 2)
             payload = value.to_bytes(size, "little", signed=signed).ljust(4, b"\x00")
@@ -231,9 +280,10 @@ class Cia402EmulatedDrive:
             if n != size:
                 return abort(_SDO_ABORT_LENGTH)
             signed = bool(getattr(var, "data_type", 0) in _signed_types())
-            self.store.values[(index, subindex)] = int.from_bytes(
-                data[4 : 4 + n], "little", signed=signed
-            )
+            value = int.from_bytes(data[4 : 4 + n], "little", signed=signed)
+            self.store.values[(index, subindex)] = value
+            if index == ObjectIndex.CONTROLWORD:
+                self._write_controlword(value)
             return [CanFrame(reply_id, _SDO_HEAD.pack(0x60, index, subindex) + bytes(4))]
         return abort(_SDO_ABORT_BAD_COMMAND)
 

@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from exohil.arm_model import compile_arm
 from exohil.calibration_file import describe_calibration
@@ -78,6 +78,7 @@ def build_core(
     config_dir: Path,
     run_duration_s: float | None,
     drives: ConfiguredDrives[Any] | None = None,
+    monitor: Literal["read", "enable"] | None = None,
 ) -> DaemonCore:
     """The daemon's deterministic core for ``cfg`` (no bus, no clock): ``exohil run`` and
     ``exohil replay`` build it here, so a replay runs the core the run ran.
@@ -98,6 +99,7 @@ def build_core(
         run_duration_s,
         arm=compile_arm(cfg.arm),
         drive_watchdog_s=drive_watchdog_s(cfg, drives.drive_watchdog, emulated_timeout_s),
+        monitor=monitor,
     )
 
 
@@ -161,8 +163,11 @@ def build_daemon(
     run_duration_s: float | None,
     clock: Callable[[], float] = time.monotonic,
     wait: Callable[[float, Callable[[], float], threading.Event], None] = sleep_until,
+    monitor: Literal["read", "enable"] | None = None,
 ) -> Daemon:
     """Wire the daemon for ``cfg`` (opens the bus; with ``in_process_emulator`` also the emulator).
+
+    ``monitor``: the core of ``exohil monitor`` (never arms; :class:`DaemonCore`).
 
     Raises:
         ConfigError: an inconsistent config (e.g. the in-process emulator on a real bus).
@@ -176,7 +181,7 @@ def build_daemon(
             cfg.scenario.control_rate_hz,
         )
     drives = configure_drives(cfg.drives, config_dir)
-    core = build_core(cfg, config_dir, run_duration_s, drives)
+    core = build_core(cfg, config_dir, run_duration_s, drives, monitor)
     closers: list[Callable[[], None]] = []
     runner = None
     if cfg.daemon.in_process_emulator:

@@ -90,7 +90,19 @@ class DriveIdentity:
 
 @dataclass(frozen=True, slots=True)
 class JointEntry:
-    """One joint in the file: the mapping, its drive and its history."""
+    """One joint in the file: the mapping, its drive and its history.
+
+    Attributes:
+        drive: The drive it was made on.
+        sign: See :class:`~exohil.calibration.JointCalibration`.
+        offset_rad: See there.
+        gear_ratio: See there.
+        zeroed_utc: When ``exohil zero`` set the offset (None: never).
+        sign_checked_utc: When ``exohil monitor --sign-check --write`` checked the sign.
+        zero_pose_rad: The joint angle the arm was at when zeroed, rad.
+        zero_drive_rad: The drive's reading there, rad (drive units): with the pose, a sign
+            changed later recomputes the offset instead of invalidating the zero.
+    """
 
     drive: DriveIdentity
     sign: int = 1
@@ -98,6 +110,8 @@ class JointEntry:
     gear_ratio: float = 1.0
     zeroed_utc: str | None = None
     sign_checked_utc: str | None = None
+    zero_pose_rad: float | None = None
+    zero_drive_rad: float | None = None
 
     def __post_init__(self) -> None:
         self.mapping()  # validates sign, offset and ratio with their key names
@@ -173,6 +187,20 @@ def fresh_file(identities: tuple[DriveIdentity, DriveIdentity], written_by: str)
     """A file with no mapping yet (identity), nothing zeroed or checked."""
     first, second = identities
     return CalibrationFile(utc_now(), written_by, (JointEntry(first), JointEntry(second)))
+
+
+def with_sign(entry: JointEntry, sign: int, checked_utc: str) -> JointEntry:
+    """``entry`` with its sign checked (and changed to ``sign``): the offset recomputed from
+    the recorded zero, or the zero cleared (to be done again) when none was recorded."""
+    if sign == entry.sign:
+        return dataclasses.replace(entry, sign_checked_utc=checked_utc)
+    pose, drive = entry.zero_pose_rad, entry.zero_drive_rad
+    if entry.zeroed_utc is not None and pose is not None and drive is not None:
+        offset = JointCalibration(sign, 0.0, entry.gear_ratio).offset_for(pose, drive)
+        return dataclasses.replace(
+            entry, sign=sign, offset_rad=offset, sign_checked_utc=checked_utc
+        )
+    return dataclasses.replace(entry, sign=sign, zeroed_utc=None, sign_checked_utc=checked_utc)
 
 
 def update_joint(

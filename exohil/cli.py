@@ -92,6 +92,47 @@ def _cmd_init(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _refuse_shipped(path: Path, command: str) -> None:
+    """The bring-up commands write beside the config: never into the installed package."""
+    from exohil.config_lookup import shipped_config_dir  # noqa: PLC0415
+
+    if path.resolve().is_relative_to(shipped_config_dir().resolve()):
+        raise ConfigError(
+            "--config",
+            f"{path} is a shipped config: `exohil init DIR` copies the configs out, then "
+            f"`exohil {command} --config DIR/{path.name} ...` writes beside the copy",
+        )
+
+
+def _cmd_zero(args: argparse.Namespace) -> int:
+    from exohil.daemon.zeroing import zero_joint  # noqa: PLC0415
+
+    path: Path = args.config
+    _refuse_shipped(path, "zero")
+    cfg = _load(path)
+    drive_zero = args.drive_zero
+    if drive_zero is None:
+        drive_zero = not cfg.daemon.in_process_emulator
+    joint = args.joint - 1
+    where = "on the drive and in the calibration" if drive_zero else "in the calibration only"
+    _out(f"exohil zero: joint {args.joint} at the zero pose, {where} (nothing is driven)")
+    if not drive_zero and cfg.daemon.in_process_emulator and args.drive_zero is None:
+        _out(
+            "exohil zero: the in-process emulator's drives forget a drive-side zero when this "
+            "command ends (a real drive stores it): --drive-zero to zero it anyway"
+        )
+    command = f"exohil zero --joint {args.joint}"
+    result = zero_joint(cfg, path.parent, joint, args.at, drive_zero, command)
+    pose = result.entry_offset_rad
+    _out(
+        f"joint {args.joint}: {result.identity.describe()} read {result.before_rad:+.4f} rad"
+        + (f", {result.after_rad:+.4f} rad after its zero" if result.drive_zeroed else "")
+        + f"; offset_rad {pose:+.4f}"
+    )
+    _out(f"calibration written: {result.path}")
+    return EXIT_OK
+
+
 def _cmd_sim(args: argparse.Namespace) -> int:
     cfg = _load(args.config)
     trace = simulate(cfg, args.controller, args.duration)
@@ -360,6 +401,27 @@ def build_parser() -> argparse.ArgumentParser:
     init.add_argument("dir", type=Path, metavar="DIR")
     init.add_argument("--force", action="store_true", help="overwrite files already there")
     init.set_defaults(func=_cmd_init)
+
+    zero = sub.add_parser(
+        "zero", help="zero one joint at the zero pose (arm held there); writes the calibration"
+    )
+    zero.add_argument("--config", type=_config_arg, required=True)
+    zero.add_argument("--joint", type=int, choices=(1, 2), required=True)
+    zero.add_argument(
+        "--at",
+        type=float,
+        default=None,
+        metavar="RAD",
+        help="the joint's angle now (default: drives.calibration.zero_pose_rad)",
+    )
+    zero.add_argument(
+        "--drive-zero",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="also zero the drive itself (MIT set-zero, CiA 402 homing method 37); "
+        "default: yes on a real bus, no with the in-process emulator",
+    )
+    zero.set_defaults(func=_cmd_zero)
 
     sim = sub.add_parser("sim", help="run a controller against the simulated plant, no bus")
     sim.add_argument("--config", type=_config_arg, default="paper")

@@ -25,13 +25,14 @@ drives:
     rpdo_timeout_ms: 20         # drive-side watchdog: no RPDO for 20 ms -> fault, torque off
     sdo_timeout_s: 0.5
   # The joint calibration (docs/daemon.md, bring-up): cia402_can0.calibration.yaml beside this
-  # file, written by `exohil zero --joint N` (the arm hanging: q = (-pi/2, 0)) and
-  # `exohil monitor --sign-check --write`. Required: check and run refuse until both joints
-  # are zeroed and sign-checked on these very drives (a wrong sign is positive feedback).
+  # file, written by `exohil monitor --sign-check --write` and `exohil zero --joint N` (the
+  # zero pose: upper arm hanging, forearm level, q = (-pi/2, pi/2)). Required: check and
+  # run refuse until both joints are zeroed and sign-checked on these very drives (a wrong
+  # sign is positive feedback).
   calibration:
     file: cia402_can0.calibration.yaml
     required: true
-    zero_pose_rad: [-1.5707963, 0.0]
+    zero_pose_rad: [-1.5707963, 1.5707963]   # upper arm hanging, forearm level
 daemon:
   rate_hz: 1000
   in_process_emulator: false

@@ -29,7 +29,7 @@ disable.
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 from drives.codec import JointFeedback
 from drives.frame import CanFrame
@@ -160,6 +160,9 @@ class DaemonCore:
             the model's acceleration as zero).
         drive_watchdog_s: The drives' own command watchdog, s (None: unknown or off): a loop
             stall longer than it is a fault whatever ``safety.max_stall_s`` says.
+        monitor: ``exohil monitor``: never arms (arm refused, no auto-arm); ``"read"``: the
+            drives stay disabled and polled; ``"enable"``: in READY they are enabled at zero
+            torque (to move the arm by hand against no brake). None: the daemon.
     """
 
     session: DriveSession
@@ -170,6 +173,7 @@ class DaemonCore:
     run_duration_s: float | None = None
     arm: ArmCoefficients | None = None
     drive_watchdog_s: float | None = None
+    monitor: Literal["read", "enable"] | None = None
     mode: Mode = Mode.CONFIGURED
     faults: list[FaultRecord] = field(default_factory=list)
     changes: list[ModeChange] = field(default_factory=list)
@@ -199,6 +203,7 @@ class DaemonCore:
     _suspect_s: tuple[float, float] = (0.0, 0.0)
     _gap_s: tuple[float, float] = (0.0, 0.0)
     _acknowledge_reset: bool = False
+    _monitor_enabled: bool = False
     _dt_s: float = field(init=False, default=0.0)
 
     @property
@@ -342,6 +347,8 @@ class DaemonCore:
             DiscoveryError: a timed run could not arm within the discovery timeout.
         """
         if self.mode is not Mode.READY or not self.daemon.auto_arm or self.armed_once:
+            return False
+        if self.monitor is not None:
             return False
         try:
             self._arm(tick, t_s, "auto-arm")
@@ -610,11 +617,18 @@ class DaemonCore:
             return DriveAction.POLL
         if mode is Mode.STOPPED:
             return DriveAction.DISABLE
+        if mode is Mode.READY and self.monitor == "enable":
+            # exohil monitor --enable: drives enabled at zero torque (MIT: Kp = Kd = 0)
+            if not self._monitor_enabled:
+                self._monitor_enabled = True
+                return DriveAction.ENABLE
+            return DriveAction.TORQUE
         return DriveAction.POLL
 
     def _write(self, action: DriveAction, decision: Decision | None = None) -> tuple[CanFrame, ...]:
         """Write: the session's frames for ``action`` (the decision's torque), clamps counted."""
-        encoded = self.session.write(action, _ZERO2 if decision is None else decision.torque_nm)
+        torque = _ZERO2 if decision is None or self.monitor is not None else decision.torque_nm
+        encoded = self.session.write(action, torque)  # a monitor commands no torque
         if encoded.clamped:
             self.counters.codec_clamps += len(encoded.clamped)
         return encoded.frames
@@ -630,6 +644,7 @@ class DaemonCore:
             self._mode_since_s = t_s
             self._mode_since_tick = tick
             self._fault_disabled = False
+            self._monitor_enabled = False
 
     def _latch(self, trips: Sequence[Trip], tick: int, t_s: float) -> None:
         known = {(f.kind, f.joint) for f in self.faults}
@@ -754,6 +769,8 @@ class DaemonCore:
             _RefusedError: the mode table or a guard refuses it.
         """
         if event is Event.ARM:
+            if self.monitor is not None:
+                raise _RefusedError("exohil monitor never arms (stop it, then exohil run)")
             if self.mode is not Mode.READY:
                 raise _RefusedError(f"arm needs mode ready, the daemon is {self.mode.value}")
             self._arm(tick, t_s, "operator arm")

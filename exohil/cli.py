@@ -133,6 +133,30 @@ def _cmd_zero(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_monitor(args: argparse.Namespace) -> int:
+    from exohil.daemon.monitor import MonitorOptions, run_monitor  # noqa: PLC0415
+    from exohil.telemetry.live import TelemetryOptions  # noqa: PLC0415
+
+    path: Path = args.config
+    if args.write:
+        _refuse_shipped(path, "monitor")
+    if args.write and not args.sign_check:
+        sys.stderr.write("exohil: --write goes with --sign-check\n")
+        return EXIT_BAD_INPUT
+    options = MonitorOptions(
+        enable=args.enable,
+        duration_s=args.duration,
+        print_period_s=args.print_period,
+        sign_check=args.sign_check,
+        write=args.write,
+        emulate_hand=args.emulate_hand,
+        telemetry=TelemetryOptions(
+            enabled=bool(args.rerun), sinks=tuple(args.rerun), rrd=False, write_can_log=False
+        ),
+    )
+    return run_monitor(_load(path), path, options, _out)
+
+
 def _cmd_sim(args: argparse.Namespace) -> int:
     cfg = _load(args.config)
     trace = simulate(cfg, args.controller, args.duration)
@@ -422,6 +446,31 @@ def build_parser() -> argparse.ArgumentParser:
         "default: yes on a real bus, no with the in-process emulator",
     )
     zero.set_defaults(func=_cmd_zero)
+
+    monitor = sub.add_parser(
+        "monitor", help="read the joints without driving them (live values, guided sign check)"
+    )
+    monitor.add_argument("--config", type=_config_arg, default="emulated")
+    monitor.add_argument(
+        "--enable", action="store_true", help="enable the drives at zero torque (MIT Kp = Kd = 0)"
+    )
+    monitor.add_argument("--duration", type=float, default=None, metavar="S")
+    monitor.add_argument(
+        "--print-period", type=float, default=0.25, metavar="S", help="one line every S"
+    )
+    monitor.add_argument(
+        "--sign-check", action="store_true", help="guide a sign check joint by joint, then end"
+    )
+    monitor.add_argument(
+        "--write", action="store_true", help="write the sign check into the calibration file"
+    )
+    monitor.add_argument(
+        "--emulate-hand",
+        action="store_true",
+        help="in-process emulator: the emulated person makes each motion the check asks for",
+    )
+    add_rerun_argument(monitor, "the live dashboard")
+    monitor.set_defaults(func=_cmd_monitor)
 
     sim = sub.add_parser("sim", help="run a controller against the simulated plant, no bus")
     sim.add_argument("--config", type=_config_arg, default="paper")

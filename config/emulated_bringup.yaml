@@ -10,13 +10,23 @@ description: >-
   and a mirrored elbow drive; calibration required.
 bus: {interface: virtual, channel: exohil-emulated-bringup}
 drives:
+  mit:
+    command_timeout_s: 0.05                   # the emulated drives' watchdog below
   calibration:
     file: emulated_bringup.calibration.yaml   # written by exohil zero / exohil monitor
     required: true
     zero_pose_rad: [-1.5707963, 1.5707963]   # upper arm hanging, forearm level
 emulator:
+  drive:
+    command_timeout_s: 0.05                   # desktop timing, as config/emulated.yaml
   mounting:                                   # the truth the calibration must find
     - {sign: 1, zero_rad: -0.9, gear_ratio: 1.0}
     - {sign: -1, zero_rad: 3.0, gear_ratio: 1.0}
 scenario:
   initial_position_rad: [-1.5707963, 1.5707963]  # at the zero pose at power-on
+safety:
+  # A desktop rehearsal: the timing of config/emulated.yaml (a 50 ms emulated drive watchdog,
+  # 40 ms loop stall bound), not the hardware templates' 20 ms / 15 ms, which a desktop
+  # without SCHED_FIFO misses now and then.
+  overrun_streak_s: 0.05
+  max_stall_s: 0.04

@@ -256,8 +256,8 @@ def resolve_calibration(
             raise ConfigError(
                 FILE_KEY,
                 f"{show_path(path)} does not exist and drives.calibration.required is true: "
-                "write it with `exohil zero --joint 1` and `--joint 2`, then "
-                "`exohil monitor --sign-check --write`",
+                "write it with `exohil monitor --sign-check --write`, then "
+                "`exohil zero --joint 1` and `--joint 2`",
             )
         warning = f"{show_path(path)} does not exist yet: drive units are joint units"
         return ResolvedCalibration(Calibration(), path, None, (warning,))
@@ -271,19 +271,17 @@ def resolve_calibration(
                 f"(`exohil zero --joint {j + 1}`) and check its sign",
             )
         if params.required and (entry.zeroed_utc is None or entry.sign_checked_utc is None):
-            missing = [
-                what
-                for what, when in (
-                    ("zeroed", entry.zeroed_utc),
-                    ("sign-checked", entry.sign_checked_utc),
-                )
-                if when is None
-            ]
+            missing, commands = [], []
+            if entry.sign_checked_utc is None:
+                missing.append("sign-checked")
+                commands.append("`exohil monitor --sign-check --write`")
+            if entry.zeroed_utc is None:
+                missing.append("zeroed")
+                commands.append(f"`exohil zero --joint {j + 1}`")
             raise ConfigError(
                 FILE_KEY,
                 f"{show_path(path)}: joint {j + 1} was never {' or '.join(missing)} and "
-                "drives.calibration.required is true: `exohil zero --joint "
-                f"{j + 1}`, `exohil monitor --sign-check --write`",
+                f"drives.calibration.required is true: {', then '.join(commands)}",
             )
     first, second = (entry.mapping() for entry in cal.joints)
     source = f"{show_path(path)} (written {cal.written_utc} by {cal.written_by})"

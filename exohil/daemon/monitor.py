@@ -133,7 +133,7 @@ def run_monitor(
         state.next_print_s = t_s + options.print_period_s
         out(_line(loop, t_s))
         before = state.check
-        if before is None or loop.core.mode is not Mode.READY:
+        if before is None or loop.core.mode is Mode.DISCOVERING:
             return
         q = (loop.core.feedback[0].position_rad, loop.core.feedback[1].position_rad)
         check = state.check = advance(before, t_s, q)

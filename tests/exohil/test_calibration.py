@@ -142,7 +142,7 @@ def test_required_refuses_missing_file_and_unchecked_joints(tmp_path: Path) -> N
     with pytest.raises(ConfigError, match=r"required \(drives.calibration.required\) but no file"):
         resolve_calibration(CalibrationParams(None, required=True), tmp_path, _IDS)
     path = _write(tmp_path, zeroed_utc="2026-01-01T00:00:00Z")
-    with pytest.raises(ConfigError, match="joint 1 was never zeroed or sign-checked"):
+    with pytest.raises(ConfigError, match="joint 1 was never sign-checked or zeroed"):
         resolve_calibration(CalibrationParams(path.name, required=True), tmp_path, _IDS)
 
 

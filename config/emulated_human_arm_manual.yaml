@@ -16,6 +16,6 @@ emulator:
     damping_nm_s_per_rad: [4.0, 1.5]
     torque_limit_nm: [30.0, 15.0]       # a hand's strength
     release_torque_nm: 0.5              # lets go once the drive takes over
-    release_s: 0.3
+    release_s: 0.1
 daemon:
   auto_arm: false

@@ -81,7 +81,7 @@ class SupportParams:
     damping_nm_s_per_rad: Pair = (4.0, 1.5)
     torque_limit_nm: Pair = (30.0, 15.0)
     release_torque_nm: float = 0.5
-    release_s: float = 0.3
+    release_s: float = 0.1
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.gravity_fraction <= 1.5:

@@ -477,7 +477,9 @@ def test_every_shipped_config_passes_the_safety_rules_without_an_override(
     refused for it, and pass once their joints are zeroed and sign-checked."""
     cfg = load_config(path)
     if cfg.drives.calibration.required:
-        with pytest.raises(ConfigError, match=r"joint 1 was never sign-checked or zeroed|does not exist and"):
+        with pytest.raises(
+            ConfigError, match=r"joint 1 was never sign-checked or zeroed|does not exist and"
+        ):
             check_config(cfg, path.parent)
         wrapper = tmp_path / path.name
         wrapper.write_text(f"extends: {path}\n", encoding="utf-8")

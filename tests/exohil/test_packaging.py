@@ -106,3 +106,22 @@ def test_the_wheel_runs_the_main_job_outside_the_checkout(tmp_path: Path) -> Non
     assert config_file.is_relative_to(Path(purelib)), config_file
     assert summary["config_shipped"] is True
     assert "IAE" in proc.stdout
+
+
+def test_cli_takes_shipped_names_and_refuses_to_write_into_the_package(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from exohil.cli import main
+
+    assert main(["check", "emulated"]) == 0
+    assert capsys.readouterr().out.startswith(f"{shipped_config_dir() / 'emulated.yaml'}: OK")
+    with pytest.raises(SystemExit) as info:
+        main(["check", "no_such_config"])
+    assert info.value.code == 2
+    assert "neither a file nor a shipped config" in capsys.readouterr().err
+    assert main(["zero", "--config", "emulated_bringup", "--joint", "1"]) == 2
+    assert "is a shipped config: `exohil init DIR`" in capsys.readouterr().err
+    assert main(["init", str(tmp_path / "lab")]) == 0
+    assert "exohil init: " in capsys.readouterr().out
+    assert main(["init", str(tmp_path / "lab")]) == 2
+    assert "--force" in capsys.readouterr().err

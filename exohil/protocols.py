@@ -33,6 +33,7 @@ from drives.mit import MitCodec
 from exohil.calibration import Calibration, JointCalibration, joint_interval
 from exohil.calibration_file import NONE_RESOLVED, ResolvedCalibration, resolve_calibration
 from exohil.config import ExohilConfig
+from exohil.daemon.identity import check_identities
 from exohil.daemon.session import Cia402Session, DriveSession, MitSession
 from exohil.daemon.startup import configure_cia402
 from exohil.drive_setup import (
@@ -196,11 +197,20 @@ class ConfiguredDrives(Generic[C]):
     def start_up(self, bus: can.BusABC, while_configuring: WhileConfiguring | None) -> list[str]:
         """The protocol's start-up on the daemon's bus (none: no lines).
 
+        CiA 402: then each drive's identity object is held to its calibration entry
+        (:mod:`exohil.daemon.identity`).
+
         Raises:
-            StartupError: a drive could not be configured (names the drive and object).
+            StartupError: a drive could not be configured (names the drive and object), or is
+                another unit than the one its calibration was made on.
         """
         step = self.protocol.start_up
-        return [] if step is None else step(bus, self.codec, self.params, while_configuring)
+        lines = [] if step is None else step(bus, self.codec, self.params, while_configuring)
+        cal = self.calibration.file
+        if cal is not None and isinstance(self.codec, Cia402Codec):
+            timeout_s = self.params.cia402.sdo_timeout_s
+            lines += check_identities(bus, self.codec, cal, timeout_s, while_configuring)
+        return lines
 
 
 def _joint_ranges(ranges: DriveRanges, cal: JointCalibration) -> DriveRanges:

@@ -35,7 +35,6 @@ from drives.cia402_homing import (
     HomingMethod,
     homing_outcome,
     homing_steps,
-    identity_text,
 )
 from drives.cia402_od import check_sequence, load_object_dictionary
 from drives.cia402_startup import SdoRead, SdoWrite
@@ -54,6 +53,7 @@ from exohil.calibration_file import (
     write_calibration,
 )
 from exohil.config import ExohilConfig
+from exohil.daemon.identity import read_identity
 from exohil.errors import ConfigError, ExohilError
 from exohil.transport import Transport
 
@@ -177,14 +177,7 @@ def _cia402_zero(
         check_sequence(od, (*steps, STATUSWORD, POSITION_ACTUAL, *IDENTITY, *AFTER_HOMING))
         node = network.add_node(node_id, od)
         node.sdo.RESPONSE_TIMEOUT = timeout_s
-        ident = identity_text(
-            (
-                _sdo(node, IDENTITY[0], where),
-                _sdo(node, IDENTITY[1], where),
-                _sdo(node, IDENTITY[2], where),
-                _sdo(node, IDENTITY[3], where),
-            )
-        )
+        ident = read_identity(node, where)
         before = _sdo(node, POSITION_ACTUAL, where) * resolution
         if not drive_zero:
             return before, before, ident

@@ -188,3 +188,37 @@ def test_monitor_never_arms_and_commands_no_torque(tmp_path: Path) -> None:
         assert all(d.power_stage_on() for d in daemon.emulator_runner.emulator.drives)
     finally:
         daemon.close()
+
+
+@pytest.mark.slow
+def test_run_refuses_a_cia402_drive_that_is_not_the_calibrated_one(tmp_path: Path) -> None:
+    """The start-up reads 0x1018 again: the unit zeroed passes, another unit on the same
+    node id (its serial changed in the file, as a swapped drive would) is refused."""
+    from exohil.daemon.startup import StartupError
+
+    path = _config(
+        tmp_path,
+        "emulated_human_arm_cia402.yaml",
+        {
+            "drives": {"calibration": {"file": "cal.yaml", "zero_pose_rad": [-1.4, 0.6]}},
+            "emulator": {"support": {"enabled": True}},
+        },
+    )
+    cfg = load_config(path)
+    zero_joint(cfg, tmp_path, 0, None, True, "test")
+    daemon = build_daemon(cfg, tmp_path, None)
+    try:
+        lines = daemon.start_drives()
+    finally:
+        daemon.close()
+    assert any("identity 0x1018" in line and "matches its calibration" in line for line in lines)
+    cal_path = tmp_path / "cal.yaml"
+    cal_path.write_text(
+        cal_path.read_text(encoding="utf-8").replace("E0000001", "E0000099"), encoding="utf-8"
+    )
+    daemon = build_daemon(cfg, tmp_path, None)
+    try:
+        with pytest.raises(StartupError, match=r"another drive, zero it \(exohil zero --joint 1\)"):
+            daemon.start_drives()
+    finally:
+        daemon.close()

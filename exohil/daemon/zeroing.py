@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import can
 import canopen
@@ -56,6 +57,8 @@ from exohil.config import ExohilConfig
 from exohil.daemon.identity import read_identity
 from exohil.errors import ConfigError, ExohilError
 from exohil.transport import Transport
+
+T = TypeVar("T")
 
 POLLS = 10
 """Readings averaged (median) for each position."""
@@ -94,17 +97,16 @@ class ZeroResult:
     entry_offset_rad: float
 
 
-def _with_emulator(daemon: Daemon, body: Callable[[], None]) -> None:
-    """Run ``body`` with the in-process emulator (if any) running in real time meanwhile."""
+def _with_emulator(daemon: Daemon, body: Callable[[], T]) -> T:
+    """``body()``, with the in-process emulator (if any) running in real time meanwhile."""
     runner = daemon.emulator_runner
     if runner is None:
-        body()
-        return
+        return body()
     stop = threading.Event()
     thread = threading.Thread(target=runner.run_realtime, args=(stop,), daemon=True)
     thread.start()
     try:
-        body()
+        return body()
     finally:
         stop.set()
         thread.join(timeout=2.0)
@@ -236,35 +238,26 @@ def zero_joint(
         )
         entry = cal.joints[joint]
     daemon = build_daemon(without_calibration(cfg), config_dir, None, monitor="read")
-    readings: dict[str, tuple[float, float]] = {}
-    serial: list[str] = []
     codec = daemon.drives.codec
     try:
         if isinstance(codec, MitCodec):
-            _with_emulator(
-                daemon,
-                lambda: readings.__setitem__("p", _mit_zero(daemon, codec, joint, drive_zero)),
+            mit = codec
+            before, after = _with_emulator(
+                daemon, lambda: _mit_zero(daemon, mit, joint, drive_zero)
             )
+            serial = None
         elif isinstance(codec, Cia402Codec):
-
-            def body() -> None:
-                before, after, ident = _cia402_zero(
-                    daemon.loop.transport.bus,
-                    codec,
-                    joint,
-                    drive_zero,
-                    cfg.drives.cia402.sdo_timeout_s,
-                )
-                readings["p"] = (before, after)
-                serial.append(ident)
-
-            _with_emulator(daemon, body)
+            cia = codec
+            timeout_s = cfg.drives.cia402.sdo_timeout_s
+            bus = daemon.loop.transport.bus
+            before, after, serial = _with_emulator(
+                daemon, lambda: _cia402_zero(bus, cia, joint, drive_zero, timeout_s)
+            )
         else:
             raise ZeroError(f"exohil zero does not know protocol {cfg.drives.protocol!r}")
     finally:
         daemon.close()
-    before, after = readings["p"]
-    identity = dataclasses.replace(identities[joint], serial=serial[0] if serial else None)
+    identity = dataclasses.replace(identities[joint], serial=serial)
     offset = entry.mapping().offset_for(pose, after)
     cal = update_joint(
         cal,

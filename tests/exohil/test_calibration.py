@@ -14,10 +14,12 @@ from exohil.calibration import Calibration, JointCalibration
 from exohil.calibration_file import (
     CalibrationParams,
     DriveIdentity,
+    JointEntry,
     fresh_file,
     read_calibration,
     resolve_calibration,
     update_joint,
+    with_sign,
     write_calibration,
 )
 from exohil.config import load_config
@@ -179,3 +181,17 @@ def test_drive_ranges_are_held_in_joint_units(tmp_path: Path) -> None:
     lo, hi = plain[1].position_rad
     assert mapped[1].position_rad == pytest.approx((0.5 - hi / 2.0, 0.5 - lo / 2.0))
     assert mapped[0] == plain[0]
+
+
+def test_a_flipped_sign_recomputes_the_offset_from_the_recorded_zero() -> None:
+    """Zeroed at q = 1.5 rad where the drive read 0.2 rad (offset 1.3 with sign +1): flipped
+    to -1, the offset becomes 1.5 + 0.2 = 1.7, so the zero pose still reads 1.5; without a
+    recorded zero the joint must be zeroed again."""
+    entry = JointEntry(_IDS[0], 1, 1.3, 1.0, zeroed_utc="t", zero_pose_rad=1.5, zero_drive_rad=0.2)
+    flipped = with_sign(entry, -1, "now")
+    assert flipped.offset_rad == pytest.approx(1.7)
+    assert flipped.mapping().joint_position_rad(0.2) == pytest.approx(1.5)
+    assert flipped.zeroed_utc == "t" and flipped.sign_checked_utc == "now"
+    bare = with_sign(JointEntry(_IDS[0], 1, 1.3, zeroed_utc="t"), -1, "now")
+    assert bare.zeroed_utc is None and bare.sign == -1
+    assert with_sign(entry, 1, "now").offset_rad == 1.3

@@ -2,8 +2,11 @@
 
 Sub-commands: ``sim`` (offline run), ``paper`` (reproduce section 5), ``check`` (validate a
 config), ``run`` (the daemon), ``replay`` (a CAN log back through the daemon's core), ``ctl``,
-``emulate``, ``fault``. ``--rerun SINK`` sends a run to Rerun (:mod:`exohil.telemetry.sinks`).
-Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad input (config/usage).
+``emulate``, ``fault``; bring-up: ``init`` (copy the shipped configs out), ``monitor`` (read
+the joints, guided sign check), ``zero`` (one joint's zero). ``--config`` takes a file or a
+shipped config's name (:mod:`exohil.config_lookup`). ``--rerun SINK`` sends a run to Rerun
+(:mod:`exohil.telemetry.sinks`). Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad
+input (config/usage).
 """
 
 import argparse

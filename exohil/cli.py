@@ -2,8 +2,11 @@
 
 Sub-commands: ``sim`` (offline run), ``paper`` (reproduce section 5), ``check`` (validate a
 config), ``run`` (the daemon), ``replay`` (a CAN log back through the daemon's core), ``ctl``,
-``emulate``, ``fault``. ``--rerun SINK`` sends a run to Rerun (:mod:`exohil.telemetry.sinks`).
-Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad input (config/usage).
+``emulate``, ``fault``; bring-up: ``init`` (copy the shipped configs out), ``monitor`` (read
+the joints, guided sign check), ``zero`` (one joint's zero). ``--config`` takes a file or a
+shipped config's name (:mod:`exohil.config_lookup`). ``--rerun SINK`` sends a run to Rerun
+(:mod:`exohil.telemetry.sinks`). Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad
+input (config/usage).
 """
 
 import argparse
@@ -15,6 +18,7 @@ from pathlib import Path
 
 from exohil import __version__
 from exohil.config import ExohilConfig, load_config
+from exohil.config_lookup import find_config, init_config_dir
 from exohil.controllers.factory import CONTROLLER_NAMES
 from exohil.errors import ConfigError, ExohilError
 from exohil.metrics import RunMetrics, compute_metrics
@@ -30,10 +34,12 @@ log = logging.getLogger("exohil")
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
-def default_config_dir() -> Path:
-    """The repository's ``config/`` folder (next to the package), else ``./config``."""
-    beside = Path(__file__).resolve().parent.parent / "config"
-    return beside if beside.is_dir() else Path("config")
+def _config_arg(text: str) -> Path:
+    """``--config``: a file, or a shipped config by name (:mod:`exohil.config_lookup`)."""
+    try:
+        return find_config(text).path
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(exc.message) from exc
 
 
 def _out(text: str = "") -> None:
@@ -68,9 +74,90 @@ def _cmd_check(args: argparse.Namespace) -> int:
         sys.stderr.write(f"{path}: {applied}\n")
     for name in checked.safety.unused:
         sys.stderr.write(f"{path}: safety override {name} is listed but nothing needs it\n")
+    for line in checked.calibration:
+        sys.stderr.write(f"{path}: {line}\n")
     _out(f"{path}: OK")
     _out(json.dumps(checked.resolved, indent=2))
     return EXIT_OK
+
+
+def _cmd_init(args: argparse.Namespace) -> int:
+    """Copy the shipped configs out to edit (refuses to overwrite without --force)."""
+    target: Path = args.dir
+    written = init_config_dir(target, args.force)
+    for path in written:
+        _out(f"wrote {path}")
+    _out(
+        f"exohil init: {len(written)} files in {target}; start with "
+        f"`exohil check {target / 'emulated.yaml'}`, for real drives edit "
+        f"{target / 'templates'}/ and read docs/daemon.md (bring-up)"
+    )
+    return EXIT_OK
+
+
+def _refuse_shipped(path: Path, command: str) -> None:
+    """The bring-up commands write beside the config: never into the installed package."""
+    from exohil.config_lookup import shipped_config_dir  # noqa: PLC0415
+
+    if path.resolve().is_relative_to(shipped_config_dir().resolve()):
+        raise ConfigError(
+            "--config",
+            f"{path} is a shipped config: `exohil init DIR` copies the configs out, then "
+            f"`exohil {command} --config DIR/{path.name} ...` writes beside the copy",
+        )
+
+
+def _cmd_zero(args: argparse.Namespace) -> int:
+    from exohil.daemon.zeroing import zero_joint  # noqa: PLC0415
+
+    path: Path = args.config
+    _refuse_shipped(path, "zero")
+    cfg = _load(path)
+    drive_zero = args.drive_zero
+    if drive_zero is None:
+        drive_zero = not cfg.daemon.in_process_emulator
+    joint = args.joint - 1
+    where = "on the drive and in the calibration" if drive_zero else "in the calibration only"
+    _out(f"exohil zero: joint {args.joint} at the zero pose, {where} (nothing is driven)")
+    if not drive_zero and cfg.daemon.in_process_emulator and args.drive_zero is None:
+        _out(
+            "exohil zero: the in-process emulator's drives forget a drive-side zero when this "
+            "command ends (a real drive stores it): --drive-zero to zero it anyway"
+        )
+    command = f"exohil zero --joint {args.joint}"
+    result = zero_joint(cfg, path.parent, joint, args.at, drive_zero, command)
+    pose = result.entry_offset_rad
+    _out(
+        f"joint {args.joint}: {result.identity.describe()} read {result.before_rad:+.4f} rad"
+        + (f", {result.after_rad:+.4f} rad after its zero" if result.drive_zeroed else "")
+        + f"; offset_rad {pose:+.4f}"
+    )
+    _out(f"calibration written: {result.path}")
+    return EXIT_OK
+
+
+def _cmd_monitor(args: argparse.Namespace) -> int:
+    from exohil.daemon.monitor import MonitorOptions, run_monitor  # noqa: PLC0415
+    from exohil.telemetry.live import TelemetryOptions  # noqa: PLC0415
+
+    path: Path = args.config
+    if args.write:
+        _refuse_shipped(path, "monitor")
+    if args.write and not args.sign_check:
+        sys.stderr.write("exohil: --write goes with --sign-check\n")
+        return EXIT_BAD_INPUT
+    options = MonitorOptions(
+        enable=args.enable,
+        duration_s=args.duration,
+        print_period_s=args.print_period,
+        sign_check=args.sign_check,
+        write=args.write,
+        emulate_hand=args.emulate_hand,
+        telemetry=TelemetryOptions(
+            enabled=bool(args.rerun), sinks=tuple(args.rerun), rrd=False, write_can_log=False
+        ),
+    )
+    return run_monitor(_load(path), path, options, _out)
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
@@ -320,7 +407,6 @@ def _record_paper(sinks: Sequence[SinkSpec], traces: dict[str, list[SimTrace]]) 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``exohil`` command."""
-    configs = default_config_dir()
     parser = argparse.ArgumentParser(prog="exohil", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"exohil {__version__}")
     parser.add_argument(
@@ -333,11 +419,64 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     check = sub.add_parser("check", help="validate a config file and print it resolved")
-    check.add_argument("config", type=Path)
+    check.add_argument("config", type=_config_arg, help="a file or a shipped config's name")
     check.set_defaults(func=_cmd_check)
 
+    init = sub.add_parser(
+        "init", help="write the shipped configs (emulated, hardware templates) to DIR to edit"
+    )
+    init.add_argument("dir", type=Path, metavar="DIR")
+    init.add_argument("--force", action="store_true", help="overwrite files already there")
+    init.set_defaults(func=_cmd_init)
+
+    zero = sub.add_parser(
+        "zero", help="zero one joint at the zero pose (arm held there); writes the calibration"
+    )
+    zero.add_argument("--config", type=_config_arg, required=True)
+    zero.add_argument("--joint", type=int, choices=(1, 2), required=True)
+    zero.add_argument(
+        "--at",
+        type=float,
+        default=None,
+        metavar="RAD",
+        help="the joint's angle now (default: drives.calibration.zero_pose_rad)",
+    )
+    zero.add_argument(
+        "--drive-zero",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="also zero the drive itself (MIT set-zero, CiA 402 homing method 37); "
+        "default: yes on a real bus, no with the in-process emulator",
+    )
+    zero.set_defaults(func=_cmd_zero)
+
+    monitor = sub.add_parser(
+        "monitor", help="read the joints without driving them (live values, guided sign check)"
+    )
+    monitor.add_argument("--config", type=_config_arg, default="emulated")
+    monitor.add_argument(
+        "--enable", action="store_true", help="enable the drives at zero torque (MIT Kp = Kd = 0)"
+    )
+    monitor.add_argument("--duration", type=float, default=None, metavar="S")
+    monitor.add_argument(
+        "--print-period", type=float, default=0.25, metavar="S", help="one line every S"
+    )
+    monitor.add_argument(
+        "--sign-check", action="store_true", help="guide a sign check joint by joint, then end"
+    )
+    monitor.add_argument(
+        "--write", action="store_true", help="write the sign check into the calibration file"
+    )
+    monitor.add_argument(
+        "--emulate-hand",
+        action="store_true",
+        help="in-process emulator: the emulated person makes each motion the check asks for",
+    )
+    add_rerun_argument(monitor, "the live dashboard")
+    monitor.set_defaults(func=_cmd_monitor)
+
     sim = sub.add_parser("sim", help="run a controller against the simulated plant, no bus")
-    sim.add_argument("--config", type=Path, default=configs / "paper.yaml")
+    sim.add_argument("--config", type=_config_arg, default="paper")
     sim.add_argument("--controller", choices=CONTROLLER_NAMES, default=None)
     sim.add_argument("--duration", type=float, default=None, metavar="S")
     sim.add_argument("--json", type=Path, default=None, metavar="PATH")
@@ -348,7 +487,12 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser(
         "run", help="run the control daemon (default: against the built-in emulator)"
     )
-    run.add_argument("--config", type=Path, default=configs / "emulated.yaml")
+    run.add_argument(
+        "--config",
+        type=_config_arg,
+        default="emulated",
+        help="a config file, or a shipped config by name (default: emulated)",
+    )
     run.add_argument("--duration", type=float, default=None, metavar="S", help="armed run length")
     run.add_argument("--out", type=Path, default=Path("runs"), metavar="DIR", help="runs folder")
     tel = run.add_argument_group(
@@ -375,7 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("log", type=Path, metavar="FILE", help="CAN log (.log, .asc, .blf, .csv)")
     replay.add_argument(
         "--config",
-        type=Path,
+        type=_config_arg,
         default=None,
         help="the run's config (default: config.json beside the log, in its run folder)",
     )
@@ -403,7 +547,7 @@ def build_parser() -> argparse.ArgumentParser:
     ctl.set_defaults(func=_cmd_ctl)
 
     emulate = sub.add_parser("emulate", help="run the plant emulator on a CAN bus in real time")
-    emulate.add_argument("--config", type=Path, default=configs / "vcan.yaml")
+    emulate.add_argument("--config", type=_config_arg, default="vcan")
     emulate.add_argument("--control-socket", type=Path, default=None, metavar="PATH")
     emulate.add_argument("--duration", type=float, default=None, metavar="S")
     emulate.set_defaults(func=_cmd_emulate)
@@ -414,7 +558,7 @@ def build_parser() -> argparse.ArgumentParser:
         "fault",
         choices=(
             "stuck_encoder", "encoder_jump", "drive_fault", "silent", "reboot", "link",
-            "babble", "error_frames", "clear", "status",
+            "babble", "error_frames", "hand", "clear", "status",
         ),
     )  # fmt: skip
     fault.add_argument("--joint", type=int, choices=(1, 2), default=None)
@@ -426,8 +570,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     paper = sub.add_parser("paper", help="reproduce the paper's section 5 (Table 2, figures)")
     paper.add_argument("--out", type=Path, required=True, metavar="DIR")
-    paper.add_argument("--config", type=Path, default=configs / "paper.yaml")
-    paper.add_argument("--calibrated", type=Path, default=configs / "paper_calibrated.yaml")
+    paper.add_argument("--config", type=_config_arg, default="paper")
+    paper.add_argument("--calibrated", type=_config_arg, default="paper_calibrated")
     paper.add_argument("--no-figures", action="store_true")
     add_rerun_argument(paper, "the figures' runs")
     paper.set_defaults(func=_cmd_paper)

@@ -19,7 +19,9 @@ from drives.codec import OutOfRange
 from drives.errors import DriveConfigError
 from drives.mit import MitCodec, MitDrive, mit_presets_from_dict
 from drives.motor_thermal import MotorThermal, thermal_presets_from_dict
+from exohil.calibration_file import CalibrationParams, DriveIdentity
 from exohil.config_loader import check_positive, show_path
+from exohil.config_lookup import shipped_config_dir
 from exohil.errors import ConfigError
 from exohil.yaml_source import read_yaml
 
@@ -138,7 +140,8 @@ class Cia402BusParams:
 
 @dataclass(frozen=True, slots=True)
 class DrivesParams:
-    """The ``drives:`` section: which protocol the two drives speak, and its settings.
+    """The ``drives:`` section: which protocol the two drives speak, its settings, and the
+    joint calibration.
 
     Attributes:
         protocol: ``mit`` or ``cia402``.
@@ -147,12 +150,27 @@ class DrivesParams:
         thermal_presets_file: The motors' thermal constants (``config/motors/thermal.yaml``,
             resolved as ``presets_file``), by MIT model or CiA 402 preset name: the emulated
             drives' winding model and the bound of ``safety.thermal.limit_c``.
+        calibration: The joint calibration (:mod:`exohil.calibration_file`).
     """
 
     protocol: Literal["mit", "cia402"] = "mit"
     mit: MitBusParams = field(default_factory=MitBusParams)
     cia402: Cia402BusParams = field(default_factory=Cia402BusParams)
     thermal_presets_file: str = "motors/thermal.yaml"
+    calibration: CalibrationParams = field(default_factory=CalibrationParams)
+
+    def identities(self) -> tuple[DriveIdentity, DriveIdentity]:
+        """The configured drives as a calibration file names them (0x1018 not known here)."""
+        if self.protocol == "cia402":
+            c0, c1 = self.cia402.joints
+            return (
+                DriveIdentity("cia402", c0.node_id, c0.preset),
+                DriveIdentity("cia402", c1.node_id, c1.preset),
+            )
+        m0, m1 = self.mit.joints
+        return DriveIdentity("mit", m0.driver_id, m0.model), DriveIdentity(
+            "mit", m1.driver_id, m1.model
+        )
 
 
 def motor_thermal(
@@ -188,7 +206,7 @@ def _presets_path(name: str, config_dir: Path) -> Path:
     candidate = config_dir / name
     if candidate.is_file() or Path(name).is_absolute():
         return candidate
-    shipped = Path(__file__).resolve().parent.parent / "config" / name
+    shipped = shipped_config_dir() / name
     return shipped if shipped.is_file() else candidate
 
 

@@ -31,7 +31,10 @@ from drives.cia402 import Cia402Codec
 from drives.codec import DriveCodec
 from drives.mit import MitCodec
 from drives.motor_thermal import MotorThermal
+from exohil.calibration import Calibration, JointCalibration, joint_interval
+from exohil.calibration_file import NONE_RESOLVED, ResolvedCalibration, resolve_calibration
 from exohil.config import ExohilConfig
+from exohil.daemon.identity import check_identities
 from exohil.daemon.session import Cia402Session, DriveSession, MitSession
 from exohil.daemon.startup import configure_cia402
 from exohil.drive_setup import (
@@ -71,7 +74,8 @@ class DriveProtocol(Generic[C]):
         name: ``drives.protocol`` in the config.
         build_codec: The codec from the ``drives:`` section (relative files beside the config).
         build_session: The daemon's session around the codec (safety: safe-stop damping; the
-            ``drives:`` section: CiA 402's master heartbeat).
+            ``drives:`` section: CiA 402's master heartbeat; the calibration it applies both
+            ways).
         build_emulated_drive: One joint's emulated drive (:func:`sim_bus.factory.build_emulator`).
         start_up: Run once on the daemon's bus before the loop (report lines), or None.
         daemon_ids: Arbitration ids the daemon listens to.
@@ -84,7 +88,7 @@ class DriveProtocol(Generic[C]):
 
     name: str
     build_codec: Callable[[DrivesParams, Path], C]
-    build_session: Callable[[C, SafetyParams, DrivesParams], DriveSession]
+    build_session: Callable[[C, SafetyParams, DrivesParams, Calibration], DriveSession]
     build_emulated_drive: Callable[[DriveHardware, C, EmulatorParams], EmulatedDrive]
     start_up: Callable[[can.BusABC, C, DrivesParams, WhileConfiguring | None], list[str]] | None
     daemon_ids: Callable[[C], frozenset[int]]
@@ -110,8 +114,8 @@ def _cia402_start_up(
 MIT: Final[DriveProtocol[MitCodec]] = DriveProtocol(
     name="mit",
     build_codec=lambda params, config_dir: build_mit_codec(params.mit, config_dir),
-    build_session=lambda codec, safety, params: MitSession(
-        codec, safety.fault_damping_nm_s_per_rad
+    build_session=lambda codec, safety, params, cal: MitSession(
+        codec, safety.fault_damping_nm_s_per_rad, cal
     ),
     build_emulated_drive=MitEmulatedDrive.from_params,
     start_up=None,
@@ -125,8 +129,9 @@ MIT: Final[DriveProtocol[MitCodec]] = DriveProtocol(
 CIA402: Final[DriveProtocol[Cia402Codec]] = DriveProtocol(
     name="cia402",
     build_codec=lambda params, config_dir: build_cia402_codec(params.cia402, config_dir),
-    build_session=lambda codec, safety, params: Cia402Session(
+    build_session=lambda codec, safety, params, cal: Cia402Session(
         codec,
+        cal,
         params.cia402.master_node_id,
         params.cia402.master_heartbeat_ms / 1000.0 if params.cia402.master_heartbeat_ms else None,
     ),
@@ -158,12 +163,15 @@ class ConfiguredDrives(Generic[C]):
         codec: The drives' codec.
         params: The ``drives:`` section.
         thermal: Each joint's motor thermal constants (None: not in the thermal presets).
+        calibration: The joint calibration the daemon's session applies (the emulator's
+            drives know nothing of it: they have their own mounting).
     """
 
     protocol: DriveProtocol[C]
     codec: C
     params: DrivesParams
     thermal: tuple[MotorThermal | None, ...] = ()
+    calibration: ResolvedCalibration = NONE_RESOLVED
 
     @property
     def daemon_ids(self) -> frozenset[int]:
@@ -177,8 +185,12 @@ class ConfiguredDrives(Generic[C]):
 
     @property
     def drive_ranges(self) -> tuple[DriveRanges, ...]:
-        """Each joint's ranges as the codec carries them."""
-        return self.protocol.drive_ranges(self.codec, self.params)
+        """Each joint's ranges as the codec carries them, in joint units (calibrated)."""
+        ranges = self.protocol.drive_ranges(self.codec, self.params)
+        return tuple(
+            _joint_ranges(r, cal)
+            for r, cal in zip(ranges, self.calibration.calibration.joints, strict=True)
+        )
 
     @property
     def drive_watchdog(self) -> DriveWatchdog:
@@ -187,7 +199,9 @@ class ConfiguredDrives(Generic[C]):
 
     def session(self, safety: SafetyParams) -> DriveSession:
         """A fresh daemon session (sessions hold the drives' state: one per daemon core)."""
-        return self.protocol.build_session(self.codec, safety, self.params)
+        return self.protocol.build_session(
+            self.codec, safety, self.params, self.calibration.calibration
+        )
 
     def emulator(self, cfg: ExohilConfig) -> PlantEmulator:
         """The plant emulator with these drives, from the ``emulator:`` section and scenario."""
@@ -206,19 +220,49 @@ class ConfiguredDrives(Generic[C]):
     def start_up(self, bus: can.BusABC, while_configuring: WhileConfiguring | None) -> list[str]:
         """The protocol's start-up on the daemon's bus (none: no lines).
 
+        CiA 402: then each drive's identity object is held to its calibration entry
+        (:mod:`exohil.daemon.identity`).
+
         Raises:
-            StartupError: a drive could not be configured (names the drive and object).
+            StartupError: a drive could not be configured (names the drive and object), or is
+                another unit than the one its calibration was made on.
         """
         step = self.protocol.start_up
-        return [] if step is None else step(bus, self.codec, self.params, while_configuring)
+        lines = [] if step is None else step(bus, self.codec, self.params, while_configuring)
+        cal = self.calibration.file
+        if cal is not None and isinstance(self.codec, Cia402Codec):
+            timeout_s = self.params.cia402.sdo_timeout_s
+            lines += check_identities(bus, self.codec, cal, timeout_s, while_configuring)
+        return lines
+
+
+def _joint_ranges(ranges: DriveRanges, cal: JointCalibration) -> DriveRanges:
+    """A drive's ranges at the joint: positions mapped, |velocity| / n, |torque| · n,
+    damping · n² (:mod:`exohil.calibration`)."""
+    if cal.is_identity:
+        return ranges
+    n = cal.gear_ratio
+    damping = ranges.damping_nm_s_per_rad
+    return DriveRanges(
+        source=ranges.source,
+        position_rad=joint_interval(cal, *ranges.position_rad),
+        velocity_rad_s=ranges.velocity_rad_s / n,
+        torque_nm=ranges.torque_nm * n,
+        damping_nm_s_per_rad=None
+        if damping is None
+        else (
+            cal.joint_damping_nm_s_per_rad(damping[0]),
+            cal.joint_damping_nm_s_per_rad(damping[1]),
+        ),
+    )
 
 
 def configure_drives(params: DrivesParams, config_dir: Path) -> ConfiguredDrives[Any]:
-    """Look ``drives.protocol`` up and build its codec.
+    """Look ``drives.protocol`` up, build its codec and resolve the calibration.
 
     Raises:
-        ConfigError: unknown protocol, or the codec's own errors (presets, ids) with the
-            dotted key.
+        ConfigError: unknown protocol, the codec's own errors (presets, ids) with the
+            dotted key, or a calibration refused (:mod:`exohil.calibration_file`).
     """
     row = PROTOCOLS.get(params.protocol)
     if row is None:
@@ -226,7 +270,8 @@ def configure_drives(params: DrivesParams, config_dir: Path) -> ConfiguredDrives
         raise ConfigError("drives.protocol", f"unknown protocol {params.protocol!r} ({known})")
     codec = row.build_codec(params, config_dir)
     thermal = motor_thermal(params, row.motor_names(params), config_dir)
-    return ConfiguredDrives(row, codec, params, thermal)
+    calibration = resolve_calibration(params.calibration, config_dir, params.identities())
+    return ConfiguredDrives(row, codec, params, thermal, calibration)
 
 
 def build_codec(params: DrivesParams, config_dir: Path) -> DriveCodec:

@@ -15,6 +15,7 @@ from exohil.plant import PlantParams, PlantState, compile_plant
 from sim_bus.config import EmulatorParams
 from sim_bus.emulator import EmulatedDrive, PlantEmulator
 from sim_bus.hardware import DriveHardware
+from sim_bus.support import PassiveSupport
 
 C = TypeVar("C", bound=DriveCodec)
 
@@ -46,7 +47,13 @@ def build_emulator(
     rng = random.Random(params.seed)
     motors = list(thermal) + [None] * (2 - len(thermal))
     hardware = [
-        DriveHardware(joint, params.drive, initial_position_rad[joint], rng, motors[joint])
+        DriveHardware(
+            joint,
+            params.drive,
+            params.mounting[joint].drive_position_rad(initial_position_rad[joint]),
+            rng,
+            motors[joint],
+        )
         for joint in range(2)
     ]
     return PlantEmulator(
@@ -57,4 +64,6 @@ def build_emulator(
         params.faults,
         params.physics_rate_hz,
         babble_ids=sorted(codec.feedback_ids),
+        mounting=params.mounting,
+        support=PassiveSupport(params.support, initial_position_rad),
     )

@@ -28,6 +28,15 @@ drives:
     heartbeat_consumer_ms: 150  # 0x1016: a silent daemon faults the drives within 150 ms
     temperature_pdo_syncs: 0    # CHECK: 0x2100 is the emulator's; map your drive's own (0: none)
     sdo_timeout_s: 0.5
+  # The joint calibration (docs/daemon.md, bring-up): cia402_can0.calibration.yaml beside this
+  # file, written by `exohil monitor --sign-check --write` and `exohil zero --joint N` (the
+  # zero pose: upper arm hanging, forearm level, q = (-pi/2, pi/2)). Required: check and
+  # run refuse until both joints are zeroed and sign-checked on these very drives (a wrong
+  # sign is positive feedback).
+  calibration:
+    file: cia402_can0.calibration.yaml
+    required: true
+    zero_pose_rad: [-1.5707963, 1.5707963]   # upper arm hanging, forearm level
 daemon:
   rate_hz: 1000
   in_process_emulator: false

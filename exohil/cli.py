@@ -130,7 +130,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_replay(args: argparse.Namespace) -> int:
     from exohil.app import build_core  # noqa: PLC0415 - keeps `exohil sim` light
-    from exohil.telemetry.replay import replay_can_log, run_folder  # noqa: PLC0415
+    from exohil.telemetry.replay import (  # noqa: PLC0415
+        replay_can_log,
+        requests_by_tick,
+        run_folder,
+    )
 
     log_path: Path = args.log
     if not log_path.is_file():
@@ -146,25 +150,30 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     cfg = _load(config)
     duration = args.duration if args.duration is not None else folder.duration_s
     config_dir = folder.config_dir if args.config is None and folder.config_dir else config.parent
-    result = replay_can_log(log_path, build_core(cfg, config_dir, duration), folder.tick0_s)
+    requests = requests_by_tick(folder.events) if folder.events is not None else None
+    core = build_core(cfg, config_dir, duration)
+    result = replay_can_log(log_path, core, folder.tick0_s, requests)
     _out(
         f"replay of {log_path}: {result.frames} frames, {result.ticks} ticks "
-        f"({result.skipped_frames} start-up frames skipped); commands reproduced "
-        f"{result.matched}/{result.compared} ticks byte for byte"
+        f"({result.skipped_frames} start-up frames skipped), "
         + (
-            ""
-            if result.first_mismatch is None
-            else f", first difference at tick {result.first_mismatch}"
+            f"{result.requests} operator requests re-delivered from {folder.events.name}"
+            if folder.events is not None
+            else "no operator record"
         )
+        + f"; commands reproduced {result.matched}/{result.compared} ticks byte for byte"
         + ("; shutdown frames match" if result.shutdown_matched else "")
     )
-    core = result.core
+    if result.divergence is not None:
+        _out(f"replay stopped: {result.divergence}")
     t0 = core.changes[0].t_s if core.changes else 0.0
     for f in core.faults:
         _out(format_fault(f, t0))
     trace = result.trace()
     if trace is not None:
         metrics = compute_metrics(trace, cfg.metrics)
+        if result.divergence is not None:
+            _out(f"metrics of the ticks before tick {result.first_mismatch} only:")
         _out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
         if args.json is not None:
             args.json.parent.mkdir(parents=True, exist_ok=True)

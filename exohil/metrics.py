@@ -152,6 +152,7 @@ class StreamingMetrics:
 
     def __init__(self, dt_s: float, params: "MetricsParams") -> None:
         self.dt_s = dt_s
+        self.params = params
         self._threshold = params.converge_threshold_rad
         self._horizon_ticks = (
             None if params.horizon_s is None else math.ceil(params.horizon_s / dt_s - 1e-9)

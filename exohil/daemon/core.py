@@ -36,6 +36,7 @@ from drives.frame import CanFrame
 from exohil.arm_model import ArmCoefficients, gravity_vector
 from exohil.controllers.base import Controller, ControllerState, ControlOutput
 from exohil.daemon.params import DaemonParams
+from exohil.daemon.requests import AcknowledgeReset, DeliveredRequest, ExitRequest, Request
 from exohil.daemon.session import DriveAction, DriveSession, Feedback
 from exohil.errors import ExohilError
 from exohil.modes import ENABLED_MODES, Event, Mode, transition
@@ -116,12 +117,12 @@ class Reply(NamedTuple):
     """The answer to one operator request.
 
     Attributes:
-        event: The request.
+        event: The request (a mode-table event or another :data:`Request`).
         accepted: False: refused (the mode table or a guard), ``message`` says why.
         message: What happened, or why not.
     """
 
-    event: Event
+    event: Request
     accepted: bool
     message: str
 
@@ -173,6 +174,7 @@ class DaemonCore:
     mode: Mode = Mode.CONFIGURED
     faults: list[FaultRecord] = field(default_factory=list)
     changes: list[ModeChange] = field(default_factory=list)
+    delivered: list[DeliveredRequest] = field(default_factory=list)
     counters: CoreCounters = field(default_factory=CoreCounters)
     last: TickRecord | None = None
     armed_once: bool = False
@@ -232,7 +234,7 @@ class DaemonCore:
         overrun_s: float = 0.0,
         bus_errors: int = 0,
         foreign_frames: int = 0,
-        requests: Sequence[Event] = (),
+        requests: Sequence[Request] = (),
         sent_s: float | None = None,
         stall_s: float = 0.0,
     ) -> TickResult:
@@ -247,8 +249,11 @@ class DaemonCore:
                 :func:`exohil.daemon.timing.overrun`; 0: on time).
             bus_errors: Error frames + send failures in this tick (from the transport).
             foreign_frames: Malformed frames / unknown ids the transport saw this tick.
-            requests: Operator requests (ARM, STOP, ESTOP, RESET) that arrived since the
-                previous tick, in arrival order; answered in the result, in the same order.
+            requests: Operator requests (:data:`exohil.daemon.requests.Request`: ARM, STOP,
+                ESTOP, RESET, an acknowledgement, an exit) that arrived since the previous
+                tick, in arrival order; answered in the result, in the same order, and kept in
+                :attr:`delivered` with this tick's index (a pending :meth:`request_exit` is
+                delivered first, unanswered).
             sent_s: When the frames the previous tick returned went onto the bus (s, the same
                 clock; the loop sends them at the start of this tick, late if the tick is
                 late). None: at ``t_s``, on time. The torque decided now goes out at the
@@ -296,29 +301,37 @@ class DaemonCore:
         return feedback
 
     def _operator(
-        self, requests: Sequence[Event], tick: int, t_s: float
+        self, requests: Sequence[Request], tick: int, t_s: float
     ) -> tuple[DriveAction | None, tuple[Reply, ...]]:
-        """Operator events: apply each request (and an exit request); ENABLE if one armed."""
-        action = None
+        """Operator requests (a pending exit first): apply and record each; ENABLE if one
+        armed."""
         if self._exit_pending:
             self._exit_pending = False
-            self._handle(Event.STOP, tick, t_s)
+            self._deliver(ExitRequest(), tick, t_s)
         if not requests:
             return None, ()
+        action = None
         replies = []
-        for event in requests:
-            try:
-                message, armed = self._handle(event, tick, t_s)
-            except _RefusedError as exc:
-                replies.append(Reply(event, False, str(exc)))
-                continue
+        for request in requests:
+            reply, armed = self._deliver(request, tick, t_s)
             if armed:
                 action = DriveAction.ENABLE
-            replies.append(Reply(event, True, message))
+            replies.append(reply)
         if self._release_hold:
             self._release_hold = False
             action = DriveAction.DISABLE if action is None else action
         return action, tuple(replies)
+
+    def _deliver(self, request: Request, tick: int, t_s: float) -> tuple[Reply, bool]:
+        """Apply one request and record it; its reply and whether it armed."""
+        try:
+            message, armed = self._handle(request, tick, t_s)
+        except _RefusedError as exc:
+            reply, armed = Reply(request, False, str(exc)), False
+        else:
+            reply = Reply(request, True, message)
+        self.delivered.append(DeliveredRequest(tick, t_s, request, reply.accepted, reply.message))
+        return reply, armed
 
     def _discover(self, tick: int, t_s: float) -> tuple[CanFrame, ...]:
         """Discover: READY once every drive answered; polls meanwhile."""
@@ -706,13 +719,6 @@ class DaemonCore:
                 )
         return problems
 
-    def acknowledge_next_reset(self) -> None:
-        """The operator's explicit acknowledgement: the next reset is accepted although a
-        feedback-class fault's joint has not been shown healthy (stated in the mode change's
-        reason; ``exohil ctl`` logs it at WARNING). Safe from another thread (it only sets a
-        flag)."""
-        self._acknowledge_reset = True
-
     def _arm(self, tick: int, t_s: float, reason: str) -> None:
         """Enter ARMED (the caller writes the ENABLE frames): the reference starts afresh
         with a bounded approach from the measured pose, the controller's state as
@@ -747,12 +753,18 @@ class DaemonCore:
         self._supervisor = SupervisorState()
         self._t_ref0_s = t_s + self.dt_s
 
-    def _handle(self, event: Event, tick: int, t_s: float) -> tuple[str, bool]:
+    def _handle(self, event: Request, tick: int, t_s: float) -> tuple[str, bool]:
         """Apply one request; return what happened and whether it armed.
 
         Raises:
             _RefusedError: the mode table or a guard refuses it.
         """
+        if isinstance(event, ExitRequest):
+            self.exit_requested = True
+            return self._handle(Event.STOP, tick, t_s)
+        if isinstance(event, AcknowledgeReset):
+            self._acknowledge_reset = True
+            return "acknowledged: the next reset is accepted although feedback is unproven", False
         if event is Event.ARM:
             if self.mode is not Mode.READY:
                 raise _RefusedError(f"arm needs mode ready, the daemon is {self.mode.value}")
@@ -794,14 +806,15 @@ class DaemonCore:
                 self._go(Event.STOP, tick, t_s, "operator stop")
                 return "stopping", False
             return f"nothing to stop in mode {self.mode.value}", False
-        raise _RefusedError(f"unsupported request {event.value}")
+        raise _RefusedError(f"unsupported request {event!r}")
 
     def request_exit(self) -> None:
         """Controlled stop and exit (SIGINT/SIGTERM): ramp down, disable, then finish.
 
-        Safe from a signal handler (it only sets flags; the next tick applies the STOP).
+        Safe from a signal handler (it only sets a flag): the next tick delivers an
+        :class:`~exohil.daemon.requests.ExitRequest` (recorded like any request), which sets
+        :attr:`exit_requested` and applies the STOP.
         """
-        self.exit_requested = True
         self._exit_pending = True
 
     def finished(self, t_s: float) -> bool:

@@ -14,6 +14,7 @@ import math
 from concurrent.futures import TimeoutError as FutureTimeout
 
 from exohil.app import Daemon
+from exohil.daemon.requests import AcknowledgeReset
 from exohil.errors import ExohilError
 from exohil.modes import Event
 
@@ -69,8 +70,8 @@ def handle(daemon: Daemon, message: object) -> dict[str, object]:
         acknowledge = message.get("acknowledge", False)
         if not isinstance(acknowledge, bool) or (acknowledge and cmd != "reset"):
             return {"ok": False, "error": "acknowledge: true or false, and only with reset"}
-        if acknowledge:
-            daemon.core.acknowledge_next_reset()
+        if acknowledge:  # a request of its own, in the same tick as the reset (recorded)
+            daemon.loop.request(AcknowledgeReset())
         future = daemon.loop.request(_EVENTS[str(cmd)])
         try:
             result = future.result(timeout=2.0)

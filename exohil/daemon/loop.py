@@ -40,9 +40,10 @@ from typing import Protocol
 
 from drives.frame import CanFrame
 from exohil.daemon.core import DaemonCore, Reply
+from exohil.daemon.requests import Request
 from exohil.daemon.timing import overrun
 from exohil.histogram import LogHistogram
-from exohil.modes import Event, TransitionError
+from exohil.modes import TransitionError
 from exohil.safety import FaultKind
 from exohil.transport import Transport
 
@@ -61,17 +62,17 @@ class Serviceable(Protocol):
 class OperatorInbox:
     """Operator requests from other threads, taken by the loop once per tick; thread-safe."""
 
-    _pending: deque[tuple[Event, Future[str]]] = field(default_factory=deque)
+    _pending: deque[tuple[Request, Future[str]]] = field(default_factory=deque)
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
-    def submit(self, event: Event) -> Future[str]:
+    def submit(self, event: Request) -> Future[str]:
         """Queue ``event``; the future resolves once a tick has answered it."""
         future: Future[str] = Future()
         with self._lock:
             self._pending.append((event, future))
         return future
 
-    def take(self) -> list[tuple[Event, Future[str]]]:
+    def take(self) -> list[tuple[Request, Future[str]]]:
         """Every request queued so far (empty without taking the lock when there is none:
         a request queued meanwhile is taken next tick)."""
         if not self._pending:
@@ -82,7 +83,7 @@ class OperatorInbox:
         return taken
 
 
-def _answer(taken: Sequence[tuple[Event, Future[str]]], replies: Sequence[Reply]) -> None:
+def _answer(taken: Sequence[tuple[Request, Future[str]]], replies: Sequence[Reply]) -> None:
     """Resolve each taken request's future with the core's reply (a refusal as a
     :class:`~exohil.modes.TransitionError` saying why)."""
     for (_, future), reply in zip(taken, replies, strict=True):
@@ -150,6 +151,12 @@ class ControlLoop:
         stop: Set to end the loop after the current tick.
         on_tick: Called after every tick with the loop (telemetry, tests).
         inbox: Operator requests waiting for the next tick (:meth:`request`).
+
+    Attributes:
+        tick_index: The last tick's index.
+        overrun_s: How long the loop had been late in a row at the last tick, s (what the
+            core was told; the CAN log's tick index keeps it, so a replay is told the same).
+        stall_s: How late the last tick started after the deadline it should have kept, s.
     """
 
     core: DaemonCore
@@ -162,6 +169,8 @@ class ControlLoop:
     stats: LoopStats = field(default_factory=LoopStats)
     inbox: OperatorInbox = field(default_factory=OperatorInbox)
     tick_index: int = 0
+    overrun_s: float = 0.0
+    stall_s: float = 0.0
     _frames: tuple[CanFrame, ...] = ()
     _emulator_s: float = 0.0
     _started: bool = False
@@ -185,8 +194,9 @@ class ControlLoop:
         this minus the clock)."""
         return self._t0 + self._k / self.core.daemon.rate_hz
 
-    def request(self, event: Event) -> Future[str]:
-        """Queue an operator request (ARM, STOP, ESTOP, RESET) for the next tick; thread-safe.
+    def request(self, event: Request) -> Future[str]:
+        """Queue an operator request (ARM, STOP, ESTOP, RESET, ...: :mod:`exohil.daemon.requests`)
+        for the next tick; thread-safe.
 
         The future resolves at that tick with what happened, or with a TransitionError saying
         why it was refused.
@@ -230,6 +240,7 @@ class ControlLoop:
                 late = missed > 0 or lateness > daemon.late_fraction * period
                 self._late_since_s, overrun_s = overrun(self._late_since_s, deadline, period, late)
                 self.stats.overruns += 1 if late else 0
+                self.overrun_s, self.stall_s = overrun_s, lateness
                 self._frames = self._one_tick(k, deadline, period, overrun_s, lateness, started)
                 self.stats.lateness_us.add(lateness * 1e6)
                 self.stats.compute_us.add((self.clock() - started - self._emulator_s) * 1e6)

@@ -3,10 +3,16 @@
 SIGINT/SIGTERM ask for a controlled stop (ramp down, disable, exit); a second signal stops at
 once through the safe-exit path. Any unexpected exception ends in safe stop and a clean bus
 shutdown (the loop's own exception path), then exit code 1 with the reason. Each run has a
-folder ``<out>/<UTC start time>/``: the resolved config (``config.json``) from the start, the
-recording (``recording.rrd``) and CAN log (``can.log``) written during the run by telemetry
-(:mod:`exohil.telemetry`), and at the end ``summary.json`` with the tracking metrics, loop
-statistics, garbage collections, faults and what telemetry recorded (also printed).
+folder ``<out>/<UTC start time>/``: from the start the resolved config (``config.json``) and
+the drives' resolved calibration (``calibration.json``: each joint's drive parameters after
+its preset, as the codec uses them); during the run the daemon's log (``daemon.log``, what
+stderr shows), the record of every operator request, mode change and fault with its tick
+(``events.jsonl``, :mod:`exohil.daemon.runlog`), and what telemetry writes
+(:mod:`exohil.telemetry`: the recording, the CAN log, the per-tick table); at the end
+``summary.json``: how the run ended (``outcome``: completed / stopped_by_operator / faulted /
+error, and the exit code), the tracking metrics of the whole run and of each armed segment,
+loop statistics, garbage collections, faults and what telemetry recorded (also printed). Every
+time in it is run-relative: seconds since the daemon started (its first mode change).
 
 Nothing per tick is kept: the tracking metrics stream (:class:`~exohil.metrics.StreamingMetrics`),
 the loop's timing goes into fixed-size histograms, and the garbage collector runs only in the
@@ -16,6 +22,8 @@ loop's slack once start-up is over (:class:`~exohil.daemon.gcpolicy.GcPolicy`).
 import dataclasses
 import json
 import logging
+import logging.handlers
+import queue
 import signal
 import time
 from collections.abc import Callable
@@ -29,7 +37,7 @@ from exohil.daemon.gcpolicy import GcPolicy
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.realtime import apply_realtime
 from exohil.daemon.recorder import MetricsRecorder
-from exohil.daemon.runlog import RunLog
+from exohil.daemon.runlog import JsonLinesFile, RunLog, fault_entry
 from exohil.errors import ExohilError
 from exohil.jsonline import JsonLineServer
 from exohil.metrics import StreamingMetrics
@@ -37,6 +45,60 @@ from exohil.report import format_fault, format_loop_stats, format_metrics
 from exohil.telemetry.live import TelemetryOptions, attach
 
 log = logging.getLogger(__name__)
+
+#: The daemon log's line format (the command line's, so the file reads like stderr).
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+
+COMPLETED, STOPPED_BY_OPERATOR, FAULTED, ERROR = (
+    "completed",
+    "stopped_by_operator",
+    "faulted",
+    "error",
+)
+
+
+def run_outcome(
+    error: str | None, faulted: bool, stop_reasons: list[str], exit_requested: bool
+) -> str:
+    """How a run ended: an error, a latched fault at the end, an operator's stop (a signal or
+    ``exohil ctl stop``: the last stop was not the run duration's, or an exit was asked for
+    before the run was timed out), or completed."""
+    if error is not None:
+        return ERROR
+    if faulted:
+        return FAULTED
+    timed_out = bool(stop_reasons) and stop_reasons[-1].startswith("run duration")
+    if not timed_out and (stop_reasons or exit_requested):
+        return STOPPED_BY_OPERATOR
+    return COMPLETED
+
+
+class _DaemonLogFile:
+    """The run folder's ``daemon.log``: every log record, written by a listener thread (the
+    loop thread only queues: :class:`logging.handlers.QueueHandler`)."""
+
+    def __init__(self, path: Path) -> None:
+        self._file = logging.FileHandler(path, encoding="utf-8")
+        self._file.setFormatter(logging.Formatter(LOG_FORMAT))
+        records: queue.SimpleQueue[logging.LogRecord] = queue.SimpleQueue()
+        self._queued = logging.handlers.QueueHandler(records)
+        self._listener = logging.handlers.QueueListener(records, self._file)
+        self._listener.start()
+        logging.getLogger().addHandler(self._queued)
+
+    def close(self) -> None:
+        logging.getLogger().removeHandler(self._queued)
+        self._listener.stop()
+        self._file.close()
+
+
+def _calibration(daemon_codec: object) -> list[dict[str, object]]:
+    """Each joint's drive as its codec was built (the preset's values resolved)."""
+    drives = getattr(daemon_codec, "drives", ())
+    return [
+        dataclasses.asdict(d) if dataclasses.is_dataclass(d) and not isinstance(d, type) else {}
+        for d in drives
+    ]
 
 
 def run_daemon(
@@ -59,15 +121,29 @@ def run_daemon(
     try:
         folder.mkdir(parents=True, exist_ok=True)
         (folder / "config.json").write_text(json.dumps(resolved, indent=2, default=str) + "\n")
+        calibration = {
+            "protocol": cfg.drives.protocol,
+            "drives": _calibration(daemon.core.session.codec),
+        }
+        (folder / "calibration.json").write_text(
+            json.dumps(calibration, indent=2, default=str) + "\n"
+        )
+        daemon_log = _DaemonLogFile(folder / "daemon.log")
+    except BaseException:
+        daemon.close()
+        raise
+    try:
+        events = JsonLinesFile(folder / "events.jsonl")
         live = attach(daemon, folder, telemetry or TelemetryOptions())
     except BaseException:
         daemon.close()
+        daemon_log.close()
         raise
     # after attach: telemetry's threads (and Rerun's) must not inherit a real-time policy
     for line in apply_realtime(cfg.daemon.realtime):
         log.info("real-time: %s", line)
     recorder = MetricsRecorder(StreamingMetrics(daemon.core.dt_s, cfg.metrics))
-    run_log = RunLog()
+    run_log = RunLog(record=events.write)
     collector = GcPolicy()
 
     def on_tick(loop: ControlLoop) -> None:
@@ -123,14 +199,34 @@ def run_daemon(
             daemon.close()
             run_log.finish(daemon.loop)
         finally:
+            events.close()
             recorded = live.close() if live is not None else None
 
     core = daemon.core
-    summary: dict[str, object] = {"mode": core.mode.value, "error": error}
+    origin_s = run_log.origin_s if run_log.origin_s is not None else 0.0
+    stops = [c.reason for c in core.changes if c.new.value == "stopping"]
+    outcome = run_outcome(error, bool(core.faults), stops, core.exit_requested)
+    code = 1 if outcome in (ERROR, FAULTED) else 0
+    summary: dict[str, object] = {
+        "outcome": outcome,
+        "exit_code": code,
+        "mode": core.mode.value,
+        "error": error,
+        "times": "run-relative: s since the daemon started (its first mode change)",
+    }
     metrics = recorder.result()
+    segments = recorder.finish()
     if metrics is not None:
         out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
         summary["metrics"] = metrics.to_json()
+        if len(segments) > 1:
+            for seg in segments:
+                out(
+                    f"armed segment {seg.number}: t = {seg.start_s - origin_s:.3f}–"
+                    f"{seg.end_s - origin_s:.3f} s (ticks {seg.first_tick}–{seg.last_tick})"
+                )
+                out(format_metrics(seg.metrics, cfg.metrics.converge_threshold_rad))
+    summary["segments"] = [seg.to_json(origin_s) for seg in segments]
     stats = daemon.loop.stats.summary()
     out("loop: " + format_loop_stats(stats))
     out("gc: " + collector.describe())
@@ -140,14 +236,14 @@ def run_daemon(
         f"frames: {bus}; codec clamps {c.codec_clamps}, supervisor clamps "
         f"{c.supervisor_clamps}, decode errors {c.decode_errors}"
     )
-    t0 = core.changes[0].t_s if core.changes else 0.0
     for f in core.faults:
-        out(format_fault(f, t0))
+        out(format_fault(f, origin_s))
     summary.update(
         loop=stats,
         gc={"collections": collector.collections, "worst_pause_s": collector.worst_pause_s},
         bus=bus,
-        faults=[dataclasses.asdict(f) | {"kind": f.kind.value} for f in core.faults],
+        faults=[fault_entry(f, origin_s) for f in core.faults],
+        requests=len(core.delivered),
         duration_s=duration_s,
         config_dir=str(config_path.parent.resolve()),
     )
@@ -163,10 +259,11 @@ def run_daemon(
         if recorded.can_log is not None:
             out(f"CAN log: {recorded.can_log}")
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    out(f"outcome: {outcome.replace('_', ' ')} (exit {code})")
     out(f"run folder: {folder}")
+    daemon_log.close()
     if live is not None:
         live.linger(out)
     if error is not None:
         out(f"exohil run: stopped by an error after a safe stop: {error}")
-        return 1
-    return 1 if core.faults else 0
+    return code

@@ -12,11 +12,13 @@ offset taken when telemetry started, so the log lines up with the recording's ``
 timeline and the order of frames is exactly the order the daemon saw them. In ``.log``,
 ``.asc`` and ``.blf`` files a frame's direction is written too (``T``/``R``, ``Tx``/``Rx``).
 
-Beside the log, a tick index (``<stem>.ticks.csv``: ``tick,deadline_s,frames,sent_s``, one line
-per tick: its index, its deadline on the daemon's monotonic clock at full precision, how many
-frames the log holds up to the end of that tick and when the tick's frames went out, which the
-slew limit depends on (empty: unknown; older indexes have no such column); a first comment
-line gives the offset from
+Beside the log, a tick index (``<stem>.ticks.csv``:
+``tick,deadline_s,frames,sent_s,overrun_s,stall_s``, one line per tick: its index, its deadline
+on the daemon's monotonic clock at full precision, how many frames the log holds up to the end
+of that tick, when the tick's frames went out, which the slew limit depends on, and the late
+streak and stall the loop told the core about, which the overrun and stall checks depend on
+(empty: unknown; older indexes lack the last columns); a first comment line gives the offset
+from
 that clock to the log's timestamps) tells replay exactly which frames each tick sent and
 received and at which time, however late a tick ran. Without it replay infers the ticks from
 the timestamps.
@@ -152,7 +154,8 @@ class CanLogWriter:
             self._writer.stop()
             raise TelemetryError(f"cannot create {self.ticks_path}: {exc}") from exc
         self._ticks.write(
-            f"# log time = deadline_s + {wall_offset_s!r}\ntick,deadline_s,frames,sent_s\n"
+            f"# log time = deadline_s + {wall_offset_s!r}\n"
+            "tick,deadline_s,frames,sent_s,overrun_s,stall_s\n"
         )
         self.path = path
         self.channel = channel
@@ -167,8 +170,9 @@ class CanLogWriter:
         channel = self.channel
         for item in items:
             if isinstance(item, TickMark):
-                sent = "" if item.sent_s is None else repr(item.sent_s)
-                self._ticks.write(f"{item.tick},{item.t_s!r},{self.frames},{sent}\n")
+                told = (item.sent_s, item.overrun_s, item.stall_s)
+                sent, late, stall = ("" if x is None else repr(x) for x in told)
+                self._ticks.write(f"{item.tick},{item.t_s!r},{self.frames},{sent},{late},{stall}\n")
                 continue
             t_s, m, rx = item
             self.frames += 1
@@ -210,12 +214,16 @@ class TickEntry:
         deadline_s: The tick's deadline on the daemon's monotonic clock, s.
         frames: Frames in the log up to the end of this tick.
         sent_s: When the tick's frames went out, same clock (None: not in the index).
+        overrun_s: The loop's late streak the core was told, s (None: not in the index).
+        stall_s: The tick's stall the core was told, s (None: not in the index).
     """
 
     tick: int
     deadline_s: float
     frames: int
     sent_s: float | None = None
+    overrun_s: float | None = None
+    stall_s: float | None = None
 
 
 def read_tick_index(path: Path) -> tuple[float, list[TickEntry]]:
@@ -240,10 +248,10 @@ def read_tick_index(path: Path) -> tuple[float, list[TickEntry]]:
     for number, line in enumerate(lines[2:], start=3):
         try:
             tick, deadline, frames, *rest = line.split(",")
-            if len(rest) > 1:
+            if len(rest) > 3:
                 raise ValueError("too many fields")
-            sent = float(rest[0]) if rest and rest[0] else None
-            entries.append(TickEntry(int(tick), float(deadline), int(frames), sent))
+            sent, late, stall = (float(x) if x else None for x in (*rest, "", "", "")[:3])
+            entries.append(TickEntry(int(tick), float(deadline), int(frames), sent, late, stall))
         except ValueError as exc:
             raise TelemetryError(f"{path}:{number}: malformed tick index line {line!r}") from exc
     return offset, entries

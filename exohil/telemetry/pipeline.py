@@ -270,7 +270,7 @@ class Telemetry:
         t_s = record.t_s if record is not None else self._origin_s + (tick + 1) * self._dt_s
         if self._can_log is not None:
             self._marks += 1
-            self._frames.offer(TickMark(tick, t_s, loop.sent_s))
+            self._frames.offer(TickMark(tick, t_s, loop.sent_s, loop.overrun_s, loop.stall_s))
         samples.offer(
             TickSample(
                 tick,

@@ -16,15 +16,18 @@ indices come from the commands' timestamps (``round(Δt / period)``, so skipped 
 gap). The first tick is the first one whose commands equal the core's start frames: CANopen
 start-up traffic before the loop is skipped.
 
-What a CAN log cannot hold is not replayed: operator requests through the control socket
-(``exohil ctl``) and the loop's own late-tick streaks beyond what the timestamps show; a run
-that had them replays up to the first of them, and the mismatch is reported.
+Operator requests are not in a CAN log: the run folder's ``events.jsonl`` records each one
+the core was given with its tick (:mod:`exohil.daemon.requests`, :mod:`exohil.daemon.runlog`),
+and the replay re-delivers them at the same ticks. The first tick whose chosen frames differ
+from the log's ends the replay there: :attr:`ReplayResult.divergence` says where and how they
+differ, and the metrics cover the ticks before it only (what follows would be computed from a
+core that no longer is the run's).
 """
 
 import json
 import logging
 import math
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,6 +36,8 @@ import can
 from drives.frame import CanFrame
 from exohil.daemon.core import DaemonCore, FaultRecord, ModeChange
 from exohil.daemon.recorder import TraceRecorder
+from exohil.daemon.requests import Request, RequestRecordError, request_from_json
+from exohil.daemon.runlog import read_requests
 from exohil.daemon.session import DriveAction
 from exohil.daemon.timing import overrun
 from exohil.sim import SimTrace
@@ -209,6 +214,9 @@ class ReplayResult:
         frames: Frames read from the log.
         log_t0_s: Log time of the first tick's deadline, s (estimated from the timestamps).
         shutdown_matched: The log ends with the frames the core sends on shutdown.
+        divergence: Where and how the replay parted from the log (None: it did not); the
+            replay stopped there.
+        requests: Operator requests re-delivered.
     """
 
     core: DaemonCore
@@ -222,6 +230,8 @@ class ReplayResult:
     frames: int
     log_t0_s: float
     shutdown_matched: bool
+    divergence: str | None = None
+    requests: int = 0
 
     def trace(self) -> SimTrace | None:
         """The armed ticks as a trace (None if the replay never armed)."""
@@ -234,10 +244,60 @@ class ReplayResult:
             yield columns.batch(self.samples[start : start + size])
 
 
+def _hex(frames: Sequence[CanFrame]) -> str:
+    return ", ".join(f"{f.arbitration_id:#05x} [{bytes(f.data).hex(' ')}]" for f in frames)
+
+
+def describe_divergence(
+    tick: int,
+    t_s: float,
+    logged: Sequence[CanFrame],
+    chosen: Sequence[CanFrame],
+    core: DaemonCore,
+    requests_recorded: bool,
+) -> str:
+    """Where a replay parted from its log, and how: the first frame that differs (id and
+    bytes, logged and replayed), the replayed core's mode, and what the replay lacked."""
+    first = next(
+        (i for i, (a, b) in enumerate(zip(logged, chosen, strict=False)) if a != b),
+        min(len(logged), len(chosen)),
+    )
+    what = (
+        f"frame {first + 1}: logged {_hex(logged[first : first + 1]) or 'nothing'}, "
+        f"replayed {_hex(chosen[first : first + 1]) or 'nothing'}"
+        if len(logged) == len(chosen) or first < min(len(logged), len(chosen))
+        else f"{len(logged)} frames logged, {len(chosen)} replayed"
+    )
+    hint = (
+        ""
+        if requests_recorded
+        else "; no operator record (events.jsonl) beside the log: requests made with "
+        "`exohil ctl` or a signal were not re-delivered"
+    )
+    return (
+        f"diverged at tick {tick} (t = {t_s:.3f} s): the commands it chose differ from the "
+        f"log's ({what}); the replayed daemon is {core.mode.value}{hint}"
+    )
+
+
+def requests_by_tick(path: Path) -> dict[int, list[Request]]:
+    """The operator requests an ``events.jsonl`` records, by tick.
+
+    Raises:
+        TelemetryError: the file cannot be read, or holds a request the registry cannot read.
+    """
+    try:
+        recorded = read_requests(path)
+        return {tick: [request_from_json(r) for r in entries] for tick, entries in recorded.items()}
+    except (OSError, ValueError, RequestRecordError) as exc:
+        raise TelemetryError(f"{path}: unreadable operator record: {exc}") from exc
+
+
 def replay_can_log(
     path: Path | str,
     core: DaemonCore,
     tick0_s: float | None = None,
+    requests: Mapping[int, Sequence[Request]] | None = None,
 ) -> ReplayResult:
     """Replay the CAN log at ``path`` through ``core``.
 
@@ -247,6 +307,8 @@ def replay_can_log(
             duration (:func:`exohil.app.build_core`).
         tick0_s: Log time of the loop's first deadline (the run summary's
             ``telemetry.tick0_wall_s``); None: estimated from the first tick.
+        requests: The operator requests of the run by tick (:func:`requests_by_tick`), each
+            re-delivered at its tick; None: the run had none recorded.
 
     Raises:
         TelemetryError: the log cannot be read, or holds no start of the configured daemon.
@@ -268,6 +330,7 @@ def replay_can_log(
     first = 0
     deadlines: list[float] | None = None
     sent: list[float | None] | None = None
+    told: list[tuple[float | None, float | None]] | None = None
     if index_path.is_file():
         offset, entries = read_tick_index(index_path)
         ticks, tail, first = _ticks_from_index(frames, entries, direction, start_frames)
@@ -275,6 +338,7 @@ def replay_can_log(
             indices = [e.tick for e in entries]
             deadlines = [e.deadline_s for e in entries]
             sent = [e.sent_s for e in entries]
+            told = [(e.overrun_s, e.stall_s) for e in entries]
             t0 = deadlines[0] - indices[0] * dt
             grid_s = t0 + offset
     else:
@@ -301,10 +365,18 @@ def replay_can_log(
     previous_k = -1
     seen_changes = seen_faults = 0
     stalls = _stalls(ticks, indices, grid_s, dt)
+    if told is not None:  # what the loop told the core, where the index has it
+        stalls = [s if t[1] is None else t[1] for s, t in zip(stalls, told, strict=True)]
+    divergence: str | None = None
+    delivered = 0
+    origin_s = t0 - dt
     for i, (group, k) in enumerate(zip(ticks, indices, strict=True)):
         lateness_s = group.t_s - grid_s - k * dt
         late = k - previous_k > 1 or lateness_s > core.daemon.late_fraction * dt
         late_since_s, overrun_s = overrun(late_since_s, grid_s + k * dt, dt, late)
+        told_overrun_s = None if told is None else told[i][0]
+        if told_overrun_s is not None:
+            overrun_s = told_overrun_s
         previous_k = k
         accepted = [m for m in group.received if not m.is_error_frame]
         errors_now = len(group.received) - len(accepted)
@@ -316,17 +388,24 @@ def replay_can_log(
         error_frames += errors_now
         t_s = t0 + k * dt if deadlines is None else deadlines[i]
         sent_s = None if sent is None else sent[i]
+        asked = () if requests is None else requests.get(k, ())
+        delivered += len(asked)
         chosen = core.tick(
-            k, t_s, received, overrun_s, errors_now, foreign_now, (), sent_s, stalls[i]
+            k, t_s, received, overrun_s, errors_now, foreign_now, asked, sent_s, stalls[i]
         ).frames
-        recorder.record(core)
         if i + 1 < len(ticks):
             chosen = core.frames_after_stall(stalls[i + 1], chosen)
             compared += 1
-            if _frames(ticks[i + 1].sent) == chosen:
+            logged = _frames(ticks[i + 1].sent)
+            if logged == chosen:
                 matched += 1
-            elif first_mismatch is None:
+            else:
                 first_mismatch = k
+                divergence = describe_divergence(
+                    k, t_s - origin_s, logged, chosen, core, requests is not None
+                )
+        if divergence is None:
+            recorder.record(core)
         last = core.last
         record = last if last is not None and last.tick == k else None
         changes, faults = core.changes, core.faults
@@ -351,16 +430,12 @@ def replay_can_log(
                 0,
             )
         )
-        if core.finished(t_s):
+        if divergence is not None or core.finished(t_s):
             break
     final = core.shutdown(previous_k + 1, t0 + (previous_k + 1) * dt, "replay ended")
-    shutdown_matched = tail is not None and _frames(tail.sent) == final
-    if first_mismatch is not None:
-        log.warning(
-            "replay diverged from the log at tick %d (operator requests and late-tick streaks "
-            "are not in a CAN log)",
-            first_mismatch,
-        )
+    shutdown_matched = divergence is None and tail is not None and _frames(tail.sent) == final
+    if divergence is not None:
+        log.warning("replay %s; it stops there", divergence)
     return ReplayResult(
         core,
         recorder,
@@ -373,6 +448,8 @@ def replay_can_log(
         len(frames),
         grid_s,
         shutdown_matched,
+        divergence,
+        delivered,
     )
 
 
@@ -385,16 +462,19 @@ class RunFolder:
         duration_s: The run's armed duration.
         config_dir: The folder the run's config was loaded from (drive presets).
         tick0_s: Log time of the loop's first deadline.
+        events: The run's ``events.jsonl`` (its operator requests).
     """
 
     config: Path | None = None
     duration_s: float | None = None
     config_dir: Path | None = None
     tick0_s: float | None = None
+    events: Path | None = None
 
 
 def run_folder(log_path: Path) -> RunFolder:
-    """Read ``config.json`` and ``summary.json`` beside ``log_path``, where they exist.
+    """Read ``config.json`` and ``summary.json`` beside ``log_path``, where they exist (and
+    find ``events.jsonl``).
 
     Raises:
         TelemetryError: ``summary.json`` exists but is not valid JSON.
@@ -419,4 +499,5 @@ def run_folder(log_path: Path) -> RunFolder:
         float(duration) if isinstance(duration, int | float) else None,
         Path(where) if isinstance(where, str) else None,
         float(tick0) if isinstance(tick0, int | float) else None,
+        events if (events := folder / "events.jsonl").is_file() else None,
     )

@@ -73,8 +73,12 @@ class TickMark(NamedTuple):
         tick: Tick index.
         t_s: The tick's deadline on the daemon's monotonic clock, s.
         sent_s: When the frames this tick sent went out, same clock (None: not known).
+        overrun_s: How long the loop had been late in a row, s, as the core was told.
+        stall_s: How late the tick started, s, as the core was told.
     """
 
     tick: int
     t_s: float
     sent_s: float | None = None
+    overrun_s: float | None = None
+    stall_s: float | None = None

@@ -35,6 +35,7 @@ from drives.mit import MitSpecial, recognise_special
 from exohil.app import build_daemon
 from exohil.config import load_config
 from exohil.daemon import ctl
+from exohil.daemon.requests import AcknowledgeReset
 from exohil.limits_check import MAX_HIDDEN_MOTION_RAD
 from exohil.modes import Event, Mode
 from exohil.safety import FEEDBACK_FAULTS, FaultKind
@@ -252,7 +253,7 @@ def test_a_rearm_with_the_encoder_still_stuck_is_caught_within_the_same_bound(
     rig.run(900)
     core = rig.daemon.core
     assert (core.faults[0].kind, core.faults[0].joint) == (FaultKind.STUCK_ENCODER, 1)
-    core.acknowledge_next_reset()
+    rig.daemon.loop.request(AcknowledgeReset())
     reset = request(rig, Event.RESET, ticks=3)
     assert reset.result(timeout=0).startswith("reset (acknowledged)")
     rearm = last_tick(rig)

@@ -1,8 +1,9 @@
 """The ``exohil`` command line: with :mod:`exohil.app`, the composition root of every command.
 
 Sub-commands: ``sim`` (offline run), ``paper`` (reproduce section 5), ``check`` (validate a
-config), ``run`` (the daemon), ``replay`` (a CAN log back through the daemon's core), ``ctl``,
-``emulate``, ``fault``. ``--rerun SINK`` sends a run to Rerun (:mod:`exohil.telemetry.sinks`).
+config), ``run`` (the daemon), ``replay`` (a CAN log back through the daemon's core),
+``export`` (a run folder's tick table as CSV or Parquet), ``ctl``, ``emulate``, ``fault``.
+``--rerun SINK`` sends a run to Rerun (:mod:`exohil.telemetry.sinks`).
 Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad input (config/usage).
 """
 
@@ -78,6 +79,8 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     trace = simulate(cfg, args.controller, args.duration)
     metrics = compute_metrics(trace, cfg.metrics)
     _out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
+    if args.out is not None:
+        _write_sim_folder(args.out, cfg, trace, metrics)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(metrics.to_json(), indent=2) + "\n", encoding="utf-8")
@@ -89,6 +92,41 @@ def _cmd_sim(args: argparse.Namespace) -> int:
             _out(f"figure written to {path}")
     if args.rerun:
         _record_sim(args.rerun, trace, f"exohil sim {trace.controller} ({args.config.name})")
+    return EXIT_OK
+
+
+def _write_sim_folder(
+    folder: Path, cfg: ExohilConfig, trace: SimTrace, metrics: RunMetrics
+) -> None:
+    """An offline run's folder: ``config.json``, ``summary.json`` and the tick table, like a
+    daemon run's (``exohil export`` reads both)."""
+    from exohil.app import resolved_config  # noqa: PLC0415 - keeps `exohil sim` light
+    from exohil.telemetry.columns import SIM_TIME, Batch, table_from_trace  # noqa: PLC0415
+    from exohil.telemetry.table import TickTableSink  # noqa: PLC0415
+
+    folder.mkdir(parents=True, exist_ok=True)
+    config = json.dumps(resolved_config(cfg), indent=2, default=str)
+    (folder / "config.json").write_text(config + "\n", encoding="utf-8")
+    summary = {"outcome": "completed", "offline": True, "metrics": metrics.to_json()}
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    table = TickTableSink(folder)
+    table.send(Batch(SIM_TIME, table=table_from_trace(trace)))
+    table.close()
+    _out(f"run folder: {folder} (tick table {table.path}/, {table.rows} ticks)")
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from exohil.telemetry.table import export_table, read_ticks  # noqa: PLC0415
+
+    run: Path = args.run
+    table = read_ticks(run)
+    suffix = ".csv" if args.csv else ".parquet"
+    path: Path = args.out if args.out is not None else run / f"ticks{suffix}"
+    if path.suffix != suffix:
+        sys.stderr.write(f"exohil: --out {path}: expected a {suffix} path\n")
+        return EXIT_BAD_INPUT
+    export_table(table, path)
+    _out(f"{path}: {table.num_rows} ticks, {table.num_columns} columns")
     return EXIT_OK
 
 
@@ -118,6 +156,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         rrd=not args.no_rrd,
         can_log=args.can_log,
         write_can_log=not args.no_can_log,
+        table=not args.no_table,
     )
     from exohil.app import check_config  # noqa: PLC0415
 
@@ -351,8 +390,25 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float, default=None, metavar="S")
     sim.add_argument("--json", type=Path, default=None, metavar="PATH")
     sim.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write figures")
+    sim.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write a run folder: config.json, summary.json and the tick table ticks/",
+    )
     add_rerun_argument(sim, "the run")
     sim.set_defaults(func=_cmd_sim)
+
+    export = sub.add_parser(
+        "export", help="a run folder's per-tick table as one CSV or Parquet file"
+    )
+    export.add_argument("run", type=Path, metavar="RUN", help="a run folder (exohil run / sim)")
+    how = export.add_mutually_exclusive_group(required=True)
+    how.add_argument("--csv", action="store_true", help="write RUN/ticks.csv")
+    how.add_argument("--parquet", action="store_true", help="write RUN/ticks.parquet")
+    export.add_argument("--out", type=Path, default=None, metavar="PATH", help="another path")
+    export.set_defaults(func=_cmd_export)
 
     run = sub.add_parser(
         "run", help="run the control daemon (default: against the built-in emulator)"
@@ -361,7 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=float, default=None, metavar="S", help="armed run length")
     run.add_argument("--out", type=Path, default=Path("runs"), metavar="DIR", help="runs folder")
     tel = run.add_argument_group(
-        "telemetry (by default recording.rrd and can.log in the run folder)"
+        "telemetry (by default recording.rrd, can.log and the tick table ticks/ in the run folder)"
     )
     add_rerun_argument(tel, "the live dashboard")
     tel.add_argument("--no-rrd", action="store_true", help="no recording.rrd in the run folder")
@@ -373,8 +429,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="CAN log path instead of <run folder>/can.log; .log (candump), .asc, .blf or .csv",
     )
     tel.add_argument("--no-can-log", action="store_true", help="no CAN log")
+    tel.add_argument("--no-table", action="store_true", help="no per-tick table (ticks/)")
     tel.add_argument(
-        "--no-telemetry", action="store_true", help="no dashboard, recording or CAN log at all"
+        "--no-telemetry",
+        action="store_true",
+        help="no tap, no hook: no dashboard, recording, CAN log or tick table (the run folder "
+        "keeps config, calibration, daemon log, events and summary)",
     )
     run.set_defaults(func=_cmd_run)
 

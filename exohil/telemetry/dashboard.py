@@ -3,32 +3,43 @@
 A recording sends its blueprint once, when it opens, so the viewer shows it ready to read:
 
 * the daemon (live ``exohil run``, ``exohil replay``): a column per joint — position q with
-  its reference q_d, tracking error, velocity and its reference, sliding surface S, torques
-  (commanded, the controller's request, the drive's report) — and a column with the safety
-  mode's lanes, the event log (every mode change and fault with its reason), d̂0..d̂2, the
-  loop's period, lateness and compute time, and the bus and telemetry counters;
+  its reference q_d and the hard and soft position limits, tracking error, velocity and its
+  reference with ±the velocity limit, sliding surface S, torques (commanded, the controller's
+  request, the drive's report) with ±the torque limit; the controlled-only series break across
+  unarmed gaps (:attr:`~exohil.telemetry.columns.Batch.clears`) — a status column with the
+  safety mode's lanes in fixed colours (:data:`MODE_COLORS`: armed green, fault red, …),
+  d̂0..d̂2, the loop's period and compute time, its lateness per tick (unclipped) and per
+  second at most, missed ticks per second, bus frames per second, bus errors per second of
+  each kind, drive temperatures and the supervisor's clamps per second; and across the bottom
+  the event log (every operator request, mode change and fault with its reason), the whole
+  width so the reasons read in full;
 * ``exohil sim``: the two joint columns and d̂;
 * ``exohil paper``: a tab per parameter set, each with the paper's figures (position, error,
   velocity, surface, torque per joint, d̂) overlaying the three controllers.
 """
 
 from collections.abc import Sequence
+from typing import Literal
 
 import rerun as rr
 import rerun.blueprint as rrb
 
+from exohil.modes import Mode
 from exohil.telemetry.columns import (
     BUS_ERROR_SERIES,
-    BUS_ERRORS,
-    BUS_TRAFFIC,
+    BUS_RATE,
     BUS_TRAFFIC_SERIES,
+    CLAMPS,
     D_HAT,
     DAEMON_TIME,
     DROPPED,
     EVENTS,
     LOOP,
+    LOOP_PER_SECOND,
     MODE,
+    POSITION_LIMIT_SERIES,
     SIM_TIME,
+    bus_error_path,
     joint_paths,
 )
 
@@ -43,6 +54,21 @@ YELLOW: Rgb = (240, 200, 60)
 ORANGE: Rgb = (255, 150, 50)
 CYAN: Rgb = (60, 210, 220)
 PINK: Rgb = (240, 110, 190)
+
+DARK_GREY: Rgb = (120, 120, 120)
+LIMIT_HARD: Rgb = (235, 87, 87)
+LIMIT_SOFT: Rgb = (240, 170, 90)
+
+#: The safety lane's colour per mode: fixed, so ARMED is always green and FAULT always red.
+MODE_COLORS: dict[Mode, Rgb] = {
+    Mode.CONFIGURED: DARK_GREY,
+    Mode.DISCOVERING: CYAN,
+    Mode.READY: BLUE,
+    Mode.ARMED: GREEN,
+    Mode.STOPPING: YELLOW,
+    Mode.FAULT: RED,
+    Mode.STOPPED: DARK_GREY,
+}
 
 #: Controller colours of the paper's figures.
 CONTROLLER_COLORS: dict[str, Rgb] = {"rntsmc": ORANGE, "antsmc": BLUE, "mobayen": GREEN}
@@ -62,16 +88,13 @@ _JOINT_STYLE: dict[str, tuple[str, Rgb, float]] = {
 
 #: (view key, title, joint series in it).
 _JOINT_VIEWS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
-    ("position", "position q, q_d (rad)", ("q", "q_d")),
+    ("position", "position q, q_d, limits (rad)", ("q", "q_d", "position_limits")),
     ("error", "tracking error q − q_d (rad)", ("e",)),
-    ("velocity", "velocity q̇, q̇_d (rad/s)", ("qdot", "qdot_d")),
+    ("velocity", "velocity q̇, q̇_d, ±limit (rad/s)", ("qdot", "qdot_d", "velocity_limits")),
     ("surface", "sliding surface S (rad)", ("S",)),
-    ("torque", "torque (N·m)", ("commanded", "requested", "drive")),
+    ("torque", "torque, ±limit (N·m)", ("commanded", "requested", "drive", "torque_limits")),
 )
 _SIM_SERIES = ("q", "q_d", "e", "qdot", "qdot_d", "S", "commanded")
-#: Upper end of the loop-timing plot, µs: two periods at 1 kHz (longer stalls are clipped,
-#: their count is in the run summary).
-LOOP_AXIS_US = 2500.0
 
 
 def _line(name: str, color: Rgb, width: float = 1.5) -> rr.SeriesLines:
@@ -82,21 +105,44 @@ def _lines(names: Sequence[str], colors: Sequence[Rgb], width: float = 1.5) -> r
     return rr.SeriesLines(names=list(names), colors=list(colors), widths=[width] * len(names))
 
 
-def daemon_styles() -> dict[str, rr.SeriesLines]:
-    """Legend names and colours of every series of the daemon's dashboard."""
-    styles: dict[str, rr.SeriesLines] = {}
+def daemon_styles() -> dict[str, rr.AsComponents]:
+    """Legend names and colours of every series of the daemon's dashboard, and the safety
+    lane's mode colours."""
+    styles: dict[str, rr.AsComponents] = {MODE: mode_configuration()}
     for j in (1, 2):
-        for key, path in joint_paths(j).items():
-            name, color, width = _JOINT_STYLE[key]
-            styles[path] = _line(name, color, width)
+        paths = joint_paths(j)
+        for key, (name, color, width) in _JOINT_STYLE.items():
+            styles[paths[key]] = _line(name, color, width)
+        styles[paths["position_limits"]] = _lines(
+            POSITION_LIMIT_SERIES, (LIMIT_HARD, LIMIT_SOFT, LIMIT_SOFT, LIMIT_HARD), 1.0
+        )
+        styles[paths["velocity_limits"]] = _lines(("−limit", "+limit"), (LIMIT_HARD,) * 2, 1.0)
+        styles[paths["torque_limits"]] = _lines(("−limit", "+limit"), (LIMIT_HARD,) * 2, 1.0)
+        styles[paths["temperature"]] = _line(f"joint {j} (°C)", (ORANGE, PINK)[j - 1], 2.0)
     styles.update(_d_hat_styles(""))
     styles[LOOP] = _lines(("period (µs)", "lateness (µs)", "compute (µs)"), (CYAN, ORANGE, PINK))
-    styles[BUS_TRAFFIC] = _lines([n.replace("_", " ") for n in BUS_TRAFFIC_SERIES], (BLUE, GREEN))
-    styles[BUS_ERRORS] = _lines(
-        [n.replace("_", " ") for n in BUS_ERROR_SERIES], (ORANGE, RED, PINK, PURPLE, YELLOW)
+    styles[LOOP_PER_SECOND] = _lines(
+        ("max lateness in the second (ms)", "missed ticks in the second"), (ORANGE, RED), 2.0
     )
-    styles[DROPPED] = _line("telemetry samples dropped", CYAN, 2.0)
+    styles[BUS_RATE] = _lines([f"{n} (frames/s)" for n in BUS_TRAFFIC_SERIES], (BLUE, GREEN))
+    for kind, color in zip(BUS_ERROR_SERIES, (ORANGE, RED, PINK, PURPLE, YELLOW), strict=True):
+        styles[bus_error_path(kind)] = _line(f"{kind.replace('_', ' ')} (/s)", color, 2.0)
+    styles[DROPPED] = _line("telemetry samples dropped (total)", CYAN, 2.0)
+    styles[CLAMPS] = _lines(
+        ("joint 1 clamped", "joint 2 clamped", "joint 1 soft limit", "joint 2 soft limit"),
+        (ORANGE, PINK, YELLOW, PURPLE),
+        2.0,
+    )
     return styles
+
+
+def mode_configuration() -> rr.StateConfiguration:
+    """The safety lane's fixed colours (logged static on the mode entity)."""
+    return rr.StateConfiguration(
+        values=[m.value for m in MODE_COLORS],
+        labels=[m.value.upper() for m in MODE_COLORS],
+        colors=list(MODE_COLORS.values()),
+    )
 
 
 def sim_styles(
@@ -136,39 +182,48 @@ def _joint_column(joint: int, prefix: str = "") -> rrb.Vertical:
     return rrb.Vertical(*views, name=f"Joint {joint}")
 
 
+def _plot(name: str, contents: list[str], right: bool = False) -> rrb.TimeSeriesView:
+    corner: Literal["LeftTop", "RightTop"] = "RightTop" if right else "LeftTop"
+    return rrb.TimeSeriesView(
+        name=name, origin="/", contents=contents, plot_legend=rrb.PlotLegend(corner=corner)
+    )
+
+
 def daemon_blueprint() -> rrb.Blueprint:
     """The live dashboard of ``exohil run`` (and of ``exohil replay``)."""
     status = rrb.Vertical(
         rrb.StateTimelineView(name="Safety mode", origin=f"/{MODE}"),
-        rrb.TextLogView(name="Events: mode changes and faults", origin=f"/{EVENTS}"),
-        rrb.TimeSeriesView(
-            name="Adaptive estimates d̂0, d̂1, d̂2",
-            origin="/adaptive",
-            plot_legend=rrb.PlotLegend(corner="RightBottom"),
+        _plot("Adaptive estimates d̂0, d̂1, d̂2", [f"+ /{D_HAT}"], right=True),
+        _plot("Loop period, lateness, compute per tick (µs)", [f"+ /{LOOP}"], right=True),
+        _plot("Per second: max lateness (ms), missed ticks", [f"+ /{LOOP_PER_SECOND}"]),
+        _plot("Bus frames per second", [f"+ /{BUS_RATE}"]),
+        _plot(
+            "Bus errors per second by kind; telemetry samples dropped",
+            [*(f"+ /{bus_error_path(k)}" for k in BUS_ERROR_SERIES), f"+ /{DROPPED}"],
         ),
-        rrb.TimeSeriesView(
-            name="Loop period, lateness, compute (µs)",
-            origin="/loop",
-            plot_legend=rrb.PlotLegend(corner="RightTop"),
-            axis_y=rrb.ScalarAxis(range=(0.0, LOOP_AXIS_US)),
-        ),
-        rrb.TimeSeriesView(
-            name="Bus frames sent / received",
-            origin="/bus",
-            contents=[f"+ /{BUS_TRAFFIC}"],
-            plot_legend=rrb.PlotLegend(corner="LeftTop"),
-        ),
-        rrb.TimeSeriesView(
-            name="Bus errors and dropped telemetry",
-            origin="/",
-            contents=[f"+ /{BUS_ERRORS}", f"+ /{DROPPED}"],
-            plot_legend=rrb.PlotLegend(corner="LeftTop"),
-        ),
-        row_shares=[0.6, 2.0, 1.3, 1.3, 1.0, 1.0],
+        _plot("Drive temperature (°C)", [f"+ /joint{j}/temperature/**" for j in (1, 2)]),
+        _plot("Supervisor clamps per second (ticks)", [f"+ /{CLAMPS}"]),
+        row_shares=[0.5, 1.0, 1.0, 1.0, 0.8, 1.0, 0.8, 0.8],
         name="Status",
     )
+    events = rrb.TextLogView(
+        name="Events: operator requests, mode changes, faults",
+        origin=f"/{EVENTS}",
+        columns=rrb.archetypes.TextLogColumns(
+            timeline_columns=[rrb.encodings.TimelineColumn(DAEMON_TIME)],
+            text_log_columns=[
+                rrb.encodings.TextLogColumn("LogLevel"),
+                rrb.encodings.TextLogColumn("EntityPath", visible=False),
+                rrb.encodings.TextLogColumn("Body"),
+            ],
+        ),
+    )
     return rrb.Blueprint(
-        rrb.Horizontal(_joint_column(1), _joint_column(2), status, column_shares=[3, 3, 2.4]),
+        rrb.Vertical(
+            rrb.Horizontal(_joint_column(1), _joint_column(2), status, column_shares=[3, 3, 2.4]),
+            events,
+            row_shares=[4.0, 1.0],
+        ),
         rrb.TimePanel(timeline=DAEMON_TIME, state="collapsed", play_state="following"),
         collapse_panels=True,
     )

@@ -1,7 +1,10 @@
-"""Wires telemetry into a daemon run: the bus tap, the recording, the CAN log, the workers.
+"""Wires telemetry into a daemon run: the bus tap, the recording, the CAN log, the tick
+table, the workers.
 
 Used by ``exohil run`` (:func:`exohil.daemon.runner.run_daemon`). By default a run writes
-``recording.rrd`` and ``can.log`` into its run folder; ``--rerun`` adds live sinks.
+``recording.rrd``, ``can.log`` and the per-tick table ``ticks/`` into its run folder;
+``--rerun`` adds live sinks. The dashboard worker's batches go to the recording and to the
+table (:class:`FanOut`).
 """
 
 import logging
@@ -16,8 +19,10 @@ from exohil.app import Daemon
 from exohil.daemon.loop import ControlLoop
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.canlog import CanLogWriter, TappedBus
-from exohil.telemetry.pipeline import Telemetry, TelemetrySettings, TelemetrySummary
+from exohil.telemetry.columns import Batch
+from exohil.telemetry.pipeline import BatchSink, Telemetry, TelemetrySettings, TelemetrySummary
 from exohil.telemetry.sinks import SinkKind, SinkSpec, TelemetryError
+from exohil.telemetry.table import TickTableSink
 
 if TYPE_CHECKING:
     from exohil.telemetry.recording import Recording
@@ -39,6 +44,7 @@ class TelemetryOptions:
         can_log: The CAN log's path (None: ``can.log`` in the run folder); its extension picks
             the format.
         write_can_log: Write a CAN log at all.
+        table: Write the per-tick table (``ticks/``, :mod:`exohil.telemetry.table`).
         switch_interval_s: The interpreter's thread switch interval during the run, s (None:
             CPython's 5 ms). Measured with ``tools/bench_telemetry.py``: a short interval
             (0.05–0.2 ms) makes the loop hand the GIL to a worker mid-tick and doubles its p99
@@ -52,8 +58,37 @@ class TelemetryOptions:
     rrd: bool = True
     can_log: Path | None = None
     write_can_log: bool = True
+    table: bool = True
     switch_interval_s: float | None = None
     settings: TelemetrySettings = field(default_factory=TelemetrySettings)
+
+
+class FanOut:
+    """Sends every batch to several sinks (the recording and the tick table): a sink that
+    raises does not keep the batch from the others (the first error is raised after all were
+    tried, so the worker counts it)."""
+
+    def __init__(self, sinks: list[BatchSink]) -> None:
+        self.sinks = sinks
+
+    def send(self, batch: Batch) -> None:
+        """Send ``batch`` to each sink."""
+        error: Exception | None = None
+        for sink in self.sinks:
+            try:
+                sink.send(batch)
+            except Exception as exc:  # the other sinks still get the batch
+                error = error or exc
+        if error is not None:
+            raise error
+
+    def close(self) -> None:
+        """Close each sink (each tried)."""
+        for sink in self.sinks:
+            try:
+                sink.close()
+            except Exception:  # the other sinks still close
+                log.exception("telemetry: closing %s failed", type(sink).__name__)
 
 
 class LiveTelemetry:
@@ -133,11 +168,24 @@ def attach(daemon: Daemon, folder: Path, options: TelemetryOptions) -> LiveTelem
             raise
         lines.append(f"CAN log: {path}")
     rrd = [s.path for s in specs if s.kind is SinkKind.SAVE and s.path is not None]
+    sinks: list[BatchSink] = [] if recording is None else [recording]
+    if options.table:
+        try:
+            table = TickTableSink(folder)
+        except TelemetryError:
+            if recording is not None:
+                recording.close()
+                recording.stop_serving()
+            if can_log is not None:
+                can_log.close()
+            raise
+        sinks.append(table)
+        lines.append(f"tick table: {table.path}/")
     telemetry = Telemetry(
         daemon.core,
         cfg.daemon.rate_hz,
         loop.clock,
-        recording,
+        FanOut(sinks) if sinks else None,
         can_log,
         options.settings,
         rrd if recording is not None else (),

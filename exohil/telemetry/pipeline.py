@@ -27,9 +27,10 @@ from typing import Generic, Protocol, TypeVar
 
 from exohil.daemon.core import DaemonCore, FaultRecord, ModeChange
 from exohil.daemon.loop import ControlLoop
+from exohil.daemon.requests import DeliveredRequest
 from exohil.telemetry.buffer import DropBuffer
 from exohil.telemetry.canlog import CanLogWriter
-from exohil.telemetry.columns import Batch, Note, SampleColumns
+from exohil.telemetry.columns import Batch, Event, Note, SampleColumns
 from exohil.telemetry.sample import TappedFrame, TickMark, TickSample
 
 log = logging.getLogger(__name__)
@@ -226,6 +227,7 @@ class Telemetry:
         self._columns: SampleColumns | None = None
         self._seen_changes = 0
         self._seen_faults = 0
+        self._seen_requests = 0
         self._reported_drops = 0
         self._reported_frame_drops = 0
         self._batches = 0
@@ -259,11 +261,16 @@ class Telemetry:
         record = last if last is not None and last.tick == tick else None
         changes = core.changes
         faults = core.faults
+        delivered = core.delivered
         if self._origin_s is None:
             self._origin_s = changes[0].t_s if changes else loop.clock()
-        events: tuple[ModeChange | FaultRecord, ...] = ()
-        if len(changes) != self._seen_changes or len(faults) != self._seen_faults:
-            events = self._new_events(changes, faults)
+        events: tuple[Event, ...] = ()
+        if (
+            len(changes) != self._seen_changes
+            or len(faults) != self._seen_faults
+            or len(delivered) != self._seen_requests
+        ):
+            events = self._new_events(changes, faults, delivered)
         stats = loop.stats
         bus = loop.transport.stats
         samples = self._samples
@@ -295,14 +302,19 @@ class Telemetry:
         )
 
     def _new_events(
-        self, changes: Sequence[ModeChange], faults: Sequence[FaultRecord]
-    ) -> tuple[ModeChange | FaultRecord, ...]:
+        self,
+        changes: Sequence[ModeChange],
+        faults: Sequence[FaultRecord],
+        delivered: Sequence[DeliveredRequest],
+    ) -> tuple[Event, ...]:
         if len(faults) < self._seen_faults:  # an operator reset cleared them
             self._seen_faults = 0
-        fresh: list[ModeChange | FaultRecord] = [*changes[self._seen_changes :]]
+        fresh: list[Event] = [*delivered[self._seen_requests :]]
+        fresh += changes[self._seen_changes :]
         fresh += faults[self._seen_faults :]
         self._seen_changes = len(changes)
         self._seen_faults = len(faults)
+        self._seen_requests = len(delivered)
         return tuple(fresh)
 
     # -- workers ------------------------------------------------------------------------
@@ -319,7 +331,7 @@ class Telemetry:
             return
         if self._columns is None:
             origin = self._origin_s if self._origin_s is not None else samples[0].t_s
-            self._columns = SampleColumns(origin, self.wall_offset_s)
+            self._columns = SampleColumns(origin, self.wall_offset_s, self._core.safety.joints)
         notes: list[Note] = []
         dropped = samples[-1].dropped
         if dropped > self._reported_drops:

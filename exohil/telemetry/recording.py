@@ -59,8 +59,9 @@ class Recording:
             lines.append(spec.describe())
         return lines
 
-    def log_static(self, styles: Mapping[str, rr.SeriesLines]) -> None:
-        """Log each series' legend name and colour (static: once, before any data)."""
+    def log_static(self, styles: Mapping[str, rr.AsComponents]) -> None:
+        """Log each series' legend name and colour, and the mode lane's colours (static:
+        once, before any data)."""
         for path, style in styles.items():
             self.stream.log(path, style, static=True)
 
@@ -97,6 +98,12 @@ class Recording:
                 columns=rr.TextLog.columns(text=list(text.text), level=list(text.level)),
             )
             self.rows_sent += len(text.text)
+        for clear in batch.clears:
+            stream.send_columns(
+                clear.path,
+                indexes=index(clear.rows),
+                columns=rr.Clear.columns(is_recursive=[False] * len(clear.rows)),
+            )
         for state in batch.states:
             stream.send_columns(
                 state.path,
@@ -163,7 +170,7 @@ def open_recording(
     sinks: Sequence[SinkSpec],
     blueprint: rrb.Blueprint,
     name: str,
-    styles: Mapping[str, rr.SeriesLines] | None = None,
+    styles: Mapping[str, rr.AsComponents] | None = None,
     recording_id: str | None = None,
 ) -> Recording:
     """Open a recording streaming to ``sinks``, send its blueprint and series styles.
@@ -230,7 +237,7 @@ def record(
     sinks: Sequence[SinkSpec],
     blueprint: rrb.Blueprint,
     name: str,
-    styles: Mapping[str, rr.SeriesLines],
+    styles: Mapping[str, rr.AsComponents],
     batches: Iterable[Batch],
 ) -> Recording:
     """Open a recording, send ``batches``, close it (an offline run: sim, paper, replay).

@@ -34,7 +34,7 @@ from pathlib import Path
 import can
 
 from drives.frame import CanFrame
-from exohil.daemon.core import DaemonCore, FaultRecord, ModeChange
+from exohil.daemon.core import DaemonCore
 from exohil.daemon.recorder import TraceRecorder
 from exohil.daemon.requests import Request, RequestRecordError, request_from_json
 from exohil.daemon.runlog import read_requests
@@ -48,7 +48,7 @@ from exohil.telemetry.canlog import (
     read_tick_index,
     tick_index_path,
 )
-from exohil.telemetry.columns import Batch, SampleColumns
+from exohil.telemetry.columns import Batch, Event, SampleColumns
 from exohil.telemetry.sample import TickSample
 from exohil.telemetry.sinks import TelemetryError
 from exohil.transport import from_message
@@ -239,7 +239,7 @@ class ReplayResult:
 
     def batches(self, size: int = 2000) -> Iterator[Batch]:
         """The dashboard's columns, ``size`` ticks per batch."""
-        columns = SampleColumns(0.0, self.log_t0_s - self.core.dt_s)
+        columns = SampleColumns(0.0, self.log_t0_s - self.core.dt_s, self.core.safety.joints)
         for start in range(0, len(self.samples), size):
             yield columns.batch(self.samples[start : start + size])
 
@@ -363,7 +363,7 @@ def replay_can_log(
     tx = rx = foreign = error_frames = 0
     late_since_s: float | None = None
     previous_k = -1
-    seen_changes = seen_faults = 0
+    seen_changes = seen_faults = seen_requests = 0
     stalls = _stalls(ticks, indices, grid_s, dt)
     if told is not None:  # what the loop told the core, where the index has it
         stalls = [s if t[1] is None else t[1] for s, t in zip(stalls, told, strict=True)]
@@ -411,11 +411,13 @@ def replay_can_log(
         changes, faults = core.changes, core.faults
         if len(faults) < seen_faults:
             seen_faults = 0
-        events: tuple[ModeChange | FaultRecord, ...] = (
+        events: tuple[Event, ...] = (
+            *core.delivered[seen_requests:],
             *changes[seen_changes:],
             *faults[seen_faults:],
         )
         seen_changes, seen_faults = len(changes), len(faults)
+        seen_requests = len(core.delivered)
         samples.append(
             TickSample(
                 k,

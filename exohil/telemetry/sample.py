@@ -10,6 +10,7 @@ import can
 
 from drives.codec import JointFeedback
 from exohil.daemon.core import FaultRecord, ModeChange, TickRecord
+from exohil.daemon.requests import DeliveredRequest
 from exohil.modes import Mode
 
 #: Names of :attr:`TickSample.bus`, in order (the dashboard's bus-counter series).
@@ -36,7 +37,8 @@ class TickSample(NamedTuple):
         lateness_us: How late the tick started, µs.
         compute_us: The daemon's own work in the tick, µs.
         bus: Running bus counters, in the order of :data:`BUS_COUNTERS`.
-        events: Mode changes and faults new since the previous sample (usually empty).
+        events: Operator requests, mode changes and faults new since the previous sample
+            (usually empty).
         dropped: Samples dropped so far (a sink stalled), counting the one this offer drops.
     """
 
@@ -48,7 +50,7 @@ class TickSample(NamedTuple):
     lateness_us: float
     compute_us: float
     bus: tuple[int, int, int, int, int, int, int]
-    events: tuple[ModeChange | FaultRecord, ...]
+    events: tuple[DeliveredRequest | ModeChange | FaultRecord, ...]
     dropped: int
 
 

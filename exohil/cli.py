@@ -10,6 +10,7 @@ Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad input (config/usage
 import argparse
 import json
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -40,8 +41,21 @@ def default_config_dir() -> Path:
 def _out(text: str = "") -> None:
     # Flushed: long-running commands (run, emulate) print status lines that a pipe or a log
     # must see at once, not when a buffer fills.
-    sys.stdout.write(text + "\n")
-    sys.stdout.flush()
+    try:
+        sys.stdout.write(text + "\n")
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _stdout_closed()
+
+
+def _stdout_closed() -> None:
+    """The reader of stdout went away (``exohil check F | head``): say so once and drop the
+    rest of the output; the command itself carries on (a daemon keeps running and stops as it
+    would have)."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())  # also silences the interpreter's flush at exit
+    os.close(devnull)
+    log.info("stdout was closed by its reader (broken pipe): the rest of the output is dropped")
 
 
 def _load(path: Path) -> ExohilConfig:

@@ -22,8 +22,14 @@ import rerun.blueprint as rrb
 from exohil.sim import FloatArray
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.columns import TICK, WALL_TIME, Batch, Rows
-from exohil.telemetry.sinks import LOOPBACK, SinkKind, SinkSpec, TelemetryError, grpc_url
-from exohil.telemetry.viewer import ServedViewer, optimize_rrd, rerun_executable, serve_web
+from exohil.telemetry.sinks import SinkKind, SinkSpec, TelemetryError
+from exohil.telemetry.viewer import (
+    ServedViewer,
+    SpawnedViewer,
+    optimize_rrd,
+    serve_web,
+    spawn_viewer,
+)
 
 log = logging.getLogger(__name__)
 
@@ -38,12 +44,14 @@ class Recording:
         stream: The recording stream (passed explicitly everywhere).
         sinks: Where it goes.
         served: The ``rerun --serve-web`` children this recording started.
+        spawned: The native viewers it started (left running when it closes).
         rows_sent: Rows sent so far, all entities together.
     """
 
     stream: rr.RecordingStream
     sinks: tuple[SinkSpec, ...]
     served: list[ServedViewer] = field(default_factory=list)
+    spawned: list[SpawnedViewer] = field(default_factory=list)
     rows_sent: int = 0
     _closed: bool = False
 
@@ -55,6 +63,11 @@ class Recording:
                 served = next((s for s in self.served if s.grpc_port == spec.grpc_port), None)
                 if served is not None:
                     lines.append(f"web viewer: {served.web_url} (gRPC {served.grpc_url})")
+                    continue
+            if spec.kind is SinkKind.SPAWN:
+                spawned = next((v for v in self.spawned if v.grpc_port == spec.grpc_port), None)
+                if spawned is not None:
+                    lines.append(f"{spec.describe()} (viewer pid {spawned.process.pid})")
                     continue
             lines.append(spec.describe())
         return lines
@@ -221,13 +234,9 @@ def _open_sink(spec: SinkSpec, recording: Recording) -> Any:
     if spec.kind is SinkKind.CONNECT:
         return rr.GrpcSink(spec.url)
     if spec.kind is SinkKind.SPAWN:
-        rr.spawn(
-            port=spec.grpc_port,
-            connect=False,
-            hide_welcome_screen=True,
-            executable_path=str(rerun_executable()),
-        )
-        return rr.GrpcSink(grpc_url(spec.grpc_port, LOOPBACK))
+        viewer = spawn_viewer(spec.grpc_port)
+        recording.spawned.append(viewer)
+        return rr.GrpcSink(viewer.grpc_url)
     served = serve_web(spec.grpc_port, spec.web_port)
     recording.served.append(served)
     return rr.GrpcSink(served.grpc_url)

@@ -21,6 +21,8 @@ import logging
 import shutil
 import socket
 import subprocess
+import sys
+import tempfile
 import threading
 import time
 from collections.abc import Sequence
@@ -91,6 +93,12 @@ class _CspProxy(http.server.ThreadingHTTPServer):
         self.policy = policy
         super().__init__((LOOPBACK, port), _CspHandler)
 
+    def handle_error(self, request: object, client_address: object) -> None:
+        """A failed request is one log line, not a traceback on the daemon's console (a
+        closed browser tab is routine)."""
+        error = sys.exc_info()[1]
+        log.info("web viewer proxy: request from %s failed: %r", client_address, error)
+
 
 class _CspHandler(http.server.BaseHTTPRequestHandler):
     server: _CspProxy
@@ -110,10 +118,13 @@ class _CspHandler(http.server.BaseHTTPRequestHandler):
         for name, value in reply.getheaders():
             if name.lower() not in ("content-length", "connection", "transfer-encoding"):
                 self.send_header(name, value)
-        self.send_header("Content-Security-Policy", self.server.policy)
-        self.send_header("Content-Length", str(len(body)))
-        self.end_headers()
-        self.wfile.write(body)
+        try:
+            self.send_header("Content-Security-Policy", self.server.policy)
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+        except (BrokenPipeError, ConnectionResetError) as exc:
+            log.info("web viewer proxy: the browser disconnected during %s (%s)", self.path, exc)
 
     def log_message(self, format: str, *args: object) -> None:
         log.debug("web viewer proxy: " + format, *args)
@@ -224,6 +235,81 @@ def serve_web(
     threading.Thread(target=served.proxy.serve_forever, name="rerun-web-proxy", daemon=True).start()
     log.info("rerun server %d: gRPC %s, web viewer %s", process.pid, served.grpc_url, web_port)
     return served
+
+
+@dataclass
+class SpawnedViewer:
+    """A native viewer exohil started (``--rerun spawn``); it outlives the run by design.
+
+    Attributes:
+        process: The viewer process (its own session: Ctrl-C in the daemon's terminal does
+            not close it).
+        grpc_port: Port its gRPC server listens on (127.0.0.1).
+    """
+
+    process: "subprocess.Popen[bytes]"
+    grpc_port: int
+
+    @property
+    def grpc_url(self) -> str:
+        """URL the recording streams to."""
+        return grpc_url(self.grpc_port)
+
+
+def spawn_viewer(grpc_port: int, timeout_s: float = 15.0) -> SpawnedViewer:
+    """Start the native viewer (``rerun --port PORT --bind 127.0.0.1``) and wait until it
+    listens.
+
+    Rerun's own ``rr.spawn`` ignores the call unless the recording stream is the global one,
+    binds every interface and only warns when the viewer never comes up; this starts the
+    same executable bound to 127.0.0.1, in the analytics-off environment, and fails loudly.
+
+    Raises:
+        TelemetryError: no executable, or the viewer exited or did not listen in time (its
+            last output line says why, e.g. no display).
+    """
+    command = [
+        str(rerun_executable()),
+        "--port",
+        str(grpc_port),
+        "--bind",
+        LOOPBACK,
+        "--memory-limit",
+        "75%",
+        "--expect-data-soon",
+        "--hide-welcome-screen",
+    ]
+    output = tempfile.TemporaryFile()
+    try:
+        process = subprocess.Popen(
+            command,
+            stdin=subprocess.DEVNULL,
+            stdout=output,
+            stderr=subprocess.STDOUT,
+            env=analytics_environment(),
+            start_new_session=True,
+        )
+    except OSError as exc:
+        output.close()
+        raise TelemetryError(f"cannot start the Rerun viewer: {exc}") from exc
+    deadline = time.monotonic() + timeout_s
+    try:
+        while time.monotonic() < deadline:
+            if process.poll() is not None:
+                output.seek(0)
+                lines = output.read().decode(errors="replace").strip().splitlines()
+                why = lines[-1] if lines else f"exit code {process.returncode}"
+                raise TelemetryError(f"the spawned Rerun viewer exited: {why}")
+            if wait_for_port(grpc_port, 0.2):
+                log.info("rerun viewer %d listening on %s", process.pid, grpc_url(grpc_port))
+                return SpawnedViewer(process, grpc_port)
+        process.terminate()
+        raise TelemetryError(
+            f"the spawned Rerun viewer did not listen on {LOOPBACK}:{grpc_port} within "
+            f"{timeout_s:g} s (port in use?)"
+        )
+    finally:
+        output.close()
 
 
 def optimize_rrd(path: Path, timeout_s: float = 120.0) -> bool:

@@ -279,21 +279,19 @@ def spawn_viewer(grpc_port: int, timeout_s: float = 15.0) -> SpawnedViewer:
         "--expect-data-soon",
         "--hide-welcome-screen",
     ]
-    output = tempfile.TemporaryFile()
-    try:
-        process = subprocess.Popen(
-            command,
-            stdin=subprocess.DEVNULL,
-            stdout=output,
-            stderr=subprocess.STDOUT,
-            env=analytics_environment(),
-            start_new_session=True,
-        )
-    except OSError as exc:
-        output.close()
-        raise TelemetryError(f"cannot start the Rerun viewer: {exc}") from exc
-    deadline = time.monotonic() + timeout_s
-    try:
+    with tempfile.TemporaryFile() as output:
+        try:
+            process = subprocess.Popen(
+                command,
+                stdin=subprocess.DEVNULL,
+                stdout=output,
+                stderr=subprocess.STDOUT,
+                env=analytics_environment(),
+                start_new_session=True,
+            )
+        except OSError as exc:
+            raise TelemetryError(f"cannot start the Rerun viewer: {exc}") from exc
+        deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if process.poll() is not None:
                 output.seek(0)
@@ -303,13 +301,11 @@ def spawn_viewer(grpc_port: int, timeout_s: float = 15.0) -> SpawnedViewer:
             if wait_for_port(grpc_port, 0.2):
                 log.info("rerun viewer %d listening on %s", process.pid, grpc_url(grpc_port))
                 return SpawnedViewer(process, grpc_port)
-        process.terminate()
-        raise TelemetryError(
-            f"the spawned Rerun viewer did not listen on {LOOPBACK}:{grpc_port} within "
-            f"{timeout_s:g} s (port in use?)"
-        )
-    finally:
-        output.close()
+    process.terminate()
+    raise TelemetryError(
+        f"the spawned Rerun viewer did not listen on {LOOPBACK}:{grpc_port} within "
+        f"{timeout_s:g} s (port in use?)"
+    )
 
 
 def optimize_rrd(path: Path, timeout_s: float = 120.0) -> bool:

@@ -12,9 +12,9 @@ from exohil.daemon.loop import ControlLoop
 from exohil.daemon.requests import ExitRequest, Request
 from exohil.daemon.runlog import JsonLinesFile, RunLog
 from exohil.metrics import compute_metrics
+from exohil.modes import Event
 from exohil.telemetry.canlog import CAN_LOG_FORMATS, read_tick_index, tick_index_path
 from exohil.telemetry.live import TelemetryOptions
-from exohil.modes import Event
 from exohil.telemetry.replay import replay_can_log, requests_by_tick
 
 
@@ -196,7 +196,8 @@ def test_the_tick_index_keeps_send_times_and_reads_older_indexes(tmp_path: Path)
     )
     offset, entries = read_tick_index(path)
     assert offset == 100.0
-    assert [(e.tick, e.deadline_s, e.frames, e.sent_s, e.overrun_s, e.stall_s) for e in entries] == [
+    told = [(e.tick, e.deadline_s, e.frames, e.sent_s, e.overrun_s, e.stall_s) for e in entries]
+    assert told == [
         (0, 1.0, 4, 1.00074, 0.0, 2e-05),
         (1, 1.001, 8, None, 0.002, 0.0031),
         (2, 1.002, 9, 1.002, None, None),

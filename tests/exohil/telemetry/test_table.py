@@ -37,8 +37,11 @@ def test_every_tick_is_a_row_with_the_values_the_core_used(
     assert [f.name for f in files] == [FINAL_NAME]
     table = pq.read_table(files[0])
     assert table.column_names == ["run", *TABLE_COLUMNS]
-    assert pq.read_schema(files[0]).field("j1_q_rad").metadata[b"description"].startswith(
-        b"joint 1: measured position, rad"
+    assert (
+        pq.read_schema(files[0])
+        .field("j1_q_rad")
+        .metadata[b"description"]
+        .startswith(b"joint 1: measured position, rad")
     )
     df = table.to_pandas()
     assert list(df["tick"]) == [k for k, _ in run.ticks]

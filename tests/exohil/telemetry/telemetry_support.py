@@ -142,6 +142,7 @@ class Entity:
         texts: ``TextLog`` texts.
         levels: ``TextLog`` levels.
         states: ``StateChange`` states.
+        cleared: Ticks at which the entity was cleared (``Clear``; not in ``timelines``).
     """
 
     timelines: dict[str, list[int]] = field(default_factory=lambda: defaultdict(list))
@@ -150,6 +151,7 @@ class Entity:
     texts: list[str] = field(default_factory=list)
     levels: list[str] = field(default_factory=list)
     states: list[str] = field(default_factory=list)
+    cleared: list[int] = field(default_factory=list)
 
     def times(self, timeline: str) -> npt.NDArray[np.int64]:
         return np.asarray(self.timelines[timeline], dtype=np.int64)
@@ -206,6 +208,9 @@ def read_rrd(path: Path) -> Rrd:
     for path_, entries in rows.items():
         entity = Entity()
         for _, index, values in sorted(entries, key=lambda e: e[0]):
+            if "Clear:is_recursive" in values:
+                entity.cleared.append(index["tick"])
+                continue
             for t, v in index.items():
                 entity.timelines[t].append(v)
             for component, value in values.items():

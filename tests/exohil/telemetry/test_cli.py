@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import logging
 import os
 from pathlib import Path
 
@@ -21,10 +22,12 @@ def _run_folder(out: Path) -> Path:
 
 @pytest.mark.slow
 def test_a_real_time_run_folder_replays_to_its_own_metrics(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
 ) -> None:
-    """config, recording, CAN log with its tick index and summary are in the run folder; the
-    printed paths are those; replaying the log reproduces every command and the metrics."""
+    """config, calibration, daemon log, events, recording, CAN log with its tick index, tick
+    table and summary are in the run folder; the printed paths are those; replaying the log
+    reproduces every command and the metrics."""
+    caplog.set_level(logging.INFO)  # what the command line's logging shows on stderr
     _, config = make_config(tmp_path)
     out = tmp_path / "runs"
     code = main(["run", "--config", str(config), "--duration", "0.4", "--out", str(out)])
@@ -34,7 +37,22 @@ def test_a_real_time_run_folder_replays_to_its_own_metrics(
     skip_if_the_machine_stalled_the_loop(summary["faults"], "a 0.4 s run")
     assert code == 0, printed
     names = {p.name for p in folder.iterdir()}
-    assert names == {"config.json", "summary.json", "recording.rrd", "can.log", "can.ticks.csv"}
+    assert names == {
+        "config.json",
+        "calibration.json",
+        "daemon.log",
+        "events.jsonl",
+        "summary.json",
+        "recording.rrd",
+        "can.log",
+        "can.ticks.csv",
+        "ticks",
+    }
+    assert summary["outcome"] == "completed" and summary["exit_code"] == 0
+    assert [p.name for p in (folder / "ticks").iterdir()] == ["ticks.parquet"]
+    assert "outcome: completed (exit 0)" in printed
+    log_text = (folder / "daemon.log").read_text(encoding="utf-8")
+    assert "discovering -> ready" in log_text and "run duration 0.4 s reached" in log_text
     assert f"recording: {folder / 'recording.rrd'}" in printed
     assert f"CAN log: {folder / 'can.log'}" in printed
     telemetry = summary["telemetry"]
@@ -47,7 +65,7 @@ def test_a_real_time_run_folder_replays_to_its_own_metrics(
     metrics = tmp_path / "replayed.json"
     assert main(["replay", str(folder / "can.log"), "--json", str(metrics)]) == 0
     replayed = capsys.readouterr().out
-    assert "byte for byte" in replayed and "first difference" not in replayed
+    assert "byte for byte" in replayed and "replay stopped" not in replayed
     assert (folder / "can.replay.rrd").is_file()
     again = json.loads(metrics.read_text(encoding="utf-8"))
     for live, back in zip(summary["metrics"]["joints"], again["joints"], strict=True):
@@ -56,9 +74,11 @@ def test_a_real_time_run_folder_replays_to_its_own_metrics(
 
 
 @pytest.mark.slow
-def test_no_telemetry_writes_no_recording_and_no_log(
+def test_no_telemetry_writes_no_recording_no_can_log_and_no_table(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """What docs/telemetry.md says --no-telemetry leaves: the daemon's own record (config,
+    calibration, log, events, summary), nothing telemetry writes."""
     _, config = make_config(tmp_path)
     out = tmp_path / "runs"
     argv = ["run", "--config", str(config), "--duration", "0.1", "--out", str(out)]
@@ -67,7 +87,36 @@ def test_no_telemetry_writes_no_recording_and_no_log(
     skip_if_the_machine_stalled_the_loop(summary["faults"], "a 0.1 s run")
     assert code == 0
     assert "telemetry: telemetry off" in capsys.readouterr().out
-    assert {p.name for p in _run_folder(out).iterdir()} == {"config.json", "summary.json"}
+    assert {p.name for p in _run_folder(out).iterdir()} == {
+        "config.json",
+        "calibration.json",
+        "daemon.log",
+        "events.jsonl",
+        "summary.json",
+    }
+
+
+@pytest.mark.slow
+def test_a_faulted_run_says_so_with_run_relative_times_and_segments(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A run whose tracking limit is impossibly tight faults: outcome faulted, exit 1, the
+    fault's time counted from the daemon's start (as printed), its event in events.jsonl."""
+    _, config = make_config(tmp_path, {"safety": {"tracking_error_rad": 0.001}})
+    out = tmp_path / "runs"
+    code = main(["run", "--config", str(config), "--duration", "2", "--out", str(out)])
+    printed = capsys.readouterr().out
+    folder = _run_folder(out)
+    summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    assert code == 1 and summary["outcome"] == "faulted" and summary["exit_code"] == 1
+    fault = summary["faults"][0]
+    assert 0.0 < fault["t_s"] < 5.0  # run-relative, not the monotonic clock
+    assert f"FAULT at t = {fault['t_s']:.3f} s (tick {fault['tick']})" in printed
+    assert len(summary["segments"]) == 1
+    assert summary["segments"][0]["start_s"] < fault["t_s"]
+    lines = [json.loads(x) for x in (folder / "events.jsonl").read_text().splitlines()]
+    kinds = [(e["kind"], e.get("fault")) for e in lines]
+    assert ("fault", fault["fault"]) in kinds
 
 
 def test_replay_outside_a_run_folder_needs_a_config(

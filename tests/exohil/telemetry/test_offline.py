@@ -33,7 +33,8 @@ def test_sim_records_every_tick_of_the_run(
     assert rrd.blueprints == 1
     n = len(trace.t_s)
     expected = {*joint_paths(1).values(), *joint_paths(2).values(), D_HAT}
-    expected -= {joint_paths(j)[k] for j in (1, 2) for k in ("requested", "drive")}
+    daemon_only = ("requested", "drive", "position_limits", "velocity_limits", "torque_limits")
+    expected -= {joint_paths(j)[k] for j in (1, 2) for k in (*daemon_only, "temperature")}
     assert set(rrd.entities) == expected
     q2 = rrd.entities["joint2/position/q"]
     assert len(q2) == n

@@ -1,20 +1,23 @@
 """The .rrd of a lockstep run, read back with Rerun's own reader: entities, lengths, times."""
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
 from telemetry_support import Run, close_run, open_run, read_rrd
 
-from exohil.modes import Mode
+from exohil.modes import Event, Mode
 from exohil.telemetry.columns import (
-    BUS_ERRORS,
-    BUS_TRAFFIC,
+    BUS_ERROR_SERIES,
+    BUS_RATE,
+    CLAMPS,
     D_HAT,
     DROPPED,
     EVENTS,
     LOOP,
+    LOOP_PER_SECOND,
     MODE,
+    bus_error_path,
     describe_event,
 )
 from exohil.telemetry.live import RRD_NAME
@@ -59,11 +62,75 @@ def test_every_entity_of_the_dashboard_is_recorded(finished: Run) -> None:
             "torque/commanded",
             "torque/requested",
             "torque/drive",
+            "position/limits",
+            "velocity/limits",
+            "torque/limits",
+            "temperature/drive",
         )
     }
-    expected |= {D_HAT, LOOP, BUS_TRAFFIC, BUS_ERRORS, DROPPED, MODE, EVENTS}
+    expected |= {D_HAT, LOOP, LOOP_PER_SECOND, BUS_RATE, CLAMPS, DROPPED, MODE, EVENTS}
+    expected |= {bus_error_path(k) for k in BUS_ERROR_SERIES}
     assert set(rrd.entities) == expected
     assert "SeriesLines:names" in rrd.static["joint1/position/q"]
+    assert "StateConfiguration:colors" in rrd.static[MODE]  # fixed mode colours
+
+
+def test_controlled_series_are_cleared_after_each_controlled_stretch(
+    run_factory: Callable[..., Run],
+) -> None:
+    """An operator stop at tick 500 and a re-arm at 900: q_d, e, S, the controller's torque
+    and d̂ get a Clear at the first tick after the controller stopped running (the viewer
+    breaks their lines there, not joining READY to the next arm); the measured series none;
+    the requests are in the event log."""
+    run = run_factory(duration_s=None)
+    plan = {500: Event.STOP, 900: Event.ARM}
+
+    def act(run: Run, loop: object) -> None:
+        if (wanted := plan.get(run.loop.tick_index)) is not None:
+            run.loop.request(wanted)
+
+    run.extra = act
+    run.run(max_ticks=1400)
+    assert run.live is not None
+    run.live.close()
+    rrd = read_rrd(run.folder / RRD_NAME)
+    records = [run.records[k] for k in sorted(run.records)]
+    ends = [
+        b.tick
+        for a, b in zip(records, records[1:], strict=False)
+        if a.control is not None and b.control is None
+    ]
+    assert len(ends) == 1 and 500 < ends[0] < 900
+    for path in ("joint1/position/q_d", "joint2/surface/S", "joint1/torque/requested", D_HAT):
+        assert rrd.entities[path].cleared == ends, path
+        assert max(rrd.entities[path].times("tick")) > 900  # and resumed after the re-arm
+    assert rrd.entities["joint1/position/q"].cleared == []
+    texts = rrd.entities[EVENTS].texts
+    assert "operator stop: stopping" in texts and "operator arm: armed" in texts
+
+
+def test_limits_are_constant_lines_and_rates_are_per_second(finished: Run) -> None:
+    """The configured limits at every batch's first and last tick; bus frames per second that
+    add up to the counters; no errors, no clamps of the default run beyond the counters."""
+    rrd = read_rrd(finished.folder / RRD_NAME)
+    joint = finished.daemon.cfg.safety.joints[0]
+    limits = rrd.entities["joint1/position/limits"].rows
+    hard, soft = joint.position_hard_rad, joint.position_soft_rad
+    assert {tuple(r) for r in limits} == {(hard[0], soft[0], soft[1], hard[1])}
+    torque = rrd.entities["joint2/torque/limits"].rows
+    limit = finished.daemon.cfg.safety.joints[1].torque_max_nm
+    assert {tuple(r) for r in torque} == {(-limit, limit)}
+    rate = rrd.entities[BUS_RATE]
+    seconds = [round(t * 1e-9, 6) for t in rate.times("daemon_time")]
+    assert seconds == [float(k) for k in range(1, len(seconds) + 1)]
+    assert len(seconds) >= 1
+    assert all(row[0] > 900 for row in rate.rows)  # two commands per tick at 1 kHz
+    for kind in BUS_ERROR_SERIES:
+        assert set(rrd.entities[bus_error_path(kind)].scalars) == {0.0}
+    per_second = rrd.entities[LOOP_PER_SECOND].rows
+    assert all(missed == 0.0 for _, missed in per_second)  # lockstep: nothing missed
+    clamps = np.asarray(rrd.entities[CLAMPS].rows)
+    assert clamps.sum() <= finished.daemon.core.counters.supervisor_clamps
 
 
 def test_lengths_and_timestamps_match_the_run(finished: Run) -> None:
@@ -100,14 +167,11 @@ def test_lengths_and_timestamps_match_the_run(finished: Run) -> None:
         list(r.control.d_hat) for r in controlled if r.control and r.control.d_hat
     ]
 
-    for path in (LOOP, BUS_TRAFFIC, BUS_ERRORS, DROPPED):
+    for path in (LOOP, DROPPED):
         assert list(rrd.entities[path].times("tick")) == all_ticks, path
     timing = rrd.entities[LOOP].rows
     assert [row[2] for row in timing] == finished.compute_us
     assert [row[1] for row in timing] == finished.lateness_us
-    tx = [row[0] for row in rrd.entities[BUS_TRAFFIC].rows]
-    assert tx[-1] <= finished.loop.transport.stats.tx and tx == sorted(tx)
-    assert {tuple(row) for row in rrd.entities[BUS_ERRORS].rows} == {(0.0,) * 5}
     assert set(rrd.entities[DROPPED].scalars) == {0.0}
 
 

@@ -1,5 +1,6 @@
 """The .rrd of a lockstep run, read back with Rerun's own reader: entities, lengths, times."""
 
+import itertools
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -97,7 +98,7 @@ def test_controlled_series_are_cleared_after_each_controlled_stretch(
     records = [run.records[k] for k in sorted(run.records)]
     ends = [
         b.tick
-        for a, b in zip(records, records[1:], strict=False)
+        for a, b in itertools.pairwise(records)
         if a.control is not None and b.control is None
     ]
     assert len(ends) == 1 and 500 < ends[0] < 900

@@ -67,7 +67,7 @@ class Recording:
             if spec.kind is SinkKind.SPAWN:
                 spawned = next((v for v in self.spawned if v.grpc_port == spec.grpc_port), None)
                 if spawned is not None:
-                    lines.append(f"{spec.describe()} (viewer pid {spawned.process.pid})")
+                    lines.append(f"{spec.describe()} (viewer pid {spawned.pid})")
                     continue
             lines.append(spec.describe())
         return lines

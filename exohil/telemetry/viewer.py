@@ -18,7 +18,9 @@ import http.client
 import http.server
 import importlib.util
 import logging
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -237,17 +239,17 @@ def serve_web(
     return served
 
 
-@dataclass
+@dataclass(frozen=True)
 class SpawnedViewer:
     """A native viewer exohil started (``--rerun spawn``); it outlives the run by design.
 
     Attributes:
-        process: The viewer process (its own session: Ctrl-C in the daemon's terminal does
-            not close it).
+        pid: The viewer's process id (its own session: Ctrl-C in the daemon's terminal does
+            not close it, and exohil keeps no handle that would wait for it).
         grpc_port: Port its gRPC server listens on (127.0.0.1).
     """
 
-    process: "subprocess.Popen[bytes]"
+    pid: int
     grpc_port: int
 
     @property
@@ -268,8 +270,9 @@ def spawn_viewer(grpc_port: int, timeout_s: float = 15.0) -> SpawnedViewer:
         TelemetryError: no executable, or the viewer exited or did not listen in time (its
             last output line says why, e.g. no display).
     """
-    command = [
-        str(rerun_executable()),
+    executable = str(rerun_executable())
+    argv = [
+        executable,
         "--port",
         str(grpc_port),
         "--bind",
@@ -280,28 +283,35 @@ def spawn_viewer(grpc_port: int, timeout_s: float = 15.0) -> SpawnedViewer:
         "--hide-welcome-screen",
     ]
     with tempfile.TemporaryFile() as output:
+        devnull = os.open(os.devnull, os.O_RDONLY)
         try:
-            process = subprocess.Popen(
-                command,
-                stdin=subprocess.DEVNULL,
-                stdout=output,
-                stderr=subprocess.STDOUT,
-                env=analytics_environment(),
-                start_new_session=True,
+            pid = os.posix_spawn(
+                executable,
+                argv,
+                analytics_environment(),
+                file_actions=[
+                    (os.POSIX_SPAWN_DUP2, devnull, 0),
+                    (os.POSIX_SPAWN_DUP2, output.fileno(), 1),
+                    (os.POSIX_SPAWN_DUP2, output.fileno(), 2),
+                ],
+                setsid=True,
             )
         except OSError as exc:
-            raise TelemetryError(f"cannot start the Rerun viewer: {exc}") from exc
+            raise TelemetryError(f"cannot start the Rerun viewer {executable}: {exc}") from exc
+        finally:
+            os.close(devnull)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            if process.poll() is not None:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
                 output.seek(0)
                 lines = output.read().decode(errors="replace").strip().splitlines()
-                why = lines[-1] if lines else f"exit code {process.returncode}"
+                why = lines[-1] if lines else f"exit status {os.waitstatus_to_exitcode(status)}"
                 raise TelemetryError(f"the spawned Rerun viewer exited: {why}")
             if wait_for_port(grpc_port, 0.2):
-                log.info("rerun viewer %d listening on %s", process.pid, grpc_url(grpc_port))
-                return SpawnedViewer(process, grpc_port)
-    process.terminate()
+                log.info("rerun viewer %d listening on %s", pid, grpc_url(grpc_port))
+                return SpawnedViewer(pid, grpc_port)
+    os.kill(pid, signal.SIGTERM)
     raise TelemetryError(
         f"the spawned Rerun viewer did not listen on {LOOPBACK}:{grpc_port} within "
         f"{timeout_s:g} s (port in use?)"

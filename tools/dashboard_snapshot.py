@@ -8,7 +8,17 @@ the recording to arrive, capture a PNG. Chromium resolves no host name (every na
 "not found"), so the page's web fonts and the viewer's analytics never leave the machine.
 
     python tools/dashboard_snapshot.py --out docs/dashboard.png          # the README's picture
-    python tools/dashboard_snapshot.py --smoke                           # CI: it renders
+    python tools/dashboard_snapshot.py --faulted --out docs/dashboard_faulted.png
+    python tools/dashboard_snapshot.py --smoke                           # CI: both render
+
+``--faulted`` records a run that faults and recovers, driven through the control socket as an
+operator would: joint 2's drive reports an over-temperature fault (the emulator's
+``drive_fault``) while armed, the daemon safe-stops, the drive fault clears, the operator resets
+and re-arms (resetting again if the loaded machine trips the loop's own checks meanwhile).
+``--smoke`` takes both runs, and checks the faulted recording's layout from the recording
+itself (:func:`check_faulted_layout`: the FAULT lane, the fault and the operator's
+requests in the event log, the controlled series broken across the gap, the limit lines and
+per-second series present) as well as that each screenshot rendered.
 
 Exit codes: 0 screenshot taken (and, with ``--smoke``, not blank), 1 it failed, 2 no Chromium.
 """
@@ -20,8 +30,10 @@ import json
 import logging
 import os
 import shutil
+import signal
 import sys
 import tempfile
+import threading
 import time
 import uuid
 from collections.abc import Sequence
@@ -173,26 +185,32 @@ class Chromium:
         os.close(self._from_browser)
 
 
-def record_run(folder: Path, duration_s: float) -> Path:
-    """A real-time run of the daemon with its emulator (config/emulated.yaml, no control
-    socket, a fresh virtual channel); the path of its recording."""
+def _snapshot_config(folder: Path, socket: Path | None) -> Path:
     import yaml  # noqa: PLC0415
 
-    from exohil.config import load_config  # noqa: PLC0415
-    from exohil.daemon.runner import run_daemon  # noqa: PLC0415
-    from exohil.telemetry.live import TelemetryOptions  # noqa: PLC0415
-
+    folder.mkdir(parents=True, exist_ok=True)
     config = folder / "snapshot.yaml"
     config.write_text(
         yaml.safe_dump(
             {
                 "extends": str(REPO / "config" / "emulated.yaml"),
                 "bus": {"channel": f"snapshot-{uuid.uuid4().hex[:8]}"},
-                "daemon": {"control_socket": None},
+                "daemon": {"control_socket": None if socket is None else str(socket)},
             }
         ),
         encoding="utf-8",
     )
+    return config
+
+
+def record_run(folder: Path, duration_s: float) -> Path:
+    """A real-time run of the daemon with its emulator (config/emulated.yaml, no control
+    socket, a fresh virtual channel); the path of its recording."""
+    from exohil.config import load_config  # noqa: PLC0415
+    from exohil.daemon.runner import run_daemon  # noqa: PLC0415
+    from exohil.telemetry.live import TelemetryOptions  # noqa: PLC0415
+
+    config = _snapshot_config(folder, None)
     lines: list[str] = []
     code = run_daemon(
         load_config(config), config, duration_s, folder / "runs", lines.append, TelemetryOptions()
@@ -201,6 +219,143 @@ def record_run(folder: Path, duration_s: float) -> Path:
         raise RuntimeError("the recorded run failed:\n" + "\n".join(lines))
     (run,) = (folder / "runs").iterdir()
     return run / "recording.rrd"
+
+
+def _operator(socket: Path, steps: list[str], stop: threading.Event, armed_s: float) -> None:
+    """The faulted run's operator, through the control socket (retrying while the daemon
+    says not yet); ``steps`` collects what happened. Ends the run with SIGINT (the daemon's
+    controlled stop) ``armed_s`` after the re-arm."""
+    from exohil.jsonline import request  # noqa: PLC0415
+
+    def ask(message: dict[str, object], until: str, within_s: float) -> None:
+        deadline = time.monotonic() + within_s
+        while not stop.is_set() and time.monotonic() < deadline:
+            try:
+                request(socket, message)
+            except OSError:
+                time.sleep(0.2)
+                continue
+            status = request(socket, {"cmd": "status"}).get("status")
+            mode = status.get("mode") if isinstance(status, dict) else None
+            if mode == until:
+                steps.append(f"{message} -> {mode}")
+                return
+            time.sleep(0.3)
+        steps.append(f"{message}: the daemon never reached {until}")
+
+    try:
+        ask({"cmd": "status"}, "armed", 30.0)
+        time.sleep(1.5)
+        fault = {"cmd": "fault", "fault": "drive_fault", "joint": 2}
+        ask(fault | {"kind": "over_temperature"}, "fault", 10.0)
+        time.sleep(1.0)
+        ask(fault | {"kind": "none"}, "fault", 5.0)
+        time.sleep(0.5)
+        ask({"cmd": "reset", "acknowledge": True}, "ready", 10.0)
+        time.sleep(1.0)
+        # a loaded machine can trip the loop's own checks meanwhile: reset again until armed
+        deadline = time.monotonic() + 30.0
+        while not stop.is_set() and time.monotonic() < deadline:
+            status = request(socket, {"cmd": "status"}).get("status")
+            mode = status.get("mode") if isinstance(status, dict) else None
+            if mode == "armed":
+                steps.append("re-armed")
+                break
+            cmd = {"cmd": "arm"} if mode == "ready" else {"cmd": "reset", "acknowledge": True}
+            request(socket, cmd)
+            time.sleep(0.5)
+        else:
+            steps.append("re-arm: the daemon never reached armed")
+        time.sleep(armed_s)
+    finally:
+        os.kill(os.getpid(), signal.SIGINT)  # the daemon's controlled stop, as Ctrl-C
+
+
+def record_faulted_run(folder: Path, duration_s: float) -> Path:
+    """A real-time run that faults and recovers (see the module docstring); the path of its
+    recording.
+
+    Raises:
+        RuntimeError: the operator's steps did not happen (the daemon never faulted, reset or
+            re-armed).
+    """
+    from exohil.config import load_config  # noqa: PLC0415
+    from exohil.daemon.runner import run_daemon  # noqa: PLC0415
+    from exohil.telemetry.live import TelemetryOptions  # noqa: PLC0415
+
+    socket = folder / "exohil.sock"
+    config = _snapshot_config(folder, socket)
+    steps: list[str] = []
+    stop = threading.Event()
+    operator = threading.Thread(
+        target=_operator, args=(socket, steps, stop, duration_s), daemon=True
+    )
+    operator.start()
+    lines: list[str] = []
+    try:
+        run_daemon(
+            load_config(config),
+            config,
+            None,
+            folder / "runs",
+            lines.append,
+            TelemetryOptions(),
+        )
+    finally:
+        stop.set()
+        operator.join(10.0)
+    failed = [s for s in steps if "never" in s]
+    if len(steps) < 5 or failed:
+        raise RuntimeError(f"the faulted run did not go as scripted: {steps}\n" + "\n".join(lines))
+    log.info("faulted run: %s", "; ".join(steps))
+    (run,) = (folder / "runs").iterdir()
+    return run / "recording.rrd"
+
+
+def check_faulted_layout(rrd: Path) -> list[str]:
+    """What the faulted run's dashboard must show, read from its recording; the problems."""
+    from collections import defaultdict  # noqa: PLC0415
+
+    from rerun.chunk import RrdReader  # noqa: PLC0415
+
+    texts: list[str] = []
+    states: list[str] = []
+    cleared: dict[str, int] = defaultdict(int)
+    entities: set[str] = set()
+    for chunk in RrdReader(rrd).stream():
+        path = chunk.entity_path.lstrip("/")
+        entities.add(path)
+        if chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if "TextLog:text" in names:
+            texts += [str(v[0]) for v in batch.column("TextLog:text").to_pylist()]
+        if "StateChange:state" in names:
+            states += [str(v[0]) for v in batch.column("StateChange:state").to_pylist()]
+        if "Clear:is_recursive" in names:
+            cleared[path] += chunk.num_rows
+    problems = []
+    if "fault" not in states or states.count("armed") < 2:
+        problems.append(f"mode lane: expected armed, fault, ..., armed again; got {states}")
+    if not any(t.startswith("FAULT drive_fault (joint 2)") for t in texts):
+        problems.append("event log: no drive fault on joint 2")
+    for wanted in ("operator reset", "operator arm"):
+        if not any(t.startswith(wanted) for t in texts):
+            problems.append(f"event log: no '{wanted}' entry")
+    for path in ("joint1/position/q_d", "joint1/surface/S", "adaptive/d_hat"):
+        if cleared[path] < 1:
+            problems.append(f"{path}: not broken across the fault (no Clear)")
+    for path in (
+        "joint1/position/limits",
+        "joint1/torque/limits",
+        "loop/per_second",
+        "bus/rate",
+        "safety/clamps",
+    ):
+        if path not in entities:
+            problems.append(f"{path}: missing")
+    return problems
 
 
 def external(failed: dict[str, str]) -> dict[str, str]:
@@ -241,9 +396,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--grpc-port", type=int, default=19876)
     parser.add_argument("--web-port", type=int, default=19090)
     parser.add_argument(
+        "--faulted",
+        action="store_true",
+        help="record a run that faults, is reset and re-armed (operator through the socket)",
+    )
+    parser.add_argument(
         "--smoke",
         action="store_true",
-        help="fail unless the page rendered and asked nothing of rerun.io (analytics)",
+        help="take a plain and a faulted run; fail unless both pages rendered, asked nothing "
+        "of rerun.io (analytics) and the faulted recording has the expected layout",
     )
     parser.add_argument(
         "--url-suffix", default="", help="appended to the viewer's URL (e.g. to test options)"
@@ -257,48 +418,75 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     with tempfile.TemporaryDirectory(prefix="exohil-snapshot-") as tmp:
         work = Path(tmp)
-        rrd = args.rrd if args.rrd is not None else record_run(work, args.duration)
-        out: Path = args.out if args.out is not None else work / "dashboard.png"
-        served = serve_web(args.grpc_port, args.web_port, [rrd.resolve()], work / "rerun.log")
-        browser = Chromium(executable, work / "profile", args.width, args.height)
-        try:
-            browser.open(served.web_url + args.url_suffix)
-            started = time.monotonic()
-            while time.monotonic() - started < 60.0:
-                if browser.evaluate("document.querySelector('canvas.visible') !== null"):
-                    break
-                time.sleep(1.0)
-            else:
-                text = browser.evaluate("document.body.innerText")
-                (work / "failed.png").write_bytes(browser.screenshot())
-                raise RuntimeError(f"the web viewer never showed its canvas; page says: {text!r}")
-            log.info(
-                "viewer canvas up after %.1f s; waiting %.0f s",
-                time.monotonic() - started,
-                args.wait,
-            )
-            time.sleep(args.wait)
-            png = browser.screenshot()
-        finally:
-            browser.close()
-            served.close()
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_bytes(png)
-        ok, how = looks_rendered(out)
-        sys.stdout.write(f"dashboard_snapshot: {out} ({how}) from {rrd}\n")
-        outside = external(browser.failed)
-        sys.stdout.write(
-            "dashboard_snapshot: requests for other machines, none sent: "
-            + (", ".join(f"{u} ({why})" for u, why in outside.items()) or "none")
-            + "\n"
+        if args.rrd is not None:
+            runs = [("given", args.rrd)]
+        elif args.smoke:
+            runs = [
+                ("plain", record_run(work / "plain", args.duration)),
+                ("faulted", record_faulted_run(work / "faulted", args.duration)),
+            ]
+        elif args.faulted:
+            runs = [("faulted", record_faulted_run(work / "faulted", args.duration))]
+        else:
+            runs = [("plain", record_run(work / "plain", args.duration))]
+        code = 0
+        for label, rrd in runs:
+            out = args.out if args.out is not None and len(runs) == 1 else work / f"{label}.png"
+            code = max(code, _snapshot(args, executable, work / label, rrd, out))
+            if label == "faulted":
+                problems = check_faulted_layout(rrd)
+                for problem in problems:
+                    sys.stderr.write(f"dashboard_snapshot: faulted layout: {problem}\n")
+                sys.stdout.write(
+                    "dashboard_snapshot: faulted layout "
+                    + ("as expected\n" if not problems else f"{len(problems)} problems\n")
+                )
+                if args.smoke and problems:
+                    code = 1
+    return code
+
+
+def _snapshot(args: argparse.Namespace, executable: str, work: Path, rrd: Path, out: Path) -> int:
+    """Serve ``rrd``, screenshot the page into ``out``; 1 if ``--smoke`` finds it wanting."""
+    work.mkdir(parents=True, exist_ok=True)
+    served = serve_web(args.grpc_port, args.web_port, [rrd.resolve()], work / "rerun.log")
+    browser = Chromium(executable, work / "profile", args.width, args.height)
+    try:
+        browser.open(served.web_url + args.url_suffix)
+        started = time.monotonic()
+        while time.monotonic() - started < 60.0:
+            if browser.evaluate("document.querySelector('canvas.visible') !== null"):
+                break
+            time.sleep(1.0)
+        else:
+            text = browser.evaluate("document.body.innerText")
+            (work / "failed.png").write_bytes(browser.screenshot())
+            raise RuntimeError(f"the web viewer never showed its canvas; page says: {text!r}")
+        log.info(
+            "viewer canvas up after %.1f s; waiting %.0f s", time.monotonic() - started, args.wait
         )
-        if args.smoke and not ok:
-            sys.stderr.write("dashboard_snapshot: the screenshot looks blank\n")
-            return 1
-        leaked = [u for u, why in outside.items() if why != "csp"]
-        if args.smoke and leaked:
-            sys.stderr.write(f"dashboard_snapshot: the page tried to reach {leaked}\n")
-            return 1
+        time.sleep(args.wait)
+        png = browser.screenshot()
+    finally:
+        browser.close()
+        served.close()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_bytes(png)
+    ok, how = looks_rendered(out)
+    sys.stdout.write(f"dashboard_snapshot: {out} ({how}) from {rrd}\n")
+    outside = external(browser.failed)
+    sys.stdout.write(
+        "dashboard_snapshot: requests for other machines, none sent: "
+        + (", ".join(f"{u} ({why})" for u, why in outside.items()) or "none")
+        + "\n"
+    )
+    if args.smoke and not ok:
+        sys.stderr.write("dashboard_snapshot: the screenshot looks blank\n")
+        return 1
+    leaked = [u for u, why in outside.items() if why != "csp"]
+    if args.smoke and leaked:
+        sys.stderr.write(f"dashboard_snapshot: the page tried to reach {leaked}\n")
+        return 1
     return 0
 
 

@@ -1,7 +1,7 @@
 """``exohil ctl``: the operator's local control channel into a running daemon.
 
 Requests (JSON objects on the daemon's Unix socket, mode 0600):
-``{"cmd": "status"}``, ``{"cmd": "arm"}``, ``{"cmd": "stop"}``, ``{"cmd": "estop"}``,
+``{"cmd": "status"}`` (times in it run-relative: s since the daemon started), ``{"cmd": "arm"}``, ``{"cmd": "stop"}``, ``{"cmd": "estop"}``,
 ``{"cmd": "reset"}`` (``"acknowledge": true`` accepts it although a joint's feedback has not
 been shown healthy after a feedback-class fault: logged at WARNING), and
 ``{"cmd": "fault", ...}`` which forwards an emulator fault-injection command (see
@@ -24,24 +24,36 @@ _EVENTS = {"arm": Event.ARM, "stop": Event.STOP, "estop": Event.ESTOP, "reset": 
 
 
 def status(daemon: Daemon) -> dict[str, object]:
-    """Mode, latched faults, feedback, loop and bus statistics."""
+    """Mode, latched faults, feedback, loop and bus statistics; times run-relative (s since
+    the daemon started, as the run prints them and its folder records them)."""
     core = daemon.core
-    last = core.changes[-1] if core.changes else None
+    changes = list(core.changes)
+    origin = changes[0].t_s if changes else 0.0
+    last = changes[-1] if changes else None
+    t_s = (daemon.loop.clock() - origin) if changes else 0.0
     return {
         "mode": core.mode.value,
+        "t_s": t_s,
+        "tick": daemon.loop.tick_index,
         "faults": [
             {
                 "kind": f.kind.value,
                 "joint": f.joint,
                 "detail": f.detail,
-                "t_s": f.t_s,
+                "t_s": f.t_s - origin,
                 "tick": f.tick,
             }
             for f in list(core.faults)
         ],
         "last_transition": None
         if last is None
-        else {"from": last.old.value, "to": last.new.value, "reason": last.reason, "t_s": last.t_s},
+        else {
+            "from": last.old.value,
+            "to": last.new.value,
+            "reason": last.reason,
+            "t_s": last.t_s - origin,
+            "tick": last.tick,
+        },
         "joints": [
             {
                 "joint": j + 1,

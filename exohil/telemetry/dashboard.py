@@ -203,7 +203,7 @@ def daemon_blueprint() -> rrb.Blueprint:
         ),
         _plot("Drive temperature (°C)", [f"+ /joint{j}/temperature/**" for j in (1, 2)]),
         _plot("Supervisor clamps per second (ticks)", [f"+ /{CLAMPS}"]),
-        row_shares=[0.5, 1.0, 1.0, 1.0, 0.8, 1.0, 0.8, 0.8],
+        row_shares=[0.9, 1.0, 1.0, 1.0, 0.8, 1.0, 0.8, 0.8],
         name="Status",
     )
     events = rrb.TextLogView(
@@ -222,7 +222,7 @@ def daemon_blueprint() -> rrb.Blueprint:
         rrb.Vertical(
             rrb.Horizontal(_joint_column(1), _joint_column(2), status, column_shares=[3, 3, 2.4]),
             events,
-            row_shares=[4.0, 1.0],
+            row_shares=[4.0, 1.2],
         ),
         rrb.TimePanel(timeline=DAEMON_TIME, state="collapsed", play_state="following"),
         collapse_panels=True,

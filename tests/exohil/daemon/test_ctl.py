@@ -87,6 +87,10 @@ def test_status_estop_reset_arm_and_sigterm(tmp_path: Path) -> None:
         faults = status["faults"]
         assert isinstance(faults, list)
         assert "operator_estop" in [f["kind"] for f in faults]
+        # run-relative times: since the daemon started, not the monotonic clock
+        estop = next(f for f in faults if f["kind"] == "operator_estop")
+        assert 0.0 < estop["t_s"] <= status["t_s"] < 120.0, status
+        assert 0.0 < status["last_transition"]["t_s"] <= estop["t_s"]
 
         rc, reply = _ctl(socket_path, "arm")
         assert rc == 1 and reply["ok"] is False and "arm needs mode ready" in str(reply["error"])
@@ -104,4 +108,12 @@ def test_status_estop_reset_arm_and_sigterm(tmp_path: Path) -> None:
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=60)
     assert "loop:" in out and "run folder:" in out
+    assert "outcome: stopped by operator (exit 0)" in out
     assert not socket_path.exists()
+    (folder,) = (tmp_path / "runs").glob("2*")
+    requests = [
+        json.loads(line)["request"]["type"]
+        for line in (folder / "events.jsonl").read_text(encoding="utf-8").splitlines()
+        if '"kind": "request"' in line
+    ]
+    assert requests[:2] == ["estop", "arm"] and requests[-1] == "exit"

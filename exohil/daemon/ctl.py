@@ -1,7 +1,8 @@
 """``exohil ctl``: the operator's local control channel into a running daemon.
 
 Requests (JSON objects on the daemon's Unix socket, mode 0600):
-``{"cmd": "status"}`` (times in it run-relative: s since the daemon started), ``{"cmd": "arm"}``, ``{"cmd": "stop"}``, ``{"cmd": "estop"}``,
+``{"cmd": "status"}`` (times in it run-relative: s since the daemon started),
+``{"cmd": "arm"}``, ``{"cmd": "stop"}``, ``{"cmd": "estop"}``,
 ``{"cmd": "reset"}`` (``"acknowledge": true`` accepts it although a joint's feedback has not
 been shown healthy after a feedback-class fault: logged at WARNING), and
 ``{"cmd": "fault", ...}`` which forwards an emulator fault-injection command (see

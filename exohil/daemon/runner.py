@@ -23,6 +23,7 @@ import dataclasses
 import json
 import logging
 import logging.handlers
+import math
 import queue
 import signal
 import time
@@ -32,12 +33,13 @@ from types import FrameType
 
 from exohil.app import build_daemon, resolved_config
 from exohil.config import ExohilConfig
+from exohil.daemon.core import FaultRecord
 from exohil.daemon.ctl import handle
 from exohil.daemon.gcpolicy import GcPolicy
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.realtime import apply_realtime
 from exohil.daemon.recorder import MetricsRecorder
-from exohil.daemon.runlog import JsonLinesFile, RunLog, fault_entry
+from exohil.daemon.runlog import JsonLinesFile, RunLog
 from exohil.errors import ExohilError
 from exohil.jsonline import JsonLineServer
 from exohil.metrics import StreamingMetrics
@@ -90,6 +92,17 @@ class _DaemonLogFile:
         logging.getLogger().removeHandler(self._queued)
         self._listener.stop()
         self._file.close()
+
+
+def _fault_json(f: FaultRecord, origin_s: float) -> dict[str, object]:
+    """A latched fault for the summary, its time run-relative (``position_rad`` null: a
+    system fault)."""
+    q = f.position_rad
+    return dataclasses.asdict(f) | {
+        "kind": f.kind.value,
+        "t_s": f.t_s - origin_s,
+        "position_rad": q if math.isfinite(q) else None,
+    }
 
 
 def _calibration(daemon_codec: object) -> list[dict[str, object]]:
@@ -242,7 +255,7 @@ def run_daemon(
         loop=stats,
         gc={"collections": collector.collections, "worst_pause_s": collector.worst_pause_s},
         bus=bus,
-        faults=[fault_entry(f, origin_s) for f in core.faults],
+        faults=[_fault_json(f, origin_s) for f in core.faults],
         requests=len(core.delivered),
         duration_s=duration_s,
         config_dir=str(config_path.parent.resolve()),

@@ -34,7 +34,7 @@ STRICTLY_PURE = [
     "exohil.controllers",
     *CONTROLLER_MODULES,
 ]
-#: The offline simulator, metrics and the paper verdicts: pure (the functional core: README, Layout).
+#: The offline simulator, metrics and the paper verdicts: pure (the functional core: README).
 SIM_AND_ANALYSIS = ["exohil.sim", "exohil.metrics", "exohil.paper"]
 #: The daemon's deterministic core (frames, time and operator requests in; frames out) and the
 #: supervisor, mode table and sessions it stands on.
@@ -96,8 +96,9 @@ def test_sim_metrics_paper_load_no_can_matplotlib_or_rerun(repo_root: Path) -> N
 
 @pytest.mark.parametrize("module", SIM_AND_ANALYSIS)
 def test_sim_metrics_paper_do_not_pull_in_yaml(module: str, repo_root: Path) -> None:
-    """The functional core (README, Layout): the pure core has no yaml import. exohil.sim/metrics (and paper through
-    metrics) only need config *dataclasses*, so importing them must not load the YAML reader."""
+    """The functional core (README, Layout) has no yaml import. exohil.sim/metrics (and paper
+    through metrics) only need config *dataclasses*, so importing them must not load the YAML
+    reader."""
     assert _loaded_after_import([module], repo_root) == []
 
 

@@ -222,7 +222,7 @@ def test_operator_estop_through_the_ctl_handler(
             "kind": "operator_estop",
             "joint": None,
             "detail": "operator estop",
-            "t_s": fault.t_s,
+            "t_s": fault.t_s - rig.daemon.core.changes[0].t_s,  # run-relative
             "tick": fault.tick,
         }
     ]

@@ -116,7 +116,7 @@ def test_a_faulted_run_says_so_with_run_relative_times_and_segments(
     assert summary["segments"][0]["start_s"] < fault["t_s"]
     lines = [json.loads(x) for x in (folder / "events.jsonl").read_text().splitlines()]
     kinds = [(e["kind"], e.get("fault")) for e in lines]
-    assert ("fault", fault["fault"]) in kinds
+    assert ("fault", fault["kind"]) in kinds
 
 
 def test_replay_outside_a_run_folder_needs_a_config(

@@ -261,7 +261,9 @@ def _operator(socket: Path, steps: list[str], stop: threading.Event, armed_s: fl
             if mode == "armed":
                 steps.append("re-armed")
                 break
-            cmd = {"cmd": "arm"} if mode == "ready" else {"cmd": "reset", "acknowledge": True}
+            cmd: dict[str, object] = (
+                {"cmd": "arm"} if mode == "ready" else {"cmd": "reset", "acknowledge": True}
+            )
             request(socket, cmd)
             time.sleep(0.5)
         else:

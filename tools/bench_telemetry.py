@@ -1,7 +1,8 @@
 """Telemetry's cost to the 1 kHz loop: the same real-time run with every signal streaming, and off.
 
-    python tools/bench_telemetry.py                      # 30 s each, recording + CAN log
+    python tools/bench_telemetry.py                      # 30 s each, recording + CAN log + table
     python tools/bench_telemetry.py --duration 60 --rerun serve
+    python tools/bench_telemetry.py --no-table           # the per-tick table's share
 
 Runs the daemon against its in-process emulator (``config/emulated.yaml``) in real time, first
 with telemetry as ``exohil run`` attaches it (``recording.rrd``, ``can.log``, tick index, and
@@ -31,10 +32,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=30.0, metavar="S", help="per run")
     parser.add_argument("--config", type=Path, default=EMULATED)
+    parser.add_argument("--no-table", action="store_true", help="without the per-tick table")
     add_rerun_argument(parser, "the benchmarked run")
     args = parser.parse_args(argv)
     disable_rerun_analytics()
-    on = measure(args.duration, True, args.config, args.rerun)
+    on = measure(args.duration, True, args.config, args.rerun, table=not args.no_table)
     off = measure(args.duration, False, args.config)
     for line in (*on.lines(), *off.lines()):
         sys.stdout.write(line + "\n")

@@ -101,6 +101,7 @@ def measure(
     sinks: Sequence[SinkSpec] = (),
     out_dir: Path | None = None,
     switch_interval_s: float | None = TelemetryOptions.switch_interval_s,
+    table: bool = True,
 ) -> BenchResult:
     """Run the daemon in real time for ``duration_s`` armed seconds and time the telemetry.
 
@@ -113,6 +114,7 @@ def measure(
         out_dir: Where the run's files go (default: a temporary folder, deleted).
         switch_interval_s: The interpreter's switch interval while telemetry runs, s
             (:class:`~exohil.telemetry.live.TelemetryOptions`).
+        table: Write the per-tick table too (as ``exohil run`` does by default).
     """
     with tempfile.TemporaryDirectory(prefix="exohil-bench-") as tmp:
         folder = out_dir if out_dir is not None else Path(tmp)
@@ -132,7 +134,10 @@ def measure(
         daemon = build_daemon(cfg, config.parent, duration_s)
         try:
             options = TelemetryOptions(
-                enabled=telemetry, sinks=tuple(sinks), switch_interval_s=switch_interval_s
+                enabled=telemetry,
+                sinks=tuple(sinks),
+                switch_interval_s=switch_interval_s,
+                table=table,
             )
             live = attach(daemon, folder, options)
         except BaseException:

@@ -102,15 +102,27 @@ class TickTableSink:
         self._number += 1
         return self.path / f"{stem}-{self._number:06d}.parquet"
 
-    def _write(self, target: Path, tables: Sequence[pa.Table] | Sequence[Path]) -> None:
-        """Write ``tables`` (or the files) into ``target`` atomically (a hidden file renamed)."""
+    def _write(
+        self, target: Path, tables: Sequence[pa.Table] | Sequence[Path], packed: bool
+    ) -> None:
+        """Write ``tables`` (or the files) into ``target`` atomically (a hidden file renamed).
+
+        ``packed``: zstd, dictionaries and statistics (the merged files that stay); else plain
+        (a batch's file, merged away soon: a sixth of the time, measured on 500-tick batches).
+        """
         hidden = target.with_name(f".{target.name}.tmp")
         writer: pq.ParquetWriter | None = None
         try:
             for item in tables:
                 table = pq.read_table(item) if isinstance(item, Path) else item
                 if writer is None:
-                    writer = pq.ParquetWriter(hidden, table.schema, compression="zstd")
+                    writer = pq.ParquetWriter(
+                        hidden,
+                        table.schema,
+                        compression="zstd" if packed else "none",
+                        use_dictionary=packed,
+                        write_statistics=packed,
+                    )
                 writer.write_table(table, row_group_size=65536)
         finally:
             if writer is not None:
@@ -124,7 +136,7 @@ class TickTableSink:
             return
         table = arrow_table(batch.table, self.run)
         part = self._next("part")
-        self._write(part, [table])
+        self._write(part, [table], packed=False)
         self._parts.append(part)
         self.rows += table.num_rows
         if len(self._parts) >= self.compact_parts:
@@ -133,7 +145,7 @@ class TickTableSink:
     def _compact(self) -> None:
         parts, self._parts = self._parts, []
         merged = self._next("merged")
-        self._write(merged, parts)
+        self._write(merged, parts, packed=True)
         self._merged.append(merged)
         for part in parts:
             part.unlink()
@@ -146,7 +158,7 @@ class TickTableSink:
         files = [*self._merged, *self._parts]
         if not files:
             return
-        self._write(self.path / FINAL_NAME, files)
+        self._write(self.path / FINAL_NAME, files, packed=True)
         for f in files:
             f.unlink()
 

@@ -239,7 +239,10 @@ class ReplayResult:
 
     def batches(self, size: int = 2000) -> Iterator[Batch]:
         """The dashboard's columns, ``size`` ticks per batch."""
-        columns = SampleColumns(0.0, self.log_t0_s - self.core.dt_s, self.core.safety.joints)
+        # daemon_time run-relative (from the replayed start), as the live dashboard's
+        origin = self.core.changes[0].t_s if self.core.changes else 0.0
+        wall_offset_s = self.log_t0_s - (origin + self.core.dt_s)
+        columns = SampleColumns(origin, wall_offset_s, self.core.safety.joints)
         for start in range(0, len(self.samples), size):
             yield columns.batch(self.samples[start : start + size])
 

@@ -1,10 +1,11 @@
 """The ``exohil`` command line: with :mod:`exohil.app`, the composition root of every command.
 
 Sub-commands: ``sim`` (offline run), ``paper`` (reproduce section 5), ``check`` (validate a
-config), ``run`` (the daemon), ``replay`` (a CAN log back through the daemon's core), ``ctl``,
-``emulate``, ``fault``; bring-up: ``init`` (copy the shipped configs out), ``monitor`` (read
-the joints, guided sign check), ``zero`` (one joint's zero). ``--config`` takes a file or a
-shipped config's name (:mod:`exohil.config_lookup`). ``--rerun SINK`` sends a run to Rerun
+config), ``run`` (the daemon), ``replay`` (a CAN log back through the daemon's core),
+``export`` (a run folder's tick table as CSV or Parquet), ``ctl``, ``emulate``, ``fault``;
+bring-up: ``init`` (copy the shipped configs out), ``monitor`` (read the joints, guided sign
+check), ``zero`` (one joint's zero). ``--config`` takes a file or a shipped config's name
+(:mod:`exohil.config_lookup`). ``--rerun SINK`` sends a run to Rerun
 (:mod:`exohil.telemetry.sinks`). Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad
 input (config/usage).
 """
@@ -12,6 +13,7 @@ input (config/usage).
 import argparse
 import json
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -45,8 +47,21 @@ def _config_arg(text: str) -> Path:
 def _out(text: str = "") -> None:
     # Flushed: long-running commands (run, emulate) print status lines that a pipe or a log
     # must see at once, not when a buffer fills.
-    sys.stdout.write(text + "\n")
-    sys.stdout.flush()
+    try:
+        sys.stdout.write(text + "\n")
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _stdout_closed()
+
+
+def _stdout_closed() -> None:
+    """The reader of stdout went away (``exohil check F | head``): say so once and drop the
+    rest of the output; the command itself carries on (a daemon keeps running and stops as it
+    would have)."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())  # also silences the interpreter's flush at exit
+    os.close(devnull)
+    log.info("stdout was closed by its reader (broken pipe): the rest of the output is dropped")
 
 
 def _load(path: Path) -> ExohilConfig:
@@ -165,6 +180,8 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     trace = simulate(cfg, args.controller, args.duration)
     metrics = compute_metrics(trace, cfg.metrics)
     _out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
+    if args.out is not None:
+        _write_sim_folder(args.out, cfg, trace, metrics)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(metrics.to_json(), indent=2) + "\n", encoding="utf-8")
@@ -176,6 +193,41 @@ def _cmd_sim(args: argparse.Namespace) -> int:
             _out(f"figure written to {path}")
     if args.rerun:
         _record_sim(args.rerun, trace, f"exohil sim {trace.controller} ({args.config.name})")
+    return EXIT_OK
+
+
+def _write_sim_folder(
+    folder: Path, cfg: ExohilConfig, trace: SimTrace, metrics: RunMetrics
+) -> None:
+    """An offline run's folder: ``config.json``, ``summary.json`` and the tick table, like a
+    daemon run's (``exohil export`` reads both)."""
+    from exohil.app import resolved_config  # noqa: PLC0415 - keeps `exohil sim` light
+    from exohil.telemetry.columns import SIM_TIME, Batch, table_from_trace  # noqa: PLC0415
+    from exohil.telemetry.table import TickTableSink  # noqa: PLC0415
+
+    folder.mkdir(parents=True, exist_ok=True)
+    config = json.dumps(resolved_config(cfg), indent=2, default=str)
+    (folder / "config.json").write_text(config + "\n", encoding="utf-8")
+    summary = {"outcome": "completed", "offline": True, "metrics": metrics.to_json()}
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    table = TickTableSink(folder)
+    table.send(Batch(SIM_TIME, table=table_from_trace(trace)))
+    table.close()
+    _out(f"run folder: {folder} (tick table {table.path}/, {table.rows} ticks)")
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from exohil.telemetry.table import export_table, read_ticks  # noqa: PLC0415
+
+    run: Path = args.run
+    table = read_ticks(run)
+    suffix = ".csv" if args.csv else ".parquet"
+    path: Path = args.out if args.out is not None else run / f"ticks{suffix}"
+    if path.suffix != suffix:
+        sys.stderr.write(f"exohil: --out {path}: expected a {suffix} path\n")
+        return EXIT_BAD_INPUT
+    export_table(table, path)
+    _out(f"{path}: {table.num_rows} ticks, {table.num_columns} columns")
     return EXIT_OK
 
 
@@ -205,6 +257,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         rrd=not args.no_rrd,
         can_log=args.can_log,
         write_can_log=not args.no_can_log,
+        table=not args.no_table,
     )
     from exohil.app import check_config  # noqa: PLC0415
 
@@ -217,7 +270,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_replay(args: argparse.Namespace) -> int:
     from exohil.app import build_core  # noqa: PLC0415 - keeps `exohil sim` light
-    from exohil.telemetry.replay import replay_can_log, run_folder  # noqa: PLC0415
+    from exohil.telemetry.replay import (  # noqa: PLC0415
+        replay_can_log,
+        requests_by_tick,
+        run_folder,
+    )
 
     log_path: Path = args.log
     if not log_path.is_file():
@@ -233,25 +290,30 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     cfg = _load(config)
     duration = args.duration if args.duration is not None else folder.duration_s
     config_dir = folder.config_dir if args.config is None and folder.config_dir else config.parent
-    result = replay_can_log(log_path, build_core(cfg, config_dir, duration), folder.tick0_s)
+    requests = requests_by_tick(folder.events) if folder.events is not None else None
+    core = build_core(cfg, config_dir, duration)
+    result = replay_can_log(log_path, core, folder.tick0_s, requests)
     _out(
         f"replay of {log_path}: {result.frames} frames, {result.ticks} ticks "
-        f"({result.skipped_frames} start-up frames skipped); commands reproduced "
-        f"{result.matched}/{result.compared} ticks byte for byte"
+        f"({result.skipped_frames} start-up frames skipped), "
         + (
-            ""
-            if result.first_mismatch is None
-            else f", first difference at tick {result.first_mismatch}"
+            f"{result.requests} operator requests re-delivered from {folder.events.name}"
+            if folder.events is not None
+            else "no operator record"
         )
+        + f"; commands reproduced {result.matched}/{result.compared} ticks byte for byte"
         + ("; shutdown frames match" if result.shutdown_matched else "")
     )
-    core = result.core
+    if result.divergence is not None:
+        _out(f"replay stopped: {result.divergence}")
     t0 = core.changes[0].t_s if core.changes else 0.0
     for f in core.faults:
         _out(format_fault(f, t0))
     trace = result.trace()
     if trace is not None:
         metrics = compute_metrics(trace, cfg.metrics)
+        if result.divergence is not None:
+            _out(f"metrics of the ticks before tick {result.first_mismatch} only:")
         _out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
         if args.json is not None:
             args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -481,8 +543,25 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float, default=None, metavar="S")
     sim.add_argument("--json", type=Path, default=None, metavar="PATH")
     sim.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write figures")
+    sim.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write a run folder: config.json, summary.json and the tick table ticks/",
+    )
     add_rerun_argument(sim, "the run")
     sim.set_defaults(func=_cmd_sim)
+
+    export = sub.add_parser(
+        "export", help="a run folder's per-tick table as one CSV or Parquet file"
+    )
+    export.add_argument("run", type=Path, metavar="RUN", help="a run folder (exohil run / sim)")
+    how = export.add_mutually_exclusive_group(required=True)
+    how.add_argument("--csv", action="store_true", help="write RUN/ticks.csv")
+    how.add_argument("--parquet", action="store_true", help="write RUN/ticks.parquet")
+    export.add_argument("--out", type=Path, default=None, metavar="PATH", help="another path")
+    export.set_defaults(func=_cmd_export)
 
     run = sub.add_parser(
         "run", help="run the control daemon (default: against the built-in emulator)"
@@ -496,7 +575,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=float, default=None, metavar="S", help="armed run length")
     run.add_argument("--out", type=Path, default=Path("runs"), metavar="DIR", help="runs folder")
     tel = run.add_argument_group(
-        "telemetry (by default recording.rrd and can.log in the run folder)"
+        "telemetry (by default recording.rrd, can.log and the tick table ticks/ in the run folder)"
     )
     add_rerun_argument(tel, "the live dashboard")
     tel.add_argument("--no-rrd", action="store_true", help="no recording.rrd in the run folder")
@@ -508,8 +587,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="CAN log path instead of <run folder>/can.log; .log (candump), .asc, .blf or .csv",
     )
     tel.add_argument("--no-can-log", action="store_true", help="no CAN log")
+    tel.add_argument("--no-table", action="store_true", help="no per-tick table (ticks/)")
     tel.add_argument(
-        "--no-telemetry", action="store_true", help="no dashboard, recording or CAN log at all"
+        "--no-telemetry",
+        action="store_true",
+        help="no tap, no hook: no dashboard, recording, CAN log or tick table (the run folder "
+        "keeps config, calibration, daemon log, events and summary)",
     )
     run.set_defaults(func=_cmd_run)
 

@@ -1,7 +1,8 @@
 """``exohil ctl``: the operator's local control channel into a running daemon.
 
 Requests (JSON objects on the daemon's Unix socket, mode 0600):
-``{"cmd": "status"}``, ``{"cmd": "arm"}``, ``{"cmd": "stop"}``, ``{"cmd": "estop"}``,
+``{"cmd": "status"}`` (times in it run-relative: s since the daemon started),
+``{"cmd": "arm"}``, ``{"cmd": "stop"}``, ``{"cmd": "estop"}``,
 ``{"cmd": "reset"}`` (``"acknowledge": true`` accepts it although a joint's feedback has not
 been shown healthy after a feedback-class fault: logged at WARNING), and
 ``{"cmd": "fault", ...}`` which forwards an emulator fault-injection command (see
@@ -14,6 +15,7 @@ import math
 from concurrent.futures import TimeoutError as FutureTimeout
 
 from exohil.app import Daemon
+from exohil.daemon.requests import AcknowledgeReset
 from exohil.errors import ExohilError
 from exohil.modes import Event
 
@@ -24,27 +26,39 @@ _EVENTS = {"arm": Event.ARM, "stop": Event.STOP, "estop": Event.ESTOP, "reset": 
 
 def status(daemon: Daemon) -> dict[str, object]:
     """Mode, latched faults, feedback (temperatures and thermal derating included), loop and
-    bus statistics."""
+    bus statistics; times run-relative (s since the daemon started, as the run prints them and
+    its folder records them)."""
     core = daemon.core
-    last = core.changes[-1] if core.changes else None
+    changes = list(core.changes)
+    origin = changes[0].t_s if changes else 0.0
+    last = changes[-1] if changes else None
+    t_s = (daemon.loop.clock() - origin) if changes else 0.0
     record = core.last
     scale = (1.0, 1.0) if record is None else record.decision.torque_scale
     thermal = core.safety.thermal
     return {
         "mode": core.mode.value,
+        "t_s": t_s,
+        "tick": daemon.loop.tick_index,
         "faults": [
             {
                 "kind": f.kind.value,
                 "joint": f.joint,
                 "detail": f.detail,
-                "t_s": f.t_s,
+                "t_s": f.t_s - origin,
                 "tick": f.tick,
             }
             for f in list(core.faults)
         ],
         "last_transition": None
         if last is None
-        else {"from": last.old.value, "to": last.new.value, "reason": last.reason, "t_s": last.t_s},
+        else {
+            "from": last.old.value,
+            "to": last.new.value,
+            "reason": last.reason,
+            "t_s": last.t_s - origin,
+            "tick": last.tick,
+        },
         "joints": [
             {
                 "joint": j + 1,
@@ -78,8 +92,8 @@ def handle(daemon: Daemon, message: object) -> dict[str, object]:
         acknowledge = message.get("acknowledge", False)
         if not isinstance(acknowledge, bool) or (acknowledge and cmd != "reset"):
             return {"ok": False, "error": "acknowledge: true or false, and only with reset"}
-        if acknowledge:
-            daemon.core.acknowledge_next_reset()
+        if acknowledge:  # a request of its own, in the same tick as the reset (recorded)
+            daemon.loop.request(AcknowledgeReset())
         future = daemon.loop.request(_EVENTS[str(cmd)])
         try:
             result = future.result(timeout=2.0)

@@ -22,8 +22,14 @@ import rerun.blueprint as rrb
 from exohil.sim import FloatArray
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.columns import TICK, WALL_TIME, Batch, Rows
-from exohil.telemetry.sinks import LOOPBACK, SinkKind, SinkSpec, TelemetryError, grpc_url
-from exohil.telemetry.viewer import ServedViewer, optimize_rrd, rerun_executable, serve_web
+from exohil.telemetry.sinks import SinkKind, SinkSpec, TelemetryError
+from exohil.telemetry.viewer import (
+    ServedViewer,
+    SpawnedViewer,
+    optimize_rrd,
+    serve_web,
+    spawn_viewer,
+)
 
 log = logging.getLogger(__name__)
 
@@ -38,12 +44,14 @@ class Recording:
         stream: The recording stream (passed explicitly everywhere).
         sinks: Where it goes.
         served: The ``rerun --serve-web`` children this recording started.
+        spawned: The native viewers it started (left running when it closes).
         rows_sent: Rows sent so far, all entities together.
     """
 
     stream: rr.RecordingStream
     sinks: tuple[SinkSpec, ...]
     served: list[ServedViewer] = field(default_factory=list)
+    spawned: list[SpawnedViewer] = field(default_factory=list)
     rows_sent: int = 0
     _closed: bool = False
 
@@ -56,11 +64,17 @@ class Recording:
                 if served is not None:
                     lines.append(f"web viewer: {served.web_url} (gRPC {served.grpc_url})")
                     continue
+            if spec.kind is SinkKind.SPAWN:
+                spawned = next((v for v in self.spawned if v.grpc_port == spec.grpc_port), None)
+                if spawned is not None:
+                    lines.append(f"{spec.describe()} (viewer pid {spawned.pid})")
+                    continue
             lines.append(spec.describe())
         return lines
 
-    def log_static(self, styles: Mapping[str, rr.SeriesLines]) -> None:
-        """Log each series' legend name and colour (static: once, before any data)."""
+    def log_static(self, styles: Mapping[str, rr.AsComponents]) -> None:
+        """Log each series' legend name and colour, and the mode lane's colours (static:
+        once, before any data)."""
         for path, style in styles.items():
             self.stream.log(path, style, static=True)
 
@@ -97,6 +111,12 @@ class Recording:
                 columns=rr.TextLog.columns(text=list(text.text), level=list(text.level)),
             )
             self.rows_sent += len(text.text)
+        for clear in batch.clears:
+            stream.send_columns(
+                clear.path,
+                indexes=index(clear.rows),
+                columns=rr.Clear.columns(is_recursive=[False] * len(clear.rows)),
+            )
         for state in batch.states:
             stream.send_columns(
                 state.path,
@@ -163,7 +183,7 @@ def open_recording(
     sinks: Sequence[SinkSpec],
     blueprint: rrb.Blueprint,
     name: str,
-    styles: Mapping[str, rr.SeriesLines] | None = None,
+    styles: Mapping[str, rr.AsComponents] | None = None,
     recording_id: str | None = None,
 ) -> Recording:
     """Open a recording streaming to ``sinks``, send its blueprint and series styles.
@@ -214,13 +234,9 @@ def _open_sink(spec: SinkSpec, recording: Recording) -> Any:
     if spec.kind is SinkKind.CONNECT:
         return rr.GrpcSink(spec.url)
     if spec.kind is SinkKind.SPAWN:
-        rr.spawn(
-            port=spec.grpc_port,
-            connect=False,
-            hide_welcome_screen=True,
-            executable_path=str(rerun_executable()),
-        )
-        return rr.GrpcSink(grpc_url(spec.grpc_port, LOOPBACK))
+        viewer = spawn_viewer(spec.grpc_port)
+        recording.spawned.append(viewer)
+        return rr.GrpcSink(viewer.grpc_url)
     served = serve_web(spec.grpc_port, spec.web_port)
     recording.served.append(served)
     return rr.GrpcSink(served.grpc_url)
@@ -230,7 +246,7 @@ def record(
     sinks: Sequence[SinkSpec],
     blueprint: rrb.Blueprint,
     name: str,
-    styles: Mapping[str, rr.SeriesLines],
+    styles: Mapping[str, rr.AsComponents],
     batches: Iterable[Batch],
 ) -> Recording:
     """Open a recording, send ``batches``, close it (an offline run: sim, paper, replay).

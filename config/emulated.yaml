@@ -35,3 +35,12 @@ safety:
   # hardware templates: 15 ms against 20 ms).
   stale_feedback_s: 0.005
   max_stall_s: 0.04
+controllers:
+  antsmc:
+    # Gains `exohil ctl set KEY VALUE` may change while the daemon runs (applied at the next
+    # tick, refused outside these ranges; docs/daemon.md). The configured values lie inside.
+    live:
+      - {key: beta, low: 0.2, high: 2.0}       # surface gain β (eq. 15)
+      - {key: sigma, low: 0.1, high: 200.0}    # adaptation rates σ (eq. 28)
+      - {key: alpha2, low: 0.1, high: 1.0}     # switching gain factor α2 (eq. 23)
+      - {key: delta, low: 0.005, high: 0.1}    # boundary-layer width δ (eq. 27/30), rad

@@ -52,6 +52,11 @@ controllers:
     delta: 0.02
     d_hat_max: 30.0                        # a long-running daemon: bounded adaptation
     leakage_per_s: 0.01
+    live:                                  # `exohil ctl set KEY VALUE` (docs/daemon.md)
+      - {key: beta, low: 0.1, high: 1.0}
+      - {key: sigma, low: 0.5, high: 50.0}
+      - {key: alpha2, low: 0.1, high: 1.0}
+      - {key: delta, low: 0.005, high: 0.1}
   rntsmc: {a: 7, b: 5, beta: [0.3, 0.3], alpha1: 1.0, alpha2: 0.5, d: [2.0, 2.0, 1.0]}
   mobayen: {a: 7, b: 5, beta: [0.3, 0.3], k1_per_s2: [4.0, 4.0], k2: [4.0, 4.0], p: 0.5}
   ctc: {kp_per_s2: [100.0, 100.0], kd_per_s: [20.0, 20.0]}

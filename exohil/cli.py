@@ -198,6 +198,19 @@ def _cmd_ctl(args: argparse.Namespace) -> int:
     from exohil.jsonline import request  # noqa: PLC0415
 
     message: dict[str, object] = {"cmd": args.cmd}
+    if (args.cmd == "set") != bool(args.gain):
+        sys.stderr.write("exohil: ctl set takes KEY VALUE, the other commands no arguments\n")
+        return EXIT_BAD_INPUT
+    if args.cmd == "set":
+        if len(args.gain) != 2:
+            sys.stderr.write("exohil: ctl set KEY VALUE (e.g. ctl set beta[0] 0.8)\n")
+            return EXIT_BAD_INPUT
+        key, text = args.gain
+        try:
+            message |= {"key": key, "value": float(text)}
+        except ValueError:
+            sys.stderr.write(f"exohil: ctl set {key}: {text!r} is not a number\n")
+            return EXIT_BAD_INPUT
     if args.acknowledge:
         if args.cmd != "reset":
             sys.stderr.write("exohil: --acknowledge goes with reset only\n")
@@ -391,8 +404,17 @@ def build_parser() -> argparse.ArgumentParser:
     add_rerun_argument(replay, "the replayed dashboard")
     replay.set_defaults(func=_cmd_replay)
 
-    ctl = sub.add_parser("ctl", help="talk to a running daemon: status, arm, stop, estop, reset")
-    ctl.add_argument("cmd", choices=("status", "arm", "stop", "estop", "reset"))
+    ctl = sub.add_parser(
+        "ctl", help="talk to a running daemon: status, arm, stop, estop, reset, set KEY VALUE"
+    )
+    ctl.add_argument("cmd", choices=("status", "arm", "stop", "estop", "reset", "set"))
+    ctl.add_argument(
+        "gain",
+        nargs="*",
+        metavar="KEY VALUE",
+        help="with set: a live gain of the running controller (e.g. beta[0] 0.8), within the "
+        "range its config section declares (controllers.NAME.live)",
+    )
     ctl.add_argument("--socket", type=Path, default=Path("runs/exohil.sock"), metavar="PATH")
     ctl.add_argument(
         "--acknowledge",

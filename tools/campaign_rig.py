@@ -31,6 +31,7 @@ import yaml
 from exohil.app import Daemon, build_daemon
 from exohil.config import load_config
 from exohil.controllers.base import Controller, ControllerState, ControlOutput, Pair
+from exohil.controllers.live import SetGain
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.session import DriveAction
 from exohil.references import RefSample
@@ -366,6 +367,12 @@ class PoisonedController:
     def initial_state(self) -> ControllerState:
         """The wrapped controller's initial state."""
         return self.inner.initial_state()
+
+    def retune(self, request: SetGain) -> tuple[Controller, str]:
+        """The wrapped controller retuned (the poison stays with this wrapper)."""
+        inner, change = self.inner.retune(request)
+        self.inner = inner
+        return self, change
 
     def step(
         self, t_s: float, dt_s: float, q: Pair, qdot: Pair, ref: RefSample, state: ControllerState

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 from exohil.arm_model import ArmCoefficients, inverse_mass_norm
 from exohil.controllers.base import ControllerState, ControlOutput, Pair
+from exohil.controllers.live import SetGain, set_gain
 from exohil.controllers.ntsm import NtsmSurface, uncertainty_bound
 from exohil.controllers.params import AntsmcParams
 from exohil.references import RefSample
@@ -47,6 +48,11 @@ class Antsmc:
     def initial_state(self) -> ControllerState:
         """(d̂0(0), d̂1(0), d̂2(0))."""
         return self.p.d_hat_initial
+
+    def retune(self, request: SetGain) -> tuple["Antsmc", str]:
+        """ANTSMC with one gain changed (d̂ carries over)."""
+        p, change = set_gain(self.p, self.p.live, request)
+        return Antsmc.create(self.surface.arm, p), change
 
     def step(
         self,

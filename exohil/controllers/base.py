@@ -9,6 +9,7 @@ parameters, so one instance can serve several runs.
 import math
 from typing import NamedTuple, Protocol
 
+from exohil.controllers.live import SetGain
 from exohil.references import RefSample
 
 Pair = tuple[float, float]
@@ -58,6 +59,16 @@ class Controller(Protocol):
 
     def initial_state(self) -> ControllerState:
         """State at the start of a run (e.g. d̂(0))."""
+        ...
+
+    def retune(self, request: SetGain) -> tuple["Controller", str]:
+        """This controller with one gain changed (``exohil ctl set``; the state carries over),
+        and what changed (``key: old → new``).
+
+        Raises:
+            GainRefusedError: the key is not declared live in the config, or the value is outside
+                its range (:func:`exohil.controllers.live.set_gain`).
+        """
         ...
 
     def step(

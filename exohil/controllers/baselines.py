@@ -1,9 +1,10 @@
 """Baselines labs expect beside the paper's laws: computed-torque PD and gravity compensation."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from exohil.arm_model import ArmCoefficients, coriolis_vector, gravity_vector, mass_matrix
 from exohil.controllers.base import ControllerState, ControlOutput, Pair
+from exohil.controllers.live import SetGain, set_gain
 from exohil.controllers.params import CtcParams, GravityParams
 from exohil.references import RefSample
 
@@ -34,6 +35,11 @@ class ComputedTorquePd:
     def initial_state(self) -> ControllerState:
         """Stateless: ()."""
         return ()
+
+    def retune(self, request: SetGain) -> tuple["ComputedTorquePd", str]:
+        """Computed-torque PD with one gain changed."""
+        p, change = set_gain(self.p, self.p.live, request)
+        return replace(self, p=p), change
 
     def step(
         self,
@@ -79,6 +85,11 @@ class GravityCompensation:
     def initial_state(self) -> ControllerState:
         """Stateless: ()."""
         return ()
+
+    def retune(self, request: SetGain) -> tuple["GravityCompensation", str]:
+        """Gravity compensation with its scale changed."""
+        p, change = set_gain(self.p, self.p.live, request)
+        return replace(self, p=p), change
 
     def step(
         self,

@@ -4,6 +4,7 @@ from dataclasses import dataclass
 
 from exohil.arm_model import ArmCoefficients
 from exohil.controllers.base import ControllerState, ControlOutput, Pair, sig_pow
+from exohil.controllers.live import SetGain, set_gain
 from exohil.controllers.ntsm import NtsmSurface
 from exohil.controllers.params import MobayenParams
 from exohil.references import RefSample
@@ -39,6 +40,11 @@ class Mobayen:
     def initial_state(self) -> ControllerState:
         """Stateless: ()."""
         return ()
+
+    def retune(self, request: SetGain) -> tuple["Mobayen", str]:
+        """The section 5.3 law with one gain changed."""
+        p, change = set_gain(self.p, self.p.live, request)
+        return Mobayen.create(self.surface.arm, p), change
 
     def step(
         self,

@@ -9,6 +9,7 @@ from exohil.config_loader import (
     check_non_negative,
     check_positive,
 )
+from exohil.controllers.live import LiveRange, check_live
 from exohil.errors import ConfigError
 
 Pair = tuple[float, float]
@@ -68,7 +69,10 @@ class AntsmcParams:
     equivalent_control: EquivalentControlForm = "sig_power"
     literal_e2_floor_rad_s: float = 1e-3
 
+    live: tuple[LiveRange, ...] = ()
+
     def __post_init__(self) -> None:
+        check_live(self, self.live)
         _check_surface(self.a, self.b, self.beta)
         check_positive("alpha1", self.alpha1)
         check_positive("alpha2", self.alpha2)
@@ -96,7 +100,10 @@ class RntsmcParams:
     equivalent_control: EquivalentControlForm = "sig_power"
     literal_e2_floor_rad_s: float = 1e-3
 
+    live: tuple[LiveRange, ...] = ()
+
     def __post_init__(self) -> None:
+        check_live(self, self.live)
         _check_surface(self.a, self.b, self.beta)
         check_positive("alpha1", self.alpha1)
         check_positive("alpha2", self.alpha2)
@@ -121,7 +128,10 @@ class MobayenParams:
     k2: Pair = (1.0, 1.0)
     p: float = 0.5
 
+    live: tuple[LiveRange, ...] = ()
+
     def __post_init__(self) -> None:
+        check_live(self, self.live)
         _check_surface(self.a, self.b, self.beta)
         check_all_non_negative("k1_per_s2", self.k1_per_s2)
         check_all_non_negative("k2", self.k2)
@@ -136,7 +146,10 @@ class CtcParams:
     kp_per_s2: Pair = (100.0, 100.0)
     kd_per_s: Pair = (20.0, 20.0)
 
+    live: tuple[LiveRange, ...] = ()
+
     def __post_init__(self) -> None:
+        check_live(self, self.live)
         check_all_positive("kp_per_s2", self.kp_per_s2)
         check_all_non_negative("kd_per_s", self.kd_per_s)
 
@@ -147,7 +160,10 @@ class GravityParams:
 
     scale: float = 1.0
 
+    live: tuple[LiveRange, ...] = ()
+
     def __post_init__(self) -> None:
+        check_live(self, self.live)
         check_non_negative("scale", self.scale)
         if self.scale > 1.5:
             raise ConfigError("scale", f"over-compensating gravity by {self.scale}x is unsafe")

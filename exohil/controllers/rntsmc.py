@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 from exohil.arm_model import ArmCoefficients
 from exohil.controllers.base import ControllerState, ControlOutput, Pair
+from exohil.controllers.live import SetGain, set_gain
 from exohil.controllers.ntsm import NtsmSurface, uncertainty_bound
 from exohil.controllers.params import RntsmcParams
 from exohil.references import RefSample
@@ -41,6 +42,11 @@ class Rntsmc:
     def initial_state(self) -> ControllerState:
         """Stateless: ()."""
         return ()
+
+    def retune(self, request: SetGain) -> tuple["Rntsmc", str]:
+        """RNTSMC with one gain changed."""
+        p, change = set_gain(self.p, self.p.live, request)
+        return Rntsmc.create(self.surface.arm, p), change
 
     def step(
         self,

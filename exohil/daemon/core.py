@@ -35,6 +35,7 @@ from drives.codec import JointFeedback
 from drives.frame import CanFrame
 from exohil.arm_model import ArmCoefficients, gravity_vector
 from exohil.controllers.base import Controller, ControllerState, ControlOutput
+from exohil.controllers.live import GainRefusedError, SetGain
 from exohil.daemon.params import DaemonParams
 from exohil.daemon.session import DriveAction, DriveSession, Feedback
 from exohil.errors import ExohilError
@@ -67,6 +68,10 @@ from exohil.safety import (
 )
 
 _ZERO2 = (0.0, 0.0)
+
+#: An operator request the core takes as data: a mode event (ARM, STOP, ESTOP, RESET) or a
+#: live gain change (``exohil ctl set``).
+Request = Event | SetGain
 
 
 class DiscoveryError(ExohilError):
@@ -117,11 +122,12 @@ class Reply(NamedTuple):
 
     Attributes:
         event: The request.
-        accepted: False: refused (the mode table or a guard), ``message`` says why.
+        accepted: False: refused (the mode table, a guard or a gain's range), ``message``
+            says why.
         message: What happened, or why not.
     """
 
-    event: Event
+    event: Request
     accepted: bool
     message: str
 
@@ -232,7 +238,7 @@ class DaemonCore:
         overrun_s: float = 0.0,
         bus_errors: int = 0,
         foreign_frames: int = 0,
-        requests: Sequence[Event] = (),
+        requests: Sequence[Request] = (),
         sent_s: float | None = None,
         stall_s: float = 0.0,
     ) -> TickResult:
@@ -247,8 +253,10 @@ class DaemonCore:
                 :func:`exohil.daemon.timing.overrun`; 0: on time).
             bus_errors: Error frames + send failures in this tick (from the transport).
             foreign_frames: Malformed frames / unknown ids the transport saw this tick.
-            requests: Operator requests (ARM, STOP, ESTOP, RESET) that arrived since the
-                previous tick, in arrival order; answered in the result, in the same order.
+            requests: Operator requests (ARM, STOP, ESTOP, RESET, or a :class:`SetGain`)
+                that arrived since the previous tick, in arrival order; answered in the
+                result, in the same order. A gain change applies from this tick's controller
+                step on, and is logged as a same-mode :class:`ModeChange`.
             sent_s: When the frames the previous tick returned went onto the bus (s, the same
                 clock; the loop sends them at the start of this tick, late if the tick is
                 late). None: at ``t_s``, on time. The torque decided now goes out at the
@@ -296,7 +304,7 @@ class DaemonCore:
         return feedback
 
     def _operator(
-        self, requests: Sequence[Event], tick: int, t_s: float
+        self, requests: Sequence[Request], tick: int, t_s: float
     ) -> tuple[DriveAction | None, tuple[Reply, ...]]:
         """Operator events: apply each request (and an exit request); ENABLE if one armed."""
         action = None
@@ -308,7 +316,10 @@ class DaemonCore:
         replies = []
         for event in requests:
             try:
-                message, armed = self._handle(event, tick, t_s)
+                if isinstance(event, SetGain):
+                    message, armed = self._retune(event, tick, t_s), False
+                else:
+                    message, armed = self._handle(event, tick, t_s)
             except _RefusedError as exc:
                 replies.append(Reply(event, False, str(exc)))
                 continue
@@ -746,6 +757,23 @@ class DaemonCore:
         self._active_reference = approach
         self._supervisor = SupervisorState()
         self._t_ref0_s = t_s + self.dt_s
+
+    def _retune(self, request: SetGain, tick: int, t_s: float) -> str:
+        """Apply a live gain change: the controller rebuilt with it (its state carries over),
+        the change logged as a same-mode mode change (the run log and the dashboard's events
+        show it with its tick).
+
+        Raises:
+            _RefusedError: the gain is not live, or the value is outside its range.
+        """
+        try:
+            controller, change = self.controller.retune(request)
+        except GainRefusedError as exc:
+            raise _RefusedError(f"set {self.controller.name}.{exc}") from exc
+        self.controller = controller
+        reason = f"gain {controller.name}.{change} (operator set, tick {tick})"
+        self.changes.append(ModeChange(tick, t_s, self.mode, self.mode, reason))
+        return f"set {controller.name}.{change}"
 
     def _handle(self, event: Event, tick: int, t_s: float) -> tuple[str, bool]:
         """Apply one request; return what happened and whether it armed.

@@ -3,7 +3,10 @@
 Requests (JSON objects on the daemon's Unix socket, mode 0600):
 ``{"cmd": "status"}``, ``{"cmd": "arm"}``, ``{"cmd": "stop"}``, ``{"cmd": "estop"}``,
 ``{"cmd": "reset"}`` (``"acknowledge": true`` accepts it although a joint's feedback has not
-been shown healthy after a feedback-class fault: logged at WARNING), and
+been shown healthy after a feedback-class fault: logged at WARNING),
+``{"cmd": "set", "key": "beta[0]", "value": 0.8}`` (a live gain change of the running
+controller within the range its config section declares, applied at the next tick:
+:mod:`exohil.controllers.live`), and
 ``{"cmd": "fault", ...}`` which forwards an emulator fault-injection command (see
 ``sim_bus.control``) to the in-process emulator.
 """
@@ -14,6 +17,8 @@ import math
 from concurrent.futures import TimeoutError as FutureTimeout
 
 from exohil.app import Daemon
+from exohil.controllers.live import SetGain
+from exohil.daemon.core import Request
 from exohil.errors import ExohilError
 from exohil.modes import Event
 
@@ -58,6 +63,28 @@ def status(daemon: Daemon) -> dict[str, object]:
     }
 
 
+def _gain_request(message: dict[str, object]) -> SetGain | str:
+    """The :class:`SetGain` of a ``set`` request, or what is wrong with it."""
+    key, value = message.get("key"), message.get("value")
+    if not isinstance(key, str):
+        return "set: 'key' must be a string (e.g. \"beta[0]\")"
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        return f"set {key}: 'value' must be a finite number, got {value!r}"
+    return SetGain(key, float(value))
+
+
+def _submit(daemon: Daemon, request: Request) -> dict[str, object]:
+    """Queue ``request`` for the next tick and wait (2 s at most) for its answer."""
+    future = daemon.loop.request(request)
+    try:
+        result = future.result(timeout=2.0)
+    except FutureTimeout:
+        return {"ok": False, "error": "the control loop did not answer within 2 s"}
+    except ExohilError as exc:
+        return {"ok": False, "error": str(exc)}
+    return {"ok": True, "result": result}
+
+
 def handle(daemon: Daemon, message: object) -> dict[str, object]:
     """Answer one control request."""
     if not isinstance(message, dict):
@@ -65,23 +92,23 @@ def handle(daemon: Daemon, message: object) -> dict[str, object]:
     cmd = message.get("cmd")
     if cmd == "status":
         return {"ok": True, "status": status(daemon)}
+    if cmd == "set":
+        request = _gain_request(message)
+        if isinstance(request, str):
+            return {"ok": False, "error": request}
+        return _submit(daemon, request)
     if cmd in _EVENTS:
         acknowledge = message.get("acknowledge", False)
         if not isinstance(acknowledge, bool) or (acknowledge and cmd != "reset"):
             return {"ok": False, "error": "acknowledge: true or false, and only with reset"}
         if acknowledge:
             daemon.core.acknowledge_next_reset()
-        future = daemon.loop.request(_EVENTS[str(cmd)])
-        try:
-            result = future.result(timeout=2.0)
-        except FutureTimeout:
-            return {"ok": False, "error": "the control loop did not answer within 2 s"}
-        except ExohilError as exc:
-            return {"ok": False, "error": str(exc)}
-        if acknowledge and result.startswith("reset (acknowledged)"):
+        reply = _submit(daemon, _EVENTS[str(cmd)])
+        result = reply.get("result")
+        if acknowledge and isinstance(result, str) and result.startswith("reset (acknowledged)"):
             changes = daemon.core.changes
             log.warning("%s", changes[-1].reason if changes else result)
-        return {"ok": True, "result": result}
+        return reply
     if cmd == "fault":
         runner = daemon.emulator_runner
         if runner is None:
@@ -92,5 +119,5 @@ def handle(daemon: Daemon, message: object) -> dict[str, object]:
         return runner.inject_fault({k: v for k, v in message.items() if k != "cmd"})
     return {
         "ok": False,
-        "error": f"cmd: unknown command {cmd!r} (status, arm, stop, estop, reset, fault)",
+        "error": f"cmd: unknown command {cmd!r} (status, arm, stop, estop, reset, set, fault)",
     }

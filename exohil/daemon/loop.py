@@ -39,10 +39,10 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from drives.frame import CanFrame
-from exohil.daemon.core import DaemonCore, Reply
+from exohil.daemon.core import DaemonCore, Reply, Request
 from exohil.daemon.timing import overrun
 from exohil.histogram import LogHistogram
-from exohil.modes import Event, TransitionError
+from exohil.modes import TransitionError
 from exohil.safety import FaultKind
 from exohil.transport import Transport
 
@@ -61,17 +61,17 @@ class Serviceable(Protocol):
 class OperatorInbox:
     """Operator requests from other threads, taken by the loop once per tick; thread-safe."""
 
-    _pending: deque[tuple[Event, Future[str]]] = field(default_factory=deque)
+    _pending: deque[tuple[Request, Future[str]]] = field(default_factory=deque)
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
-    def submit(self, event: Event) -> Future[str]:
+    def submit(self, event: Request) -> Future[str]:
         """Queue ``event``; the future resolves once a tick has answered it."""
         future: Future[str] = Future()
         with self._lock:
             self._pending.append((event, future))
         return future
 
-    def take(self) -> list[tuple[Event, Future[str]]]:
+    def take(self) -> list[tuple[Request, Future[str]]]:
         """Every request queued so far (empty without taking the lock when there is none:
         a request queued meanwhile is taken next tick)."""
         if not self._pending:
@@ -82,7 +82,7 @@ class OperatorInbox:
         return taken
 
 
-def _answer(taken: Sequence[tuple[Event, Future[str]]], replies: Sequence[Reply]) -> None:
+def _answer(taken: Sequence[tuple[Request, Future[str]]], replies: Sequence[Reply]) -> None:
     """Resolve each taken request's future with the core's reply (a refusal as a
     :class:`~exohil.modes.TransitionError` saying why)."""
     for (_, future), reply in zip(taken, replies, strict=True):
@@ -185,8 +185,9 @@ class ControlLoop:
         this minus the clock)."""
         return self._t0 + self._k / self.core.daemon.rate_hz
 
-    def request(self, event: Event) -> Future[str]:
-        """Queue an operator request (ARM, STOP, ESTOP, RESET) for the next tick; thread-safe.
+    def request(self, event: Request) -> Future[str]:
+        """Queue an operator request (ARM, STOP, ESTOP, RESET, a gain change) for the next
+        tick; thread-safe.
 
         The future resolves at that tick with what happened, or with a TransitionError saying
         why it was refused.

@@ -75,9 +75,17 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     cfg = _load(args.config)
-    trace = simulate(cfg, args.controller, args.duration)
+    limits = cfg.safety if args.limits else None
+    trace = simulate(cfg, args.controller, args.duration, limits=limits)
     metrics = compute_metrics(trace, cfg.metrics)
     _out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
+    if limits is not None:
+        caps = ", ".join(
+            f"joint {j + 1} ±{lim.torque_max_nm:g} N·m, {lim.torque_slew_nm_per_s:g} N·m/s"
+            for j, lim in enumerate(limits.joints)
+        )
+        _out(f"limits (safety.joints, shaped as the daemon's supervisor does): {caps}")
+        _out(f"the limits changed the torque on {trace.limited_ticks} of {len(trace.t_s)} ticks")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(metrics.to_json(), indent=2) + "\n", encoding="utf-8")
@@ -355,6 +363,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float, default=None, metavar="S")
     sim.add_argument("--json", type=Path, default=None, metavar="PATH")
     sim.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write figures")
+    sim.add_argument(
+        "--limits",
+        action="store_true",
+        help="apply safety.joints' torque limit, slew and soft-limit spring as the daemon would",
+    )
     add_rerun_argument(sim, "the run")
     sim.set_defaults(func=_cmd_sim)
 

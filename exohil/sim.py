@@ -3,6 +3,11 @@
 Each control tick k at t_k = k/rate: sample the reference, evaluate the controller on the
 plant state at t_k, then integrate the plant over [t_k, t_k+1) with the torque held (ZOH).
 The trace records the state at t_k next to the torque applied from t_k on.
+
+With ``limits`` (``exohil sim --limits``) the controller's torque goes through the safety
+supervisor's shaping as the daemon's does (:func:`exohil.safety.shape_torque`): the soft-limit
+spring, the slew limit from the previous tick's torque (from zero at the start, as every arm
+starts) and the torque limit of ``safety.joints``; the trace then holds the shaped torque.
 """
 
 from dataclasses import dataclass
@@ -17,6 +22,7 @@ from exohil.controllers.factory import build_controller
 from exohil.errors import SimulationError
 from exohil.plant import PlantState, compile_plant, is_finite, rk4_advance
 from exohil.references import build_reference
+from exohil.safety import SafetyParams, shape_torque
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -38,6 +44,8 @@ class SimTrace:
         surface: Sliding surface S, (n, 2).
         equivalent_nm, switching_nm: The two parts of the torque, (n, 2).
         d_hat: d̂ (or fixed d) per tick, (n, 3), or None.
+        limited_ticks: Ticks whose torque the limits changed on some joint (0 without
+            limits).
     """
 
     controller: str
@@ -52,6 +60,7 @@ class SimTrace:
     equivalent_nm: FloatArray
     switching_nm: FloatArray
     d_hat: FloatArray | None
+    limited_ticks: int = 0
 
     @property
     def duration_s(self) -> float:
@@ -64,6 +73,7 @@ def simulate(
     controller_name: str | None = None,
     duration_s: float | None = None,
     controller: Controller | None = None,
+    limits: SafetyParams | None = None,
 ) -> SimTrace:
     """Run the configured scenario offline.
 
@@ -72,6 +82,8 @@ def simulate(
         controller_name: Controller to build from ``cfg.controllers`` (default: the scenario's).
         duration_s: Run length (default: the scenario's).
         controller: A ready-made controller instead of one built by name.
+        limits: Shape the torque with these limits as the daemon's supervisor does (None:
+            the controller's torque as it is).
 
     Raises:
         SimulationError: the plant state became non-finite (the run diverged).
@@ -92,6 +104,8 @@ def simulate(
     rows: list[tuple[float, ...]] = []
     d_hats: list[tuple[float, float, float]] = []
     step = controller.step
+    last_nm = (0.0, 0.0)
+    limited = 0
     for k in range(n):
         t = k * dt
         ref = reference.sample(t)
@@ -99,6 +113,10 @@ def simulate(
         w = (x[2], x[3])
         out, state = step(t, dt, q, w, ref, state)
         tau = out.torque_nm
+        if limits is not None:
+            last_nm = shape_torque(limits, last_nm, q, tau, dt)
+            limited += last_nm != tau
+            tau = last_nm
         rows.append(
             (
                 t,
@@ -121,7 +139,7 @@ def simulate(
             raise SimulationError(
                 f"{controller.name}: plant state became non-finite at t = {t + dt:.4f} s"
             )
-    return trace_from_rows(controller.name, dt, rows, d_hats)
+    return trace_from_rows(controller.name, dt, rows, d_hats, limited)
 
 
 def trace_from_rows(
@@ -129,6 +147,7 @@ def trace_from_rows(
     dt_s: float,
     rows: list[tuple[float, ...]],
     d_hats: list[tuple[float, float, float]],
+    limited_ticks: int = 0,
 ) -> SimTrace:
     """Build a :class:`SimTrace` from per-tick rows ``(t, q×2, q_ref×2, q̇×2, q̇_ref×2, τ×2,
     S×2, τ_eq×2, τ_sw×2)`` and d̂ per tick (used if there is one per row)."""
@@ -146,4 +165,5 @@ def trace_from_rows(
         equivalent_nm=data[:, 13:15].copy(),
         switching_nm=data[:, 15:17].copy(),
         d_hat=np.asarray(d_hats, dtype=np.float64) if len(d_hats) == len(rows) else None,
+        limited_ticks=limited_ticks,
     )

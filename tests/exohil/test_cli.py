@@ -351,6 +351,18 @@ def test_sim_writes_the_documented_json(
         assert doc["d_hat_final"] is None
 
 
+def test_sim_limits_caps_the_peak_torque(paper_config_path: Path) -> None:
+    """``sim --limits``: CTC's 568 N·m peak on the paper's arm is held at the supervisor's
+    60 N·m, and the output says which limits applied and how often."""
+    argv = ["sim", "--config", str(paper_config_path), "--controller", "ctc", "--duration", "1"]
+    free, limited = _run(argv), _run([*argv, "--limits"])
+    assert free.code == limited.code == 0
+    assert "567.66" in free.stdout and "limits" not in free.stdout
+    assert "60.00" in limited.stdout and "567.66" not in limited.stdout
+    assert "joint 1 ±60 N·m, 20000 N·m/s" in limited.stdout
+    assert "the limits changed the torque on" in limited.stdout
+
+
 @pytest.mark.parametrize(
     "argv", [["--duration", "0"], ["--duration", "-1"], ["--controller", "pid"]]
 )

@@ -168,3 +168,19 @@ def test_metrics_threshold_controls_convergence_time(perfect_runs: PerfectRuns) 
         times.append(t_conv)
     assert times == sorted(times)
     assert times[0] < times[-1] - 1.0
+
+
+def test_sim_with_limits_shapes_the_torque_as_the_supervisor(paper_cfg: ExohilConfig) -> None:
+    """``exohil sim --limits``: no torque beyond torque_max_nm, no step beyond the slew per
+    tick (from zero at the start), and the same trace without limits exceeds both."""
+    lim = {"torque_max_nm": 40.0, "torque_slew_nm_per_s": 5000.0}
+    joints = tuple(dataclasses.replace(j, **lim) for j in paper_cfg.safety.joints)  # type: ignore[arg-type]
+    safety = dataclasses.replace(paper_cfg.safety, joints=joints)
+    free = simulate(paper_cfg, "ctc", 1.0)
+    shaped = simulate(paper_cfg, "ctc", 1.0, limits=safety)
+    dt = shaped.dt_s
+    steps = np.abs(np.diff(np.vstack([np.zeros(2), shaped.torque_nm]), axis=0))
+    assert np.abs(shaped.torque_nm).max() <= 40.0
+    assert steps.max() <= 5000.0 * dt + 1e-9
+    assert np.abs(free.torque_nm).max() > 40.0 and free.limited_ticks == 0
+    assert shaped.limited_ticks > 0

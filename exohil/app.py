@@ -26,7 +26,7 @@ from exohil.errors import ConfigError
 from exohil.jsonline import JsonLineServer
 from exohil.limits_check import SafetyVerdict, check_safety, drive_watchdog_s
 from exohil.protocols import ConfiguredDrives, configure_drives
-from exohil.references import build_reference
+from exohil.trajectory_file import load_reference
 from exohil.transport import Transport, open_bus
 from sim_bus.bus_runner import BusRunner
 from sim_bus.config import parse_emulator
@@ -86,7 +86,9 @@ def build_core(
     """
     drives = drives if drives is not None else configure_drives(cfg.drives, config_dir)
     controller = build_controller(cfg.scenario.controller, compile_arm(cfg.arm), cfg.controllers)
-    reference = build_reference(cfg.reference, cfg.scenario.initial_position_rad)
+    reference = load_reference(
+        cfg.reference, cfg.scenario.initial_position_rad, config_dir, cfg.safety.joints
+    )
     emulated_timeout_s = parse_emulator(cfg.emulator).drive.command_timeout_s
     return DaemonCore(
         drives.session(cfg.safety),

@@ -23,6 +23,7 @@ from exohil.report import format_fault, format_metrics, paper_conclusion, paper_
 from exohil.sim import SimTrace, simulate
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.sinks import SinkSpec, add_rerun_argument
+from exohil.trajectory_file import load_reference
 from sim_bus.config import parse_emulator
 
 log = logging.getLogger("exohil")
@@ -76,7 +77,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
 def _cmd_sim(args: argparse.Namespace) -> int:
     cfg = _load(args.config)
     limits = cfg.safety if args.limits else None
-    trace = simulate(cfg, args.controller, args.duration, limits=limits)
+    reference = load_reference(cfg.reference, cfg.scenario.initial_position_rad, args.config.parent)
+    trace = simulate(cfg, args.controller, args.duration, limits=limits, reference=reference)
     metrics = compute_metrics(trace, cfg.metrics)
     _out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
     if limits is not None:

@@ -5,6 +5,9 @@
   move ``q = q0 + (q1 − q0)(10s³ − 15s⁴ + 6s⁵)``, s = (t − t0)/T, with an optional hold.
 * ``periodic``: smooth flexion/extension within ``[lower, upper]``,
   ``q = lower + (upper − lower)(1 − cos(2π t / period))/2``, starting at rest at ``lower``.
+* ``file``: a recorded or planned motion read from a CSV or Parquet file
+  (:mod:`exohil.trajectory_file`, which the composition root reads and checks against the
+  limits before the daemon can arm).
 
 Angles rad, velocities rad/s, accelerations rad/s².
 """
@@ -93,13 +96,37 @@ class PeriodicParams:
 
 
 @dataclass(frozen=True, slots=True)
+class FileReferenceParams:
+    """A trajectory file (``reference.kind: file``; format in :mod:`exohil.trajectory_file`).
+
+    Attributes:
+        path: CSV or Parquet file, relative to the config file's folder.
+        acceleration_max_rad_s2: The trajectory's |q̈_d| must stay below this per joint
+            (checked with the soft position limits and the velocity limits of
+            ``safety.joints`` before the daemon can arm).
+    """
+
+    path: str = ""
+    acceleration_max_rad_s2: Pair = (20.0, 20.0)
+
+    def __post_init__(self) -> None:
+        for i in range(2):
+            check_positive(f"acceleration_max_rad_s2[{i}]", self.acceleration_max_rad_s2[i])
+
+
+@dataclass(frozen=True, slots=True)
 class ReferenceParams:
     """Which reference to follow, and the parameters of each kind."""
 
-    kind: Literal["paper", "min_jerk", "periodic"] = "paper"
+    kind: Literal["paper", "min_jerk", "periodic", "file"] = "paper"
     paper: PaperReferenceParams = field(default_factory=PaperReferenceParams)
     min_jerk: MinJerkParams = field(default_factory=MinJerkParams)
     periodic: PeriodicParams = field(default_factory=PeriodicParams)
+    file: FileReferenceParams = field(default_factory=FileReferenceParams)
+
+    def __post_init__(self) -> None:
+        if self.kind == "file" and not self.file.path:
+            raise ConfigError("file.path", "kind: file needs the trajectory file's path")
 
 
 @dataclass(frozen=True, slots=True)
@@ -185,8 +212,27 @@ class PeriodicReference:
         )
 
 
-def build_reference(params: ReferenceParams, start_rad: Pair) -> Reference:
-    """Build the configured reference; ``start_rad`` is where a point-to-point move starts."""
+def build_reference(
+    params: ReferenceParams, start_rad: Pair, trajectory: Reference | None = None
+) -> Reference:
+    """Build the configured reference; ``start_rad`` is where a point-to-point move starts.
+
+    Args:
+        params: The ``reference:`` section.
+        start_rad: Start of a point-to-point move, rad.
+        trajectory: For ``kind: file``, the file's trajectory as the composition root read
+            it (:func:`exohil.trajectory_file.load_reference` reads, checks and builds).
+
+    Raises:
+        ConfigError: ``kind: file`` without the trajectory read.
+    """
+    if params.kind == "file":
+        if trajectory is None:
+            raise ConfigError(
+                "reference.file.path",
+                "kind: file: read the file first (exohil.trajectory_file.load_reference)",
+            )
+        return trajectory
     if params.kind == "paper":
         return PaperReference(params.paper)
     if params.kind == "min_jerk":

@@ -21,7 +21,7 @@ from exohil.controllers.base import Controller
 from exohil.controllers.factory import build_controller
 from exohil.errors import SimulationError
 from exohil.plant import PlantState, compile_plant, is_finite, rk4_advance
-from exohil.references import build_reference
+from exohil.references import Reference, build_reference
 from exohil.safety import SafetyParams, shape_torque
 
 FloatArray = npt.NDArray[np.float64]
@@ -74,6 +74,7 @@ def simulate(
     duration_s: float | None = None,
     controller: Controller | None = None,
     limits: SafetyParams | None = None,
+    reference: Reference | None = None,
 ) -> SimTrace:
     """Run the configured scenario offline.
 
@@ -84,6 +85,8 @@ def simulate(
         controller: A ready-made controller instead of one built by name.
         limits: Shape the torque with these limits as the daemon's supervisor does (None:
             the controller's torque as it is).
+        reference: A ready-made reference (a trajectory file's, read by the caller) instead
+            of the one built from ``cfg.reference``.
 
     Raises:
         SimulationError: the plant state became non-finite (the run diverged).
@@ -94,7 +97,8 @@ def simulate(
             controller_name or sc.controller, compile_arm(cfg.arm), cfg.controllers
         )
     plant = compile_plant(cfg.arm, cfg.plant)
-    reference = build_reference(cfg.reference, sc.initial_position_rad)
+    if reference is None:
+        reference = build_reference(cfg.reference, sc.initial_position_rad)
     dt = 1.0 / sc.control_rate_hz
     n = round((duration_s if duration_s is not None else sc.duration_s) / dt)
     substeps = sc.rk4_substeps

@@ -7,7 +7,8 @@ import pytest
 import yaml
 
 from exohil.config import load_config
-from exohil.references import ReferenceParams
+from exohil.errors import ConfigError
+from exohil.references import FileReferenceParams, ReferenceParams
 from exohil.safety import JointLimits
 from exohil.trajectory_file import (
     JointBounds,
@@ -119,7 +120,9 @@ def test_parquet_and_csv_give_the_same_trajectory(tmp_path: Path) -> None:
     t = [0.0, 0.5, 1.2, 2.0]
     q1, q2 = [0.1, 0.3, 0.2, 0.25], [0.5, 0.7, 0.9, 0.6]
     pq.write_table(pa.table({"t_s": t, "q1_rad": q1, "q2_rad": q2}), tmp_path / "m.parquet")
-    csv = "t_s,q1_rad,q2_rad\n" + "".join(f"{a!r},{b!r},{c!r}\n" for a, b, c in zip(t, q1, q2))
+    csv = "t_s,q1_rad,q2_rad\n" + "".join(
+        f"{a!r},{b!r},{c!r}\n" for a, b, c in zip(t, q1, q2, strict=True)
+    )
     (tmp_path / "m.csv").write_text(csv, encoding="utf-8")
     a, b = read_trajectory(tmp_path / "m.parquet"), read_trajectory(tmp_path / "m.csv")
     assert a.t_s == b.t_s and a.q_rad == b.q_rad and a.v_rad_s == b.v_rad_s
@@ -149,7 +152,7 @@ def test_load_reference_reads_relative_to_the_config_and_checks_the_limits(
     tmp_path: Path,
 ) -> None:
     (tmp_path / "m.csv").write_text("t,q1,q2\n0,0,0\n1,1.5,0\n", encoding="utf-8")
-    params = ReferenceParams(kind="file", file=load_config_file_params("m.csv"))
+    params = ReferenceParams(kind="file", file=FileReferenceParams(path="m.csv"))
     ref = load_reference(params, (0.0, 0.0), tmp_path)
     assert ref.sample(1.0).q1_rad == 1.5
     joints = (JointLimits(position_soft_rad=(-1.0, 1.0), position_hard_rad=(-2.0, 2.0)),) * 2
@@ -157,16 +160,10 @@ def test_load_reference_reads_relative_to_the_config_and_checks_the_limits(
         load_reference(params, (0.0, 0.0), tmp_path, joints)
 
 
-def load_config_file_params(path: str):  # type: ignore[no-untyped-def]
-    from exohil.references import FileReferenceParams
-
-    return FileReferenceParams(path=path)
-
-
 def test_kind_file_needs_a_path(tmp_path: Path) -> None:
     config = tmp_path / "c.yaml"
     config.write_text(yaml.safe_dump({"reference": {"kind": "file"}}), encoding="utf-8")
-    with pytest.raises(Exception, match=r"reference.file.path: kind: file needs"):
+    with pytest.raises(ConfigError, match=r"reference.file.path: kind: file needs"):
         load_config(config)
 
 

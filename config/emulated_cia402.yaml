@@ -15,3 +15,6 @@ drives:
       - {node_id: 2, preset: emulated-cst-65nm}
     heartbeat_producer_ms: 100
     rpdo_timeout_ms: 50   # the drives' watchdog, as the emulated MIT drives' in emulated.yaml
+daemon:
+  velocity_estimate:
+    kind: drive   # CiA 402 reports velocity in 32 bits: no estimator needed (emulated.yaml's is MIT's)

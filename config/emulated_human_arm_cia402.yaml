@@ -15,3 +15,6 @@ drives:
       - {node_id: 2, preset: emulated-cst}
     heartbeat_producer_ms: 100
     rpdo_timeout_ms: 20          # drive-side watchdog: no RPDO for 20 ms -> fault, torque off
+daemon:
+  velocity_estimate:
+    kind: drive   # CiA 402 reports velocity in 32 bits (emulated_human_arm.yaml's filter is MIT's)

@@ -44,6 +44,19 @@ daemon:
   approach_acceleration_rad_s2: 2.0   # peak approach acceleration, any joint
   rearm_adaptation: reset             # re-arm: d̂ back to d_hat_initial (keep: continue)
   control_socket: runs/exohil-vcan.sock
+  # MIT replies carry velocity in 12 bits (24.4 mrad/s steps) and position in 16 (0.38 mrad):
+  # fed straight into |e2|^0.6 (eq. 21) and S (eq. 15) the steps make the torque chatter
+  # (10 s lockstep, config/emulated.yaml: total variation 169 / 125 N·m/s against 17.5 / 15.5
+  # on CiA 402). A Kalman filter on (q, q̇, model error) with the nominal model's acceleration
+  # brings it to 26 / 21 N·m/s with IAE 18 % / 10 % lower (docs/daemon.md, "Velocity
+  # estimation"; the lag: 1.9 ms at 0.5 Hz, 20 ms at 2 Hz for motion the model misses).
+  velocity_estimate:
+    kind: kalman
+    position_noise_rad: 1.1e-4         # 0.38 mrad / √12
+    velocity_noise_rad_s: 7.0e-3       # 24.4 mrad/s / √12
+    acceleration_noise_rad_s2: 0.05    # the nominal model's acceleration error
+    bias_rate_rad_s3: 0.05             # how fast that error drifts
+    filter_position: true
 safety:
   # Stuck encoder (docs/safety.md): a reading frozen while the nominal model, ± b per joint,
   # says the joint must have moved more than 2 mrad. b from 60 s lockstep of every controller

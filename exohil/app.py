@@ -20,6 +20,7 @@ from typing import Any
 from exohil.arm_model import compile_arm
 from exohil.config import ExohilConfig
 from exohil.controllers.factory import build_controller
+from exohil.controllers.velocity import with_velocity_estimate
 from exohil.daemon.core import DaemonCore
 from exohil.daemon.loop import ControlLoop, sleep_until
 from exohil.errors import ConfigError
@@ -85,7 +86,12 @@ def build_core(
         ConfigError: the drives section does not build (unknown protocol, presets).
     """
     drives = drives if drives is not None else configure_drives(cfg.drives, config_dir)
-    controller = build_controller(cfg.scenario.controller, compile_arm(cfg.arm), cfg.controllers)
+    arm = compile_arm(cfg.arm)
+    controller = with_velocity_estimate(
+        build_controller(cfg.scenario.controller, arm, cfg.controllers),
+        cfg.daemon.velocity_estimate,
+        arm,
+    )
     reference = load_reference(
         cfg.reference, cfg.scenario.initial_position_rad, config_dir, cfg.safety.joints
     )

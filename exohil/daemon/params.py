@@ -4,6 +4,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from exohil.config_loader import check_non_negative, check_positive
+from exohil.controllers.velocity import VelocityEstimateParams
 from exohil.errors import ConfigError
 
 
@@ -61,6 +62,9 @@ class DaemonParams:
         in_process_emulator: Run the plant emulator in this process on the same virtual bus,
             advanced in lockstep with the loop (``config/emulated.yaml``).
         realtime: Optional real-time settings.
+        velocity_estimate: What the controller gets as joint velocity: the drive's reading,
+            or an estimate (:mod:`exohil.controllers.velocity`; the supervisor checks the
+            drive's reading either way).
     """
 
     rate_hz: float = 1000.0
@@ -77,6 +81,7 @@ class DaemonParams:
     control_socket: str | None = "runs/exohil.sock"
     in_process_emulator: bool = False
     realtime: RealtimeParams = field(default_factory=RealtimeParams)
+    velocity_estimate: VelocityEstimateParams = field(default_factory=VelocityEstimateParams)
 
     def __post_init__(self) -> None:
         if not 100.0 <= self.rate_hz <= 2000.0:

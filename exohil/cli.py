@@ -7,6 +7,7 @@ Exit codes: 0 success, 1 a run failed (e.g. diverged), 2 bad input (config/usage
 """
 
 import argparse
+import dataclasses
 import json
 import logging
 import sys
@@ -16,10 +17,23 @@ from pathlib import Path
 from exohil import __version__
 from exohil.config import ExohilConfig, load_config
 from exohil.controllers.factory import CONTROLLER_NAMES
+from exohil.controllers.velocity import VelocityEstimateParams
 from exohil.errors import ConfigError, ExohilError
 from exohil.metrics import RunMetrics, compute_metrics
-from exohil.paper import PAPER_CONTROLLERS
-from exohil.report import format_fault, format_metrics, paper_conclusion, paper_report
+from exohil.paper import (
+    PAPER_CONTROLLERS,
+    BusChatter,
+    bus_chatter,
+    own_parameters,
+    shared_parameters,
+)
+from exohil.report import (
+    format_bus_chatter,
+    format_fault,
+    format_metrics,
+    paper_conclusion,
+    paper_report,
+)
 from exohil.sim import SimTrace, simulate
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.sinks import SinkSpec, add_rerun_argument
@@ -277,17 +291,22 @@ def _run_paper_set(
     label: str, path: Path, out_dir: Path, figures: bool, traces: list[SimTrace]
 ) -> tuple[dict[str, RunMetrics], list[str]]:
     cfg = _load(path)
+    shared = shared_parameters(cfg.controllers)
+    own = {name: own_parameters(name, cfg.controllers) for name in PAPER_CONTROLLERS}
     runs: dict[str, RunMetrics] = {}
     for name in PAPER_CONTROLLERS:
         trace = simulate(cfg, name)
         traces.append(trace)
         runs[name] = compute_metrics(trace, cfg.metrics)
-    report = paper_report(label, path, cfg.description, runs, cfg.metrics.converge_threshold_rad)
+    parameters = [f"shared: {shared}", *(f"{name}: {own[name]}" for name in PAPER_CONTROLLERS)]
+    threshold = cfg.metrics.converge_threshold_rad
+    report = paper_report(label, path, cfg.description, runs, threshold, parameters)
     if figures:
         from exohil.figures import write_figures  # noqa: PLC0415 - needs the 'paper' extra
 
         sub = out_dir / label
-        paths = write_figures(traces, sub, f" — {label}")
+        legends = {name: f"{name}: {text}" for name, text in own.items()}
+        paths = write_figures(traces, sub, f" — {label} (shared: {shared})", legends)
         report.append("")
         report.append(f"figures: {', '.join(str(p) for p in paths)}")
     return runs, report
@@ -306,8 +325,19 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             label, path, out_dir, not args.no_figures, traces[label]
         )
         lines += [*report, ""]
+    summary: dict[str, object] = {
+        label: {name: m.to_json() for name, m in ms.items()} for label, ms in runs.items()
+    }
+    if not args.no_bus:
+        rows = _bus_chatter(args.calibrated, runs["calibrated"]["antsmc"])
+        lines += [
+            "== ANTSMC's torque on the emulated bus (lockstep, the daemon as `exohil run` runs "
+            "it; docs/daemon.md, Velocity estimation) ==",
+            format_bus_chatter(rows),
+            "",
+        ]
+        summary["bus"] = [dataclasses.asdict(r) for r in rows]
     lines.append(paper_conclusion(runs["printed"]))
-    summary = {label: {name: m.to_json() for name, m in ms.items()} for label, ms in runs.items()}
     text = "\n".join(lines)
     _out(text)
     (out_dir / "report.txt").write_text(text + "\n", encoding="utf-8")
@@ -316,6 +346,32 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     if args.rerun:
         _record_paper(args.rerun, traces)
     return EXIT_OK
+
+
+def _bus_chatter(calibrated: Path, offline: RunMetrics) -> list[BusChatter]:
+    """ANTSMC's chatter offline next to the daemon's on the emulated MIT bus (the drive's
+    velocity and the shipped estimate) and on CiA 402, 10 s armed each, in lockstep."""
+    from exohil.lockstep import run_lockstep  # noqa: PLC0415 - builds the daemon
+
+    configs = default_config_dir()
+    rows = [bus_chatter(f"offline ({calibrated.name})", offline)]
+    mit = _load(configs / "emulated.yaml")
+    drive = dataclasses.replace(
+        mit,
+        daemon=dataclasses.replace(mit.daemon, velocity_estimate=VelocityEstimateParams()),
+    )
+    estimate = mit.daemon.velocity_estimate.kind
+    runs = (
+        ("emulated MIT bus, drive velocity", drive),
+        (f"emulated MIT bus, {estimate} estimate (shipped)", mit),
+        ("emulated CiA 402 bus, drive velocity", _load(configs / "emulated_cia402.yaml")),
+    )
+    for label, cfg in runs:
+        run = run_lockstep(cfg, configs, offline.duration_s)
+        if run.faults:
+            raise ExohilError(f"{label}: the lockstep run faulted: {run.faults[0].detail}")
+        rows.append(bus_chatter(label, compute_metrics(run.trace, cfg.metrics)))
+    return rows
 
 
 def _record_paper(sinks: Sequence[SinkSpec], traces: dict[str, list[SimTrace]]) -> None:
@@ -466,6 +522,11 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--config", type=Path, default=configs / "paper.yaml")
     paper.add_argument("--calibrated", type=Path, default=configs / "paper_calibrated.yaml")
     paper.add_argument("--no-figures", action="store_true")
+    paper.add_argument(
+        "--no-bus",
+        action="store_true",
+        help="skip the lockstep runs of ANTSMC on the emulated MIT and CiA 402 buses",
+    )
     add_rerun_argument(paper, "the figures' runs")
     paper.set_defaults(func=_cmd_paper)
     return parser

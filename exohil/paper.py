@@ -7,6 +7,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Final
 
+from exohil.controllers.params import ControllersParams
+from exohil.errors import ConfigError
 from exohil.metrics import RunMetrics
 
 #: The controllers of the paper's section 5, in the order its report and figures show them.
@@ -115,3 +117,76 @@ def relative_distance(row: TableRow) -> float | None:
     if ratio is None:
         return None
     return sum(abs(r - 1.0) for r in ratio) / len(ratio)
+
+
+def _pair(values: tuple[float, ...]) -> str:
+    if all(v == values[0] for v in values):
+        return f"{values[0]:g}"
+    return "(" + ", ".join(f"{v:g}" for v in values) + ")"
+
+
+def shared_parameters(c: ControllersParams) -> str:
+    """The parameters the paper's controllers share (section 5.3: "the same set of system
+    parameters"), as one line: a/b and β of all three, α1 and α2 of RNTSMC and ANTSMC.
+
+    Raises:
+        ConfigError: a shared parameter differs between controllers (naming both keys), so a
+            comparison would measure the parameters rather than the controllers.
+    """
+    shared: list[tuple[str, tuple[str, ...]]] = [
+        ("a", ("antsmc", "rntsmc", "mobayen")),
+        ("b", ("antsmc", "rntsmc", "mobayen")),
+        ("beta", ("antsmc", "rntsmc", "mobayen")),
+        ("alpha1", ("antsmc", "rntsmc")),
+        ("alpha2", ("antsmc", "rntsmc")),
+    ]
+    for key, names in shared:
+        first = getattr(getattr(c, names[0]), key)
+        for other in names[1:]:
+            value = getattr(getattr(c, other), key)
+            if value != first:
+                raise ConfigError(
+                    f"controllers.{other}.{key}",
+                    f"{value!r} differs from controllers.{names[0]}.{key} = {first!r}: the "
+                    "paper compares its controllers at the same shared parameters",
+                )
+    a = c.antsmc
+    return (
+        f"a/b = {a.a}/{a.b}, β = {_pair(a.beta)}, α1 = {a.alpha1:g}, α2 = {a.alpha2:g} "
+        "(all three controllers)"
+    )
+
+
+def own_parameters(name: str, c: ControllersParams) -> str:
+    """What only ``name`` has, the parameters that differ between the controllers (for the
+    figures' legends and the report)."""
+    if name == "antsmc":
+        d0 = ", ".join(f"{v:g}" for v in c.antsmc.d_hat_initial)
+        return f"σ = {_pair(c.antsmc.sigma)}, d̂(0) = ({d0}), δ = {c.antsmc.delta:g}"
+    if name == "rntsmc":
+        return "d = (" + ", ".join(f"{v:g}" for v in c.rntsmc.d) + ")"
+    if name == "mobayen":
+        m = c.mobayen
+        return f"K1 = {_pair(m.k1_per_s2)}, K2 = {_pair(m.k2)}, p = {m.p:g}"
+    return ""
+
+
+@dataclass(frozen=True, slots=True)
+class BusChatter:
+    """The torque's total variation of one run, N·m/s per joint, and its IAE (rad·s).
+
+    Attributes:
+        label: What ran (offline, or which emulated bus and velocity).
+        chatter_nm_per_s: Per joint.
+        iae: Per joint.
+    """
+
+    label: str
+    chatter_nm_per_s: tuple[float, float]
+    iae: tuple[float, float]
+
+
+def bus_chatter(label: str, m: RunMetrics) -> BusChatter:
+    """One :class:`BusChatter` row from a run's metrics."""
+    j1, j2 = m.joints
+    return BusChatter(label, (j1.chatter_nm_per_s, j2.chatter_nm_per_s), (j1.iae, j2.iae))

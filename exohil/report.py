@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from exohil.metrics import RunMetrics
-from exohil.paper import TableRow, relative_distance, table2_rows, verdicts
+from exohil.paper import BusChatter, TableRow, relative_distance, table2_rows, verdicts
 
 if TYPE_CHECKING:  # the type only: `exohil sim` and `paper` need not load the daemon
     from exohil.daemon.core import FaultRecord
@@ -71,7 +71,12 @@ def format_fault(fault: "FaultRecord", t0_s: float) -> str:
 
 
 def paper_report(
-    label: str, path: Path, description: str, runs: Mapping[str, RunMetrics], threshold_rad: float
+    label: str,
+    path: Path,
+    description: str,
+    runs: Mapping[str, RunMetrics],
+    threshold_rad: float,
+    parameters: Sequence[str] = (),
 ) -> list[str]:
     """Section 5 for one parameter set: Table 2, distances, metrics tables, the claims.
 
@@ -81,8 +86,9 @@ def paper_report(
         description: The config's description.
         runs: Metrics of the paper's controllers (antsmc, rntsmc and mobayen at least).
         threshold_rad: The convergence threshold, rad.
+        parameters: Lines on the parameters: the shared ones, then each controller's own.
     """
-    report = [f"== {label}: {path} ==", description.strip(), ""]
+    report = [f"== {label}: {path} ==", description.strip(), *parameters, ""]
     rows = table2_rows(runs)
     report.append(format_table2(rows))
     for row in rows:
@@ -99,6 +105,20 @@ def paper_report(
             f"  [{'REPRODUCED' if v.reproduced else 'NOT REPRODUCED'}] {v.claim}: {v.evidence}"
         )
     return report
+
+
+def format_bus_chatter(rows: Sequence[BusChatter]) -> str:
+    """The on-bus chatter table: the torque's total variation and IAE per run."""
+    lines = [
+        f"{'':<44}{'chatter j1':>11}{'chatter j2':>11}{'IAE j1':>9}{'IAE j2':>9}",
+        f"{'':<44}{'(N·m/s)':>11}{'(N·m/s)':>11}{'(rad·s)':>9}{'(rad·s)':>9}",
+    ]
+    for r in rows:
+        lines.append(
+            f"{r.label:<44}{r.chatter_nm_per_s[0]:>11.1f}{r.chatter_nm_per_s[1]:>11.1f}"
+            f"{r.iae[0]:>9.4f}{r.iae[1]:>9.4f}"
+        )
+    return "\n".join(lines)
 
 
 def paper_conclusion(printed: Mapping[str, RunMetrics]) -> str:

@@ -60,6 +60,26 @@ controllers:
   rntsmc: {a: 7, b: 5, beta: [0.3, 0.3], alpha1: 1.0, alpha2: 0.5, d: [2.0, 2.0, 1.0]}
   mobayen: {a: 7, b: 5, beta: [0.3, 0.3], k1_per_s2: [4.0, 4.0], k2: [4.0, 4.0], p: 0.5}
   ctc: {kp_per_s2: [100.0, 100.0], kd_per_s: [20.0, 20.0]}
+  # Transparency (scenario.controller: transparent): gravity + friction compensation with the
+  # plant's friction model (eq. 3) and values (plant.friction above; measure them on a real
+  # rig), 80 % of the friction so the arm never moves on by itself.
+  transparent:
+    coulomb_nm: [0.3, 0.2]
+    viscous_nm_s_per_rad: [0.2, 0.1]
+    coulomb_smoothing_rad_s: 0.05
+    friction_scale: 0.8
+    live:
+      - {key: friction_scale, low: 0.0, high: 1.0}
+  # Assist-as-needed (scenario.controller: assist): transparency, plus ANTSMC's torque toward
+  # the reference where the wearer is more than 0.05 rad (2.9°) off, fully from 0.1 rad on,
+  # scaled by the level (exohil ctl set level 0.5).
+  assist:
+    level: 1.0
+    deadband_rad: 0.05
+    ramp_rad: 0.05
+    live:
+      - {key: level, low: 0.0, high: 1.0}
+      - {key: deadband_rad, low: 0.0, high: 0.3}
 safety:
   joints:
     # shoulder: ADL flexion 121° / extension 46° (Namdari 2012) → q1 = θ − 90°

@@ -26,7 +26,7 @@ from exohil.safety import SafetyParams
 from exohil.yaml_source import read_yaml
 
 Pair = tuple[float, float]
-ControllerName = Literal["antsmc", "rntsmc", "mobayen", "ctc", "gravity"]
+ControllerName = Literal["antsmc", "rntsmc", "mobayen", "ctc", "gravity", "transparent", "assist"]
 
 
 @dataclass(frozen=True, slots=True)

@@ -9,9 +9,18 @@ from exohil.controllers.baselines import ComputedTorquePd, GravityCompensation
 from exohil.controllers.mobayen import Mobayen
 from exohil.controllers.params import ControllersParams
 from exohil.controllers.rntsmc import Rntsmc
+from exohil.controllers.transparent import AssistAsNeeded, Transparent
 from exohil.errors import ConfigError
 
-CONTROLLER_NAMES: Final = ("antsmc", "rntsmc", "mobayen", "ctc", "gravity")
+CONTROLLER_NAMES: Final = (
+    "antsmc",
+    "rntsmc",
+    "mobayen",
+    "ctc",
+    "gravity",
+    "transparent",
+    "assist",
+)
 
 
 def build_controller(name: str, arm: ArmCoefficients, params: ControllersParams) -> Controller:
@@ -30,6 +39,11 @@ def build_controller(name: str, arm: ArmCoefficients, params: ControllersParams)
         return ComputedTorquePd(arm, params.ctc)
     if name == "gravity":
         return GravityCompensation(arm, params.gravity)
+    if name == "transparent":
+        return Transparent(arm, params.transparent)
+    if name == "assist":
+        antsmc = Antsmc.create(arm, params.antsmc)
+        return AssistAsNeeded.create(arm, params.transparent, antsmc, params.assist)
     raise ConfigError(
         "controller", f"unknown controller {name!r} (known: {', '.join(CONTROLLER_NAMES)})"
     )

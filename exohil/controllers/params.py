@@ -170,6 +170,72 @@ class GravityParams:
 
 
 @dataclass(frozen=True, slots=True)
+class TransparentParams:
+    """Transparency: gravity and friction compensation, ``τ = g_s G0(q) + f_s F̂(q̇)``.
+
+    F̂ is the plant's friction model (eq. 3 read with sign(q̇), misprint 3), with the sign
+    smoothed so the torque stays continuous through q̇ = 0:
+    ``F̂ = F_c tanh(q̇ / v_s) + F_v q̇``.
+
+    Attributes:
+        coulomb_nm: F_c per joint (the plant's ``plant.friction.coulomb_nm`` in an emulated
+            rig; measured on a real one).
+        viscous_nm_s_per_rad: F_v per joint.
+        coulomb_smoothing_rad_s: v_s: the Coulomb term reaches 76 % of F_c at |q̇| = v_s.
+        gravity_scale: g_s (1: full gravity compensation).
+        friction_scale: f_s (below 1 leaves some friction: over-compensated friction pushes
+            the arm on by itself).
+    """
+
+    coulomb_nm: Pair = (0.0, 0.0)
+    viscous_nm_s_per_rad: Pair = (0.0, 0.0)
+    coulomb_smoothing_rad_s: float = 0.05
+    gravity_scale: float = 1.0
+    friction_scale: float = 1.0
+    live: tuple[LiveRange, ...] = ()
+
+    def __post_init__(self) -> None:
+        check_live(self, self.live)
+        check_all_non_negative("coulomb_nm", self.coulomb_nm)
+        check_all_non_negative("viscous_nm_s_per_rad", self.viscous_nm_s_per_rad)
+        check_positive("coulomb_smoothing_rad_s", self.coulomb_smoothing_rad_s)
+        if not 0.0 <= self.gravity_scale <= 1.5:
+            raise ConfigError("gravity_scale", f"must be in [0, 1.5], got {self.gravity_scale}")
+        if not 0.0 <= self.friction_scale <= 1.0:
+            raise ConfigError("friction_scale", f"must be in [0, 1], got {self.friction_scale}")
+
+
+@dataclass(frozen=True, slots=True)
+class AssistParams:
+    """Assist-as-needed: ANTSMC's assistance on top of transparency, only where needed.
+
+    ``τ_j = τ_tr,j + level · w_j · (τ_antsmc,j − τ_tr,j)``, with τ_tr the transparent torque
+    (``controllers.transparent``), τ_antsmc ANTSMC's (``controllers.antsmc``) and the weight
+    ``w_j`` 0 while |e1_j| ≤ ``deadband_rad``, rising smoothly (smoothstep) to 1 at
+    ``deadband_rad + ramp_rad``. ANTSMC's adaptation (eq. 28) runs at the rate of the
+    assistance given (its Δt scaled by level · max w), so d̂ does not wind up while the wearer
+    moves within the deadband.
+
+    Attributes:
+        level: Assistance level λ ∈ [0, 1] (0: transparent; 1: full ANTSMC outside the band).
+        deadband_rad: |e1| within which no assistance is given, rad.
+        ramp_rad: Width over which the assistance fades in beyond the deadband, rad.
+    """
+
+    level: float = 1.0
+    deadband_rad: float = 0.05
+    ramp_rad: float = 0.05
+    live: tuple[LiveRange, ...] = ()
+
+    def __post_init__(self) -> None:
+        check_live(self, self.live)
+        if not 0.0 <= self.level <= 1.0:
+            raise ConfigError("level", f"must be in [0, 1], got {self.level}")
+        check_non_negative("deadband_rad", self.deadband_rad)
+        check_positive("ramp_rad", self.ramp_rad)
+
+
+@dataclass(frozen=True, slots=True)
 class ControllersParams:
     """The ``controllers:`` section: parameters of each controller."""
 
@@ -178,3 +244,5 @@ class ControllersParams:
     mobayen: MobayenParams = field(default_factory=MobayenParams)
     ctc: CtcParams = field(default_factory=CtcParams)
     gravity: GravityParams = field(default_factory=GravityParams)
+    transparent: TransparentParams = field(default_factory=TransparentParams)
+    assist: AssistParams = field(default_factory=AssistParams)

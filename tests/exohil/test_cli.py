@@ -345,7 +345,7 @@ def test_sim_writes_the_documented_json(
     assert doc == json.loads(json.dumps(expected.to_json()))
     if controller == "rntsmc":
         assert doc["d_hat_final"] == [2.0, 5.0, 9.0]
-    if controller in ("antsmc", "rntsmc"):
+    if controller in ("antsmc", "rntsmc", "assist"):
         assert doc["d_hat_final"] is not None
     else:
         assert doc["d_hat_final"] is None

@@ -203,7 +203,7 @@ def _all_controllers() -> dict[str, Controller]:
 
 
 CONTROLLERS = _all_controllers()
-TRACKING = sorted(name for name in CONTROLLERS if name != "gravity")
+TRACKING = sorted(name for name, ctrl in CONTROLLERS.items() if ctrl.tracks_reference)
 
 
 @pytest.mark.parametrize("name", TRACKING)
@@ -526,15 +526,16 @@ def test_unknown_controller_name_is_a_config_error() -> None:
 
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_only_antsmc_is_adaptive(name: str) -> None:
-    """``adaptive`` (the supervisor bounds ``d_hat``) holds for ANTSMC's d̂ only: RNTSMC's
-    ``d_hat`` is its fixed gains, the others report none."""
+    """``adaptive`` (the supervisor bounds ``d_hat``) holds for ANTSMC's d̂ only (alone or
+    inside assist-as-needed): RNTSMC's ``d_hat`` is its fixed gains, the others report none."""
     ctrl = build_controller(name, NOMINAL, ControllersParams())
-    assert ctrl.adaptive is (name == "antsmc")
+    assert ctrl.adaptive is (name in ("antsmc", "assist"))
 
 
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
-def test_every_controller_but_gravity_compensation_tracks_a_reference(name: str) -> None:
+def test_every_controller_but_the_wearer_led_modes_tracks_a_reference(name: str) -> None:
     """``tracks_reference`` (the supervisor checks tracking lost) holds for every controller
-    that drives q towards q_d; gravity compensation follows no reference."""
+    that drives q towards q_d; gravity compensation and transparency follow no reference,
+    assist-as-needed lets the wearer lead within its deadband."""
     ctrl = build_controller(name, NOMINAL, ControllersParams())
-    assert ctrl.tracks_reference is (name != "gravity")
+    assert ctrl.tracks_reference is (name not in ("gravity", "transparent", "assist"))

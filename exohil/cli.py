@@ -24,6 +24,7 @@ from exohil.paper import (
     PAPER_CONTROLLERS,
     BusChatter,
     bus_chatter,
+    layer_use,
     own_parameters,
     shared_parameters,
 )
@@ -294,13 +295,16 @@ def _run_paper_set(
     shared = shared_parameters(cfg.controllers)
     own = {name: own_parameters(name, cfg.controllers) for name in PAPER_CONTROLLERS}
     runs: dict[str, RunMetrics] = {}
+    layer = None
     for name in PAPER_CONTROLLERS:
         trace = simulate(cfg, name)
         traces.append(trace)
         runs[name] = compute_metrics(trace, cfg.metrics)
+        if name == "antsmc":
+            layer = layer_use(trace.surface, cfg.controllers.antsmc.delta)
     parameters = [f"shared: {shared}", *(f"{name}: {own[name]}" for name in PAPER_CONTROLLERS)]
     threshold = cfg.metrics.converge_threshold_rad
-    report = paper_report(label, path, cfg.description, runs, threshold, parameters)
+    report = paper_report(label, path, cfg.description, runs, threshold, parameters, layer)
     if figures:
         from exohil.figures import write_figures  # noqa: PLC0415 - needs the 'paper' extra
 

@@ -7,9 +7,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Final
 
+import numpy as np
+
 from exohil.controllers.params import ControllersParams
 from exohil.errors import ConfigError
 from exohil.metrics import RunMetrics
+from exohil.sim import FloatArray
 
 #: The controllers of the paper's section 5, in the order its report and figures show them.
 PAPER_CONTROLLERS: Final = ("rntsmc", "antsmc", "mobayen")
@@ -46,11 +49,30 @@ class TableRow:
 
 @dataclass(frozen=True, slots=True)
 class Verdict:
-    """One of the paper's claims, whether this run reproduces it, and the evidence."""
+    """One of the paper's claims, whether this run reproduces it, and the evidence.
+
+    ``tested`` is False when the run cannot test the claim (``reproduced`` is then False).
+    """
 
     claim: str
     reproduced: bool
     evidence: str
+    tested: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class LayerUse:
+    """How ANTSMC's run used its boundary layer (eq. 30: ‖S‖ < δ).
+
+    Attributes:
+        min_surface_norm: The smallest ‖S‖ of the run, rad.
+        fraction_inside: Fraction of the ticks with ‖S‖ < δ.
+        delta: δ, rad.
+    """
+
+    min_surface_norm: float
+    fraction_inside: float
+    delta: float
 
 
 def table2_rows(runs: Mapping[str, RunMetrics]) -> list[TableRow]:
@@ -66,8 +88,14 @@ def _fmt_time(t: float | None) -> str:
     return "never" if t is None else f"{t:.2f} s"
 
 
-def verdicts(runs: Mapping[str, RunMetrics], threshold_rad: float) -> list[Verdict]:
-    """Check the paper's three claims against ``runs`` (needs antsmc, rntsmc and mobayen)."""
+def verdicts(
+    runs: Mapping[str, RunMetrics], threshold_rad: float, layer: LayerUse | None = None
+) -> list[Verdict]:
+    """Check the paper's three claims against ``runs`` (needs antsmc, rntsmc and mobayen).
+
+    With ``layer`` (ANTSMC's ‖S‖ over the run), the chatter claim counts as tested only if
+    the run entered the boundary layer: outside it eq. 30 switches like eq. 24, and a smooth
+    torque then says nothing about the layer."""
     antsmc, rntsmc, mobayen = runs["antsmc"], runs["rntsmc"], runs["mobayen"]
     out = []
     limit = PAPER_CONVERGENCE_S * CONVERGENCE_TOLERANCE
@@ -86,15 +114,26 @@ def verdicts(runs: Mapping[str, RunMetrics], threshold_rad: float) -> list[Verdi
         a.chatter_nm_per_s / max(r.chatter_nm_per_s, 1e-12)
         for a, r in zip(antsmc.joints, rntsmc.joints, strict=True)
     ]
-    out.append(
-        Verdict(
-            "the boundary layer removes RNTSMC's chattering",
-            all(x < CHATTER_RATIO_MAX for x in ratios),
-            "torque total variation ANTSMC / RNTSMC = "
-            + ", ".join(f"{x:.3g}" for x in ratios)
-            + f" (joint 1, joint 2); reproduced when below {CHATTER_RATIO_MAX}",
-        )
+    evidence = (
+        "torque total variation ANTSMC / RNTSMC = "
+        + ", ".join(f"{x:.3g}" for x in ratios)
+        + f" (joint 1, joint 2); reproduced when below {CHATTER_RATIO_MAX}"
     )
+    claim = "the boundary layer removes RNTSMC's chattering"
+    if layer is not None and layer.fraction_inside == 0.0:
+        out.append(
+            Verdict(
+                claim,
+                False,
+                f"{evidence}; but ‖S‖ ≥ {layer.min_surface_norm:.3g} rad throughout, above "
+                f"δ = {layer.delta:g}: the layer is never entered, the torque is smooth "
+                "because the switching gain d̂ stays small",
+                tested=False,
+            )
+        )
+    else:
+        inside = "" if layer is None else f"; ‖S‖ < δ on {layer.fraction_inside:.0%} of ticks"
+        out.append(Verdict(claim, all(x < CHATTER_RATIO_MAX for x in ratios), evidence + inside))
     better = [
         (a.iae < b.iae, a.ise < b.ise) for a, b in zip(antsmc.joints, mobayen.joints, strict=True)
     ]
@@ -190,3 +229,9 @@ def bus_chatter(label: str, m: RunMetrics) -> BusChatter:
     """One :class:`BusChatter` row from a run's metrics."""
     j1, j2 = m.joints
     return BusChatter(label, (j1.chatter_nm_per_s, j2.chatter_nm_per_s), (j1.iae, j2.iae))
+
+
+def layer_use(surface: FloatArray, delta: float) -> LayerUse:
+    """:class:`LayerUse` of a run from its sliding surface S per tick ((n, 2), rad)."""
+    norms = np.hypot(surface[:, 0], surface[:, 1])
+    return LayerUse(float(norms.min()), float(np.mean(norms < delta)), delta)

@@ -8,7 +8,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from exohil.metrics import RunMetrics
-from exohil.paper import BusChatter, TableRow, relative_distance, table2_rows, verdicts
+from exohil.paper import (
+    BusChatter,
+    LayerUse,
+    TableRow,
+    relative_distance,
+    table2_rows,
+    verdicts,
+)
 
 if TYPE_CHECKING:  # the type only: `exohil sim` and `paper` need not load the daemon
     from exohil.daemon.core import FaultRecord
@@ -77,6 +84,7 @@ def paper_report(
     runs: Mapping[str, RunMetrics],
     threshold_rad: float,
     parameters: Sequence[str] = (),
+    layer: LayerUse | None = None,
 ) -> list[str]:
     """Section 5 for one parameter set: Table 2, distances, metrics tables, the claims.
 
@@ -87,6 +95,7 @@ def paper_report(
         runs: Metrics of the paper's controllers (antsmc, rntsmc and mobayen at least).
         threshold_rad: The convergence threshold, rad.
         parameters: Lines on the parameters: the shared ones, then each controller's own.
+        layer: How ANTSMC's run used its boundary layer (the chatter verdict needs it).
     """
     report = [f"== {label}: {path} ==", description.strip(), *parameters, ""]
     rows = table2_rows(runs)
@@ -100,10 +109,9 @@ def paper_report(
         report.append(format_metrics(m, threshold_rad))
     report.append("")
     report.append("Claims of the paper:")
-    for v in verdicts(runs, threshold_rad):
-        report.append(
-            f"  [{'REPRODUCED' if v.reproduced else 'NOT REPRODUCED'}] {v.claim}: {v.evidence}"
-        )
+    for v in verdicts(runs, threshold_rad, layer):
+        tag = "NOT TESTED" if not v.tested else "REPRODUCED" if v.reproduced else "NOT REPRODUCED"
+        report.append(f"  [{tag}] {v.claim}: {v.evidence}")
     return report
 
 

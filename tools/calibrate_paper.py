@@ -16,7 +16,7 @@ neither controller is tuned against the other:
 over the four entries (IAE and ISE of both joints). The grids reach past the previous search's
 corner (β = 0.5, σ = 100): β down to 0.1, σ up to 10⁴.
 
-Usage: python tools/calibrate_paper.py [--config config/paper.yaml] [--quick]
+Usage: python tools/calibrate_paper.py [--config config/paper.yaml] [--quick] [--betas 0.1,0.5]
 """
 
 import argparse
@@ -114,7 +114,11 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=Path, default=Path("config/paper.yaml"))
     parser.add_argument("--quick", action="store_true", help="coarser own-gain grids")
+    parser.add_argument(
+        "--betas", default=",".join(f"{b:g}" for b in BETAS), help="shared β values to try"
+    )
     args = parser.parse_args()
+    betas = tuple(float(b) for b in args.betas.split(","))
     cfg = load_config(args.config)
     sigmas = (10.0, 100.0, 1000.0) if args.quick else SIGMAS
     k1s, k2s = ((1.0, 4.0), (2.0, 4.0, 8.0)) if args.quick else (K1S, K2S)
@@ -124,7 +128,7 @@ def main() -> int:
         f"{'mean':>7}  ANTSMC better (IAE j1 j2, ISE j1 j2)\n"
     )
     best: tuple[float, float] | None = None
-    for beta in BETAS:
+    for beta in betas:
         shared = with_shared_beta(cfg, beta)
         a = fit_antsmc(shared, sigmas)
         m = fit_mobayen(shared, k1s, k2s)

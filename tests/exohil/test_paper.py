@@ -1,13 +1,22 @@
 """The reproduction logic of section 5: Table 2 rows and the paper's claims as verdicts."""
 
+import dataclasses
+
+import numpy as np
 import pytest
 
+from exohil.controllers.params import AntsmcParams, ControllersParams, MobayenParams, RntsmcParams
+from exohil.errors import ConfigError
 from exohil.metrics import JointMetrics, RunMetrics
 from exohil.paper import (
     CHATTER_RATIO_MAX,
     CONVERGENCE_TOLERANCE,
     PAPER_CONVERGENCE_S,
+    LayerUse,
+    layer_use,
+    own_parameters,
     relative_distance,
+    shared_parameters,
     table2_rows,
     verdicts,
 )
@@ -92,3 +101,46 @@ def test_comparison_claim_needs_both_iae_and_ise() -> None:
     result = verdicts(_runs(antsmc=_run("antsmc", iae=0.55, ise=0.35)), 0.01)
     assert "Mobayen" in result[3].claim
     assert not result[3].reproduced
+
+
+def test_chatter_claim_is_not_tested_when_the_layer_is_never_entered() -> None:
+    """Printed parameters: ‖S‖ never below δ, so a smooth ANTSMC torque says nothing about the
+    boundary layer: the verdict is NOT TESTED (and not reproduced), with the evidence."""
+    never = LayerUse(min_surface_norm=0.78, fraction_inside=0.0, delta=0.015)
+    chatter = verdicts(_runs(), 0.01, never)[2]
+    assert chatter.claim.startswith("the boundary layer")
+    assert not chatter.tested and not chatter.reproduced
+    assert "‖S‖ ≥ 0.78 rad throughout, above δ = 0.015" in chatter.evidence
+    used = verdicts(_runs(), 0.01, LayerUse(0.0001, 0.62, 0.015))[2]
+    assert used.tested and used.reproduced and "‖S‖ < δ on 62% of ticks" in used.evidence
+
+
+def test_layer_use_from_the_surface() -> None:
+    surface = np.array([[0.03, 0.04], [0.006, 0.008], [0.0, 0.001], [0.1, 0.0]])
+    use = layer_use(surface, 0.015)
+    assert use.min_surface_norm == pytest.approx(0.001)
+    assert use.fraction_inside == 0.5 and use.delta == 0.015
+
+
+def test_shared_parameters_must_agree_across_the_controllers() -> None:
+    fair = ControllersParams(
+        antsmc=AntsmcParams(beta=(0.5, 0.5)),
+        rntsmc=RntsmcParams(beta=(0.5, 0.5)),
+        mobayen=MobayenParams(beta=(0.5, 0.5)),
+    )
+    assert shared_parameters(fair) == "a/b = 7/5, β = 0.5, α1 = 1, α2 = 0.5 (all three controllers)"
+    unfair = dataclasses.replace(fair, mobayen=MobayenParams(beta=(2.0, 2.0)))
+    with pytest.raises(ConfigError, match=r"differs from controllers.antsmc.beta") as err:
+        shared_parameters(unfair)
+    assert err.value.key == "controllers.mobayen.beta"
+    alpha = dataclasses.replace(fair, rntsmc=RntsmcParams(beta=(0.5, 0.5), alpha2=1.0))
+    with pytest.raises(ConfigError) as err:
+        shared_parameters(alpha)
+    assert err.value.key == "controllers.rntsmc.alpha2"
+
+
+def test_own_parameters_say_what_differs() -> None:
+    c = ControllersParams(antsmc=AntsmcParams(sigma=(100.0,) * 3, d_hat_initial=(2, 5, 9)))
+    assert own_parameters("antsmc", c) == "σ = 100, d̂(0) = (2, 5, 9), δ = 0.015"
+    assert own_parameters("rntsmc", c) == "d = (2, 5, 9)"
+    assert own_parameters("mobayen", c) == "K1 = 1, K2 = 1, p = 0.5"

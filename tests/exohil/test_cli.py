@@ -406,15 +406,41 @@ def test_paper_prints_table2_with_the_papers_numbers(paper_run: PaperRun) -> Non
 
 
 @pytest.mark.slow
-def test_paper_prints_verdicts(paper_run: PaperRun) -> None:
-    """Each set ends with REPRODUCED / NOT REPRODUCED verdicts: the chatter claim holds in
-    both sets, the printed ANTSMC does not converge."""
+def test_paper_states_the_shared_parameters_and_the_on_bus_chatter(paper_run: PaperRun) -> None:
+    """Both sets say the parameters all three controllers share and what each has of its own;
+    the report ends with ANTSMC's torque chatter offline and on the emulated buses, the
+    shipped MIT estimate within 2x CiA 402's, the drive's raw velocity far above it."""
     text = paper_run.run.stdout
-    verdicts = [line.strip() for line in text.splitlines() if "REPRODUCED]" in line]
+    assert text.count("shared: a/b = 7/5, β = ") == 2
+    assert text.count("(all three controllers)") == 2
+    rows = {}
+    for line in text.splitlines():
+        for label in (
+            "emulated MIT bus, drive velocity",
+            "emulated MIT bus, kalman estimate (shipped)",
+            "emulated CiA 402 bus, drive velocity",
+        ):
+            if line.startswith(label):
+                rows[label] = [float(x) for x in line[len(label) :].split()]
+    assert len(rows) == 3
+    raw, est, cia = rows.values()
+    for j in range(2):
+        assert est[j] <= 2.0 * cia[j] < raw[j]
+
+
+@pytest.mark.slow
+def test_paper_prints_verdicts(paper_run: PaperRun) -> None:
+    """Each set ends with its verdicts: the chatter claim is not tested with the printed
+    parameters (‖S‖ never enters the layer) and holds in the calibrated set; the printed
+    ANTSMC does not converge."""
+    text = paper_run.run.stdout
+    tags = ("[REPRODUCED]", "[NOT REPRODUCED]", "[NOT TESTED]")
+    verdicts = [line.strip() for line in text.splitlines() if line.strip().startswith(tags)]
     assert len(verdicts) == 8
     chatter = [v for v in verdicts if "chattering" in v]
     assert len(chatter) == 2
-    assert all(v.startswith("[REPRODUCED]") for v in chatter)
+    assert chatter[0].startswith("[NOT TESTED]") and "never entered" in chatter[0]
+    assert chatter[1].startswith("[REPRODUCED]") and "‖S‖ < δ on" in chatter[1]
     printed_antsmc = verdicts[1]
     assert printed_antsmc.startswith("[NOT REPRODUCED] ANTSMC converges in finite time")
     assert "never" in printed_antsmc
@@ -430,7 +456,9 @@ def test_paper_writes_report_and_summary(
     assert report.strip() in paper_run.run.stdout
     assert "REPRODUCED" in report
     summary = json.loads((paper_run.out / "summary.json").read_text(encoding="utf-8"))
-    assert set(summary) == {"printed", "calibrated"}
+    assert set(summary) == {"printed", "calibrated", "bus"}
+    bus = {row["label"]: row for row in summary["bus"]}
+    assert len(bus) == 4 and bus["offline (paper_calibrated.yaml)"]["chatter_nm_per_s"]
     for label in ("printed", "calibrated"):
         assert set(summary[label]) == {"rntsmc", "antsmc", "mobayen"}
         for name, doc in summary[label].items():
@@ -464,9 +492,8 @@ def test_paper_writes_six_figures_per_set(
         dst.write_text(text.replace("duration_s: 10.0", "duration_s: 1.0"), encoding="utf-8")
         configs.append(dst)
     out = tmp_path / "out"
-    run = _run(
-        ["paper", "--out", str(out), "--config", str(configs[0]), "--calibrated", str(configs[1])]
-    )
+    argv = ["--config", str(configs[0]), "--calibrated", str(configs[1]), "--no-bus"]
+    run = _run(["paper", "--out", str(out), *argv])
     assert run.code == 0
     for label in ("printed", "calibrated"):
         pngs = sorted(p.stem for p in (out / label).glob("*.png"))

@@ -73,10 +73,10 @@ class VelocityEstimateParams:
 
 
 # Filter state after the inner controller's state, per joint: q̂, v̂, b̂ and the covariance's
-# six entries P11, P12, P13, P22, P23, P33; then the torques of the last two ticks and whether
-# the filter has started (1.0) or not (0.0).
+# six entries P11, P12, P13, P22, P23, P33; then the torques of the last two ticks, the time of
+# the last step and whether the filter has started (1.0) or not (0.0).
 _JOINT = 9
-_EXTRA = 2 * _JOINT + 4 + 1
+_EXTRA = 2 * _JOINT + 4 + 2
 _IDLE = (0.0,) * (_JOINT - 2)
 
 Joint = tuple[float, float, float, float, float, float, float, float, float]
@@ -199,14 +199,17 @@ class EstimatingController:
         return EstimatingController(inner, self.p, self.arm), change
 
     def estimate(
-        self, dt_s: float, q: Pair, qdot: Pair, filt: tuple[float, ...]
+        self, t_s: float, dt_s: float, q: Pair, qdot: Pair, filt: tuple[float, ...]
     ) -> tuple[Pair, Pair, tuple[float, ...]]:
         """The position and velocity the controller gets, and the next filter state (without
-        the torques).
+        the torques and time). The filter starts afresh at its first step and whenever the
+        steps are not one period apart (a re-arm restarts the reference's clock, so a filter
+        kept with ``rearm_adaptation: keep`` does not continue from a stale estimate).
 
         Real-time: plain floats; the Kalman form evaluates the nominal model once.
         """
-        started = filt[-1] > 0.0
+        gap = t_s - filt[-2]
+        started = filt[-1] > 0.0 and 0.0 < gap <= 1.5 * dt_s
         if self.p.kind == "low_pass":
             v1, v2 = filt[1], filt[_JOINT + 1]
             if started:
@@ -239,11 +242,11 @@ class EstimatingController:
         """Estimate the velocity, then the inner controller's step with it."""
         split = len(state) - _EXTRA
         inner_state, filt = state[:split], state[split:]
-        q_hat, v_hat, joints = self.estimate(dt_s, q, qdot, filt)
+        q_hat, v_hat, joints = self.estimate(t_s, dt_s, q, qdot, filt)
         out, inner_next = self.inner.step(t_s, dt_s, q_hat, v_hat, ref, inner_state)
         # torques: the last tick's becomes "two ticks ago", this one's "last tick"
         last = (filt[_JOINT * 2], filt[_JOINT * 2 + 1])
-        return out, (*inner_next, *joints, *out.torque_nm, *last, 1.0)
+        return out, (*inner_next, *joints, *out.torque_nm, *last, t_s, 1.0)
 
 
 def with_velocity_estimate(

@@ -744,7 +744,8 @@ class DaemonCore:
         if not keep:
             self._cstate = self.controller.initial_state()
         how = "kept" if keep else ("reset" if self.armed_once else "initial")
-        state = ", ".join(f"{x:.4g}" for x in self._cstate)
+        # an adaptive controller's state starts with d̂ (a velocity estimator's follows it)
+        state = ", ".join(f"{x:.4g}" for x in self._cstate[:3])
         adaptation = f"d̂ {how} ({state})" if self.controller.adaptive else f"state {how}"
         self._go(
             Event.ARM,

@@ -55,8 +55,8 @@ def _run(p: VelocityEstimateParams, q: np.ndarray, v: np.ndarray, dt: float) -> 
     probe = _Probe()
     ctl = with_velocity_estimate(probe, p, ARM)  # type: ignore[arg-type]
     state = ctl.initial_state()
-    for qi, vi in zip(q, v, strict=True):
-        _, state = ctl.step(0.0, dt, (qi, qi), (vi, vi), REF, state)
+    for i, (qi, vi) in enumerate(zip(q, v, strict=True)):
+        _, state = ctl.step(i * dt, dt, (qi, qi), (vi, vi), REF, state)
     assert state[0] == 7.0  # the inner state comes first and is kept
     return probe
 
@@ -106,6 +106,20 @@ def test_kalman_smooths_quantised_readings_without_losing_the_motion() -> None:
     assert tv_hat < 0.05 * tv_read
 
 
+def test_a_rearm_restarts_the_filter_from_the_readings() -> None:
+    """The reference's clock restarts at every arm: a kept state (``rearm_adaptation: keep``)
+    does not carry a stale estimate into the new run; the first step passes the readings."""
+    probe = _Probe()
+    ctl = with_velocity_estimate(probe, KALMAN, ARM)  # type: ignore[arg-type]
+    state = ctl.initial_state()
+    for i in range(200):
+        _, state = ctl.step(i * 1e-3, 1e-3, (0.1, 0.2), (0.0, 0.0), REF, state)
+    _, state = ctl.step(0.0, 1e-3, (0.9, -0.4), (0.3, 0.1), REF, state)
+    assert probe.seen[-1] == ((0.9, -0.4), (0.3, 0.1))
+    _, state = ctl.step(1e-3, 1e-3, (0.9, -0.4), (0.3, 0.1), REF, state)
+    assert probe.seen[-1] != ((0.9, -0.4), (0.3, 0.1))  # filtering again
+
+
 def test_lag_low_pass_matches_its_formula_and_kalman_is_reported() -> None:
     p = VelocityEstimateParams(kind="low_pass", cutoff_hz=20.0)
     continuous = math.atan(1.0 / 20.0) / (2.0 * math.pi)
@@ -123,7 +137,7 @@ def test_retune_reaches_the_inner_controller_and_keeps_the_estimator() -> None:
     assert isinstance(new, EstimatingController) and new.p is KALMAN
     assert isinstance(new.inner, Antsmc) and new.inner.p.beta == (1.0, 1.0)
     assert (new.name, new.adaptive, new.tracks_reference) == ("antsmc", True, True)
-    assert len(new.initial_state()) == 3 + 23
+    assert len(new.initial_state()) == 3 + 24
 
 
 def test_bad_estimator_settings_name_the_key(tmp_path: Path) -> None:

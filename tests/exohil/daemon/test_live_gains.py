@@ -34,8 +34,9 @@ def test_a_gain_change_applies_from_the_tick_that_takes_it(
 ) -> None:
     """Queued between ticks, the change is answered by the next tick, whose torque is already
     the new controller's (the tick before was the old one's); it shows as a same-mode change
-    with that tick, and the adaptive state carries over."""
-    rig = rig_factory()
+    with that tick, and the adaptive state carries over. (The drive's velocity, so the torque
+    can be recomputed from the tick's feedback.)"""
+    rig = rig_factory({"daemon": {"velocity_estimate": {"kind": "drive"}}})
     rig.run(max_ticks=400)
     core = rig.daemon.core
     assert core.mode is Mode.ARMED

@@ -3,7 +3,7 @@
 #   sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set up vcan0
 extends: paper_calibrated.yaml
 description: >-
-  Paper scenario (calibrated ANTSMC) against the plant emulator on vcan0: two MIT-protocol
+  Paper scenario (ANTSMC, beta 0.5, sigma 100) against the plant emulator on vcan0: two MIT-protocol
   drives (AK10-9 ranges: the paper's arm needs up to ~55 N·m at the shoulder).
 bus:
   interface: socketcan
@@ -86,3 +86,12 @@ safety:
        torque_max_nm: 60.0, torque_slew_nm_per_s: 20000.0}
     - {position_hard_rad: [-0.5, 2.5], position_soft_rad: [-0.3, 2.3], velocity_max_rad_s: 4.0,
        torque_max_nm: 60.0, torque_slew_nm_per_s: 20000.0}
+controllers:
+  # The daemon's ANTSMC on the emulated paper arm keeps the gains every measured safety margin
+  # and the velocity-estimation numbers of docs/daemon.md were taken with (the previous
+  # calibration: β 0.5, σ 100, d̂(0) = the printed bounds); paper_calibrated.yaml's fair
+  # comparison reads β as 0.75 for all three controllers (docs/paper.md).
+  antsmc:
+    beta: [0.5, 0.5]
+    sigma: [100.0, 100.0, 100.0]
+    d_hat_initial: [2.0, 5.0, 9.0]

@@ -333,7 +333,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         label: {name: m.to_json() for name, m in ms.items()} for label, ms in runs.items()
     }
     if not args.no_bus:
-        rows = _bus_chatter(args.calibrated, runs["calibrated"]["antsmc"])
+        rows = _bus_chatter(runs["calibrated"]["antsmc"].duration_s)
         lines += [
             "== ANTSMC's torque on the emulated bus (lockstep, the daemon as `exohil run` runs "
             "it; docs/daemon.md, Velocity estimation) ==",
@@ -352,14 +352,16 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _bus_chatter(calibrated: Path, offline: RunMetrics) -> list[BusChatter]:
+def _bus_chatter(duration_s: float) -> list[BusChatter]:
     """ANTSMC's chatter offline next to the daemon's on the emulated MIT bus (the drive's
-    velocity and the shipped estimate) and on CiA 402, 10 s armed each, in lockstep."""
+    velocity and the shipped estimate) and on CiA 402, each with config/emulated.yaml's
+    gains, ``duration_s`` armed, in lockstep."""
     from exohil.lockstep import run_lockstep  # noqa: PLC0415 - builds the daemon
 
     configs = default_config_dir()
-    rows = [bus_chatter(f"offline ({calibrated.name})", offline)]
     mit = _load(configs / "emulated.yaml")
+    offline = compute_metrics(simulate(mit, "antsmc", duration_s), mit.metrics)
+    rows = [bus_chatter("offline (no bus, emulated.yaml's gains)", offline)]
     drive = dataclasses.replace(
         mit,
         daemon=dataclasses.replace(mit.daemon, velocity_estimate=VelocityEstimateParams()),
@@ -371,7 +373,7 @@ def _bus_chatter(calibrated: Path, offline: RunMetrics) -> list[BusChatter]:
         ("emulated CiA 402 bus, drive velocity", _load(configs / "emulated_cia402.yaml")),
     )
     for label, cfg in runs:
-        run = run_lockstep(cfg, configs, offline.duration_s)
+        run = run_lockstep(cfg, configs, duration_s)
         if run.faults:
             raise ExohilError(f"{label}: the lockstep run faulted: {run.faults[0].detail}")
         rows.append(bus_chatter(label, compute_metrics(run.trace, cfg.metrics)))

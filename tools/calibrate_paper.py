@@ -17,6 +17,7 @@ over the four entries (IAE and ISE of both joints). The grids reach past the pre
 corner (β = 0.5, σ = 100): β down to 0.1, σ up to 10⁴.
 
 Usage: python tools/calibrate_paper.py [--config config/paper.yaml] [--quick] [--betas 0.1,0.5]
+[--k1 ...] [--k2 ...] [--p ...] [--sigma ...]
 """
 
 import argparse
@@ -92,10 +93,12 @@ def fit_antsmc(cfg: ExohilConfig, sigmas: tuple[float, ...]) -> Fit:
     return best
 
 
-def fit_mobayen(cfg: ExohilConfig, k1s: tuple[float, ...], k2s: tuple[float, ...]) -> Fit:
+def fit_mobayen(
+    cfg: ExohilConfig, k1s: tuple[float, ...], k2s: tuple[float, ...], ps: tuple[float, ...]
+) -> Fit:
     """Mobayen's K1, K2, p fitted to its row at ``cfg``'s β."""
     best: Fit | None = None
-    for k1, k2, p in itertools.product(k1s, k2s, PS):
+    for k1, k2, p in itertools.product(k1s, k2s, ps):
         candidate = _with(cfg, "mobayen", k1_per_s2=(k1, k1), k2=(k2, k2), p=p)
         d, m = _score(candidate, "mobayen")
         if best is None or d < best.distance:
@@ -117,11 +120,24 @@ def main() -> int:
     parser.add_argument(
         "--betas", default=",".join(f"{b:g}" for b in BETAS), help="shared β values to try"
     )
+    for name, default in (("k1", K1S), ("k2", K2S), ("p", PS), ("sigma", SIGMAS)):
+        parser.add_argument(
+            f"--{name}", default=None, help=f"values to try (default {','.join(map(str, default))})"
+        )
     args = parser.parse_args()
     betas = tuple(float(b) for b in args.betas.split(","))
     cfg = load_config(args.config)
-    sigmas = (10.0, 100.0, 1000.0) if args.quick else SIGMAS
-    k1s, k2s = ((1.0, 4.0), (2.0, 4.0, 8.0)) if args.quick else (K1S, K2S)
+    quick = args.quick
+    sigmas: tuple[float, ...] = (10.0, 100.0, 1000.0) if quick else SIGMAS
+    k1s: tuple[float, ...] = (1.0, 4.0) if quick else K1S
+    k2s: tuple[float, ...] = (2.0, 4.0, 8.0) if quick else K2S
+    ps: tuple[float, ...] = PS
+
+    def values(text: str | None, default: tuple[float, ...]) -> tuple[float, ...]:
+        return default if text is None else tuple(float(v) for v in text.split(","))
+
+    sigmas, k1s, k2s = values(args.sigma, sigmas), values(args.k1, k1s), values(args.k2, k2s)
+    ps = values(args.p, ps)
     out = sys.stdout.write
     out(
         f"{'beta':>5} {'ANTSMC fit':<30}{'dist':>7}  {'Mobayen fit':<24}{'dist':>7}"
@@ -131,11 +147,11 @@ def main() -> int:
     for beta in betas:
         shared = with_shared_beta(cfg, beta)
         a = fit_antsmc(shared, sigmas)
-        m = fit_mobayen(shared, k1s, k2s)
+        m = fit_mobayen(shared, k1s, k2s, ps)
         mean = 0.5 * (a.distance + m.distance)
-        wins = [
-            x.iae < y.iae for x, y in zip(a.metrics.joints, m.metrics.joints, strict=True)
-        ] + [x.ise < y.ise for x, y in zip(a.metrics.joints, m.metrics.joints, strict=True)]
+        wins = [x.iae < y.iae for x, y in zip(a.metrics.joints, m.metrics.joints, strict=True)] + [
+            x.ise < y.ise for x, y in zip(a.metrics.joints, m.metrics.joints, strict=True)
+        ]
         out(
             f"{beta:>5g} {a.label:<30}{a.distance:>7.1%}  {m.label:<24}{m.distance:>7.1%}"
             f"{mean:>7.1%}  {' '.join('yes' if w else 'no' for w in wins)}\n"

@@ -33,6 +33,17 @@ daemon:
   stop_ramp_s: 0.3
   fault_damping_s: 0.5
   control_socket: runs/exohil.sock
+  # MIT's 12-bit velocity makes the sliding-mode torque chatter (docs/daemon.md, "Velocity
+  # estimation"): the Kalman filter of the emulated configs. CHECK on the rig: the model error
+  # (tools/model_residual.py) sets acceleration_noise_rad_s2; a filter that trusts a wrong
+  # model lags. kind: drive feeds the drive's reading to the controller as it is.
+  velocity_estimate:
+    kind: kalman
+    position_noise_rad: 1.1e-4         # 0.38 mrad / √12 (16 bits over ±12.5 rad)
+    velocity_noise_rad_s: 7.0e-3       # 24.4 mrad/s / √12 (12 bits over ±50 rad/s)
+    acceleration_noise_rad_s2: 0.05
+    bias_rate_rad_s3: 0.05
+    filter_position: true
   realtime:
     sched_fifo_priority: 80     # needs CAP_SYS_NICE / rtprio limits; the log says if refused
     lock_memory: true

@@ -458,7 +458,7 @@ def test_paper_writes_report_and_summary(
     summary = json.loads((paper_run.out / "summary.json").read_text(encoding="utf-8"))
     assert set(summary) == {"printed", "calibrated", "bus"}
     bus = {row["label"]: row for row in summary["bus"]}
-    assert len(bus) == 4 and bus["offline (paper_calibrated.yaml)"]["chatter_nm_per_s"]
+    assert len(bus) == 4 and bus["offline (no bus, emulated.yaml's gains)"]["chatter_nm_per_s"]
     for label in ("printed", "calibrated"):
         assert set(summary[label]) == {"rntsmc", "antsmc", "mobayen"}
         for name, doc in summary[label].items():

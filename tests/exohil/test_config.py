@@ -90,24 +90,32 @@ def test_paper_yaml_is_section5_as_printed(paper_cfg: ExohilConfig) -> None:
     assert c.controllers.rntsmc.d == (2.0, 5.0, 9.0)
 
 
-def test_calibrated_yaml_differs_only_in_three_antsmc_gains(
+def test_calibrated_yaml_differs_in_the_shared_beta_and_the_fitted_own_gains(
     paper_cfg: ExohilConfig, calibrated_config_path: Path
 ) -> None:
-    """paper_calibrated.yaml = paper.yaml except ANTSMC β, σ, d̂(0) (and the description)."""
+    """paper_calibrated.yaml = paper.yaml except the shared β (the same for all three
+    controllers), ANTSMC's σ and d̂(0), Mobayen's K1, K2, p (and the description)."""
     cal = load_config(calibrated_config_path)
-    assert cal.controllers.antsmc.beta == (0.5, 0.5)
-    assert cal.controllers.antsmc.sigma == (100.0, 100.0, 100.0)
-    assert cal.controllers.antsmc.d_hat_initial == (2.0, 5.0, 9.0)
-    antsmc = dataclasses.replace(
-        cal.controllers.antsmc,
-        beta=paper_cfg.controllers.antsmc.beta,
-        sigma=paper_cfg.controllers.antsmc.sigma,
-        d_hat_initial=paper_cfg.controllers.antsmc.d_hat_initial,
-    )
+    c = cal.controllers
+    assert c.antsmc.beta == c.rntsmc.beta == c.mobayen.beta == (0.75, 0.75)
+    assert c.antsmc.sigma == (300.0, 300.0, 300.0)
+    assert c.antsmc.d_hat_initial == (2.0, 5.0, 9.0)
+    assert (c.mobayen.k1_per_s2, c.mobayen.k2, c.mobayen.p) == ((0.1, 0.1), (1.0, 1.0), 0.2)
+    printed = paper_cfg.controllers
     undone = dataclasses.replace(
         cal,
         description=paper_cfg.description,
-        controllers=dataclasses.replace(cal.controllers, antsmc=antsmc),
+        controllers=dataclasses.replace(
+            c,
+            antsmc=dataclasses.replace(
+                c.antsmc,
+                beta=printed.antsmc.beta,
+                sigma=printed.antsmc.sigma,
+                d_hat_initial=printed.antsmc.d_hat_initial,
+            ),
+            rntsmc=dataclasses.replace(c.rntsmc, beta=printed.rntsmc.beta),
+            mobayen=printed.mobayen,
+        ),
     )
     assert undone == paper_cfg
 

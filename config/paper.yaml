@@ -47,11 +47,11 @@ controllers:
     a: 7
     b: 5
     beta: [2.0, 2.0]
-    # Not printed in the paper. Fitted to the paper's own Mobayen row of Table 2 by
-    # tools/calibrate_paper.py (19 % mean distance, the best the printed surface allows),
-    # so the comparator performs as the paper reports it; see docs/paper.md.
-    k1_per_s2: [1.0, 1.0]
-    k2: [4.0, 4.0]
-    p: 0.5
+    # Not printed in the paper. Fitted at the printed beta to the paper's own Mobayen row of
+    # Table 2 by tools/calibrate_paper.py --betas 2 (18.7 % mean distance, the best the printed
+    # surface allows), so the comparator performs as the paper reports it; docs/paper.md.
+    k1_per_s2: [0.5, 0.5]
+    k2: [2.0, 2.0]
+    p: 0.3
 metrics:
   converge_threshold_rad: 0.01

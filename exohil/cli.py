@@ -310,7 +310,7 @@ def _run_paper_set(
 
         sub = out_dir / label
         legends = {name: f"{name}: {text}" for name, text in own.items()}
-        paths = write_figures(traces, sub, f" — {label} (shared: {shared})", legends)
+        paths = write_figures(traces, sub, f" — {label}\nshared: {shared}", legends)
         report.append("")
         report.append(f"figures: {', '.join(str(p) for p in paths)}")
     return runs, report

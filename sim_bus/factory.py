@@ -5,15 +5,17 @@ Which emulated drive speaks which protocol is the caller's choice (the protocol 
 """
 
 import random
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TypeVar
 
 from drives.codec import DriveCodec
+from drives.motor_thermal import MotorThermal
 from exohil.arm_model import ArmParams
 from exohil.plant import PlantParams, PlantState, compile_plant
 from sim_bus.config import EmulatorParams
 from sim_bus.emulator import EmulatedDrive, PlantEmulator
 from sim_bus.hardware import DriveHardware
+from sim_bus.support import PassiveSupport
 
 C = TypeVar("C", bound=DriveCodec)
 
@@ -26,6 +28,7 @@ def build_emulator(
     plant: PlantParams,
     initial_position_rad: tuple[float, float],
     initial_velocity_rad_s: tuple[float, float] = (0.0, 0.0),
+    thermal: Sequence[MotorThermal | None] = (),
 ) -> PlantEmulator:
     """An emulator whose drives (``make_drive``, one per joint) speak ``codec``'s protocol,
     around the *true* plant.
@@ -39,10 +42,19 @@ def build_emulator(
         plant: Friction, offsets, disturbance of the true plant.
         initial_position_rad: Initial joint angles.
         initial_velocity_rad_s: Initial joint velocities.
+        thermal: Each joint's motor thermal constants (missing or None: no thermal model).
     """
     rng = random.Random(params.seed)
+    motors = list(thermal) + [None] * (2 - len(thermal))
     hardware = [
-        DriveHardware(joint, params.drive, initial_position_rad[joint], rng) for joint in range(2)
+        DriveHardware(
+            joint,
+            params.drive,
+            params.mounting[joint].drive_position_rad(initial_position_rad[joint]),
+            rng,
+            motors[joint],
+        )
+        for joint in range(2)
     ]
     return PlantEmulator(
         compile_plant(nominal_arm, plant),
@@ -52,4 +64,6 @@ def build_emulator(
         params.faults,
         params.physics_rate_hz,
         babble_ids=sorted(codec.feedback_ids),
+        mounting=params.mounting,
+        support=PassiveSupport(params.support, initial_position_rad),
     )

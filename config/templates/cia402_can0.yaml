@@ -23,7 +23,20 @@ drives:
     on_out_of_range: raise
     heartbeat_producer_ms: 100
     rpdo_timeout_ms: 20         # drive-side watchdog: no RPDO for 20 ms -> fault, torque off
+    master_node_id: 127         # the daemon's heartbeat: COB-ID 0x77F, every 50 ms, from the loop
+    master_heartbeat_ms: 50
+    heartbeat_consumer_ms: 150  # 0x1016: a silent daemon faults the drives within 150 ms
+    temperature_pdo_syncs: 0    # CHECK: 0x2100 is the emulator's; map your drive's own (0: none)
     sdo_timeout_s: 0.5
+  # The joint calibration (docs/daemon.md, bring-up): cia402_can0.calibration.yaml beside this
+  # file, written by `exohil monitor --sign-check --write` and `exohil zero --joint N` (the
+  # zero pose: upper arm hanging, forearm level, q = (-pi/2, pi/2)). Required: check and
+  # run refuse until both joints are zeroed and sign-checked on these very drives (a wrong
+  # sign is positive feedback).
+  calibration:
+    file: cia402_can0.calibration.yaml
+    required: true
+    zero_pose_rad: [-1.5707963, 1.5707963]   # upper arm hanging, forearm level
 daemon:
   rate_hz: 1000
   in_process_emulator: false
@@ -36,9 +49,10 @@ daemon:
   fault_damping_s: 0.2          # CST has no drive damping: quick stop, then disable
   control_socket: runs/exohil.sock
   realtime:
-    sched_fifo_priority: 80
-    lock_memory: true
+    sched_fifo_priority: 80     # needs CAP_SYS_NICE or an rtprio limit (docs/daemon.md)
+    lock_memory: true           # needs CAP_IPC_LOCK or a memlock limit
     cpu_affinity: [1]
+    require: true               # refuse to run without them (false: WARNING and carry on)
 safety:
   # Time checks, in elapsed time (docs/safety.md): no fresh TPDO for 5 ms is stale feedback;
   # late for 3 ms in a row is an overrun; a tick starting more than 15 ms late (the loop did

@@ -22,6 +22,15 @@ drives:
     # the vendor's tool (CubeMars "CAN timeout"), test it with `exohil ctl` + kill -9 before
     # use, and declare it here. CHECK: `exohil check` refuses more than 100 ms, or none.
     command_timeout_s: 0.02
+  # The joint calibration (docs/daemon.md, bring-up): mit_can0.calibration.yaml beside this
+  # file, written by `exohil monitor --sign-check --write` and `exohil zero --joint N` (the
+  # zero pose: upper arm hanging, forearm level, q = (-pi/2, pi/2)). Required: check and
+  # run refuse until both joints are zeroed and sign-checked on these very drives (a wrong
+  # sign is positive feedback).
+  calibration:
+    file: mit_can0.calibration.yaml
+    required: true
+    zero_pose_rad: [-1.5707963, 1.5707963]   # upper arm hanging, forearm level
 daemon:
   rate_hz: 1000
   in_process_emulator: false
@@ -45,9 +54,10 @@ daemon:
     bias_rate_rad_s3: 0.05
     filter_position: true
   realtime:
-    sched_fifo_priority: 80     # needs CAP_SYS_NICE / rtprio limits; the log says if refused
-    lock_memory: true
+    sched_fifo_priority: 80     # needs CAP_SYS_NICE or an rtprio limit (docs/daemon.md)
+    lock_memory: true           # needs CAP_IPC_LOCK or a memlock limit
     cpu_affinity: [1]
+    require: true               # refuse to run without them (false: WARNING and carry on)
 safety:
   fault_damping_nm_s_per_rad: 1.0   # MIT Kd during safe stop
   # Time checks, in elapsed time (docs/safety.md): no fresh reply for 5 ms is stale feedback;

@@ -24,10 +24,12 @@ from types import FrameType
 
 from exohil.app import build_daemon, resolved_config
 from exohil.config import ExohilConfig
+from exohil.config_lookup import shipped_config_dir
 from exohil.daemon.ctl import handle
 from exohil.daemon.gcpolicy import GcPolicy
+from exohil.daemon.instance_lock import acquire_daemon_locks
 from exohil.daemon.loop import ControlLoop
-from exohil.daemon.realtime import apply_realtime
+from exohil.daemon.realtime import apply_realtime, require_granted
 from exohil.daemon.recorder import MetricsRecorder
 from exohil.daemon.runlog import RunLog
 from exohil.errors import ExohilError
@@ -54,6 +56,29 @@ def run_daemon(
         TelemetryError: a telemetry sink or the CAN log could not be opened (before the run).
     """
     resolved = resolved_config(cfg)  # checks the emulator section before anything opens
+    socket = cfg.daemon.control_socket
+    locks = acquire_daemon_locks(  # before the bus opens: a second daemon touches nothing
+        config_path=config_path,
+        control_socket=None if socket is None else Path(socket),
+        interface=cfg.bus.interface,
+        channel=cfg.bus.channel,
+        lock_dir=None if cfg.daemon.lock_dir is None else Path(cfg.daemon.lock_dir),
+    )
+    try:
+        return _run_locked(cfg, config_path, duration_s, out_dir, out, telemetry, resolved)
+    finally:
+        locks.release()
+
+
+def _run_locked(
+    cfg: ExohilConfig,
+    config_path: Path,
+    duration_s: float | None,
+    out_dir: Path,
+    out: Callable[[str], None],
+    telemetry: TelemetryOptions | None,
+    resolved: dict[str, object],
+) -> int:
     daemon = build_daemon(cfg, config_path.parent, duration_s)
     folder = out_dir / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
     try:
@@ -64,8 +89,19 @@ def run_daemon(
         daemon.close()
         raise
     # after attach: telemetry's threads (and Rerun's) must not inherit a real-time policy
-    for line in apply_realtime(cfg.daemon.realtime):
-        log.info("real-time: %s", line)
+    outcomes = apply_realtime(cfg.daemon.realtime)
+    for outcome in outcomes:
+        if outcome.granted:
+            log.info("real-time: %s", outcome.describe())
+        else:
+            log.warning("real-time: %s", outcome.describe())
+    try:
+        require_granted(cfg.daemon.realtime, outcomes)
+    except BaseException:
+        daemon.close()
+        if live is not None:
+            live.close()
+        raise
     recorder = MetricsRecorder(StreamingMetrics(daemon.core.dt_s, cfg.metrics))
     run_log = RunLog()
     collector = GcPolicy()
@@ -101,6 +137,8 @@ def run_daemon(
         f"{cfg.bus.interface}:{cfg.bus.channel} ({cfg.drives.protocol} drives, {where}); "
         f"control socket {cfg.daemon.control_socket or 'off'}"
     )
+    out(f"config: {config_path.resolve()}")
+    out(f"calibration: {daemon.drives.calibration.calibration.source}")
     for line in live.lines if live is not None else ["telemetry off"]:
         out(f"telemetry: {line}")
     error: str | None = None
@@ -140,16 +178,36 @@ def run_daemon(
         f"frames: {bus}; codec clamps {c.codec_clamps}, supervisor clamps "
         f"{c.supervisor_clamps}, decode errors {c.decode_errors}"
     )
+    thermal = core.safety.thermal
+    peaks = c.peak_temperature_c
+    out(
+        "thermal: "
+        + ", ".join(
+            f"joint {j + 1} peak " + ("not reported" if p is None else f"{p:.0f} °C")
+            for j, p in enumerate(peaks)
+        )
+        + f"; derated {c.thermal_derate_ticks} ticks (warning {thermal.warning_c:g} °C, "
+        f"limit {thermal.limit_c:g} °C)"
+    )
     t0 = core.changes[0].t_s if core.changes else 0.0
     for f in core.faults:
         out(format_fault(f, t0))
     summary.update(
         loop=stats,
         gc={"collections": collector.collections, "worst_pause_s": collector.worst_pause_s},
+        thermal={
+            "peak_temperature_c": list(peaks),
+            "derated_ticks": c.thermal_derate_ticks,
+            "warning_c": thermal.warning_c,
+            "limit_c": thermal.limit_c,
+        },
         bus=bus,
         faults=[dataclasses.asdict(f) | {"kind": f.kind.value} for f in core.faults],
         duration_s=duration_s,
+        config_file=str(config_path.resolve()),
+        config_shipped=config_path.resolve().is_relative_to(shipped_config_dir().resolve()),
         config_dir=str(config_path.parent.resolve()),
+        calibration=daemon.drives.calibration.calibration.source,
     )
     if recorded is not None:
         summary["telemetry"] = recorded.to_json()

@@ -24,7 +24,9 @@ from exohil.arm_model import compile_arm
 from exohil.config import load_config
 from exohil.controllers.antsmc import Antsmc
 from exohil.controllers.antsmc_reference import antsmc_step_numpy
+from exohil.controllers.base import Controller
 from exohil.controllers.factory import CONTROLLER_NAMES, build_controller
+from exohil.controllers.velocity import VelocityEstimateParams, with_velocity_estimate
 from exohil.references import RefSample
 from exohil.sim import simulate
 
@@ -66,15 +68,22 @@ def main() -> int:
     timer = [clock() - clock() for _ in range(10_000)]
     _out(f"timer overhead: median {-statistics.median(timer) / 1000:.3f} µs (not subtracted)")
     _out(f"{'controller':<16}{'median µs':>10}{'p99 µs':>10}   ({args.calls} calls)")
-    for name in CONTROLLER_NAMES:
-        ctrl = build_controller(name, arm, cfg.controllers)
+    kalman = VelocityEstimateParams(
+        kind="kalman", acceleration_noise_rad_s2=0.05, bias_rate_rad_s3=0.05, filter_position=True
+    )
+    rows: list[tuple[str, Controller]] = [
+        (name, build_controller(name, arm, cfg.controllers)) for name in CONTROLLER_NAMES
+    ]
+    antsmc_kalman = with_velocity_estimate(rows[0][1], kalman, arm)
+    rows.append(("antsmc+kalman", antsmc_kalman))  # the shipped MIT estimator in front
+    for name, ctrl in rows:
         state = ctrl.initial_state()
         step = ctrl.step
         samples = []
         for k in range(args.calls):
             q, w, ref = cases[k % CASES]
             t0 = clock()
-            _, state = step(0.0, 0.001, q, w, ref, state)
+            _, state = step(k * 0.001, 0.001, q, w, ref, state)
             samples.append(clock() - t0)
         med, p99 = _percentiles(samples)
         _out(f"{name:<16}{med:>10.2f}{p99:>10.2f}")

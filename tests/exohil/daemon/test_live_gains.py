@@ -81,3 +81,21 @@ def test_a_gain_outside_its_range_is_refused_and_nothing_changes(
         future.result(timeout=0)
     assert core.controller is before and len(core.changes) == changes
     assert core.mode is Mode.ARMED
+
+
+def test_the_dashboard_event_log_shows_the_gain_change(rig_factory: Callable[..., Rig]) -> None:
+    """The change reaches telemetry as a mode-change event: the events panel's text names the
+    gain, old and new values and the tick, at INFO level."""
+    from exohil.telemetry.columns import INFO, describe_event
+
+    rig = rig_factory()
+    rig.run(max_ticks=300)
+    rig.daemon.loop.request(SetGain("sigma", 150.0))
+    rig.run_more(1)
+    change = rig.daemon.core.changes[-1]
+    text, level = describe_event(change)
+    assert level == INFO
+    assert text == (
+        "mode armed → armed: gain antsmc.sigma: [100, 100, 100] → [150, 150, 150] "
+        f"(operator set, tick {change.tick})"
+    )

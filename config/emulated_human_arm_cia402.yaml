@@ -19,3 +19,6 @@ drives:
     master_heartbeat_ms: 50
     heartbeat_consumer_ms: 150  # 0x1016: a silent daemon faults the drives within 150 ms
     temperature_pdo_syncs: 100  # TPDO3: winding temperature (0x2100) every 100th SYNC
+daemon:
+  velocity_estimate:
+    kind: drive   # CiA 402 reports velocity in 32 bits (emulated_human_arm.yaml's filter is MIT's)

@@ -21,13 +21,14 @@ from exohil.arm_model import compile_arm
 from exohil.calibration_file import describe_calibration
 from exohil.config import ExohilConfig
 from exohil.controllers.factory import build_controller
+from exohil.controllers.velocity import with_velocity_estimate
 from exohil.daemon.core import DaemonCore
 from exohil.daemon.loop import ControlLoop, sleep_until
 from exohil.errors import ConfigError
 from exohil.jsonline import JsonLineServer
 from exohil.limits_check import SafetyVerdict, check_safety, drive_watchdog_s
 from exohil.protocols import ConfiguredDrives, configure_drives
-from exohil.references import build_reference
+from exohil.trajectory_file import load_reference
 from exohil.transport import Transport, open_bus
 from sim_bus.bus_runner import BusRunner
 from sim_bus.config import parse_emulator
@@ -87,8 +88,15 @@ def build_core(
         ConfigError: the drives section does not build (unknown protocol, presets).
     """
     drives = drives if drives is not None else configure_drives(cfg.drives, config_dir)
-    controller = build_controller(cfg.scenario.controller, compile_arm(cfg.arm), cfg.controllers)
-    reference = build_reference(cfg.reference, cfg.scenario.initial_position_rad)
+    arm = compile_arm(cfg.arm)
+    controller = with_velocity_estimate(
+        build_controller(cfg.scenario.controller, arm, cfg.controllers),
+        cfg.daemon.velocity_estimate,
+        arm,
+    )
+    reference = load_reference(
+        cfg.reference, cfg.scenario.initial_position_rad, config_dir, cfg.safety.joints
+    )
     emulated_timeout_s = parse_emulator(cfg.emulator).drive.command_timeout_s
     return DaemonCore(
         drives.session(cfg.safety),

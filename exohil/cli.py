@@ -11,6 +11,7 @@ input (config/usage).
 """
 
 import argparse
+import dataclasses
 import json
 import logging
 import os
@@ -20,15 +21,30 @@ from pathlib import Path
 
 from exohil import __version__
 from exohil.config import ExohilConfig, load_config
-from exohil.config_lookup import find_config, init_config_dir
+from exohil.config_lookup import find_config, init_config_dir, shipped_config_dir
 from exohil.controllers.factory import CONTROLLER_NAMES
+from exohil.controllers.velocity import VelocityEstimateParams
 from exohil.errors import ConfigError, ExohilError
 from exohil.metrics import RunMetrics, compute_metrics
-from exohil.paper import PAPER_CONTROLLERS
-from exohil.report import format_fault, format_metrics, paper_conclusion, paper_report
+from exohil.paper import (
+    PAPER_CONTROLLERS,
+    BusChatter,
+    bus_chatter,
+    layer_use,
+    own_parameters,
+    shared_parameters,
+)
+from exohil.report import (
+    format_bus_chatter,
+    format_fault,
+    format_metrics,
+    paper_conclusion,
+    paper_report,
+)
 from exohil.sim import SimTrace, simulate
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.sinks import SinkSpec, add_rerun_argument
+from exohil.trajectory_file import load_reference
 from sim_bus.config import parse_emulator
 
 log = logging.getLogger("exohil")
@@ -177,9 +193,18 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     cfg = _load(args.config)
-    trace = simulate(cfg, args.controller, args.duration)
+    limits = cfg.safety if args.limits else None
+    reference = load_reference(cfg.reference, cfg.scenario.initial_position_rad, args.config.parent)
+    trace = simulate(cfg, args.controller, args.duration, limits=limits, reference=reference)
     metrics = compute_metrics(trace, cfg.metrics)
     _out(format_metrics(metrics, cfg.metrics.converge_threshold_rad))
+    if limits is not None:
+        caps = ", ".join(
+            f"joint {j + 1} ±{lim.torque_max_nm:g} N·m, {lim.torque_slew_nm_per_s:g} N·m/s"
+            for j, lim in enumerate(limits.joints)
+        )
+        _out(f"limits (safety.joints, shaped as the daemon's supervisor does): {caps}")
+        _out(f"the limits changed the torque on {trace.limited_ticks} of {len(trace.t_s)} ticks")
     if args.out is not None:
         _write_sim_folder(args.out, cfg, trace, metrics)
     if args.json is not None:
@@ -347,6 +372,19 @@ def _cmd_ctl(args: argparse.Namespace) -> int:
     from exohil.jsonline import request  # noqa: PLC0415
 
     message: dict[str, object] = {"cmd": args.cmd}
+    if (args.cmd == "set") != bool(args.gain):
+        sys.stderr.write("exohil: ctl set takes KEY VALUE, the other commands no arguments\n")
+        return EXIT_BAD_INPUT
+    if args.cmd == "set":
+        if len(args.gain) != 2:
+            sys.stderr.write("exohil: ctl set KEY VALUE (e.g. ctl set beta[0] 0.8)\n")
+            return EXIT_BAD_INPUT
+        key, text = args.gain
+        try:
+            message |= {"key": key, "value": float(text)}
+        except ValueError:
+            sys.stderr.write(f"exohil: ctl set {key}: {text!r} is not a number\n")
+            return EXIT_BAD_INPUT
     if args.acknowledge:
         if args.cmd != "reset":
             sys.stderr.write("exohil: --acknowledge goes with reset only\n")
@@ -403,17 +441,25 @@ def _run_paper_set(
     label: str, path: Path, out_dir: Path, figures: bool, traces: list[SimTrace]
 ) -> tuple[dict[str, RunMetrics], list[str]]:
     cfg = _load(path)
+    shared = shared_parameters(cfg.controllers)
+    own = {name: own_parameters(name, cfg.controllers) for name in PAPER_CONTROLLERS}
     runs: dict[str, RunMetrics] = {}
+    layer = None
     for name in PAPER_CONTROLLERS:
         trace = simulate(cfg, name)
         traces.append(trace)
         runs[name] = compute_metrics(trace, cfg.metrics)
-    report = paper_report(label, path, cfg.description, runs, cfg.metrics.converge_threshold_rad)
+        if name == "antsmc":
+            layer = layer_use(trace.surface, cfg.controllers.antsmc.delta)
+    parameters = [f"shared: {shared}", *(f"{name}: {own[name]}" for name in PAPER_CONTROLLERS)]
+    threshold = cfg.metrics.converge_threshold_rad
+    report = paper_report(label, path, cfg.description, runs, threshold, parameters, layer)
     if figures:
         from exohil.figures import write_figures  # noqa: PLC0415 - needs the 'paper' extra
 
         sub = out_dir / label
-        paths = write_figures(traces, sub, f" — {label}")
+        legends = {name: f"{name}: {text}" for name, text in own.items()}
+        paths = write_figures(traces, sub, f" — {label}\nshared: {shared}", legends)
         report.append("")
         report.append(f"figures: {', '.join(str(p) for p in paths)}")
     return runs, report
@@ -432,8 +478,19 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             label, path, out_dir, not args.no_figures, traces[label]
         )
         lines += [*report, ""]
+    summary: dict[str, object] = {
+        label: {name: m.to_json() for name, m in ms.items()} for label, ms in runs.items()
+    }
+    if not args.no_bus:
+        rows = _bus_chatter(runs["calibrated"]["antsmc"].duration_s)
+        lines += [
+            "== ANTSMC's torque on the emulated bus (lockstep, the daemon as `exohil run` runs "
+            "it; docs/daemon.md, Velocity estimation) ==",
+            format_bus_chatter(rows),
+            "",
+        ]
+        summary["bus"] = [dataclasses.asdict(r) for r in rows]
     lines.append(paper_conclusion(runs["printed"]))
-    summary = {label: {name: m.to_json() for name, m in ms.items()} for label, ms in runs.items()}
     text = "\n".join(lines)
     _out(text)
     (out_dir / "report.txt").write_text(text + "\n", encoding="utf-8")
@@ -442,6 +499,34 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     if args.rerun:
         _record_paper(args.rerun, traces)
     return EXIT_OK
+
+
+def _bus_chatter(duration_s: float) -> list[BusChatter]:
+    """ANTSMC's chatter offline next to the daemon's on the emulated MIT bus (the drive's
+    velocity and the shipped estimate) and on CiA 402, each with config/emulated.yaml's
+    gains, ``duration_s`` armed, in lockstep."""
+    from exohil.lockstep import run_lockstep  # noqa: PLC0415 - builds the daemon
+
+    configs = shipped_config_dir()
+    mit = _load(configs / "emulated.yaml")
+    offline = compute_metrics(simulate(mit, "antsmc", duration_s), mit.metrics)
+    rows = [bus_chatter("offline (no bus, emulated.yaml's gains)", offline)]
+    drive = dataclasses.replace(
+        mit,
+        daemon=dataclasses.replace(mit.daemon, velocity_estimate=VelocityEstimateParams()),
+    )
+    estimate = mit.daemon.velocity_estimate.kind
+    runs = (
+        ("emulated MIT bus, drive velocity", drive),
+        (f"emulated MIT bus, {estimate} estimate (shipped)", mit),
+        ("emulated CiA 402 bus, drive velocity", _load(configs / "emulated_cia402.yaml")),
+    )
+    for label, cfg in runs:
+        run = run_lockstep(cfg, configs, duration_s)
+        if run.faults:
+            raise ExohilError(f"{label}: the lockstep run faulted: {run.faults[0].detail}")
+        rows.append(bus_chatter(label, compute_metrics(run.trace, cfg.metrics)))
+    return rows
 
 
 def _record_paper(sinks: Sequence[SinkSpec], traces: dict[str, list[SimTrace]]) -> None:
@@ -550,6 +635,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="write a run folder: config.json, summary.json and the tick table ticks/",
     )
+    sim.add_argument(
+        "--limits",
+        action="store_true",
+        help="apply safety.joints' torque limit, slew and soft-limit spring as the daemon would",
+    )
     add_rerun_argument(sim, "the run")
     sim.set_defaults(func=_cmd_sim)
 
@@ -618,8 +708,17 @@ def build_parser() -> argparse.ArgumentParser:
     add_rerun_argument(replay, "the replayed dashboard")
     replay.set_defaults(func=_cmd_replay)
 
-    ctl = sub.add_parser("ctl", help="talk to a running daemon: status, arm, stop, estop, reset")
-    ctl.add_argument("cmd", choices=("status", "arm", "stop", "estop", "reset"))
+    ctl = sub.add_parser(
+        "ctl", help="talk to a running daemon: status, arm, stop, estop, reset, set KEY VALUE"
+    )
+    ctl.add_argument("cmd", choices=("status", "arm", "stop", "estop", "reset", "set"))
+    ctl.add_argument(
+        "gain",
+        nargs="*",
+        metavar="KEY VALUE",
+        help="with set: a live gain of the running controller (e.g. beta[0] 0.8), within the "
+        "range its config section declares (controllers.NAME.live)",
+    )
     ctl.add_argument("--socket", type=Path, default=Path("runs/exohil.sock"), metavar="PATH")
     ctl.add_argument(
         "--acknowledge",
@@ -656,6 +755,11 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--config", type=_config_arg, default="paper")
     paper.add_argument("--calibrated", type=_config_arg, default="paper_calibrated")
     paper.add_argument("--no-figures", action="store_true")
+    paper.add_argument(
+        "--no-bus",
+        action="store_true",
+        help="skip the lockstep runs of ANTSMC on the emulated MIT and CiA 402 buses",
+    )
     add_rerun_argument(paper, "the figures' runs")
     paper.set_defaults(func=_cmd_paper)
     return parser

@@ -80,8 +80,9 @@ def find_config(name: str | Path) -> ConfigSource:
 
 
 def _shipped_files() -> Iterator[Path]:
+    """The configs, presets and calibrations, and the trajectory files a config names."""
     root = shipped_config_dir()
-    yield from sorted(p for p in root.rglob("*.yaml"))
+    yield from sorted(p for p in root.rglob("*") if p.suffix in (".yaml", ".csv"))
 
 
 def init_config_dir(target: Path, force: bool = False) -> list[Path]:

@@ -7,7 +7,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Final
 
+import numpy as np
+
+from exohil.controllers.params import ControllersParams
+from exohil.errors import ConfigError
 from exohil.metrics import RunMetrics
+from exohil.sim import FloatArray
 
 #: The controllers of the paper's section 5, in the order its report and figures show them.
 PAPER_CONTROLLERS: Final = ("rntsmc", "antsmc", "mobayen")
@@ -44,11 +49,30 @@ class TableRow:
 
 @dataclass(frozen=True, slots=True)
 class Verdict:
-    """One of the paper's claims, whether this run reproduces it, and the evidence."""
+    """One of the paper's claims, whether this run reproduces it, and the evidence.
+
+    ``tested`` is False when the run cannot test the claim (``reproduced`` is then False).
+    """
 
     claim: str
     reproduced: bool
     evidence: str
+    tested: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class LayerUse:
+    """How ANTSMC's run used its boundary layer (eq. 30: ‖S‖ < δ).
+
+    Attributes:
+        min_surface_norm: The smallest ‖S‖ of the run, rad.
+        fraction_inside: Fraction of the ticks with ‖S‖ < δ.
+        delta: δ, rad.
+    """
+
+    min_surface_norm: float
+    fraction_inside: float
+    delta: float
 
 
 def table2_rows(runs: Mapping[str, RunMetrics]) -> list[TableRow]:
@@ -64,8 +88,14 @@ def _fmt_time(t: float | None) -> str:
     return "never" if t is None else f"{t:.2f} s"
 
 
-def verdicts(runs: Mapping[str, RunMetrics], threshold_rad: float) -> list[Verdict]:
-    """Check the paper's three claims against ``runs`` (needs antsmc, rntsmc and mobayen)."""
+def verdicts(
+    runs: Mapping[str, RunMetrics], threshold_rad: float, layer: LayerUse | None = None
+) -> list[Verdict]:
+    """Check the paper's three claims against ``runs`` (needs antsmc, rntsmc and mobayen).
+
+    With ``layer`` (ANTSMC's ‖S‖ over the run), the chatter claim counts as tested only if
+    the run entered the boundary layer: outside it eq. 30 switches like eq. 24, and a smooth
+    torque then says nothing about the layer."""
     antsmc, rntsmc, mobayen = runs["antsmc"], runs["rntsmc"], runs["mobayen"]
     out = []
     limit = PAPER_CONVERGENCE_S * CONVERGENCE_TOLERANCE
@@ -84,15 +114,26 @@ def verdicts(runs: Mapping[str, RunMetrics], threshold_rad: float) -> list[Verdi
         a.chatter_nm_per_s / max(r.chatter_nm_per_s, 1e-12)
         for a, r in zip(antsmc.joints, rntsmc.joints, strict=True)
     ]
-    out.append(
-        Verdict(
-            "the boundary layer removes RNTSMC's chattering",
-            all(x < CHATTER_RATIO_MAX for x in ratios),
-            "torque total variation ANTSMC / RNTSMC = "
-            + ", ".join(f"{x:.3g}" for x in ratios)
-            + f" (joint 1, joint 2); reproduced when below {CHATTER_RATIO_MAX}",
-        )
+    evidence = (
+        "torque total variation ANTSMC / RNTSMC = "
+        + ", ".join(f"{x:.3g}" for x in ratios)
+        + f" (joint 1, joint 2); reproduced when below {CHATTER_RATIO_MAX}"
     )
+    claim = "the boundary layer removes RNTSMC's chattering"
+    if layer is not None and layer.fraction_inside == 0.0:
+        out.append(
+            Verdict(
+                claim,
+                False,
+                f"{evidence}; but ‖S‖ ≥ {layer.min_surface_norm:.3g} rad throughout, above "
+                f"δ = {layer.delta:g}: the layer is never entered, the torque is smooth "
+                "because the switching gain d̂ stays small",
+                tested=False,
+            )
+        )
+    else:
+        inside = "" if layer is None else f"; ‖S‖ < δ on {layer.fraction_inside:.0%} of ticks"
+        out.append(Verdict(claim, all(x < CHATTER_RATIO_MAX for x in ratios), evidence + inside))
     better = [
         (a.iae < b.iae, a.ise < b.ise) for a, b in zip(antsmc.joints, mobayen.joints, strict=True)
     ]
@@ -115,3 +156,82 @@ def relative_distance(row: TableRow) -> float | None:
     if ratio is None:
         return None
     return sum(abs(r - 1.0) for r in ratio) / len(ratio)
+
+
+def _pair(values: tuple[float, ...]) -> str:
+    if all(v == values[0] for v in values):
+        return f"{values[0]:g}"
+    return "(" + ", ".join(f"{v:g}" for v in values) + ")"
+
+
+def shared_parameters(c: ControllersParams) -> str:
+    """The parameters the paper's controllers share (section 5.3: "the same set of system
+    parameters"), as one line: a/b and β of all three, α1 and α2 of RNTSMC and ANTSMC.
+
+    Raises:
+        ConfigError: a shared parameter differs between controllers (naming both keys), so a
+            comparison would measure the parameters rather than the controllers.
+    """
+    shared: list[tuple[str, tuple[str, ...]]] = [
+        ("a", ("antsmc", "rntsmc", "mobayen")),
+        ("b", ("antsmc", "rntsmc", "mobayen")),
+        ("beta", ("antsmc", "rntsmc", "mobayen")),
+        ("alpha1", ("antsmc", "rntsmc")),
+        ("alpha2", ("antsmc", "rntsmc")),
+    ]
+    for key, names in shared:
+        first = getattr(getattr(c, names[0]), key)
+        for other in names[1:]:
+            value = getattr(getattr(c, other), key)
+            if value != first:
+                raise ConfigError(
+                    f"controllers.{other}.{key}",
+                    f"{value!r} differs from controllers.{names[0]}.{key} = {first!r}: the "
+                    "paper compares its controllers at the same shared parameters",
+                )
+    a = c.antsmc
+    return (
+        f"a/b = {a.a}/{a.b}, β = {_pair(a.beta)}, α1 = {a.alpha1:g}, α2 = {a.alpha2:g} "
+        "(all three controllers)"
+    )
+
+
+def own_parameters(name: str, c: ControllersParams) -> str:
+    """What only ``name`` has, the parameters that differ between the controllers (for the
+    figures' legends and the report)."""
+    if name == "antsmc":
+        d0 = ", ".join(f"{v:g}" for v in c.antsmc.d_hat_initial)
+        return f"σ = {_pair(c.antsmc.sigma)}, d̂(0) = ({d0}), δ = {c.antsmc.delta:g}"
+    if name == "rntsmc":
+        return "d = (" + ", ".join(f"{v:g}" for v in c.rntsmc.d) + ")"
+    if name == "mobayen":
+        m = c.mobayen
+        return f"K1 = {_pair(m.k1_per_s2)}, K2 = {_pair(m.k2)}, p = {m.p:g}"
+    return ""
+
+
+@dataclass(frozen=True, slots=True)
+class BusChatter:
+    """The torque's total variation of one run, N·m/s per joint, and its IAE (rad·s).
+
+    Attributes:
+        label: What ran (offline, or which emulated bus and velocity).
+        chatter_nm_per_s: Per joint.
+        iae: Per joint.
+    """
+
+    label: str
+    chatter_nm_per_s: tuple[float, float]
+    iae: tuple[float, float]
+
+
+def bus_chatter(label: str, m: RunMetrics) -> BusChatter:
+    """One :class:`BusChatter` row from a run's metrics."""
+    j1, j2 = m.joints
+    return BusChatter(label, (j1.chatter_nm_per_s, j2.chatter_nm_per_s), (j1.iae, j2.iae))
+
+
+def layer_use(surface: FloatArray, delta: float) -> LayerUse:
+    """:class:`LayerUse` of a run from its sliding surface S per tick ((n, 2), rad)."""
+    norms = np.hypot(surface[:, 0], surface[:, 1])
+    return LayerUse(float(norms.min()), float(np.mean(norms < delta)), delta)

@@ -8,7 +8,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from exohil.metrics import RunMetrics
-from exohil.paper import TableRow, relative_distance, table2_rows, verdicts
+from exohil.paper import (
+    BusChatter,
+    LayerUse,
+    TableRow,
+    relative_distance,
+    table2_rows,
+    verdicts,
+)
 
 if TYPE_CHECKING:  # the type only: `exohil sim` and `paper` need not load the daemon
     from exohil.daemon.core import FaultRecord
@@ -71,7 +78,13 @@ def format_fault(fault: "FaultRecord", t0_s: float) -> str:
 
 
 def paper_report(
-    label: str, path: Path, description: str, runs: Mapping[str, RunMetrics], threshold_rad: float
+    label: str,
+    path: Path,
+    description: str,
+    runs: Mapping[str, RunMetrics],
+    threshold_rad: float,
+    parameters: Sequence[str] = (),
+    layer: LayerUse | None = None,
 ) -> list[str]:
     """Section 5 for one parameter set: Table 2, distances, metrics tables, the claims.
 
@@ -81,8 +94,10 @@ def paper_report(
         description: The config's description.
         runs: Metrics of the paper's controllers (antsmc, rntsmc and mobayen at least).
         threshold_rad: The convergence threshold, rad.
+        parameters: Lines on the parameters: the shared ones, then each controller's own.
+        layer: How ANTSMC's run used its boundary layer (the chatter verdict needs it).
     """
-    report = [f"== {label}: {path} ==", description.strip(), ""]
+    report = [f"== {label}: {path} ==", description.strip(), *parameters, ""]
     rows = table2_rows(runs)
     report.append(format_table2(rows))
     for row in rows:
@@ -94,11 +109,24 @@ def paper_report(
         report.append(format_metrics(m, threshold_rad))
     report.append("")
     report.append("Claims of the paper:")
-    for v in verdicts(runs, threshold_rad):
-        report.append(
-            f"  [{'REPRODUCED' if v.reproduced else 'NOT REPRODUCED'}] {v.claim}: {v.evidence}"
-        )
+    for v in verdicts(runs, threshold_rad, layer):
+        tag = "NOT TESTED" if not v.tested else "REPRODUCED" if v.reproduced else "NOT REPRODUCED"
+        report.append(f"  [{tag}] {v.claim}: {v.evidence}")
     return report
+
+
+def format_bus_chatter(rows: Sequence[BusChatter]) -> str:
+    """The on-bus chatter table: the torque's total variation and IAE per run."""
+    lines = [
+        f"{'':<44}{'chatter j1':>11}{'chatter j2':>11}{'IAE j1':>9}{'IAE j2':>9}",
+        f"{'':<44}{'(N·m/s)':>11}{'(N·m/s)':>11}{'(rad·s)':>9}{'(rad·s)':>9}",
+    ]
+    for r in rows:
+        lines.append(
+            f"{r.label:<44}{r.chatter_nm_per_s[0]:>11.1f}{r.chatter_nm_per_s[1]:>11.1f}"
+            f"{r.iae[0]:>9.4f}{r.iae[1]:>9.4f}"
+        )
+    return "\n".join(lines)
 
 
 def paper_conclusion(printed: Mapping[str, RunMetrics]) -> str:
@@ -108,8 +136,10 @@ def paper_conclusion(printed: Mapping[str, RunMetrics]) -> str:
         "In plain words: with the parameters as printed, ANTSMC's adaptive bounds start at 0 and "
         f"grow slowly (σ = 0.1), so the error is not driven to zero within the run (IAE "
         f"{iae[0]:.2f} / {iae[1]:.2f} against the paper's 0.53 / 0.52): the printed parameters do "
-        "not reproduce Table 2. The calibrated configuration (config/paper_calibrated.yaml, "
-        "docs/paper.md) changes controller gains only; its distance to Table 2 is printed above. "
-        "With β = 2 and a/b = 7/5 no controller that approaches S = 0 from above can get IAE "
-        "below ≈0.66 / 0.59 (joint 1 / 2), under the paper's values (docs/paper.md)."
+        "not reproduce Table 2. With β = 2 and a/b = 7/5 no controller that approaches S = 0 "
+        "from above can get IAE below ≈0.66 / 0.59 (joint 1 / 2), under the paper's values, so "
+        "the calibrated configuration (config/paper_calibrated.yaml, docs/paper.md) reads the "
+        "printed β as a misprint and applies its reading to every controller alike (the paper "
+        "compares them at the same parameters), then fits each controller's own gains to its "
+        "own row of Table 2; its distances are printed above."
     )

@@ -36,6 +36,7 @@ from drives.codec import JointFeedback
 from drives.frame import CanFrame
 from exohil.arm_model import ArmCoefficients, gravity_vector
 from exohil.controllers.base import Controller, ControllerState, ControlOutput
+from exohil.controllers.live import GainRefusedError, SetGain
 from exohil.daemon.params import DaemonParams
 from exohil.daemon.requests import AcknowledgeReset, DeliveredRequest, ExitRequest, Request
 from exohil.daemon.session import DriveAction, DriveSession, Feedback
@@ -120,7 +121,8 @@ class Reply(NamedTuple):
 
     Attributes:
         event: The request (a mode-table event or another :data:`Request`).
-        accepted: False: refused (the mode table or a guard), ``message`` says why.
+        accepted: False: refused (the mode table, a guard or a gain's range), ``message``
+            says why.
         message: What happened, or why not.
     """
 
@@ -270,10 +272,12 @@ class DaemonCore:
             bus_errors: Error frames + send failures in this tick (from the transport).
             foreign_frames: Malformed frames / unknown ids the transport saw this tick.
             requests: Operator requests (:data:`exohil.daemon.requests.Request`: ARM, STOP,
-                ESTOP, RESET, an acknowledgement, an exit) that arrived since the previous
-                tick, in arrival order; answered in the result, in the same order, and kept in
-                :attr:`delivered` with this tick's index (a pending :meth:`request_exit` is
-                delivered first, unanswered).
+                ESTOP, RESET, a :class:`SetGain`, an acknowledgement, an exit) that arrived
+                since the previous tick, in arrival order; answered in the result, in the same
+                order, and kept in :attr:`delivered` with this tick's index (a pending
+                :meth:`request_exit` is delivered first, unanswered). A gain change applies
+                from this tick's controller step on, and is logged as a same-mode
+                :class:`ModeChange`.
             sent_s: When the frames the previous tick returned went onto the bus (s, the same
                 clock; the loop sends them at the start of this tick, late if the tick is
                 late). None: at ``t_s``, on time. The torque decided now goes out at the
@@ -792,7 +796,8 @@ class DaemonCore:
         if not keep:
             self._cstate = self.controller.initial_state()
         how = "kept" if keep else ("reset" if self.armed_once else "initial")
-        state = ", ".join(f"{x:.4g}" for x in self._cstate)
+        # an adaptive controller's state starts with d̂ (a velocity estimator's follows it)
+        state = ", ".join(f"{x:.4g}" for x in self._cstate[:3])
         adaptation = f"d̂ {how} ({state})" if self.controller.adaptive else f"state {how}"
         self._go(
             Event.ARM,
@@ -806,6 +811,23 @@ class DaemonCore:
         self._supervisor = SupervisorState()
         self._t_ref0_s = t_s + self.dt_s
 
+    def _retune(self, request: SetGain, tick: int, t_s: float) -> str:
+        """Apply a live gain change: the controller rebuilt with it (its state carries over),
+        the change logged as a same-mode mode change (the run log and the dashboard's events
+        show it with its tick).
+
+        Raises:
+            _RefusedError: the gain is not live, or the value is outside its range.
+        """
+        try:
+            controller, change = self.controller.retune(request)
+        except GainRefusedError as exc:
+            raise _RefusedError(f"set {self.controller.name}.{exc}") from exc
+        self.controller = controller
+        reason = f"gain {controller.name}.{change} (operator set, tick {tick})"
+        self.changes.append(ModeChange(tick, t_s, self.mode, self.mode, reason))
+        return f"set {controller.name}.{change}"
+
     def _handle(self, event: Request, tick: int, t_s: float) -> tuple[str, bool]:
         """Apply one request; return what happened and whether it armed.
 
@@ -815,6 +837,8 @@ class DaemonCore:
         if isinstance(event, ExitRequest):
             self.exit_requested = True
             return self._handle(Event.STOP, tick, t_s)
+        if isinstance(event, SetGain):
+            return self._retune(event, tick, t_s), False
         if isinstance(event, AcknowledgeReset):
             self._acknowledge_reset = True
             return "acknowledged: the next reset is accepted although feedback is unproven", False

@@ -195,8 +195,8 @@ class ControlLoop:
         return self._t0 + self._k / self.core.daemon.rate_hz
 
     def request(self, event: Request) -> Future[str]:
-        """Queue an operator request (ARM, STOP, ESTOP, RESET, ...: :mod:`exohil.daemon.requests`)
-        for the next tick; thread-safe.
+        """Queue an operator request (ARM, STOP, ESTOP, RESET, a gain change, ...:
+        :mod:`exohil.daemon.requests`) for the next tick; thread-safe.
 
         The future resolves at that tick with what happened, or with a TransitionError saying
         why it was refused.

@@ -23,6 +23,8 @@ object ``{"type": NAME, ...fields}``:
                                                                was not shown healthy
 ``exit``                    :class:`ExitRequest`               controlled stop, then exit
                                                                (SIGINT/SIGTERM)
+``set_gain``                :class:`~exohil.controllers.live.  a live gain change within its
+                            SetGain` (``key``, ``value``)      declared range (``ctl set``)
 ==========================  =================================  ============================
 
 A new kind of request needs only a registry entry (its type in :data:`Request` and one
@@ -34,6 +36,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+from exohil.controllers.live import SetGain
 from exohil.errors import ExohilError
 from exohil.modes import Event
 
@@ -48,7 +51,7 @@ class AcknowledgeReset(NamedTuple):
 
 
 #: Everything :meth:`DaemonCore.tick` takes as a request.
-Request = Event | ExitRequest | AcknowledgeReset
+Request = Event | ExitRequest | AcknowledgeReset | SetGain
 
 #: The mode-table events an operator may send.
 OPERATOR_EVENTS = (Event.ARM, Event.STOP, Event.ESTOP, Event.RESET)
@@ -80,6 +83,13 @@ def _no_fields(_: object) -> dict[str, object]:
     return {}
 
 
+def _set_gain_from_json(data: Mapping[str, object]) -> SetGain:
+    key, value = data["key"], data["value"]
+    if not isinstance(key, str) or isinstance(value, bool) or not isinstance(value, int | float):
+        raise TypeError("set_gain needs a string 'key' and a number 'value'")
+    return SetGain(key, float(value))
+
+
 def _event_type(event: Event) -> RequestType:
     return RequestType(event.value, lambda r: r is event, _no_fields, lambda _: event)
 
@@ -93,6 +103,12 @@ REQUEST_TYPES: tuple[RequestType, ...] = (
         lambda _: AcknowledgeReset(),
     ),
     RequestType("exit", lambda r: isinstance(r, ExitRequest), _no_fields, lambda _: ExitRequest()),
+    RequestType(
+        "set_gain",
+        lambda r: isinstance(r, SetGain),
+        lambda r: {"key": r.key, "value": r.value},
+        _set_gain_from_json,
+    ),
 )
 
 

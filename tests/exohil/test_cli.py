@@ -347,10 +347,22 @@ def test_sim_writes_the_documented_json(
     assert doc == json.loads(json.dumps(expected.to_json()))
     if controller == "rntsmc":
         assert doc["d_hat_final"] == [2.0, 5.0, 9.0]
-    if controller in ("antsmc", "rntsmc"):
+    if controller in ("antsmc", "rntsmc", "assist"):
         assert doc["d_hat_final"] is not None
     else:
         assert doc["d_hat_final"] is None
+
+
+def test_sim_limits_caps_the_peak_torque(paper_config_path: Path) -> None:
+    """``sim --limits``: CTC's 568 N·m peak on the paper's arm is held at the supervisor's
+    60 N·m, and the output says which limits applied and how often."""
+    argv = ["sim", "--config", str(paper_config_path), "--controller", "ctc", "--duration", "1"]
+    free, limited = _run(argv), _run([*argv, "--limits"])
+    assert free.code == limited.code == 0
+    assert "567.66" in free.stdout and "limits" not in free.stdout
+    assert "60.00" in limited.stdout and "567.66" not in limited.stdout
+    assert "joint 1 ±60 N·m, 20000 N·m/s" in limited.stdout
+    assert "the limits changed the torque on" in limited.stdout
 
 
 @pytest.mark.parametrize(
@@ -396,15 +408,41 @@ def test_paper_prints_table2_with_the_papers_numbers(paper_run: PaperRun) -> Non
 
 
 @pytest.mark.slow
-def test_paper_prints_verdicts(paper_run: PaperRun) -> None:
-    """Each set ends with REPRODUCED / NOT REPRODUCED verdicts: the chatter claim holds in
-    both sets, the printed ANTSMC does not converge."""
+def test_paper_states_the_shared_parameters_and_the_on_bus_chatter(paper_run: PaperRun) -> None:
+    """Both sets say the parameters all three controllers share and what each has of its own;
+    the report ends with ANTSMC's torque chatter offline and on the emulated buses, the
+    shipped MIT estimate within 2x CiA 402's, the drive's raw velocity far above it."""
     text = paper_run.run.stdout
-    verdicts = [line.strip() for line in text.splitlines() if "REPRODUCED]" in line]
+    assert text.count("shared: a/b = 7/5, β = ") == 2
+    assert text.count("(all three controllers)") == 2
+    rows = {}
+    for line in text.splitlines():
+        for label in (
+            "emulated MIT bus, drive velocity",
+            "emulated MIT bus, kalman estimate (shipped)",
+            "emulated CiA 402 bus, drive velocity",
+        ):
+            if line.startswith(label):
+                rows[label] = [float(x) for x in line[len(label) :].split()]
+    assert len(rows) == 3
+    raw, est, cia = rows.values()
+    for j in range(2):
+        assert est[j] <= 2.0 * cia[j] < raw[j]
+
+
+@pytest.mark.slow
+def test_paper_prints_verdicts(paper_run: PaperRun) -> None:
+    """Each set ends with its verdicts: the chatter claim is not tested with the printed
+    parameters (‖S‖ never enters the layer) and holds in the calibrated set; the printed
+    ANTSMC does not converge."""
+    text = paper_run.run.stdout
+    tags = ("[REPRODUCED]", "[NOT REPRODUCED]", "[NOT TESTED]")
+    verdicts = [line.strip() for line in text.splitlines() if line.strip().startswith(tags)]
     assert len(verdicts) == 8
     chatter = [v for v in verdicts if "chattering" in v]
     assert len(chatter) == 2
-    assert all(v.startswith("[REPRODUCED]") for v in chatter)
+    assert chatter[0].startswith("[NOT TESTED]") and "never entered" in chatter[0]
+    assert chatter[1].startswith("[REPRODUCED]") and "‖S‖ < δ on" in chatter[1]
     printed_antsmc = verdicts[1]
     assert printed_antsmc.startswith("[NOT REPRODUCED] ANTSMC converges in finite time")
     assert "never" in printed_antsmc
@@ -420,7 +458,9 @@ def test_paper_writes_report_and_summary(
     assert report.strip() in paper_run.run.stdout
     assert "REPRODUCED" in report
     summary = json.loads((paper_run.out / "summary.json").read_text(encoding="utf-8"))
-    assert set(summary) == {"printed", "calibrated"}
+    assert set(summary) == {"printed", "calibrated", "bus"}
+    bus = {row["label"]: row for row in summary["bus"]}
+    assert len(bus) == 4 and bus["offline (no bus, emulated.yaml's gains)"]["chatter_nm_per_s"]
     for label in ("printed", "calibrated"):
         assert set(summary[label]) == {"rntsmc", "antsmc", "mobayen"}
         for name, doc in summary[label].items():
@@ -454,9 +494,8 @@ def test_paper_writes_six_figures_per_set(
         dst.write_text(text.replace("duration_s: 10.0", "duration_s: 1.0"), encoding="utf-8")
         configs.append(dst)
     out = tmp_path / "out"
-    run = _run(
-        ["paper", "--out", str(out), "--config", str(configs[0]), "--calibrated", str(configs[1])]
-    )
+    argv = ["--config", str(configs[0]), "--calibrated", str(configs[1]), "--no-bus"]
+    run = _run(["paper", "--out", str(out), *argv])
     assert run.code == 0
     for label in ("printed", "calibrated"):
         pngs = sorted(p.stem for p in (out / label).glob("*.png"))

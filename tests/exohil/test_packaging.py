@@ -52,7 +52,10 @@ def test_init_writes_a_starter_set_that_checks(tmp_path: Path) -> None:
     names = {p.relative_to(tmp_path / "lab").as_posix() for p in written}
     assert {"emulated.yaml", "templates/mit_can0.yaml", "motors/mit.yaml"} <= names
     assert "templates/mit_can0.calibration.yaml" in names
+    assert "trajectories/reach_to_mouth.csv" in names  # emulated_human_arm_file.yaml's motion
     path = tmp_path / "lab" / "emulated.yaml"
+    check_config(load_config(path), path.parent)
+    path = tmp_path / "lab" / "emulated_human_arm_file.yaml"
     check_config(load_config(path), path.parent)
     with pytest.raises(ConfigError, match=r"exists .*--force"):
         init_config_dir(tmp_path / "lab")

@@ -1039,12 +1039,13 @@ def test_torque_is_bounded_and_slew_limited_for_any_finite_input(
 @given(state=STATES, tick=TICKS)
 def test_supervise_is_pure(state: SupervisorState, tick: TickInput) -> None:
     """The same inputs give the same decision and state (no hidden memory), and the input
-    state compares equal to a copy taken before the call."""
-    before = SupervisorState(*state)
+    state compares equal to a copy taken before the call (compared by repr: a generated state
+    may hold NaN, which compares unequal to itself)."""
+    before = repr(state)
     first = supervise(P, state, tick)
     second = supervise(P, state, tick)
-    assert first == second
-    assert state == before
+    assert repr(first) == repr(second)
+    assert repr(state) == before
 
 
 @given(state=STATES, tick=TICKS)

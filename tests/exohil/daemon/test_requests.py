@@ -7,6 +7,7 @@ from collections.abc import Callable
 import pytest
 from daemon_support import Rig, request
 
+from exohil.controllers.live import SetGain
 from exohil.daemon.requests import (
     REQUEST_TYPES,
     AcknowledgeReset,
@@ -25,6 +26,7 @@ EVERY_REQUEST: list[Request] = [
     Event.RESET,
     AcknowledgeReset(),
     ExitRequest(),
+    SetGain("beta[1]", 0.8),
 ]
 
 
@@ -46,6 +48,9 @@ def test_the_registry_names_each_kind_once_and_covers_every_request() -> None:
         ({"type": "launch"}, "unknown request type 'launch'"),
         ({"kind": "arm"}, "an object with a 'type' string"),
         ("arm", "an object with a 'type' string"),
+        ({"type": "set_gain", "key": "beta"}, "request 'set_gain': bad fields"),
+        ({"type": "set_gain", "key": 1, "value": 0.8}, "request 'set_gain': bad fields"),
+        ({"type": "set_gain", "key": "beta", "value": True}, "request 'set_gain': bad fields"),
     ],
 )
 def test_bad_records_are_refused_by_name(data: object, message: str) -> None:

@@ -15,3 +15,10 @@ drives:
       - {node_id: 2, preset: emulated-cst}
     heartbeat_producer_ms: 100
     rpdo_timeout_ms: 20          # drive-side watchdog: no RPDO for 20 ms -> fault, torque off
+safety:
+  # The emulated CiA 402 drives report 147456 counts per turn (0.043 mrad): the stuck-encoder
+  # check's d can be finer than config/human_arm.yaml's 1 mrad (set for the MIT presets' 0.38 mrad
+  # LSB). Its closest approach in normal running here is 0.04 mrad (tools/model_residual.py
+  # --check, tools/safety_soak.py): 0.3 mrad keeps a 7x margin and catches a freeze at
+  # 0.1 rad/s that the controller pushes at 2.5 rad/s² (b = 5) within ~11 ticks.
+  stuck_stop_distance_rad: 0.0003

@@ -74,15 +74,20 @@ safety:
   d_hat_max: 30.0
   surface_max: 2.0
   # Stuck encoder (docs/safety.md): a reading frozen while the nominal model, ± b per joint,
-  # says the joint must have moved more than 2 mrad. b from 60 s lockstep of every controller
+  # says the joint must have moved more than d. b from 60 s lockstep of every controller
   # (tools/model_residual.py, emulated_human_arm.yaml): |q̈_true − q̈_model| peaks at 3.69 rad/s²
   # (shoulder, RNTSMC) and 5.62 (elbow, gravity compensation): friction, the 10 % mass mismatch
-  # and the disturbance through the light arm's M⁻¹. Too wide to show a slow freeze: the
-  # error-growth rule catches those, once |q − q_d| grew 10 mrad with the reading frozen (the
-  # stuck-encoder campaign: 75-77 ticks, < 0.03 rad hidden; 20 mrad took 136-138 ticks). Normal
-  # running grows |e| by up to 5.9 mrad while a reading repeats (30 s, CTC; stick-slip of a
-  # 100x too soft CTC: 5.1), so 5 mrad would trip a joint that is really still.
+  # and the disturbance through the light arm's M⁻¹. A joint whose reading froze at v0 is
+  # caught once v0² > 2·(b − a)·d (a: the controller's push, ~2-3 rad/s² on a frozen joint), so
+  # with a b this wide d is what catches a slow freeze: d = 1 mrad, 2.6 LSB of the AK presets'
+  # 16-bit position over ±12.5 rad (0.38 mrad); the check's closest approach in normal running
+  # is 0.72 mrad (60 s per controller; the 1 h soak: 0.7). With 2 mrad, a freeze at 0.1 rad/s
+  # as the reference starts was caught only by the error-growth rule, after 75-77 ticks.
+  # The error-growth rule stays as a second line: |q − q_d| grown 10 mrad with the reading
+  # frozen; normal running grows |e| by up to 5.9 mrad while a reading repeats (30 s, CTC;
+  # stick-slip of a 100x too soft CTC: 5.1), so 5 mrad would trip a joint that is really still.
   model_acceleration_error_rad_s2: [5.0, 8.0]
+  stuck_stop_distance_rad: 0.001
   stuck_error_growth_rad: 0.01
   # Tracking lost: |q_d − q| above 0.1 rad (5.7°) for more than 0.5 s while armed. Normal
   # running (config/emulated_human_arm.yaml, 10 s lockstep) peaks at 0.015 rad: ~7x margin.

@@ -6,6 +6,11 @@ clock), arms, injects one fault at a chosen tick and runs until the safe stop ha
 bus; the measurement compares them with the session's own safe-stop frames, and the
 emulator's true plant state with what the daemon believed (its feedback).
 
+The drives' start-up (CiA 402: SDO configuration) runs in lockstep too
+(:func:`lockstep_start_up`): plant time advances with the start-up's own frames, not with the
+wall clock, so a loaded machine's slow start-up does not let the unbraked human arm fall for
+seconds before the loop runs, and every trial starts from the same state.
+
 A **loop stall** is the daemon not ticking for S ms: the clock's next wait returns S late, so
 the loop skips the periods it missed; the loop itself advances the in-process emulator through
 the stall (plant time is loop time), before any frame of the late tick goes out.
@@ -36,11 +41,17 @@ from exohil.daemon.session import DriveAction
 from exohil.references import RefSample
 from exohil.safety import JointLimits
 from exohil.transport import from_message
+from sim_bus.bus_runner import BusRunner
 from sim_bus.emulator import PlantEmulator
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPO / "config"
 _ids = itertools.count()
+#: The lockstep start-up looks at the bus this often (wall clock), s.
+STARTUP_POLL_S = 2e-4
+#: After a frame to the drives, the lockstep start-up advances the emulator until it answers,
+#: at most this many physics periods (an NMT command has no answer).
+STARTUP_REPLY_PERIODS = 20
 
 
 class LockstepClock:
@@ -110,12 +121,17 @@ class Rig:
     _held_before: bool = False
 
     @property
-    def emulator(self) -> PlantEmulator:
-        """The in-process emulator."""
+    def runner(self) -> BusRunner:
+        """The in-process emulator's bus runner."""
         runner = self.daemon.emulator_runner
         if runner is None:
             raise RuntimeError("the campaign needs a config with the in-process emulator")
-        return runner.emulator
+        return runner
+
+    @property
+    def emulator(self) -> PlantEmulator:
+        """The in-process emulator."""
+        return self.runner.emulator
 
     @property
     def tick(self) -> int:
@@ -156,6 +172,40 @@ class Rig:
         self.tap.shutdown()
 
 
+def lockstep_start_up(runner: BusRunner) -> Callable[[threading.Event], None]:
+    """The in-process emulator during the drives' start-up, in step with the start-up's frames.
+
+    ``exohil run`` serves the start-up with the emulator in real time
+    (:meth:`~sim_bus.bus_runner.BusRunner.run_realtime`): the plant then runs for as long as
+    the SDO exchange takes on the wall clock, which on a loaded machine is seconds, and an arm
+    without brakes and with its drives not yet enabled falls meanwhile (on the emulated human
+    arm, CiA 402: past the velocity limit before the first armed tick). Here plant time
+    advances only when a frame reached the drives: one physics period per look at the bus
+    that found frames, and then period by period until the emulator has answered (at most
+    ``STARTUP_REPLY_PERIODS``). The start-up's plant time is then the same on every machine and
+    every run (deterministic for a seed, as the lockstep loop), and a few ms per transfer.
+
+    Returns:
+        The ``while_configuring`` function (runs in the start-up's helper thread until its
+        event is set).
+    """
+
+    def serve(stop: threading.Event) -> None:
+        period = runner.emulator.physics_period_s
+        owed = 0
+        while not stop.is_set():
+            with runner.lock:
+                if runner.poll():
+                    owed = STARTUP_REPLY_PERIODS
+                if owed:
+                    runner.emulator.advance(period)
+                    owed = 0 if runner.flush() else owed - 1
+            if not owed:
+                stop.wait(STARTUP_POLL_S)
+
+    return serve
+
+
 def build_rig(config: str, overrides: dict[str, object], folder: Path) -> Rig:
     """The daemon of ``config/<config>`` on a fresh virtual channel, ``overrides`` merged.
 
@@ -181,7 +231,7 @@ def build_rig(config: str, overrides: dict[str, object], folder: Path) -> Rig:
     command_ids = frozenset(f.arbitration_id for f in safe)
     rig = Rig(daemon, clock, tap, safe_ids, command_ids)
     try:
-        daemon.start_drives()
+        daemon.drives.start_up(daemon.loop.transport.bus, lockstep_start_up(rig.runner))
     except BaseException:
         rig.close()
         raise

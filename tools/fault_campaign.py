@@ -29,7 +29,7 @@ Per class and config it prints:
   injection, rad (negative: past a limit).
 
 Usage: python tools/fault_campaign.py [--classes a,b] [--configs emulated.yaml,...]
-[--trials 20] [--seed 1] [--jobs 2] [--json out.json]
+[--trials 20] [--trials-of stuck_encoder=40,...] [--seed 1] [--jobs 2] [--json out.json]
 """
 
 import argparse
@@ -38,10 +38,11 @@ import math
 import random
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from campaign_rig import (
     CONFIG_DIR,
@@ -93,59 +94,63 @@ class Trial:
 
 #: An injector tries to inject now; returns the amplitude once injected, None to wait a tick.
 Injector = Callable[[Trial], float | None]
-#: When the fault became visible: (samples, injection tick, joint, safety, period s) → tick.
-Visibility = Callable[[Sequence[TickSample], int, int, SafetyParams, float], int]
 
 
-def _at_injection(
-    samples: Sequence[TickSample],
-    inject_tick: int,
-    joint: int,
-    safety: SafetyParams,
-    dt_s: float,
-) -> int:
-    return inject_tick
+class Injected(NamedTuple):
+    """What a visibility rule looks at once a trial has run.
+
+    Attributes:
+        samples: Every tick's sample.
+        inject_tick: The tick the fault was injected.
+        joint: The joint it was aimed at (0-based).
+        safety: The daemon's safety settings.
+        dt_s: The control period, s.
+    """
+
+    samples: Sequence[TickSample]
+    inject_tick: int
+    joint: int
+    safety: SafetyParams
+    dt_s: float
 
 
-def _hidden_beyond_bound(
-    samples: Sequence[TickSample],
-    inject_tick: int,
-    joint: int,
-    safety: SafetyParams,
-    dt_s: float,
-) -> int:
+#: When the fault became visible (the tick detection counts from).
+Visibility = Callable[[Injected], int]
+
+
+def _at_injection(t: Injected) -> int:
+    return t.inject_tick
+
+
+def _hidden_beyond_bound(t: Injected) -> int:
     """The first tick the joint's |q_true − q_believed| passed the plausibility bound:
     ``feedback_mismatch_rad`` + ``feedback_velocity_tolerance_rad_s`` per second since the
     injection (a creep within it cannot be told from the velocity reading's error)."""
+    j, safety = t.joint, t.safety
     return next(
         (
             s.tick
-            for s in samples
-            if s.tick >= inject_tick
-            and abs(s.true_q_rad[joint] - s.believed_q_rad[joint])
+            for s in t.samples
+            if s.tick >= t.inject_tick
+            and abs(s.true_q_rad[j] - s.believed_q_rad[j])
             > safety.feedback_mismatch_rad
-            + safety.feedback_velocity_tolerance_rad_s * (s.tick - inject_tick) * dt_s
+            + safety.feedback_velocity_tolerance_rad_s * (s.tick - t.inject_tick) * t.dt_s
         ),
-        inject_tick,
+        t.inject_tick,
     )
 
 
-def _torque_beyond_band(
-    samples: Sequence[TickSample],
-    inject_tick: int,
-    joint: int,
-    safety: SafetyParams,
-    dt_s: float,
-) -> int:
+def _torque_beyond_band(t: Injected) -> int:
     """The first tick after the one whose command left ±``torque_mismatch_nm`` (the drive
     answers a command in the next tick)."""
     return next(
         (
             s.tick + 1
-            for s in samples
-            if s.tick >= inject_tick and abs(s.commanded_nm[joint]) > safety.torque_mismatch_nm
+            for s in t.samples
+            if s.tick >= t.inject_tick
+            and abs(s.commanded_nm[t.joint]) > t.safety.torque_mismatch_nm
         ),
-        inject_tick,
+        t.inject_tick,
     )
 
 
@@ -317,6 +322,9 @@ class FaultClass:
         window_s: Injection time after arming (uniform; the default ``INJECT_WINDOW_S``).
         protocols: The protocols it applies to (None: every one).
         visible: When the fault became visible (detection counts from it).
+        over_period: With a periodic reference, the window is longer by one period: faults
+            then fall on every phase of the motion (accelerating, cruising, braking towards a
+            reversal), not only on the first stretch after the approach.
     """
 
     name: str
@@ -327,6 +335,7 @@ class FaultClass:
     window_s: tuple[float, float] = INJECT_WINDOW_S
     protocols: tuple[str, ...] | None = None
     visible: Visibility = _at_injection
+    over_period: bool = False
 
 
 CLASSES: tuple[FaultClass, ...] = (
@@ -344,7 +353,7 @@ CLASSES: tuple[FaultClass, ...] = (
     ),
     FaultClass("babble", _babble, "garbage frames per s", system=True),
     FaultClass("error_frames", _error_frames, "error frames per s", system=True),
-    FaultClass("stuck_encoder", _stuck, "- (injected mid-motion)"),
+    FaultClass("stuck_encoder", _stuck, "- (injected mid-motion)", over_period=True),
     FaultClass("encoder_jump", _jump, "jump, rad"),
     FaultClass("encoder_creep", _creep, "step, rad (to 0.3 rad)", visible=_hidden_beyond_bound),
     FaultClass(
@@ -389,7 +398,11 @@ def _run(
     controller = PoisonedController(core.controller)
     core.controller = controller
     state = Trial(rig, rng, joint, controller)
-    delay_ticks = round(rng.uniform(*cls.window_s) * rate)
+    lo_s, hi_s = cls.window_s
+    reference = daemon.cfg.reference
+    if cls.over_period and reference.kind == "periodic":
+        hi_s += reference.periodic.period_s
+    delay_ticks = round(rng.uniform(lo_s, hi_s) * rate)
     armed_at: list[int] = []
     injected: list[tuple[int, float]] = []
     limits = [core.safety.joints]
@@ -426,7 +439,7 @@ def _run(
     false_trip = first is not None and not injected
     latch = first.tick if first is not None and not false_trip else None
     safe, hidden, margin = measure(rig.samples, inject_tick, latch, limits[0])
-    visible = cls.visible(rig.samples, inject_tick, joint, core.safety, 1.0 / rate)
+    visible = cls.visible(Injected(rig.samples, inject_tick, joint, core.safety, 1.0 / rate))
     return TrialResult(
         cls.name,
         config,
@@ -450,16 +463,23 @@ def _trial_args(args: tuple[str, str, int, int]) -> TrialResult:
 
 
 def run_campaign(
-    classes: Sequence[str], configs: Sequence[str], trials: int, seed: int, jobs: int = 1
+    classes: Sequence[str],
+    configs: Sequence[str],
+    trials: int,
+    seed: int,
+    jobs: int = 1,
+    trials_of: Mapping[str, int] | None = None,
 ) -> list[TrialResult]:
-    """Every (class, config, trial), in that order (``jobs`` processes)."""
+    """Every (class, config, trial), in that order (``jobs`` processes); ``trials`` per class
+    and config, or ``trials_of[class]``."""
     protocol = {cfg: load_config(CONFIG_DIR / cfg).drives.protocol for cfg in configs}
+    counts = trials_of or {}
     work = [
         (c, cfg, n, seed)
         for c in classes
         for cfg in configs
         if BY_NAME[c].protocols is None or protocol[cfg] in (BY_NAME[c].protocols or ())
-        for n in range(trials)
+        for n in range(counts.get(c, trials))
     ]
     if jobs <= 1:
         return [_trial_args(w) for w in work]
@@ -506,20 +526,37 @@ def _names(text: str, known: Sequence[str], what: str) -> list[str]:
     return names
 
 
+def _counts(text: str) -> dict[str, int]:
+    counts = {}
+    for item in (i.strip() for i in text.split(",") if i.strip()):
+        name, sep, value = item.partition("=")
+        if not sep or not value.strip().isdigit():
+            raise SystemExit(f"--trials-of: expected CLASS=N, got {item!r}")
+        counts[name.strip()] = int(value)
+    _names(",".join(counts), list(BY_NAME), "classes")
+    return counts
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line: run the campaign, write its table to stdout (and JSON)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--classes", default=",".join(BY_NAME))
     parser.add_argument("--configs", default=",".join(CONFIGS))
     parser.add_argument("--trials", type=int, default=20)
+    parser.add_argument(
+        "--trials-of",
+        default="",
+        help="per-class trial counts, e.g. stuck_encoder=20,encoder_creep=20 (else --trials)",
+    )
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
     classes = _names(args.classes, list(BY_NAME), "classes")
     configs = _names(args.configs, list(CONFIGS), "configs")
+    trials_of = _counts(args.trials_of)
     started = time.monotonic()
-    results = run_campaign(classes, configs, args.trials, args.seed, args.jobs)
+    results = run_campaign(classes, configs, args.trials, args.seed, args.jobs, trials_of)
     elapsed = time.monotonic() - started
     rows = summarise(results)
     sys.stdout.write(format_table(rows))

@@ -7,9 +7,8 @@ at the latest, or for a creep the tick its hidden offset passed the plausibility
 lost enter-motor-mode frame the tick after the command left the torque band) and with safe-stop
 frames on the bus within the reaction target of the latch; the motion the feedback hid until
 then stays below 0.1 rad and no true joint passes a hard limit (a stall: while the daemon is
-stopped only the drives act). The stuck encoder also on CiA 402; on the human arm its
-detection has its own target (the light arm's model is too uncertain for the 60 ticks). On
-config/emulated_human_arm.yaml (no brakes) the damp-class faults are supported
+stopped only the drives act). The stuck encoder also on CiA 402 and on both human arms, within
+the same target. On config/emulated_human_arm.yaml (no brakes) the damp-class faults are supported
 (docs/safety.md, safe stop): no true joint passes a hard limit, except where the faulty drive
 itself applies no torque.
 """
@@ -26,8 +25,8 @@ SEED = 1
 HIDDEN_MAX_RAD = 0.1
 #: A feedback-class fault is caught within the slowest feedback target (stuck_encoder).
 FEEDBACK_TARGET_TICKS = TARGETS[FaultKind.STUCK_ENCODER.value][0]
-#: The human arm's stuck-encoder target (docs/safety.md, the stuck_encoder row: the growth rule).
-HUMAN_STUCK_TARGET_TICKS = 80
+#: Stuck-encoder trials per human-arm config (injected at random phases of the reference).
+HUMAN_STUCK_TRIALS = 5
 
 CASES = [
     pytest.param(name, "emulated.yaml", id=name)
@@ -124,14 +123,15 @@ def test_human_arm_damp_class_faults_keep_the_joints_inside_their_hard_limits(
 
 
 @pytest.mark.slow
-def test_stuck_encoder_on_the_human_arm_is_caught_before_it_hides_0_1_rad() -> None:
-    """The human-arm stuck encoder's detection (its stop: the supported classes above): every
-    trial caught as stuck_encoder within the human arm's target
-    + 1 tick of the injection, with under 0.1 rad hidden until the latch."""
-    results = run_campaign(["stuck_encoder"], ["emulated_human_arm.yaml"], TRIALS, SEED)
+@pytest.mark.parametrize("config", ["emulated_human_arm.yaml", "emulated_human_arm_cia402.yaml"])
+def test_stuck_encoder_on_the_human_arm_is_caught_before_it_hides_0_1_rad(config: str) -> None:
+    """The human-arm stuck encoder's detection (its stop: the supported classes above), both
+    protocols: every trial caught as stuck_encoder within the docs/safety.md target + 1 tick of
+    the injection, with under 0.1 rad hidden until the latch."""
+    results = run_campaign(["stuck_encoder"], [config], HUMAN_STUCK_TRIALS, SEED)
     for r in results:
         where = f"trial {r.trial} (joint {r.joint})"
         assert not r.false_trip and r.fault_kind == FaultKind.STUCK_ENCODER.value, where
         assert r.detection_ticks is not None
-        assert r.detection_ticks <= HUMAN_STUCK_TARGET_TICKS + 1, (where, r.detection_ticks)
+        assert r.detection_ticks <= FEEDBACK_TARGET_TICKS + 1, (where, r.detection_ticks)
         assert r.hidden_rad < HIDDEN_MAX_RAD, (where, r.hidden_rad)

@@ -30,6 +30,12 @@ interval propagated from the previous anchor; when the two are disjoint the read
 what the joint did and the propagated interval is kept (a stuck encoder takes the velocity
 estimate down in the very reply where the position last moved).
 
+The second line, for an arm whose model is too uncertain to show a slow freeze, is the
+**error-growth rule** (it looks at the reference): a reading frozen for ``min_ticks`` while
+|q − q_d| grew by more than ``error_growth_rad`` above its smallest value since the freeze
+(the reference moves away from the frozen reading) cannot be true either. Its baseline, the
+smallest |e| since the first frozen tick, is kept with the intervals (:class:`JointReach`).
+
 The check rests (and starts afresh) whenever the torque on the bus over the period is not a
 torque command (disabled, braked or damped drives, and the tick that enables them), and when
 the loop skipped periods (stalls are their own fault). A joint that stands still and reads
@@ -53,6 +59,8 @@ class JointReach(NamedTuple):
         frozen_ticks: Fresh ticks since then whose reading equalled it.
         v_lo_rad_s, v_hi_rad_s: The joint's velocity interval at the next sample, rad/s.
         d_lo_rad, d_hi_rad: Its displacement interval from the anchor at the next sample, rad.
+        frozen_error_rad: The smallest |q − q_d| over the frozen ticks (the error-growth
+            rule's baseline; NaN: not frozen yet, or no reference).
     """
 
     anchor_rad: float = math.nan
@@ -61,6 +69,7 @@ class JointReach(NamedTuple):
     v_hi_rad_s: float = 0.0
     d_lo_rad: float = 0.0
     d_hi_rad: float = 0.0
+    frozen_error_rad: float = math.nan
 
 
 _IDLE = JointReach()
@@ -90,12 +99,14 @@ class Limits(NamedTuple):
         velocity_tolerance_rad_s: h, rad/s.
         stop_distance_rad: d, rad.
         min_ticks: A reading must have been frozen for at least this many fresh ticks.
+        error_growth_rad: The error-growth rule's bound, rad (inf: the rule is off).
     """
 
     acceleration_error_rad_s2: Pair
     velocity_tolerance_rad_s: float
     stop_distance_rad: float
     min_ticks: int
+    error_growth_rad: float = math.inf
 
 
 class Finding(NamedTuple):
@@ -150,6 +161,33 @@ def _anchor(lim: Limits, js: JointReach, q: float, w: float) -> JointReach:
     return JointReach(q, 0, lo, hi, 0.0, 0.0)
 
 
+def _frozen(
+    lim: Limits, js: JointReach, j: int, q: float, ref: Pair | None
+) -> tuple[JointReach, Finding | None]:
+    """One more fresh tick with the reading at the anchor: the model rule, else the
+    error-growth rule (on the ticks frozen before this one), and the growth baseline."""
+    d = lim.stop_distance_rad
+    finding = None
+    if js.frozen_ticks + 1 >= lim.min_ticks and (js.d_lo_rad > d or js.d_hi_rad < -d):
+        finding = Finding(
+            j + 1,
+            f"position frozen {js.frozen_ticks + 1} ticks at {q:.4f} rad, but the nominal model "
+            f"(±{lim.acceleration_error_rad_s2[j]} rad/s²) puts the joint "
+            f"[{js.d_lo_rad:+.4f}, {js.d_hi_rad:+.4f}] rad from there, moving at "
+            f"[{js.v_lo_rad_s:+.3f}, {js.v_hi_rad_s:+.3f}] rad/s (|d| ≤ {d} rad expected)",
+        )
+    error = math.nan if ref is None else abs(q - ref[j])
+    growth = error - js.frozen_error_rad
+    if finding is None and js.frozen_ticks >= lim.min_ticks and growth > lim.error_growth_rad:
+        finding = Finding(
+            j + 1,
+            f"position frozen {js.frozen_ticks} ticks while |e| grew {growth:.4f} rad "
+            f"(> {lim.error_growth_rad} rad)",
+        )
+    baseline = error if math.isnan(js.frozen_error_rad) else min(js.frozen_error_rad, error)
+    return js._replace(frozen_ticks=js.frozen_ticks + 1, frozen_error_rad=baseline), finding
+
+
 def _propagate(js: JointReach, a_lo: float, a_hi: float, dt_s: float) -> JointReach:
     """The intervals one period on, under accelerations in [a_lo, a_hi]."""
     half = 0.5 * dt_s * dt_s
@@ -171,6 +209,7 @@ def check(
     position_rad: Pair,
     velocity_rad_s: Pair,
     torque_nm: Pair,
+    reference_position_rad: Pair | None = None,
 ) -> tuple[ReachState, tuple[Finding, ...]]:
     """Check this tick's readings against the reachable intervals, then propagate them over
     the period the latest command is on the bus.
@@ -184,6 +223,8 @@ def check(
         fresh: Per joint, whether this tick's sample is fresh.
         position_rad, velocity_rad_s: The samples.
         torque_nm: The latest command (decided in the previous tick, on the bus now), N·m.
+        reference_position_rad: q_d for the error-growth rule (None: the controller follows
+            no reference, and the rule rests).
 
     Returns:
         The new state (the caller then notes what goes out with :func:`commanded`) and the
@@ -196,7 +237,6 @@ def check(
         return s._replace(joints=(_IDLE, _IDLE), last_tick=tick), ()
     findings: list[Finding] = []
     joints = [s.joints[0], s.joints[1]]
-    d = lim.stop_distance_rad
     for j in range(2):
         js = joints[j]
         q, w = position_rad[j], velocity_rad_s[j]
@@ -205,19 +245,9 @@ def check(
         if q != js.anchor_rad:
             joints[j] = _anchor(lim, js, q, w)
             continue
-        frozen = js.frozen_ticks + 1
-        joints[j] = js._replace(frozen_ticks=frozen)
-        if frozen >= lim.min_ticks and (js.d_lo_rad > d or js.d_hi_rad < -d):
-            findings.append(
-                Finding(
-                    j + 1,
-                    f"position frozen {frozen} ticks at {q:.4f} rad, but the nominal model "
-                    f"(±{lim.acceleration_error_rad_s2[j]} rad/s²) puts the joint "
-                    f"[{js.d_lo_rad:+.4f}, {js.d_hi_rad:+.4f}] rad from there, moving at "
-                    f"[{js.v_lo_rad_s:+.3f}, {js.v_hi_rad_s:+.3f}] rad/s (|d| ≤ {d} rad "
-                    f"expected)",
-                )
-            )
+        joints[j], finding = _frozen(lim, js, j, q, reference_position_rad)
+        if finding is not None:
+            findings.append(finding)
     believed = (*position_rad, *velocity_rad_s, *torque_nm, *s.torque_before_nm)
     if all(map(math.isfinite, believed)):
         ranges = model_acceleration_range(

@@ -307,11 +307,7 @@ class SupervisorState(NamedTuple):
 
     Attributes:
         last_torque_nm: Torque commanded in the previous tick (slew limit).
-        last_position_rad: Previous finite position (jump and stuck checks).
-        unchanged_ticks: Consecutive ticks with an exactly frozen position while a reference
-            is active, per joint (the error-growth rule).
-        frozen_error_rad: Smallest |e| since the position froze, per joint (the baseline the
-            error must grow from: a reference passing the frozen reading first shrinks |e|).
+        last_position_rad: Previous finite position (the jump check).
         malformed_events: (tick time s, count) of recent ticks with malformed frames (usually
             empty).
         fresh_tick: Tick index of each joint's last fresh sample (a fresh sample may have moved
@@ -322,13 +318,12 @@ class SupervisorState(NamedTuple):
         tracking_lost_since_s: Per joint, the tick time since which |q_d − q| has stayed above
             ``tracking_error_rad`` while tracking (None: within it, or not tracking).
         plausibility: The feedback plausibility checks' state (:mod:`exohil.plausibility`).
-        reach: The stuck-encoder check's reachable intervals (:mod:`exohil.reachable`).
+        reach: The stuck-encoder check's state: reachable intervals and the error-growth
+            baseline (:mod:`exohil.reachable`).
     """
 
     last_torque_nm: Pair = (0.0, 0.0)
     last_position_rad: Pair | None = None
-    unchanged_ticks: tuple[int, int] = (0, 0)
-    frozen_error_rad: Pair = (0.0, 0.0)
     malformed_events: tuple[tuple[float, int], ...] = ()
     fresh_tick: tuple[int, int] = (0, 0)
     clamp_count: int = 0
@@ -504,6 +499,7 @@ def _reach(p: SafetyParams, s: SupervisorState, t: TickInput) -> tuple[ReachStat
         p.feedback_velocity_tolerance_rad_s,
         p.stuck_stop_distance_rad,
         p.stuck_encoder_ticks,
+        p.stuck_error_growth_rad,
     )
     age0, age1 = t.feedback_age_s
     state, findings = reachable.check(
@@ -516,25 +512,9 @@ def _reach(p: SafetyParams, s: SupervisorState, t: TickInput) -> tuple[ReachStat
         t.position_rad,
         t.velocity_rad_s,
         s.last_torque_nm,
+        t.reference_position_rad,
     )
     trips = [Trip(FaultKind.STUCK_ENCODER, f.joint, f.detail) for f in findings]
-    ref = t.reference_position_rad
-    if ref is not None and s.last_position_rad is not None:
-        for j in range(2):
-            growth = abs(t.position_rad[j] - ref[j]) - s.frozen_error_rad[j]
-            if (
-                s.unchanged_ticks[j] >= p.stuck_encoder_ticks
-                and growth > p.stuck_error_growth_rad
-                and not any(tr.joint == j + 1 for tr in trips)
-            ):
-                trips.append(
-                    Trip(
-                        FaultKind.STUCK_ENCODER,
-                        j + 1,
-                        f"position frozen {s.unchanged_ticks[j]} ticks while |e| grew "
-                        f"{growth:.4f} rad (> {p.stuck_error_growth_rad} rad)",
-                    )
-                )
     return state, trips or _NO_TRIPS
 
 
@@ -791,20 +771,7 @@ def supervise(
             if was_soft:
                 soft.append(j + 1)
 
-    ref = t.reference_position_rad
     last = s.last_position_rad
-    if ref is not None and last is not None and t.position_rad[0] == last[0]:
-        u0 = s.unchanged_ticks[0] + 1
-        e0 = abs(t.position_rad[0] - ref[0])
-        f0 = min(s.frozen_error_rad[0], e0) if s.unchanged_ticks[0] else e0
-    else:
-        u0, f0 = 0, 0.0
-    if ref is not None and last is not None and t.position_rad[1] == last[1]:
-        u1 = s.unchanged_ticks[1] + 1
-        e1 = abs(t.position_rad[1] - ref[1])
-        f1 = min(s.frozen_error_rad[1], e1) if s.unchanged_ticks[1] else e1
-    else:
-        u1, f1 = 0, 0.0
     events = s.malformed_events
     horizon_s = t.t_s - p.malformed_window_s + TIME_TOLERANCE_S
     if events and events[0][0] <= horizon_s:
@@ -823,8 +790,6 @@ def supervise(
     new_state = SupervisorState(
         (torque[0], torque[1]),
         position if position[0] - position[0] == 0.0 and position[1] - position[1] == 0.0 else last,
-        (u0, u1),
-        (f0, f1),
         events,
         fresh_tick,
         s.clamp_count + len(clamped),

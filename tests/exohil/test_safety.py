@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from exohil.arm_model import ArmParams, compile_arm, gravity_vector, mass_matrix
 from exohil.daemon.timing import overrun
 from exohil.errors import ConfigError
+from exohil.reachable import JointReach, ReachState
 from exohil.safety import (
     CHECKS,
     TIME_TOLERANCE_S,
@@ -149,7 +150,7 @@ def test_nominal_tick_updates_the_state() -> None:
     assert state.last_torque_nm == NOMINAL.torque_request_nm
     assert state.last_position_rad == NOMINAL.position_rad
     assert state.fresh_tick == (NOMINAL.tick, NOMINAL.tick)
-    assert state.unchanged_ticks == (0, 0)
+    assert all(js.frozen_ticks == 0 for js in state.reach.joints)
     assert state.malformed_events == ()
     assert (state.clamp_count, state.soft_limit_count) == (0, 0)
 
@@ -391,12 +392,16 @@ def test_no_jump_check_without_a_previous_position() -> None:
 
 
 def _frozen_state(j: int, unchanged: int, frozen_error: float) -> SupervisorState:
-    """Joint ``j``'s reading frozen at ``NOMINAL.position_rad`` for ``unchanged`` ticks."""
-    return NOMINAL_STATE._replace(
-        last_position_rad=NOMINAL.position_rad,
-        unchanged_ticks=_with((0, 0), j, unchanged),
-        frozen_error_rad=_with((0.0, 0.0), j, frozen_error),
+    """Joint ``j``'s reading frozen at ``NOMINAL.position_rad`` for ``unchanged`` fresh ticks
+    while the torque goes out as commands, the smallest |e| since the freeze ``frozen_error``
+    (NaN: not frozen yet), and no displacement the model could show."""
+    anchored = JointReach(NOMINAL.position_rad[j], unchanged, frozen_error_rad=frozen_error)
+    reach = ReachState(
+        joints=(anchored, JointReach()) if j == 0 else (JointReach(), anchored),
+        commanding=True,
+        last_tick=NOMINAL.tick - 1,
     )
+    return NOMINAL_STATE._replace(last_position_rad=NOMINAL.position_rad, reach=reach)
 
 
 def _reference_with_growth(j: int, frozen_error: float, growth: float) -> tuple[float, float]:
@@ -559,24 +564,26 @@ def test_a_reading_frozen_while_the_reference_moves_away_trips_stuck() -> None:
     decisions = _run(ticks)
     first = next(k for k, d in enumerate(decisions) if d.trips)
     assert _faults(decisions[first]) == {(FaultKind.STUCK_ENCODER, 2)}
-    # |e| at tick k is 0.01 + k·rate·dt; its smallest value since the freeze (tick 1) is at tick 1
-    growth = (first - 1) * rate * DT_S
+    # |e| at tick k is 0.01 + k·rate·dt; the reading anchors at tick 1 (tick 0 arms), its
+    # first frozen tick and smallest |e| since is tick 2
+    growth = (first - 2) * rate * DT_S
     assert growth > P.stuck_error_growth_rad
     assert growth - 2 * rate * DT_S <= P.stuck_error_growth_rad
     assert first >= P.stuck_encoder_ticks
 
 
 def test_frozen_count_resets_when_the_reading_moves_or_nothing_is_armed() -> None:
-    """The frozen-tick count grows by one per exactly repeated reading, and resets when the
-    reading changes or when no reference is active (not armed)."""
+    """The frozen-tick count grows by one per exactly repeated fresh reading, and starts afresh
+    when the reading changes or when no torque command is on the bus (not armed)."""
     state = _frozen_state(0, 4, 0.05)
     _, same = supervise(P, state, _tick(position_rad=NOMINAL.position_rad))
-    assert same.unchanged_ticks == (5, 1)  # the elbow's reading repeats too
+    assert [js.frozen_ticks for js in same.reach.joints] == [5, 0]  # the elbow anchors now
     moved = _tick(position_rad=(_up(NOMINAL.position_rad[0]), NOMINAL.position_rad[1]))
     _, after_move = supervise(P, state, moved)
-    assert after_move.unchanged_ticks[0] == 0
-    _, unarmed = supervise(P, state, _tick(reference_position_rad=None))
-    assert unarmed.unchanged_ticks == (0, 0)
+    assert after_move.reach.joints[0].frozen_ticks == 0
+    idle = state._replace(reach=state.reach._replace(commanding=False))
+    _, unarmed = supervise(P, idle, _tick(reference_position_rad=None))
+    assert [js.frozen_ticks for js in unarmed.reach.joints] == [0, 0]
 
 
 @pytest.mark.parametrize("j", [0, 1], ids=["shoulder", "elbow"])
@@ -584,16 +591,25 @@ def test_frozen_error_baseline_is_the_smallest_error_since_the_freeze(j: int) ->
     """The growth baseline starts at |e| on the first frozen tick and then only shrinks (a
     reference passing the frozen reading first reduces |e|); a moving reading resets it."""
     q = NOMINAL.position_rad
-    first = NOMINAL_STATE._replace(last_position_rad=q, unchanged_ticks=(0, 0))
+    first = _frozen_state(j, 0, math.nan)
     _, state = supervise(P, first, _tick(reference_position_rad=_with(q, j, q[j] + 0.25)))
-    assert state.frozen_error_rad[j] == 0.25
+    assert state.reach.joints[j].frozen_error_rad == 0.25
     _, closer = supervise(P, state, _tick(reference_position_rad=_with(q, j, q[j] - 0.125)))
-    assert closer.frozen_error_rad[j] == 0.125
+    assert closer.reach.joints[j].frozen_error_rad == 0.125
     _, farther = supervise(P, closer, _tick(reference_position_rad=_with(q, j, q[j] + 0.5)))
-    assert farther.frozen_error_rad[j] == 0.125
+    assert farther.reach.joints[j].frozen_error_rad == 0.125
     moved = _tick(position_rad=_with(q, j, _up(q[j])))
     _, after_move = supervise(P, farther, moved)
-    assert after_move.frozen_error_rad[j] == 0.0
+    assert math.isnan(after_move.reach.joints[j].frozen_error_rad)
+
+
+def test_no_growth_rule_without_a_reference() -> None:
+    """With no reference (gravity compensation follows none) a frozen reading is judged by the
+    model alone: no error-growth trip, however long it stays frozen, and no baseline kept."""
+    frozen = _frozen_state(0, 4 * P.stuck_encoder_ticks, math.nan)
+    decision, state = supervise(P, frozen, _tick(reference_position_rad=None))
+    assert decision.trips == ()
+    assert math.isnan(state.reach.joints[0].frozen_error_rad)
 
 
 # -- LOOP_OVERRUN, BUS_ERROR, MALFORMED_FRAMES ------------------------------------------------
@@ -999,8 +1015,6 @@ STATES = st.builds(
         st.floats(-ELBOW.torque_max_nm, ELBOW.torque_max_nm),
     ),
     last_position_rad=st.none() | _pair(4.0),
-    unchanged_ticks=_ints(0, 20),
-    frozen_error_rad=st.tuples(st.floats(0.0, 2.0), st.floats(0.0, 2.0)),
     malformed_events=st.lists(st.tuples(st.integers(0, 10**6), st.integers(1, 3)), max_size=3).map(
         tuple
     ),

@@ -49,7 +49,7 @@ judgement bounds can be relaxed; a limit the drive cannot even represent cannot.
 """
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Final
@@ -197,6 +197,17 @@ class _Rules:
         return SafetyVerdict(tuple(self.applied), tuple(n for n in self.listed if n not in used))
 
 
+#: One judgement rule: (the key under ``safety.``, whether the config breaks it, the detail).
+_Rule = tuple[str, bool, str]
+
+
+def _relax_broken(rules: _Rules, override: str, rows: Iterable[_Rule]) -> None:
+    """Each broken row's key, relaxed by ``override`` (or refused without it)."""
+    for name, broken, detail in rows:
+        if broken:
+            rules.relax(override, f"safety.{name}", detail)
+
+
 def _check_joint_ranges(cfg: ExohilConfig, ranges: Sequence[DriveRanges], rules: _Rules) -> None:
     rate_hz = cfg.daemon.rate_hz
     for j, (lim, r) in enumerate(zip(cfg.safety.joints, ranges, strict=True)):
@@ -317,18 +328,22 @@ def _check_stuck_model(cfg: ExohilConfig, rules: _Rules) -> None:
 
 def _check_tracking(cfg: ExohilConfig, rules: _Rules) -> None:
     s = cfg.safety
-    if s.tracking_error_rad > MAX_TRACKING_ERROR_RAD:
-        rules.relax(
-            "loose_tracking_check",
-            "safety.tracking_error_rad",
-            f"{s.tracking_error_rad:g} rad is above {MAX_TRACKING_ERROR_RAD:g} rad",
-        )
-    if s.tracking_error_s > MAX_TRACKING_TIME_S:
-        rules.relax(
-            "loose_tracking_check",
-            "safety.tracking_error_s",
-            f"{s.tracking_error_s:g} s is above {MAX_TRACKING_TIME_S:g} s",
-        )
+    _relax_broken(
+        rules,
+        "loose_tracking_check",
+        [
+            (
+                "tracking_error_rad",
+                s.tracking_error_rad > MAX_TRACKING_ERROR_RAD,
+                f"{s.tracking_error_rad:g} rad is above {MAX_TRACKING_ERROR_RAD:g} rad",
+            ),
+            (
+                "tracking_error_s",
+                s.tracking_error_s > MAX_TRACKING_TIME_S,
+                f"{s.tracking_error_s:g} s is above {MAX_TRACKING_TIME_S:g} s",
+            ),
+        ],
+    )
 
 
 def _check_safe_stop(cfg: ExohilConfig, rules: _Rules) -> None:
@@ -340,21 +355,24 @@ def _check_safe_stop(cfg: ExohilConfig, rules: _Rules) -> None:
     m11 = min(mass_matrix(arm, q2)[0] for q2 in (0.0, math.pi))
     inertia_kg_m2 = (m11, mass_matrix(arm, 0.0)[2])
     for j, inertia in enumerate(inertia_kg_m2):
-        kd, kp = stop.hold_kd_nm_s_per_rad[j], stop.hold_kp_nm_per_rad[j]
-        if kd * dt_s > MAX_HOLD_KD_DT_PER_J * inertia:
-            rules.relax(
-                "stiff_hold_gains",
-                f"safety.safe_stop.hold_kd_nm_s_per_rad[{j}]",
-                f"Kd·dt/J = {kd * dt_s / inertia:.3g} above {MAX_HOLD_KD_DT_PER_J:g} "
-                f"(J = {inertia:.3g} kg·m², dt = {dt_s:g} s)",
-            )
-        if kp * dt_s * dt_s > MAX_HOLD_KP_DT2_PER_J * inertia:
-            rules.relax(
-                "stiff_hold_gains",
-                f"safety.safe_stop.hold_kp_nm_per_rad[{j}]",
-                f"Kp·dt²/J = {kp * dt_s * dt_s / inertia:.3g} above {MAX_HOLD_KP_DT2_PER_J:g} "
-                f"(J = {inertia:.3g} kg·m², dt = {dt_s:g} s)",
-            )
+        kd_dt, kp_dt2 = stop.hold_kd_nm_s_per_rad[j] * dt_s, stop.hold_kp_nm_per_rad[j] * dt_s**2
+        where = f"(J = {inertia:.3g} kg·m², dt = {dt_s:g} s)"
+        _relax_broken(
+            rules,
+            "stiff_hold_gains",
+            [
+                (
+                    f"safe_stop.hold_kd_nm_s_per_rad[{j}]",
+                    kd_dt > MAX_HOLD_KD_DT_PER_J * inertia,
+                    f"Kd·dt/J = {kd_dt / inertia:.3g} above {MAX_HOLD_KD_DT_PER_J:g} {where}",
+                ),
+                (
+                    f"safe_stop.hold_kp_nm_per_rad[{j}]",
+                    kp_dt2 > MAX_HOLD_KP_DT2_PER_J * inertia,
+                    f"Kp·dt²/J = {kp_dt2 / inertia:.3g} above {MAX_HOLD_KP_DT2_PER_J:g} {where}",
+                ),
+            ],
+        )
 
 
 def _check_plausibility_bounds(cfg: ExohilConfig, rules: _Rules) -> None:
@@ -389,9 +407,7 @@ def _check_plausibility_bounds(cfg: ExohilConfig, rules: _Rules) -> None:
             f"{s.feedback_healthy_s:g} s is less than {MIN_FEEDBACK_HEALTHY_S:g} s",
         ),
     )
-    for name, broken, detail in loose:
-        if broken:
-            rules.relax("slow_feedback_checks", f"safety.{name}", detail)
+    _relax_broken(rules, "slow_feedback_checks", loose)
 
 
 def _surface_bound(cfg: ExohilConfig) -> float | None:

@@ -29,7 +29,12 @@ from exohil.plant import PlantState
 from exohil.reachable import model_acceleration_range
 from exohil.safety import FEEDBACK_FAULTS
 
-CONFIGS = ("emulated.yaml", "emulated_cia402.yaml", "emulated_human_arm.yaml")
+CONFIGS = (
+    "emulated.yaml",
+    "emulated_cia402.yaml",
+    "emulated_human_arm.yaml",
+    "emulated_human_arm_cia402.yaml",
+)
 CONTROLLERS = ("antsmc", "rntsmc", "mobayen", "ctc", "gravity")
 #: b while measuring: wide enough that the check never trips.
 UNBOUNDED_RAD_S2 = 1e6

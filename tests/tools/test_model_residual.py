@@ -34,12 +34,10 @@ def test_no_stuck_encoder_trip_in_normal_running(config: str, controller: str) -
 
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["antsmc", "gravity"])
-def test_no_stuck_encoder_trip_while_the_safe_stop_holds(controller: str) -> None:
+@pytest.mark.parametrize("config", ["emulated_human_arm.yaml", "emulated_human_arm_cia402.yaml"])
+def test_no_stuck_encoder_trip_while_the_safe_stop_holds(config: str, controller: str) -> None:
     """The human arm (``trusted: hold``) estopped after 5 s holds its pose for 15 s with the
     drives commanded torque: the stuck check runs all along and never trips."""
-    r = measure("emulated_human_arm.yaml", controller, SECONDS, check=True, estop_s=5.0)
+    r = measure(config, controller, SECONDS, check=True, estop_s=5.0)
     assert r.faults.startswith("operator_estop@") and "," not in r.faults, r.faults
-    assert (
-        r.closest_rad
-        < load_config(CONFIG_DIR / "emulated_human_arm.yaml").safety.stuck_stop_distance_rad
-    )
+    assert r.closest_rad < load_config(CONFIG_DIR / config).safety.stuck_stop_distance_rad

@@ -55,6 +55,18 @@ def _env() -> dict[str, str]:
     return {**os.environ, "PYTHONUNBUFFERED": "1"}
 
 
+def _start(tmp_path: Path, duration_s: float) -> "subprocess.Popen[str]":
+    """``exohil run --duration duration_s`` started in the background, its output piped."""
+    return subprocess.Popen(
+        _command(tmp_path, duration_s),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+        env=_env(),
+    )
+
+
 def _skip_if_the_machine_stalled_the_loop(summary: dict[str, object]) -> None:
     faults = summary["faults"]
     assert isinstance(faults, list)
@@ -105,14 +117,7 @@ def test_sigterm_gives_a_controlled_stop(tmp_path: Path) -> None:
     Target: a controlled stop (ramp down, disable, exit) well before the 30 s: exit code 0,
     summary and loop statistics printed, the run folder's summary says stopped, no fault.
     """
-    with subprocess.Popen(
-        _command(tmp_path, 30.0),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=REPO,
-        env=_env(),
-    ) as proc:
+    with _start(tmp_path, 30.0) as proc:
         assert proc.stdout is not None
         first = proc.stdout.readline()
         time.sleep(0.5)
@@ -149,14 +154,7 @@ def test_sigstop_for_150_ms_is_a_loop_stall(tmp_path: Path) -> None:
     about the 150 ms it was stopped), printed as a FAULT line and in the run folder's summary;
     exit code 1.
     """
-    with subprocess.Popen(
-        _command(tmp_path, 2.0),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=REPO,
-        env=_env(),
-    ) as proc:
+    with _start(tmp_path, 2.0) as proc:
         assert proc.stderr is not None
         err_lines: list[str] = []
         armed = threading.Event()

@@ -13,10 +13,14 @@ the same target. On config/emulated_human_arm.yaml (no brakes) the damp-class fa
 itself applies no torque.
 """
 
+from pathlib import Path
+
 import pytest
+from campaign_rig import CONFIG_DIR, build_rig, scratch_folder
 from daemon_support import TARGETS
 from fault_campaign import run_campaign
 
+from exohil.config import load_config
 from exohil.safety import FaultKind
 
 TRIALS = 3
@@ -135,3 +139,25 @@ def test_stuck_encoder_on_the_human_arm_is_caught_before_it_hides_0_1_rad(config
         assert r.detection_ticks is not None
         assert r.detection_ticks <= FEEDBACK_TARGET_TICKS + 1, (where, r.detection_ticks)
         assert r.hidden_rad < HIDDEN_MAX_RAD, (where, r.hidden_rad)
+
+
+@pytest.mark.slow
+def test_the_cia402_start_up_runs_in_lockstep_with_its_frames() -> None:
+    """The CiA 402 SDO start-up advances the emulator per frame, not with the wall clock: two
+    rigs of the unbraked human arm start from the same plant time and state, a few ms per
+    transfer in, the arm still at its initial pose (it fell past the velocity limit during a
+    slow real-time start-up before)."""
+    states = []
+    for _ in range(2):
+        with scratch_folder() as folder:
+            rig = build_rig("emulated_human_arm_cia402.yaml", {}, Path(folder))
+            try:
+                states.append((rig.emulator.now_s, rig.emulator.state))
+            finally:
+                rig.close()
+    (t0, x0), (t1, x1) = states
+    assert (t0, x0) == (t1, x1)
+    assert 0.0 < t0 < 0.5, t0
+    initial = load_config(CONFIG_DIR / "emulated_human_arm_cia402.yaml").scenario
+    assert abs(x0.q1_rad - initial.initial_position_rad[0]) < 0.05, x0
+    assert abs(x0.q2_rad - initial.initial_position_rad[1]) < 0.05, x0

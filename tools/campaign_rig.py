@@ -51,7 +51,7 @@ _ids = itertools.count()
 STARTUP_POLL_S = 2e-4
 #: After a frame to the drives, the lockstep start-up advances the emulator until it answers,
 #: at most this many physics periods (an NMT command has no answer).
-STARTUP_REPLY_PERIODS = 20
+STARTUP_REPLY_PERIODS = 3
 
 
 class LockstepClock:
@@ -183,7 +183,8 @@ def lockstep_start_up(runner: BusRunner) -> Callable[[threading.Event], None]:
     advances only when a frame reached the drives: one physics period per look at the bus
     that found frames, and then period by period until the emulator has answered (at most
     ``STARTUP_REPLY_PERIODS``). The start-up's plant time is then the same on every machine and
-    every run (deterministic for a seed, as the lockstep loop), and a few ms per transfer.
+    every run (deterministic for a seed, as the lockstep loop): about one period per transfer,
+    as on an idle 1 Mbit/s bus (58 ms for the two CiA 402 drives).
 
     Returns:
         The ``while_configuring`` function (runs in the start-up's helper thread until its

@@ -47,7 +47,7 @@ from sim_bus.emulator import PlantEmulator
 REPO = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPO / "config"
 _ids = itertools.count()
-#: The lockstep start-up looks at the bus this often (wall clock), s.
+#: The lockstep start-up waits at most this long for a frame before it looks again, s.
 STARTUP_POLL_S = 2e-4
 #: After a frame to the drives, the lockstep start-up advances the emulator until it answers,
 #: at most this many physics periods (an NMT command has no answer).
@@ -180,11 +180,11 @@ def lockstep_start_up(runner: BusRunner) -> Callable[[threading.Event], None]:
     the SDO exchange takes on the wall clock, which on a loaded machine is seconds, and an arm
     without brakes and with its drives not yet enabled falls meanwhile (on the emulated human
     arm, CiA 402: past the velocity limit before the first armed tick). Here plant time
-    advances only when a frame reached the drives: one physics period per look at the bus
-    that found frames, and then period by period until the emulator has answered (at most
-    ``STARTUP_REPLY_PERIODS``). The start-up's plant time is then the same on every machine and
-    every run (deterministic for a seed, as the lockstep loop): about one period per transfer,
-    as on an idle 1 Mbit/s bus (58 ms for the two CiA 402 drives).
+    advances only when a frame reached the drives: each frame in turn, then period by period
+    until the emulator has answered (at most ``STARTUP_REPLY_PERIODS``). The start-up's plant
+    time is then the same on every machine and every run (deterministic for a seed, as the
+    lockstep loop): about one period per transfer, as on an idle 1 Mbit/s bus (58 ms for the
+    two CiA 402 drives).
 
     Returns:
         The ``while_configuring`` function (runs in the start-up's helper thread until its
@@ -193,16 +193,16 @@ def lockstep_start_up(runner: BusRunner) -> Callable[[threading.Event], None]:
 
     def serve(stop: threading.Event) -> None:
         period = runner.emulator.physics_period_s
-        owed = 0
         while not stop.is_set():
-            with runner.lock:
-                if runner.poll():
-                    owed = STARTUP_REPLY_PERIODS
-                if owed:
+            msg = runner.bus.recv(timeout=STARTUP_POLL_S)
+            if msg is None or msg.is_error_frame:
+                continue
+            with runner.lock:  # one frame at a time: the same plant time whatever the timing
+                runner.emulator.receive(from_message(msg))
+                for _ in range(STARTUP_REPLY_PERIODS):
                     runner.emulator.advance(period)
-                    owed = 0 if runner.flush() else owed - 1
-            if not owed:
-                stop.wait(STARTUP_POLL_S)
+                    if runner.flush():
+                        break
 
     return serve
 

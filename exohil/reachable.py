@@ -184,7 +184,9 @@ def _frozen(
             f"position frozen {js.frozen_ticks} ticks while |e| grew {growth:.4f} rad "
             f"(> {lim.error_growth_rad} rad)",
         )
-    baseline = error if math.isnan(js.frozen_error_rad) else min(js.frozen_error_rad, error)
+    # No reference, no baseline (the rule starts afresh when one returns).
+    keep = not (math.isnan(js.frozen_error_rad) or math.isnan(error))
+    baseline = min(js.frozen_error_rad, error) if keep else error
     return js._replace(frozen_ticks=js.frozen_ticks + 1, frozen_error_rad=baseline), finding
 
 

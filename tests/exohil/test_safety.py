@@ -605,11 +605,13 @@ def test_frozen_error_baseline_is_the_smallest_error_since_the_freeze(j: int) ->
 
 def test_no_growth_rule_without_a_reference() -> None:
     """With no reference (gravity compensation follows none) a frozen reading is judged by the
-    model alone: no error-growth trip, however long it stays frozen, and no baseline kept."""
-    frozen = _frozen_state(0, 4 * P.stuck_encoder_ticks, math.nan)
-    decision, state = supervise(P, frozen, _tick(reference_position_rad=None))
-    assert decision.trips == ()
-    assert math.isnan(state.reach.joints[0].frozen_error_rad)
+    model alone: no error-growth trip, however long it stays frozen, and no baseline kept (the
+    rule starts afresh when a reference returns)."""
+    for baseline in (math.nan, 0.125):
+        frozen = _frozen_state(0, 4 * P.stuck_encoder_ticks, baseline)
+        decision, state = supervise(P, frozen, _tick(reference_position_rad=None))
+        assert decision.trips == ()
+        assert math.isnan(state.reach.joints[0].frozen_error_rad)
 
 
 # -- LOOP_OVERRUN, BUS_ERROR, MALFORMED_FRAMES ------------------------------------------------

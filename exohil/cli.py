@@ -11,12 +11,13 @@ input (config/usage).
 """
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import logging
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from exohil import __version__
@@ -139,11 +140,16 @@ def _refuse_shipped(path: Path, command: str) -> None:
 
 
 def _cmd_zero(args: argparse.Namespace) -> int:
-    from exohil.daemon.zeroing import zero_joint  # noqa: PLC0415
-
     path: Path = args.config
     _refuse_shipped(path, "zero")
     cfg = _load(path)
+    with _bus_lock(cfg, path):
+        return _zero_locked(args, cfg, path)
+
+
+def _zero_locked(args: argparse.Namespace, cfg: ExohilConfig, path: Path) -> int:
+    from exohil.daemon.zeroing import zero_joint  # noqa: PLC0415
+
     drive_zero = args.drive_zero
     if drive_zero is None:
         drive_zero = not cfg.daemon.in_process_emulator
@@ -188,7 +194,29 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
             enabled=bool(args.rerun), sinks=tuple(args.rerun), rrd=False, write_can_log=False
         ),
     )
-    return run_monitor(_load(path), path, options, _out)
+    cfg = _load(path)
+    with _bus_lock(cfg, path):
+        return run_monitor(cfg, path, options, _out)
+
+
+@contextlib.contextmanager
+def _bus_lock(cfg: ExohilConfig, path: Path) -> Iterator[None]:
+    """Hold the bus as ``exohil run`` does (:mod:`exohil.daemon.instance_lock`): ``zero`` and
+    ``monitor`` open it too, and must not share it with a running daemon."""
+    from exohil.daemon.instance_lock import acquire_daemon_locks  # noqa: PLC0415
+
+    lock_dir = cfg.daemon.lock_dir
+    locks = acquire_daemon_locks(
+        config_path=path,
+        control_socket=None,
+        interface=cfg.bus.interface,
+        channel=cfg.bus.channel,
+        lock_dir=None if lock_dir is None else Path(lock_dir),
+    )
+    try:
+        yield
+    finally:
+        locks.release()
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:

@@ -228,3 +228,41 @@ def test_a_second_exohil_run_on_the_same_socket_is_refused(tmp_path: Path) -> No
     assert third.returncode in (0, 1), third.stderr  # 1 only if the loaded machine stalled it
     assert "another exohil daemon" not in third.stderr
     assert time.monotonic() - started < _TIMEOUT_S
+
+
+@pytest.mark.parametrize(
+    "command",
+    [["monitor", "--duration", "1"], ["zero", "--joint", "1"]],
+    ids=["monitor", "zero"],
+)
+def test_monitor_and_zero_are_refused_on_a_bus_a_daemon_holds(
+    tmp_path: Path, command: list[str]
+) -> None:
+    """Fault: ``exohil monitor`` / ``exohil zero`` started on the bus a running daemon holds.
+
+    Target: exit 1 with the one-line refusal naming the holder, before anything opens the bus
+    (both commands open it, and would otherwise share the drives with the daemon)."""
+    holder = _holder(tmp_path)
+    try:
+        config = tmp_path / "m.yaml"
+        config.write_text(
+            f"extends: {CONFIG_DIR / 'emulated.yaml'}\n"
+            "bus: {interface: socketcan, channel: can7}\n"
+            f"daemon: {{lock_dir: {tmp_path / 'locks'}}}\n",
+            encoding="utf-8",
+        )
+        done = subprocess.run(
+            [sys.executable, "-m", "exohil", *command[:1], "--config", str(config), *command[1:]],
+            capture_output=True,
+            text=True,
+            timeout=_TIMEOUT_S,
+            cwd=REPO,
+            check=False,
+        )
+        assert done.returncode == 1, done.stdout + done.stderr
+        assert done.stdout == ""
+        last = done.stderr.strip().splitlines()[-1]
+        assert last.startswith(f"exohil: another exohil daemon (pid {holder.pid}, "), last
+        assert "holds the bus socketcan:can7" in last
+    finally:
+        _end(holder)

@@ -1,7 +1,9 @@
 """Read one YAML file with ``yaml.safe_load``; every failure is one line naming the file.
 
 Syntax errors say where, compiler style: ``file:line:col: invalid YAML: what`` (1-based line
-and column, as editors count). Used for config files and the motor presets files.
+and column, as editors count). A key given twice in one mapping is such an error too (plain
+``safe_load`` keeps the last one silently: a second ``drives:`` section would drop the first).
+Used for config files and the motor presets files.
 """
 
 from pathlib import Path
@@ -10,6 +12,28 @@ import yaml
 
 from exohil.config_loader import show_path
 from exohil.errors import ConfigError
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a mapping key given twice."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[object, object]:
+        seen: dict[object, yaml.Node] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                first = seen.get(key)
+            except TypeError:  # an unhashable key: the base class reports it
+                break
+            if first is not None:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping",
+                    node.start_mark,
+                    f"duplicate key {key!r} (first at line {first.start_mark.line + 1})",
+                    key_node.start_mark,
+                )
+            seen[key] = key_node
+        return super().construct_mapping(node, deep=deep)
 
 
 def _one_line(text: str) -> str:
@@ -39,7 +63,7 @@ def _syntax_error(path: Path, text: str, exc: yaml.YAMLError) -> str:
 
 
 def read_yaml(path: Path, key: str = "") -> object:
-    """The document in ``path`` as ``yaml.safe_load`` returns it.
+    """The document in ``path`` as ``yaml.safe_load`` returns it (a key given twice refused).
 
     Args:
         path: The file.
@@ -55,7 +79,7 @@ def read_yaml(path: Path, key: str = "") -> object:
         reason = exc.strerror if isinstance(exc, OSError) else _one_line(str(exc))
         raise ConfigError(key, f"{show_path(path)}: cannot read: {reason}") from exc
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader: no arbitrary objects
     except yaml.YAMLError as exc:
         raise ConfigError(key, _syntax_error(path, text, exc)) from exc
     except ValueError as exc:  # an integer of more than 4300 digits (int() refuses it)

@@ -319,6 +319,29 @@ def test_yaml_syntax_error_is_a_config_error(tmp_path: Path) -> None:
     assert isinstance(info.value.__cause__, yaml.YAMLError)
 
 
+@pytest.mark.parametrize(
+    ("text", "where"),
+    [
+        ("drives: {protocol: mit}\nsafety: {}\ndrives: {protocol: cia402}\n", "3:1"),
+        ("controllers:\n  antsmc:\n    beta: 0.5\n    beta: 2.0\n", "4:5"),
+    ],
+    ids=["top-level section", "nested key"],
+)
+def test_a_key_given_twice_is_refused_where_it_repeats(
+    tmp_path: Path, text: str, where: str
+) -> None:
+    """A key given twice in one mapping: refused at the repeat, naming the first (plain
+    ``safe_load`` would keep the last silently and drop a whole section)."""
+    path = tmp_path / "twice.yaml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    assert info.value.message.startswith(f"{path}:{where}: invalid YAML: duplicate key "), (
+        info.value.message
+    )
+    assert "(first at line" in info.value.message
+
+
 def test_missing_file_is_a_config_error(tmp_path: Path) -> None:
     """An unreadable path is a ConfigError naming the file."""
     with pytest.raises(ConfigError) as info:

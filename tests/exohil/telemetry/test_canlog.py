@@ -8,6 +8,7 @@ import pytest
 from telemetry_support import CONFIG_DIR, Run, assert_same_metrics, run_metrics
 
 from exohil.app import build_core
+from exohil.controllers.live import SetGain
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.requests import ExitRequest, Request
 from exohil.daemon.runlog import JsonLinesFile, RunLog
@@ -81,10 +82,13 @@ def test_without_its_tick_index_a_log_replays_from_its_timestamps(
 
 
 def _operator_session(run: Run) -> dict[int, Request]:
-    """Requests at fixed ticks: stop, re-arm, estop, a refused arm, reset, arm, a signal."""
+    """Requests at fixed ticks: stop, re-arm, a live gain change, one out of its range
+    (refused), estop, a refused arm, reset, arm, a signal."""
     plan: dict[int, Request] = {
         700: Event.STOP,
         1100: Event.ARM,
+        1300: SetGain("beta[1]", 0.8),
+        1400: SetGain("sigma", 500.0),  # refused: outside its declared range
         1500: Event.ESTOP,
         1520: Event.ARM,  # refused: the daemon is in FAULT
         2200: Event.RESET,
@@ -107,9 +111,10 @@ def _operator_session(run: Run) -> dict[int, Request]:
 def test_a_run_with_operator_actions_replays_byte_for_byte(
     run_factory: Callable[..., Run], tmp_path: Path
 ) -> None:
-    """Stop, re-arm, estop, a refused arm, reset, arm and a signal's exit, each recorded with
-    its tick in events.jsonl (as ``exohil run`` writes it) and re-delivered by the replay:
-    every command and the shutdown frames reproduce, with the same mode changes and faults."""
+    """Stop, re-arm, a live gain change and a refused one, estop, a refused arm, reset, arm
+    and a signal's exit, each recorded with its tick in events.jsonl (as ``exohil run`` writes
+    it) and re-delivered by the replay: every command and the shutdown frames reproduce, with
+    the same mode changes (the gain change among them) and faults."""
     run = run_factory(TelemetryOptions(rrd=False), duration_s=None)
     _operator_session(run)
     events = JsonLinesFile(tmp_path / "events.jsonl")
@@ -129,7 +134,10 @@ def test_a_run_with_operator_actions_replays_byte_for_byte(
     summary = run.live.close()
     assert summary.can_log is not None
     live = run.daemon.core
-    assert len(live.delivered) == 7 and not live.delivered[3].accepted
+    assert len(live.delivered) == 9
+    refused = [d.tick for d in live.delivered if not d.accepted]
+    assert refused == [1401, 1521], refused
+    assert any("gain antsmc.beta" in c.reason for c in live.changes)
     requests = requests_by_tick(tmp_path / "events.jsonl")
     assert [r for rs in requests.values() for r in rs] == [d.request for d in live.delivered]
 
@@ -138,7 +146,7 @@ def test_a_run_with_operator_actions_replays_byte_for_byte(
     )
     assert result.divergence is None, result.divergence
     assert result.matched == result.compared == len(run.ticks) - 1
-    assert result.shutdown_matched and result.requests == 7
+    assert result.shutdown_matched and result.requests == 9
     replayed = result.core
     # the same mode changes, with the same reasons (the closing one says who closed)
     assert [(c.tick, c.new, c.reason) for c in replayed.changes[:-1]] == [

@@ -174,8 +174,9 @@ def test_torque_is_clamped_per_joint_and_slew_limited_on_the_bus(
     track, stop ramp.
 
     Target: no command beyond its own joint's limit + 1 LSB, each limit actually reached
-    (clamp acted) and counted (``supervisor_clamps`` ≥ saturated commands), and consecutive
-    torques on the bus never differ by more than slew·dt + 1 LSB, starting from zero.
+    (clamp acted) and counted (``supervisor_clamps`` ≥ the armed ticks that asked for more),
+    and consecutive torques on the bus never differ by more than slew·dt + 1 LSB, starting
+    from zero.
     """
     limits = joint_limits(
         {
@@ -190,12 +191,21 @@ def test_torque_is_clamped_per_joint_and_slew_limited_on_the_bus(
     assert [c.new for c in core.changes][-3:] == [Mode.STOPPING, Mode.READY, Mode.STOPPED]
     assert_torque_within_limits(rig)
     lsb = rig.torque_lsb_nm
-    saturated = 0
+    beyond = 0
     for joint, top in ((0, 10.0), (1, 5.0)):
         torques = [abs(rec.commands[joint][0]) for rec in rig.ticks if joint in rec.commands]
         assert max(torques) >= top - lsb, f"joint {joint + 1} never reached its clamp"
-        saturated += sum(1 for tau in torques if tau >= top - lsb)
-    assert core.counters.supervisor_clamps >= saturated > 0
+        # every armed tick whose controller asked for more than the limit was clamped and
+        # counted (a request just under the limit may also encode to the top code: not a
+        # clamp; the stop ramp scales the request down first)
+        beyond += sum(
+            1
+            for rec in rig.core_ticks.values()
+            if rec.mode is Mode.ARMED
+            and rec.control is not None
+            and abs(rec.control.torque_nm[joint]) > top
+        )
+    assert core.counters.supervisor_clamps >= beyond > 0
     assert_slew_limited(rig, rig.ticks)
 
 

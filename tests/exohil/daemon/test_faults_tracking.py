@@ -172,10 +172,10 @@ def test_rearm_after_stop_starts_from_the_measured_pose(
     assert f"rearm_adaptation {adaptation}" in change.reason
     d_hat = _d_hat_at(rig, first)
     if adaptation == "reset":
-        assert d_hat == core.controller.initial_state()
+        assert d_hat == core.controller.initial_state()[:3]
         assert "d̂ reset" in change.reason
     else:
-        assert d_hat != core.controller.initial_state()
+        assert d_hat != core.controller.initial_state()[:3]
         assert "d̂ kept" in change.reason
         assert d_hat == pytest.approx(_d_hat_at(rig, last_controlled), rel=1e-3)
 
@@ -198,7 +198,7 @@ def test_rearm_after_a_fault_reset_starts_from_the_measured_pose(
     assert core.faults == [] and core.mode is Mode.ARMED
     armed_at = _arm_tick(rig, before)
     _assert_smooth_rearm(rig, armed_at)
-    assert _d_hat_at(rig, armed_at + 1) == core.controller.initial_state()
+    assert _d_hat_at(rig, armed_at + 1) == core.controller.initial_state()[:3]
 
 
 # -- slew per second on the bus -------------------------------------------------------------

@@ -80,9 +80,15 @@ def run_daemon(
     daemon.loop.on_tick = on_tick
     server = None
     if cfg.daemon.control_socket is not None:
-        server = JsonLineServer(
-            Path(cfg.daemon.control_socket), lambda m: handle(daemon, m), "exohil-ctl"
-        )
+
+        def answer(message: object) -> dict[str, object]:
+            reply = handle(daemon, message)
+            status = reply.get("status")
+            if live is not None and isinstance(status, dict):
+                status["telemetry"] = live.status()
+            return reply
+
+        server = JsonLineServer(Path(cfg.daemon.control_socket), answer, "exohil-ctl")
     signals = {"count": 0}
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -153,15 +159,11 @@ def run_daemon(
     )
     if recorded is not None:
         summary["telemetry"] = recorded.to_json()
-        out(
-            f"telemetry: {recorded.samples_sent} of {recorded.samples_offered} ticks sent, "
-            f"{recorded.samples_dropped} dropped; {recorded.frames_logged} frames logged, "
-            f"{recorded.frames_dropped} dropped" + ("; a sink stalled" if recorded.stalled else "")
-        )
+        out(f"telemetry: {recorded.describe()}")
         for path in recorded.rrd:
             out(f"recording: {path}")
-        if recorded.can_log is not None:
-            out(f"CAN log: {recorded.can_log}")
+        for path in recorded.can_logs:
+            out(f"CAN log: {path}")
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     out(f"run folder: {folder}")
     if live is not None:

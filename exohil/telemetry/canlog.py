@@ -3,8 +3,8 @@
 :class:`TappedBus` wraps the daemon's open python-can bus: every frame the daemon sends
 (after the driver accepted it) and every frame it receives (error frames and foreign ids
 included, before the transport sorts them) is handed to a tap with the daemon's monotonic
-time — one tuple and one deque append on the loop thread. The telemetry worker writes them
-with :class:`CanLogWriter` through python-can's loggers, the format chosen by the file's
+time — on the loop thread, one record packed into the frame ring. The telemetry process
+writes them with :class:`CanLogWriter` through python-can's loggers, the format chosen by the file's
 extension: candump ``.log`` (the default), Vector ``.asc`` and ``.blf``, ``.csv``.
 
 Timestamps in the log are the daemon's monotonic clock shifted to wall-clock time by one
@@ -47,14 +47,15 @@ class TappedBus(can.BusABC):
 
     Args:
         inner: The open bus; shut down with this one.
-        tap: Called with each frame, on the thread that sent or received it (must not block).
+        tap: Called with each frame's time, the message and whether it was received, on the
+            thread that sent or received it (must not block).
         clock: Monotonic clock stamping the frames, s (the loop's clock).
     """
 
     def __init__(
         self,
         inner: can.BusABC,
-        tap: Callable[[TappedFrame], object],
+        tap: Callable[[float, can.Message, bool], object],
         clock: Callable[[], float],
     ) -> None:
         self._inner = inner
@@ -72,16 +73,16 @@ class TappedBus(can.BusABC):
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Send on the wrapped bus, then hand the frame to the tap (not if sending failed).
 
-        Real-time: one clock read, one tuple, the tap's append.
+        Real-time: one clock read and the tap's call.
         """
         self._inner.send(msg, timeout)
-        self._tap(TappedFrame(self._clock(), msg, False))
+        self._tap(self._clock(), msg, False)
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         """Receive from the wrapped bus and hand the frame to the tap."""
         msg = self._inner.recv(timeout)
         if msg is not None:
-            self._tap(TappedFrame(self._clock(), msg, True))
+            self._tap(self._clock(), msg, True)
         return msg
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
@@ -189,6 +190,22 @@ class CanLogWriter:
                     check=False,
                 )
             )
+
+    def flush(self) -> None:
+        """Push what was written to the operating system (the telemetry process does after
+        every batch, so a killed process loses at most the last batch period): the text
+        formats' file buffer; ``.blf``'s container buffer, compressed into a container of its
+        own (a ``.blf`` killed mid-run lacks only its header's final counts)."""
+        if self._closed:
+            return
+        writer: Any = self._writer
+        flush_container = getattr(writer, "_flush", None)
+        if callable(flush_container):
+            flush_container()
+        file = getattr(writer, "file", None)
+        if file is not None and not file.closed:
+            file.flush()
+        self._ticks.flush()
 
     def close(self) -> None:
         """Flush and close the file; safe to call twice."""

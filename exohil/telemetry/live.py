@@ -1,26 +1,25 @@
-"""Wires telemetry into a daemon run: the bus tap, the recording, the CAN log, the workers.
+"""Wires telemetry into a daemon run: the rings, the bus tap, the telemetry process.
 
 Used by ``exohil run`` (:func:`exohil.daemon.runner.run_daemon`). By default a run writes
-``recording.rrd`` and ``can.log`` into its run folder; ``--rerun`` adds live sinks.
+``recording.rrd`` and ``can.log`` into its run folder; ``--rerun`` adds live sinks. Everything
+but the rings and the tap runs in the telemetry process (:mod:`exohil.telemetry.process`):
+the loop's process does not even import Rerun.
 """
 
 import logging
-import sys
-import time
+import signal
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from exohil.app import Daemon
 from exohil.daemon.loop import ControlLoop
 from exohil.telemetry.analytics import disable_rerun_analytics
-from exohil.telemetry.canlog import CanLogWriter, TappedBus
+from exohil.telemetry.canlog import CAN_LOG_FORMATS, TappedBus
 from exohil.telemetry.pipeline import Telemetry, TelemetrySettings, TelemetrySummary
+from exohil.telemetry.process import sink_to_json
 from exohil.telemetry.sinks import SinkKind, SinkSpec, TelemetryError
-
-if TYPE_CHECKING:
-    from exohil.telemetry.recording import Recording
 
 log = logging.getLogger(__name__)
 
@@ -30,21 +29,16 @@ CAN_LOG_NAME = "can.log"
 
 @dataclass(frozen=True)
 class TelemetryOptions:
-    """What ``exohil run`` records (from its command line).
+    """What ``exohil run`` records (from its command line and the config's ``telemetry``).
 
     Attributes:
-        enabled: Any telemetry at all (off: no tap, no hook, no files).
+        enabled: Any telemetry at all (off: no rings, no tap, no hook, no telemetry process).
         sinks: Extra Rerun sinks (``--rerun``).
         rrd: Save ``recording.rrd`` in the run folder.
         can_log: The CAN log's path (None: ``can.log`` in the run folder); its extension picks
             the format.
         write_can_log: Write a CAN log at all.
-        switch_interval_s: The interpreter's thread switch interval during the run, s (None:
-            CPython's 5 ms). Measured with ``tools/bench_telemetry.py``: a short interval
-            (0.05–0.2 ms) makes the loop hand the GIL to a worker mid-tick and doubles its p99
-            compute time, while the workers already get the GIL whenever the loop sleeps or
-            waits for the bus; so the default leaves it alone.
-        settings: Buffering and batching.
+        settings: Buffering, batching and segments.
     """
 
     enabled: bool = True
@@ -52,7 +46,6 @@ class TelemetryOptions:
     rrd: bool = True
     can_log: Path | None = None
     write_can_log: bool = True
-    switch_interval_s: float | None = None
     settings: TelemetrySettings = field(default_factory=TelemetrySettings)
 
 
@@ -60,49 +53,59 @@ class LiveTelemetry:
     """Telemetry attached to one daemon (made by :func:`attach`).
 
     Attributes:
-        telemetry: The hook, the tap and the workers.
-        recording: The Rerun recording (None: rerun-sdk missing, or no Rerun sink).
+        telemetry: The hook, the tap, the rings and the telemetry process.
         lines: What the operator is told about the sinks.
     """
 
-    def __init__(
-        self,
-        telemetry: Telemetry,
-        recording: "Recording | None",
-        lines: list[str],
-        switch_interval_s: float | None,
-    ) -> None:
+    def __init__(self, telemetry: Telemetry, lines: list[str], serves: bool) -> None:
         self.telemetry = telemetry
-        self.recording = recording
         self.lines = lines
-        self._previous_interval_s: float | None = None
-        if switch_interval_s is not None:
-            self._previous_interval_s = sys.getswitchinterval()
-            sys.setswitchinterval(min(self._previous_interval_s, switch_interval_s))
+        self._serves = serves
 
     def on_tick(self, loop: ControlLoop) -> None:
-        """The loop's hook: offer this tick's sample (:meth:`Telemetry.on_tick`)."""
+        """The loop's hook: write this tick's record (:meth:`Telemetry.on_tick`)."""
         self.telemetry.on_tick(loop)
 
+    def status(self) -> dict[str, object]:
+        """Lag and losses now (``exohil ctl status``)."""
+        return self.telemetry.status()
+
     def close(self) -> TelemetrySummary:
-        """Drain and close all but the served web viewers; restore the switch interval."""
+        """Have the telemetry process drain the rings and close its files (a served web viewer
+        keeps serving until :meth:`linger` or :meth:`stop`)."""
         summary = self.telemetry.close()
-        if self._previous_interval_s is not None:
-            sys.setswitchinterval(self._previous_interval_s)
-            self._previous_interval_s = None
+        if not self._serves:
+            self.telemetry.stop()
         return summary
 
+    def stop(self) -> None:
+        """End the telemetry process and free the rings; safe to call twice."""
+        self.telemetry.stop()
+
     def linger(self, out: Callable[[str], None]) -> None:
-        """Keep serving the web viewer until Ctrl-C, if ``serve`` was asked for."""
-        if self.recording is not None:
-            self.recording.linger(out)
+        """Keep the web viewer serving until Ctrl-C, if ``serve`` was asked for; then stop."""
+        if not (self._serves and self.telemetry.serving):
+            self.stop()
+            return
+        for line in self.lines:
+            if line.startswith("web viewer:"):
+                out(f"{line}; serving until Ctrl-C")
+        done = threading.Event()
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: done.set())
+        try:
+            while not done.wait(0.5) and self.telemetry.serving:
+                pass
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            self.stop()
 
 
 def attach(daemon: Daemon, folder: Path, options: TelemetryOptions) -> LiveTelemetry | None:
-    """Attach telemetry to ``daemon`` before it starts: tap its bus, open the sinks.
+    """Attach telemetry to ``daemon`` before it starts: create the rings, start the telemetry
+    process (it opens the sinks and the CAN log), tap the bus.
 
-    Returns None when telemetry is off. A missing rerun-sdk costs only the dashboard and the
-    ``.rrd`` (logged); the CAN log is still written.
+    Returns None when telemetry is off. Without rerun-sdk the telemetry process writes the
+    CAN log only (it says so).
 
     Raises:
         TelemetryError: a sink or the CAN log could not be opened.
@@ -112,51 +115,38 @@ def attach(daemon: Daemon, folder: Path, options: TelemetryOptions) -> LiveTelem
     disable_rerun_analytics()
     cfg = daemon.cfg
     loop = daemon.loop
-    wall_offset_s = time.time() - loop.clock()
-    lines: list[str] = []
     specs = list(options.sinks)
     if options.rrd:
         specs.insert(0, SinkSpec(SinkKind.SAVE, path=folder / RRD_NAME))
-    recording = _open_recording(specs, folder) if specs else None
-    if recording is not None:
-        lines += recording.describe()
     can_log = None
     if options.write_can_log:
-        path = options.can_log if options.can_log is not None else folder / CAN_LOG_NAME
+        can_log = options.can_log if options.can_log is not None else folder / CAN_LOG_NAME
+        if can_log.suffix.lower() not in CAN_LOG_FORMATS:
+            raise TelemetryError(
+                f"CAN log {can_log}: unsupported format {can_log.suffix!r} "
+                f"(use one of {', '.join(CAN_LOG_FORMATS)})"
+            )
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            can_log = CanLogWriter(path, cfg.bus.channel, wall_offset_s)
-        except (TelemetryError, OSError):
-            if recording is not None:
-                recording.close()
-                recording.stop_serving()
-            raise
-        lines.append(f"CAN log: {path}")
-    rrd = [s.path for s in specs if s.kind is SinkKind.SAVE and s.path is not None]
+            can_log.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise TelemetryError(f"cannot create the CAN log's folder: {exc}") from exc
     telemetry = Telemetry(
-        daemon.core,
-        cfg.daemon.rate_hz,
-        loop.clock,
-        recording,
-        can_log,
-        options.settings,
-        rrd if recording is not None else (),
-        wall_offset_s,
+        daemon.core, cfg.daemon.rate_hz, loop.clock, options.settings, frames=can_log is not None
     )
+    spec = telemetry.spec(
+        folder,
+        f"exohil run {folder.name}",
+        [sink_to_json(s) for s in specs],
+        can_log,
+        cfg.bus.channel,
+    )
+    try:
+        lines = telemetry.start(spec)
+    except BaseException:
+        telemetry.stop()
+        raise
     if can_log is not None:
         transport = loop.transport
         transport.bus = TappedBus(transport.bus, telemetry.tap, loop.clock)
-    telemetry.start()
-    return LiveTelemetry(telemetry, recording, lines, options.switch_interval_s)
-
-
-def _open_recording(specs: list[SinkSpec], folder: Path) -> "Recording | None":
-    try:
-        from exohil.telemetry import dashboard  # noqa: PLC0415 - needs rerun-sdk
-        from exohil.telemetry.recording import open_recording  # noqa: PLC0415
-    except ImportError as exc:
-        log.warning("no dashboard and no .rrd: rerun-sdk is not installed (%s)", exc)
-        return None
-    return open_recording(
-        specs, dashboard.daemon_blueprint(), f"exohil run {folder.name}", dashboard.daemon_styles()
-    )
+    serves = any(s.kind is SinkKind.SERVE for s in specs)
+    return LiveTelemetry(telemetry, lines, serves)

@@ -1,52 +1,44 @@
-"""Live telemetry of a daemon run: the loop offers, two worker threads send and write.
+"""Live telemetry of a daemon run: the loop writes shared-memory rings, another process records.
 
-On the loop thread :meth:`Telemetry.on_tick` takes references and floats from the loop and
-the core into a :class:`~exohil.telemetry.sample.TickSample` and offers it to a bounded
-buffer; :meth:`Telemetry.tap` (fed by :class:`~exohil.telemetry.canlog.TappedBus`) offers each
-frame to another. Neither blocks, calls Rerun or formats text.
+On the loop thread :meth:`Telemetry.on_tick` packs one fixed-size record per tick into the
+tick ring and, at the end of the tick, a mark into the frame ring; :meth:`Telemetry.tap` (fed
+by :class:`~exohil.telemetry.canlog.TappedBus`) packs each frame the daemon sent or received;
+mode changes and faults go into the event ring when there are new ones
+(:mod:`exohil.telemetry.layout` defines the records, :mod:`exohil.telemetry.ring` the rings).
+None of it blocks, calls Rerun, formats text or makes a system call.
 
-A *dashboard* worker drains the samples twice a second into column batches
-for the recording; a *CAN-log* worker writes the frames. They are separate so that a stalled
-viewer connection cannot stop the CAN log. When a worker cannot keep up, its buffer fills and
-further items are dropped and counted: the count of dropped samples is a per-tick series of
-the dashboard (``telemetry/dropped_samples``), a notice in its event log and a field of
-:class:`TelemetrySummary` (the run summary).
-
-The workers run at normal scheduling priority even when the loop's thread was given
-SCHED_FIFO (threads inherit it).
+Everything else happens in the telemetry process (:mod:`exohil.telemetry.process`): the
+dashboard's column batches, the Rerun recording and viewers, the CAN log. When it falls
+behind by more than a ring holds (``buffer_s`` of ticks), the oldest records are overwritten
+and it counts them lost (a per-tick series of the dashboard, ``telemetry/dropped_samples``,
+and a notice in its event log). Once a second the loop checks that the process is alive; when
+it died, the loop carries on at its period, logs it once, and the summary says from which tick
+on nothing was recorded and how many ticks and frames were lost.
 """
 
 import logging
-import os
-import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Generic, Protocol, TypeVar
+
+import can
 
 from exohil.daemon.core import DaemonCore, FaultRecord, ModeChange
 from exohil.daemon.loop import ControlLoop
-from exohil.telemetry.buffer import DropBuffer
-from exohil.telemetry.canlog import CanLogWriter
-from exohil.telemetry.columns import Batch, Note, SampleColumns
-from exohil.telemetry.sample import TappedFrame, TickMark, TickSample
+from exohil.telemetry.layout import (
+    EVENT_DTYPE,
+    FRAME_DTYPE,
+    TICK_DTYPE,
+    event_values,
+    frame_values,
+    mark_values,
+    tick_values,
+)
+from exohil.telemetry.process import ChildSummary, ProcessSpec, TelemetryChild
+from exohil.telemetry.ring import RingWriter
 
 log = logging.getLogger(__name__)
-
-T = TypeVar("T")
-
-
-class BatchSink(Protocol):
-    """Where the dashboard worker sends column batches (a Rerun recording, or a test double)."""
-
-    def send(self, batch: Batch) -> None:
-        """Send one batch (may block; the loop never waits for it)."""
-        ...
-
-    def close(self) -> None:
-        """Flush and close."""
-        ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,22 +46,33 @@ class TelemetrySettings:
     """How telemetry buffers and batches.
 
     Attributes:
-        batch_rate_hz: How often the workers drain their buffers, Hz. Twice a second: a
-            dashboard batch then carries about 500 ticks at 1 kHz, and the live dashboard is
-            up to half a second behind (Rerun's native memory grows with the number of sends:
-            ``tools/bench_memory.py``, docs/telemetry.md).
-        buffer_s: Samples held while a sink stalls before they are dropped, in seconds of
-            ticks (the capacity is ``buffer_s`` × the loop rate).
-        frames_per_tick: Frame-buffer capacity per buffered tick.
-        max_batch: Samples sent in one batch at most (a backlog goes in several).
-        close_timeout_s: How long :meth:`Telemetry.close` waits for each worker, s.
+        batch_rate_hz: How often the telemetry process drains the rings, Hz. Twice a second:
+            a dashboard batch then carries about 500 ticks at 1 kHz, and the live dashboard
+            is up to half a second behind (Rerun's native memory grows with the number of
+            sends: ``tools/bench_memory.py``, docs/telemetry.md); the files are flushed after
+            every batch.
+        buffer_s: Ticks the tick ring holds, in seconds at the loop's rate: how far the
+            telemetry process may fall behind before ticks are lost.
+        frames_per_tick: Frame-ring slots per tick slot.
+        events: Event-ring slots (mode changes and faults).
+        max_batch: Ticks sent in one batch at most (a backlog goes in several).
+        close_timeout_s: How long :meth:`Telemetry.close` waits for the process's summary, s.
+        start_timeout_s: How long :meth:`Telemetry.start` waits for the process to open its
+            sinks, s (a served web viewer takes a few seconds).
+        check_s: How often the loop checks that the telemetry process is alive, s.
+        segment_s: Daemon time after which the recording and the CAN log start a new file,
+            s (None: one file each).
     """
 
     batch_rate_hz: float = 2.0
     buffer_s: float = 5.0
-    frames_per_tick: int = 16
+    frames_per_tick: int = 8
+    events: int = 4096
     max_batch: int = 1000
     close_timeout_s: float = 10.0
+    start_timeout_s: float = 60.0
+    check_s: float = 1.0
+    segment_s: float | None = 600.0
 
 
 @dataclass
@@ -77,17 +80,24 @@ class TelemetrySummary:
     """What telemetry did in a run (the ``telemetry`` section of the run summary).
 
     Attributes:
-        samples_offered: Ticks offered by the loop.
-        samples_dropped: Ticks dropped because the dashboard sink stalled.
+        samples_offered: Ticks the loop wrote to the tick ring.
+        samples_dropped: Ticks that did not reach the sinks: overwritten before the telemetry
+            process read them (it fell behind), or never read (it died or stalled).
         samples_sent: Ticks sent to the recording.
-        frames_offered: Frames offered by the bus tap.
-        frames_dropped: Frames dropped because the CAN log could not keep up.
+        frames_offered: Frames the bus tap wrote to the frame ring.
+        frames_dropped: Frames not in the CAN log.
         frames_logged: Frames written to the CAN log.
         batches: Batches sent to the recording.
-        sink_errors: Batches the sink raised on (logged, their samples lost).
-        stalled: A worker was still blocked when telemetry closed.
-        rrd: ``.rrd`` files written.
-        can_log: The CAN log (None: none written).
+        sink_errors: Batches a sink raised on (logged, their samples lost).
+        stalled: The telemetry process did not answer in time when the run ended.
+        died: The telemetry process ended during the run (``exit_code`` says how).
+        died_at_tick: The loop's tick when it noticed (None: it did not die).
+        exit_code: The process's exit status (negative: killed by that signal; None: it was
+            still running when the summary was made).
+        pid: The telemetry process's id.
+        rrd: ``.rrd`` files written (every segment).
+        can_log: The CAN log (None: none written); later segments in ``can_logs``.
+        can_logs: Every CAN log segment.
         tick0_wall_s: Wall-clock time of the loop's first deadline (tick 0), s: with the
             period it places every tick in the CAN log (replay).
         wall_offset_s: Wall-clock minus the daemon's monotonic time, s.
@@ -104,8 +114,13 @@ class TelemetrySummary:
     batches: int = 0
     sink_errors: int = 0
     stalled: bool = False
+    died: bool = False
+    died_at_tick: int | None = None
+    exit_code: int | None = None
+    pid: int | None = None
     rrd: list[str] = field(default_factory=list)
     can_log: str | None = None
+    can_logs: list[str] = field(default_factory=list)
     tick0_wall_s: float | None = None
     wall_offset_s: float = 0.0
     dashboard_busy_s: float = 0.0
@@ -115,87 +130,32 @@ class TelemetrySummary:
         """The summary as JSON-ready data."""
         return asdict(self)
 
-
-def lower_thread_priority() -> None:
-    """Put the calling thread back on normal (SCHED_OTHER) scheduling if it inherited a
-    real-time policy; best effort (non-Linux: nothing)."""
-    try:
-        if os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR):
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    except (AttributeError, OSError) as exc:
-        log.debug("telemetry worker keeps its scheduling policy: %s", exc)
-
-
-class _Worker(Generic[T]):
-    """A thread draining one buffer into a consumer at a fixed rate."""
-
-    def __init__(
-        self,
-        name: str,
-        buffer: DropBuffer[T],
-        consume: Callable[[list[T]], None],
-        period_s: float,
-        max_batch: int | None,
-    ) -> None:
-        self.buffer = buffer
-        self._consume = consume
-        self._period_s = period_s
-        self._max_batch = max_batch
-        self._stop = threading.Event()
-        self.errors = 0
-        self.consumed = 0
-        self.busy_s = 0.0
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
-
-    def start(self) -> None:
-        self._thread.start()
-
-    def _run(self) -> None:
-        lower_thread_priority()
-        while not self._stop.wait(self._period_s):
-            self.drain()
-        self.drain()
-
-    def drain(self) -> None:
-        """Consume what is queued, ``max_batch`` at a time (on the worker thread, or once it
-        is stopped)."""
-        while True:
-            items = self.buffer.take(self._max_batch)
-            if not items:
-                return
-            started = time.perf_counter()
-            try:
-                self._consume(items)
-            except Exception:  # a failing sink must not kill the worker
-                self.errors += 1
-                if self.errors == 1:
-                    log.exception("telemetry: %s failed (its items are lost)", self._thread.name)
-            else:
-                self.consumed += len(items)
-            finally:
-                self.busy_s += time.perf_counter() - started
-            if self._max_batch is None or len(items) < self._max_batch:
-                return
-
-    def stop(self, timeout_s: float) -> bool:
-        """Ask the worker to finish (after a last drain); False if it is still blocked."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout_s)
-        return not self._thread.is_alive()
+    def describe(self) -> str:
+        """One line for the operator."""
+        line = (
+            f"{self.samples_sent} of {self.samples_offered} ticks sent, "
+            f"{self.samples_dropped} dropped; {self.frames_logged} frames logged, "
+            f"{self.frames_dropped} dropped"
+        )
+        if self.died:
+            line += (
+                f"; the telemetry process died (exit {self.exit_code}) and was noticed at "
+                f"tick {self.died_at_tick}: nothing after it was recorded"
+            )
+        elif self.stalled:
+            line += "; the telemetry process did not finish in time"
+        return line
 
 
 class Telemetry:
-    """Live telemetry of one daemon run (the loop's ``on_tick`` hook and the bus tap).
+    """Live telemetry of one daemon run, loop side: the rings and the telemetry process.
 
     Args:
         core: The daemon core (its mode changes and faults become events).
-        rate_hz: The loop's rate (sizes the buffers), Hz.
+        rate_hz: The loop's rate (sizes the rings), Hz.
         clock: The loop's monotonic clock, s.
-        sink: Where dashboard batches go (None: no dashboard).
-        can_log: The CAN-log writer (None: no CAN log).
         settings: Buffering and batching.
-        rrd: The ``.rrd`` files the sink writes (for the summary).
+        frames: Keep a frame ring (the CAN log) at all.
         wall_offset_s: Wall-clock minus ``clock`` time, s (default: measured now).
     """
 
@@ -204,54 +164,83 @@ class Telemetry:
         core: DaemonCore,
         rate_hz: float,
         clock: Callable[[], float],
-        sink: BatchSink | None,
-        can_log: CanLogWriter | None,
         settings: TelemetrySettings = TelemetrySettings(),
-        rrd: Sequence[Path] = (),
+        frames: bool = True,
         wall_offset_s: float | None = None,
     ) -> None:
         self._core = core
+        self._rate_hz = rate_hz
         self._dt_s = 1.0 / rate_hz
-        self._sink = sink
-        self._can_log = can_log
         self._settings = settings
-        self._rrd = [str(p) for p in rrd]
-        capacity = max(1, round(settings.buffer_s * rate_hz))
-        self._samples: DropBuffer[TickSample] = DropBuffer(capacity)
-        self._frames: DropBuffer[TappedFrame | TickMark] = DropBuffer(
-            capacity * settings.frames_per_tick
-        )
+        capacity = max(2, round(settings.buffer_s * rate_hz))
+        self.ticks = RingWriter(TICK_DTYPE, capacity)
+        self.events = RingWriter(EVENT_DTYPE, settings.events)
+        self.frames = RingWriter(FRAME_DTYPE, capacity * settings.frames_per_tick) if frames else None
         self.wall_offset_s = time.time() - clock() if wall_offset_s is None else wall_offset_s
         self._origin_s: float | None = None
-        self._columns: SampleColumns | None = None
         self._seen_changes = 0
         self._seen_faults = 0
-        self._reported_drops = 0
-        self._reported_frame_drops = 0
-        self._batches = 0
         self._marks = 0
-        period = 1.0 / settings.batch_rate_hz
-        self._dashboard = _Worker(
-            "telemetry-dashboard", self._samples, self._send, period, settings.max_batch
-        )
-        self._canlog = _Worker("telemetry-canlog", self._frames, self._write, period, None)
-        self._started = False
+        self._check_every = max(1, round(settings.check_s * rate_hz))
+        self._countdown = self._check_every
+        self._child: TelemetryChild | None = None
+        self._died_at_tick: int | None = None
+        self._last_tick = -1
         self._summary: TelemetrySummary | None = None
+        self.lines: list[str] = []
+
+    def spec(
+        self,
+        folder: Path,
+        name: str,
+        sinks: Sequence[dict[str, object]],
+        can_log: Path | None,
+        channel: str,
+    ) -> ProcessSpec:
+        """What the telemetry process is to record, with this telemetry's rings."""
+        s = self._settings
+        return ProcessSpec(
+            ticks=self.ticks.name,
+            frames=None if self.frames is None else self.frames.name,
+            events=self.events.name,
+            folder=str(folder),
+            name=name,
+            rate_hz=self._rate_hz,
+            wall_offset_s=self.wall_offset_s,
+            sinks=tuple(dict(x) for x in sinks),
+            can_log=None if can_log is None else str(can_log),
+            channel=channel,
+            batch_rate_hz=s.batch_rate_hz,
+            max_batch=s.max_batch,
+            segment_s=s.segment_s,
+        )
+
+    def start(self, spec: ProcessSpec) -> list[str]:
+        """Start the telemetry process and wait until its sinks are open; its lines for the
+        operator.
+
+        Raises:
+            TelemetryError: it could not open a sink or the CAN log, or did not start in time.
+        """
+        self._child, self.lines = TelemetryChild.spawn(spec, self._settings.start_timeout_s)
+        return self.lines
 
     # -- loop thread --------------------------------------------------------------------
 
-    def tap(self, frame: TappedFrame) -> None:
-        """Offer one frame the daemon sent or received (the bus tap's callback).
+    def tap(self, t_s: float, message: can.Message, rx: bool) -> None:
+        """Write one frame the daemon sent or received (the bus tap's callback).
 
-        Real-time: one deque append; never blocks.
+        Real-time: one record packed into shared memory; never blocks.
         """
-        self._frames.offer(frame)
+        if self.frames is not None:
+            self.frames.write(frame_values(t_s, message, rx))
 
     def on_tick(self, loop: ControlLoop) -> None:
-        """Offer this tick's sample (the loop's ``on_tick`` hook).
+        """Write this tick's record (the loop's ``on_tick`` hook).
 
-        Real-time: reads references and counters, builds one tuple, one deque append; no
-        Rerun call, no formatting, never blocks (a full buffer drops the sample, counted).
+        Real-time: attribute reads, one record packed into the tick ring (and a mark into the
+        frame ring); events only when there are new ones; once a second a non-blocking
+        ``waitpid`` on the telemetry process. No Rerun call, no formatting, never blocks.
         """
         core = loop.core
         tick = loop.tick_index
@@ -261,26 +250,30 @@ class Telemetry:
         faults = core.faults
         if self._origin_s is None:
             self._origin_s = changes[0].t_s if changes else loop.clock()
-        events: tuple[ModeChange | FaultRecord, ...] = ()
         if len(changes) != self._seen_changes or len(faults) != self._seen_faults:
-            events = self._new_events(changes, faults)
+            self._offer_events(changes, faults)
         stats = loop.stats
         bus = loop.transport.stats
-        samples = self._samples
         t_s = record.t_s if record is not None else self._origin_s + (tick + 1) * self._dt_s
-        if self._can_log is not None:
+        sent_s = loop.sent_s
+        frames = self.frames
+        frames_seq = 0
+        if frames is not None:
             self._marks += 1
-            self._frames.offer(TickMark(tick, t_s, loop.sent_s))
-        samples.offer(
-            TickSample(
+            frames.write(mark_values(tick, t_s, sent_s))
+            frames_seq = frames.next_seq
+        self.ticks.write(
+            tick_values(
                 tick,
                 t_s,
                 core.mode,
-                core.feedback,
-                record,
                 stats.lateness_us.last,
                 stats.compute_us.last,
+                sent_s,
+                frames_seq,
                 (
+                    stats.missed_ticks,
+                    stats.overruns,
                     bus.tx,
                     bus.rx,
                     bus.unknown_id + bus.malformed,
@@ -289,125 +282,113 @@ class Telemetry:
                     bus.receive_errors,
                     core.counters.decode_errors,
                 ),
-                events,
-                samples.dropped + (len(samples) >= samples.capacity),  # with this offer's drop
+                core.feedback if record is None else record.feedback,
+                record,
             )
         )
+        self._last_tick = tick
+        self._countdown -= 1
+        if self._countdown <= 0:
+            self._countdown = self._check_every
+            self._check_alive(tick)
 
-    def _new_events(
-        self, changes: Sequence[ModeChange], faults: Sequence[FaultRecord]
-    ) -> tuple[ModeChange | FaultRecord, ...]:
+    def _offer_events(self, changes: Sequence[ModeChange], faults: Sequence[FaultRecord]) -> None:
         if len(faults) < self._seen_faults:  # an operator reset cleared them
             self._seen_faults = 0
-        fresh: list[ModeChange | FaultRecord] = [*changes[self._seen_changes :]]
-        fresh += faults[self._seen_faults :]
+        for event in (*changes[self._seen_changes :], *faults[self._seen_faults :]):
+            self.events.write(event_values(event))
         self._seen_changes = len(changes)
         self._seen_faults = len(faults)
-        return tuple(fresh)
 
-    # -- workers ------------------------------------------------------------------------
-
-    def start(self) -> None:
-        """Start the workers."""
-        if not self._started:
-            self._started = True
-            self._dashboard.start()
-            self._canlog.start()
-
-    def _send(self, samples: list[TickSample]) -> None:
-        if self._sink is None:
+    def _check_alive(self, tick: int) -> None:
+        child = self._child
+        if child is None or self._died_at_tick is not None or child.poll() is None:
             return
-        if self._columns is None:
-            origin = self._origin_s if self._origin_s is not None else samples[0].t_s
-            self._columns = SampleColumns(origin, self.wall_offset_s)
-        notes: list[Note] = []
-        dropped = samples[-1].dropped
-        if dropped > self._reported_drops:
-            notes.append(
-                Note(
-                    samples[0].t_s,
-                    samples[0].tick,
-                    f"telemetry: {dropped - self._reported_drops} samples dropped before tick "
-                    f"{samples[0].tick} (the dashboard sink stalled); {dropped} in total",
-                )
-            )
-            self._reported_drops = dropped
-        frames_dropped = self._frames.dropped
-        if frames_dropped > self._reported_frame_drops:
-            notes.append(
-                Note(
-                    samples[0].t_s,
-                    samples[0].tick,
-                    f"telemetry: {frames_dropped - self._reported_frame_drops} frames not "
-                    f"logged (the CAN log could not keep up); {frames_dropped} in total",
-                )
-            )
-            self._reported_frame_drops = frames_dropped
-        self._sink.send(self._columns.batch(samples, notes))
-        self._batches += 1
+        self._died_at_tick = tick
+        log.warning(
+            "telemetry: the telemetry process ended (exit %s) at tick %d; the loop goes on, "
+            "nothing from here on is recorded (counted as dropped)",
+            child.returncode,
+            tick,
+        )
 
-    def _write(self, frames: list[TappedFrame | TickMark]) -> None:
-        if self._can_log is not None:
-            self._can_log.write(frames)
+    def status(self) -> dict[str, object]:
+        """Lag and losses now (for ``exohil ctl status``; any thread)."""
+        child = self._child
+        return {
+            "pid": None if child is None else child.pid,
+            "alive": child is not None and child.returncode is None,
+            "ticks_lag": self.ticks.unread,
+            "ticks_lost": self.ticks.lost,
+            "frames_lag": 0 if self.frames is None else self.frames.unread,
+            "frames_lost": 0 if self.frames is None else self.frames.lost,
+            "died_at_tick": self._died_at_tick,
+        }
 
     # -- end of run ---------------------------------------------------------------------
 
     def close(self) -> TelemetrySummary:
-        """Drain and stop the workers, close the CAN log and the sink; safe to call twice.
+        """Ask the telemetry process to drain the rings and close its files; the summary.
 
-        A worker still blocked after ``close_timeout_s`` is left behind (a daemon thread) and
-        the summary says ``stalled``; its sink or file is then not closed.
+        Safe to call twice. A process that does not answer within ``close_timeout_s`` is
+        reported ``stalled`` (and killed at :meth:`stop`).
         """
         if self._summary is not None:
             return self._summary
-        timeout = self._settings.close_timeout_s
-        dashboard_done = self._dashboard.stop(timeout) if self._started else True
-        canlog_done = self._canlog.stop(timeout) if self._started else True
-        if not self._started:  # never started: drain here
-            self._dashboard.drain()
-            self._canlog.drain()
-        if canlog_done and self._can_log is not None:
-            self._can_log.close()
-        if dashboard_done and self._sink is not None:
-            self._sink.close()
-        if not (dashboard_done and canlog_done):
-            log.warning(
-                "telemetry: a worker is still blocked after %.1f s (%s); %d samples dropped",
-                timeout,
-                "dashboard sink" if not dashboard_done else "CAN log",
-                self._samples.dropped,
-            )
-        self._summary = TelemetrySummary(
-            samples_offered=self._samples.offered,
-            samples_dropped=self._samples.dropped,
-            samples_sent=self._dashboard.consumed,
-            frames_offered=self._frames.offered - self._marks,
-            frames_dropped=self._frames.dropped,
-            frames_logged=self._can_log.frames if self._can_log is not None else 0,
-            batches=self._batches,
-            sink_errors=self._dashboard.errors,
-            stalled=not (dashboard_done and canlog_done),
-            rrd=self._rrd,
-            can_log=str(self._can_log.path) if self._can_log is not None else None,
-            tick0_wall_s=(
-                None if self._origin_s is None else self._origin_s + self._dt_s + self.wall_offset_s
-            ),
+        child = self._child
+        if child is not None and self._died_at_tick is None and child.poll() is not None:
+            self._died_at_tick = self._last_tick
+        answer: ChildSummary | None = None
+        if child is not None and self._died_at_tick is None:
+            answer = child.finish(self._settings.close_timeout_s)
+        s = TelemetrySummary(
+            samples_offered=self.ticks.next_seq,
+            frames_offered=0 if self.frames is None else self.frames.next_seq - self._marks,
             wall_offset_s=self.wall_offset_s,
-            dashboard_busy_s=self._dashboard.busy_s,
-            canlog_busy_s=self._canlog.busy_s,
+            pid=None if child is None else child.pid,
+            died=self._died_at_tick is not None,
+            died_at_tick=self._died_at_tick,
+            stalled=child is not None and self._died_at_tick is None and answer is None,
         )
-        return self._summary
+        if answer is not None:
+            s.samples_sent = answer.samples_sent
+            s.frames_logged = answer.frames_logged
+            s.batches = answer.batches
+            s.sink_errors = answer.sink_errors
+            s.stalled = answer.stalled
+            s.rrd = answer.rrd
+            s.can_logs = answer.can_logs
+            s.tick0_wall_s = answer.tick0_wall_s
+            s.dashboard_busy_s = answer.dashboard_busy_s
+            s.canlog_busy_s = answer.canlog_busy_s
+        else:  # what it had taken when it died or stalled (its last batch may be unsent)
+            s.samples_sent = self.ticks.read - self.ticks.lost
+            if self.frames is not None:
+                s.frames_logged = max(0, self.frames.read - self.frames.lost - self._marks_read())
+        if self._origin_s is not None and s.tick0_wall_s is None:
+            s.tick0_wall_s = self._origin_s + self._dt_s + self.wall_offset_s
+        s.samples_dropped = s.samples_offered - s.samples_sent
+        s.frames_dropped = max(0, s.frames_offered - s.frames_logged)
+        s.can_log = s.can_logs[0] if s.can_logs else None
+        if child is not None:
+            s.exit_code = child.returncode
+        self._summary = s
+        return s
 
-    def wait_stopped(self, timeout_s: float) -> bool:
-        """After :meth:`close`, wait for workers it left blocked; True once none is alive."""
-        return self._dashboard.stop(timeout_s) and self._canlog.stop(timeout_s)
+    def _marks_read(self) -> int:
+        """Tick marks among the frame records the process took (about one per tick read)."""
+        return min(self._marks, self.ticks.read)
 
     @property
-    def samples(self) -> DropBuffer[TickSample]:
-        """The sample buffer (its ``offered`` and ``dropped`` counters)."""
-        return self._samples
+    def serving(self) -> bool:
+        """The telemetry process is still up after :meth:`close` (a served web viewer)."""
+        return self._child is not None and self._child.poll() is None
 
-    @property
-    def frames(self) -> DropBuffer[TappedFrame | TickMark]:
-        """The frame buffer (its ``offered`` and ``dropped`` counters)."""
-        return self._frames
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """End the telemetry process (and a served web viewer) and free the rings; safe to
+        call twice."""
+        if self._child is not None:
+            self._child.exit(timeout_s)
+        for ring in (self.ticks, self.events, self.frames):
+            if ring is not None:
+                ring.close()

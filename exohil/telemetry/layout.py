@@ -1,0 +1,396 @@
+"""What goes through the telemetry rings, field by field: the one place their layout is defined.
+
+Three rings (:mod:`exohil.telemetry.ring`) carry a run from the loop's process to the
+telemetry process:
+
+* **ticks** — one record per tick (:data:`TICK_FIELDS`): the tick's index and deadline, mode,
+  timing, bus counters, the freshest feedback of both joints (temperature included), the
+  reference, the controller's output and the supervisor's decision;
+* **frames** — every frame the daemon sent or received, and a mark at the end of each tick
+  (:data:`FRAME_FIELDS`: the CAN log and its tick index);
+* **events** — mode changes and faults with their text (:data:`EVENT_FIELDS`).
+
+Adding a tick field is one line in :data:`TICK_FIELDS` and its value in
+:func:`tick_values` (the same position); the dtype, the struct format and the numpy view
+follow from the table. On the telemetry side :func:`samples_from` turns records back into the
+:class:`~exohil.telemetry.sample.TickSample` the dashboard's columns are built from, so every
+column sink works on the same objects whether the run was live or replayed. Absent values
+travel as NaN (a reference before arming, a temperature the protocol does not report) or as a
+``has_…`` flag.
+
+What does not travel: the frames a tick chose (``TickRecord.frames_out``, empty on the
+telemetry side: the CAN log holds them) and the supervisor's trips (``Decision.trips``: they
+arrive as fault events).
+"""
+
+import math
+from collections.abc import Sequence
+from typing import Any, Final
+
+import can
+import numpy as np
+import numpy.typing as npt
+
+from drives.codec import FeedbackFlag, JointFeedback
+from exohil.controllers.base import ControlOutput
+from exohil.daemon.core import FaultRecord, ModeChange, TickRecord
+from exohil.modes import Mode
+from exohil.references import RefSample
+from exohil.safety import Decision, FaultKind
+from exohil.telemetry.ring import record_dtype
+from exohil.telemetry.sample import TappedFrame, TickMark, TickSample
+
+I8, F8, U1, B1 = "<i8", "<f8", "|u1", "|b1"
+
+MODES: Final = tuple(Mode)
+FAULT_KINDS: Final = tuple(FaultKind)
+MODE_CODE: Final = {m: i for i, m in enumerate(MODES)}
+FAULT_CODE: Final = {k: i for i, k in enumerate(FAULT_KINDS)}
+
+
+def _joint(j: int) -> list[tuple[str, str]]:
+    return [
+        (f"q{j}_rad", F8),
+        (f"qdot{j}_rad_s", F8),
+        (f"torque{j}_nm", F8),
+        (f"flags{j}", I8),
+        (f"fault_code{j}", I8),
+        (f"temperature{j}_c", F8),
+        (f"fresh{j}", B1),
+    ]
+
+
+#: One tick record, after ``seq``; :func:`tick_values` gives the values in this order.
+TICK_FIELDS: Final[tuple[tuple[str, str], ...]] = (
+    ("tick", I8),
+    ("t_s", F8),  # the tick's deadline, daemon clock
+    ("mode", U1),  # index into MODES
+    ("lateness_us", F8),
+    ("compute_us", F8),
+    ("sent_s", F8),  # when the tick's frames went out (NaN: none yet)
+    ("frames_seq", I8),  # frames published up to the end of this tick
+    ("missed_ticks", I8),
+    ("overruns", I8),
+    ("tx", I8),
+    ("rx", I8),
+    ("foreign", I8),
+    ("error_frames", I8),
+    ("send_errors", I8),
+    ("receive_errors", I8),
+    ("decode_errors", I8),
+    *_joint(1),
+    *_joint(2),
+    ("has_record", B1),
+    ("has_reference", B1),
+    ("q_d1_rad", F8),
+    ("q_d2_rad", F8),
+    ("qdot_d1_rad_s", F8),
+    ("qdot_d2_rad_s", F8),
+    ("qddot_d1_rad_s2", F8),
+    ("qddot_d2_rad_s2", F8),
+    ("has_control", B1),
+    ("requested1_nm", F8),
+    ("requested2_nm", F8),
+    ("surface1", F8),
+    ("surface2", F8),
+    ("equivalent1_nm", F8),
+    ("equivalent2_nm", F8),
+    ("switching1_nm", F8),
+    ("switching2_nm", F8),
+    ("has_d_hat", B1),
+    ("d_hat0", F8),
+    ("d_hat1", F8),
+    ("d_hat2", F8),
+    ("commanded1_nm", F8),
+    ("commanded2_nm", F8),
+    ("clamped", U1),  # bit j-1: joint j clamped or slew-limited
+    ("soft_limited", U1),  # bit j-1: joint j shaped by a soft limit
+)
+
+#: Frame flags (``FRAME_FIELDS`` ``flags``).
+EXTENDED, REMOTE, ERROR, FD, RX, BRS, ESI, MARK = (1 << i for i in range(8))
+FRAME_DATA_BYTES: Final = 64
+
+#: One frame, or a tick's end (``flags & MARK``: ``tick``, ``t_s`` its deadline, ``sent_s``).
+FRAME_FIELDS: Final[tuple[tuple[str, str], ...]] = (
+    ("t_s", F8),
+    ("arbitration_id", "<u4"),
+    ("flags", U1),
+    ("dlc", U1),
+    ("length", U1),
+    ("data", f"|S{FRAME_DATA_BYTES}"),
+    ("tick", I8),
+    ("sent_s", F8),
+)
+
+EVENT_TEXT_BYTES: Final = 400
+CHANGE, FAULT = 0, 1
+
+#: A mode change (``old``/``new`` index MODES) or a fault (``old``: index into FAULT_KINDS,
+#: ``new``: joint, 0 for the system), with its reason or detail (UTF-8, cut at
+#: EVENT_TEXT_BYTES).
+EVENT_FIELDS: Final[tuple[tuple[str, str], ...]] = (
+    ("kind", U1),
+    ("tick", I8),
+    ("t_s", F8),
+    ("old", U1),
+    ("new", U1),
+    ("position_rad", F8),
+    ("after_gap", B1),
+    ("text", f"|S{EVENT_TEXT_BYTES}"),
+)
+
+TICK_DTYPE: Final = record_dtype(TICK_FIELDS)
+FRAME_DTYPE: Final = record_dtype(FRAME_FIELDS)
+EVENT_DTYPE: Final = record_dtype(EVENT_FIELDS)
+
+_NAN = math.nan
+_NO_REFERENCE: Final = (False, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN)
+_NO_OUTPUT: Final = (False, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN)
+_NO_D_HAT: Final = (False, _NAN, _NAN, _NAN)
+_NO_DECISION: Final = Decision((_NAN, _NAN))
+#: Joint tuples (1-based, as ``Decision.clamped``) → bit masks (bit j-1: joint j).
+_MASKS: Final = {(): 0, (1,): 1, (2,): 2, (1, 2): 3, (2, 1): 3}
+
+
+def tick_values(
+    tick: int,
+    t_s: float,
+    mode: Mode,
+    lateness_us: float,
+    compute_us: float,
+    sent_s: float | None,
+    frames_seq: int,
+    counts: tuple[int, ...],
+    feedback: tuple[JointFeedback, JointFeedback],
+    record: TickRecord | None,
+) -> tuple[object, ...]:
+    """The values of one tick record, in :data:`TICK_FIELDS` order.
+
+    Args:
+        counts: missed ticks, overruns, then the bus counters (``BUS_COUNTERS`` order).
+
+    Real-time: attribute reads and one tuple; no allocation that stays.
+    """
+    a, b = feedback
+    ta, tb = a.temperature_c, b.temperature_c
+    if record is None:
+        ref = out = None
+        decision = _NO_DECISION
+        has_record = False
+    else:
+        ref, out, decision = record.reference, record.control, record.decision
+        has_record = True
+    d_hat = None if out is None else out.d_hat
+    return (
+        tick,
+        t_s,
+        MODE_CODE[mode],
+        lateness_us,
+        compute_us,
+        _NAN if sent_s is None else sent_s,
+        frames_seq,
+        *counts,
+        a.position_rad,
+        a.velocity_rad_s,
+        a.torque_nm,
+        int(a.flags),
+        a.fault_code,
+        _NAN if ta is None else ta,
+        a.fresh,
+        b.position_rad,
+        b.velocity_rad_s,
+        b.torque_nm,
+        int(b.flags),
+        b.fault_code,
+        _NAN if tb is None else tb,
+        b.fresh,
+        has_record,
+        *(_NO_REFERENCE if ref is None else (True, *ref)),
+        *(
+            _NO_OUTPUT
+            if out is None
+            else (True, *out.torque_nm, *out.surface, *out.equivalent_nm, *out.switching_nm)
+        ),
+        *(_NO_D_HAT if d_hat is None else (True, *d_hat)),
+        *decision.torque_nm,
+        _MASKS[decision.clamped],
+        _MASKS[decision.soft_limited],
+    )
+
+
+def frame_values(t_s: float, msg: can.Message, rx: bool) -> tuple[object, ...]:
+    """The values of one frame record, in :data:`FRAME_FIELDS` order.
+
+    Real-time: attribute reads and one tuple.
+    """
+    flags = (
+        (EXTENDED if msg.is_extended_id else 0)
+        | (REMOTE if msg.is_remote_frame else 0)
+        | (ERROR if msg.is_error_frame else 0)
+        | (FD if msg.is_fd else 0)
+        | (RX if rx else 0)
+        | (BRS if msg.bitrate_switch else 0)
+        | (ESI if msg.error_state_indicator else 0)
+    )
+    data = bytes(msg.data)
+    return (t_s, msg.arbitration_id, flags, msg.dlc, len(data), data, -1, _NAN)
+
+
+def mark_values(tick: int, t_s: float, sent_s: float | None) -> tuple[object, ...]:
+    """The values of a tick's end in the frame ring."""
+    return (t_s, 0, MARK, 0, 0, b"", tick, _NAN if sent_s is None else sent_s)
+
+
+def event_values(event: ModeChange | FaultRecord) -> tuple[object, ...]:
+    """The values of one event record, in :data:`EVENT_FIELDS` order."""
+    if isinstance(event, FaultRecord):
+        text = event.detail.encode("utf-8")[:EVENT_TEXT_BYTES]
+        return (
+            FAULT,
+            event.tick,
+            event.t_s,
+            FAULT_CODE[event.kind],
+            event.joint or 0,
+            event.position_rad,
+            event.after_gap,
+            text,
+        )
+    text = event.reason.encode("utf-8")[:EVENT_TEXT_BYTES]
+    return (
+        CHANGE,
+        event.tick,
+        event.t_s,
+        MODE_CODE[event.old],
+        MODE_CODE[event.new],
+        _NAN,
+        False,
+        text,
+    )
+
+
+# -- telemetry side -------------------------------------------------------------------------
+
+
+def events_from(records: npt.NDArray[np.void]) -> list[ModeChange | FaultRecord]:
+    """Event records back as the core's :class:`ModeChange` and :class:`FaultRecord`."""
+    events: list[ModeChange | FaultRecord] = []
+    for r in records.tolist():
+        _, kind, tick, t_s, old, new, position, after_gap, text = r
+        words = text.decode("utf-8", errors="replace")
+        if kind == FAULT:
+            kind_ = FAULT_KINDS[old]
+            events.append(FaultRecord(kind_, new or None, words, t_s, tick, position, after_gap))
+        else:
+            events.append(ModeChange(tick, t_s, MODES[old], MODES[new], words))
+    return events
+
+
+def _feedback(r: dict[str, Any], j: int) -> JointFeedback:
+    temperature = float(r[f"temperature{j}_c"])
+    return JointFeedback(
+        float(r[f"q{j}_rad"]),
+        float(r[f"qdot{j}_rad_s"]),
+        float(r[f"torque{j}_nm"]),
+        FeedbackFlag(int(r[f"flags{j}"])),
+        int(r[f"fault_code{j}"]),
+        None if math.isnan(temperature) else temperature,
+        bool(r[f"fresh{j}"]),
+    )
+
+
+_JOINTS: Final = ((), (1,), (2,), (1, 2))
+
+
+_NAMES: Final = TICK_DTYPE.names or ()
+
+
+def samples_from(
+    records: npt.NDArray[np.void],
+    events: Sequence[ModeChange | FaultRecord],
+    dropped: int,
+) -> list[TickSample]:
+    """Tick records back as :class:`TickSample` (what the dashboard's columns are built from).
+
+    Args:
+        records: Tick records in tick order.
+        events: Mode changes and faults to attach (all to the first sample).
+        dropped: Ticks lost so far (the samples' ``dropped``).
+    """
+    samples: list[TickSample] = []
+    for row in records.tolist():
+        r: dict[str, Any] = dict(zip(_NAMES, row, strict=True))
+        feedback = (_feedback(r, 1), _feedback(r, 2))
+        mode = MODES[r["mode"]]
+        tick = int(r["tick"])
+        t_s = float(r["t_s"])
+        record = None
+        if r["has_record"]:
+            reference = None
+            if r["has_reference"]:
+                reference = RefSample(
+                    r["q_d1_rad"],
+                    r["q_d2_rad"],
+                    r["qdot_d1_rad_s"],
+                    r["qdot_d2_rad_s"],
+                    r["qddot_d1_rad_s2"],
+                    r["qddot_d2_rad_s2"],
+                )
+            control = None
+            if r["has_control"]:
+                d_hat = (r["d_hat0"], r["d_hat1"], r["d_hat2"]) if r["has_d_hat"] else None
+                control = ControlOutput(
+                    (r["requested1_nm"], r["requested2_nm"]),
+                    (r["surface1"], r["surface2"]),
+                    (r["equivalent1_nm"], r["equivalent2_nm"]),
+                    (r["switching1_nm"], r["switching2_nm"]),
+                    d_hat,
+                )
+            decision = Decision(
+                (r["commanded1_nm"], r["commanded2_nm"]),
+                (),
+                _JOINTS[r["clamped"]],
+                _JOINTS[r["soft_limited"]],
+            )
+            record = TickRecord(tick, t_s, mode, feedback, reference, control, decision, ())
+        bus = (r["tx"], r["rx"], r["foreign"], r["error_frames"], r["send_errors"])
+        bus += (r["receive_errors"], r["decode_errors"])
+        samples.append(
+            TickSample(
+                tick,
+                t_s,
+                mode,
+                feedback,
+                record,
+                r["lateness_us"],
+                r["compute_us"],
+                bus,
+                tuple(events) if not samples else (),
+                dropped,
+            )
+        )
+    return samples
+
+
+def frames_from(records: npt.NDArray[np.void]) -> list[TappedFrame | TickMark]:
+    """Frame records back as :class:`TappedFrame` and :class:`TickMark` (the CAN log's input)."""
+    items: list[TappedFrame | TickMark] = []
+    for _, t_s, arbitration_id, flags, dlc, length, data, tick, sent_s in records.tolist():
+        if flags & MARK:
+            items.append(TickMark(tick, t_s, None if math.isnan(sent_s) else sent_s))
+            continue
+        message = can.Message(
+            arbitration_id=arbitration_id,
+            is_extended_id=bool(flags & EXTENDED),
+            is_remote_frame=bool(flags & REMOTE),
+            is_error_frame=bool(flags & ERROR),
+            is_fd=bool(flags & FD),
+            bitrate_switch=bool(flags & BRS),
+            error_state_indicator=bool(flags & ESI),
+            dlc=dlc,
+            data=data[:length].ljust(length, b"\0"),
+            is_rx=bool(flags & RX),
+            check=False,
+        )
+        items.append(TappedFrame(t_s, message, bool(flags & RX)))
+    return items

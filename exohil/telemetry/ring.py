@@ -1,0 +1,233 @@
+"""A single-producer ring of fixed-size records in shared memory that never blocks its producer.
+
+The control loop's process writes; the telemetry process reads. One
+:class:`multiprocessing.shared_memory.SharedMemory` block holds a header and ``capacity``
+record slots of one numpy structured dtype (:func:`record_dtype`); record ``seq`` (0, 1, 2, …)
+goes into slot ``seq % capacity``, and its first field is ``seq`` itself.
+
+Header (little-endian int64 words):
+
+=====  =====================================================================================
+word   what
+=====  =====================================================================================
+0      ``written``: records published so far (the producer's sequence number)
+1      ``read``: records the consumer has taken so far (the consumer's position)
+2      ``lost``: records the consumer found overwritten before it could read them
+3      ``capacity``, 4 ``itemsize``: what the block was created with (checked on attach)
+=====  =====================================================================================
+
+The producer (:class:`RingWriter`) packs a record into its slot with one
+:meth:`struct.Struct.pack_into` (the format derived from the dtype), then stores the new
+``written``: no lock, no system call, no allocation beyond the argument tuple. It never waits:
+when the consumer is ``capacity`` records behind, the oldest unread slots are overwritten.
+
+The consumer (:class:`RingReader`) reads ``written``, copies the slots from its position up to
+it, then reads ``written`` again: slots the producer may have reached meanwhile (sequence at or
+below the second ``written − capacity``) and slots whose ``seq`` is not the one expected are
+discarded and counted as lost (a seqlock check, per record). Stores are taken to become
+visible in program order, as they do on x86-64 (TSO); numpy offers no memory barrier, so on a
+weaker memory model a record could be seen before its last bytes, which the ``seq`` check
+catches only in part.
+"""
+
+import struct
+from collections.abc import Sequence
+from multiprocessing import resource_tracker
+from multiprocessing.shared_memory import SharedMemory
+
+import numpy as np
+import numpy.typing as npt
+
+HEADER_BYTES = 64
+_WRITTEN, _READ, _LOST, _CAPACITY, _ITEMSIZE = range(5)
+
+#: numpy type codes a ring field may have, and their :mod:`struct` codes.
+_STRUCT_CODES = {"<i8": "q", "<f8": "d", "|u1": "B", "|b1": "?", "<u4": "I", "<i4": "i"}
+
+
+def record_dtype(fields: Sequence[tuple[str, str]]) -> np.dtype[np.void]:
+    """The packed structured dtype of a ring record: ``seq`` (int64) first, then ``fields``
+    (name, numpy type: ``<i8``, ``<f8``, ``<i4``, ``<u4``, ``|u1``, ``|b1`` or ``|S<n>``)."""
+    return np.dtype([("seq", "<i8"), *fields])
+
+
+def struct_format(dtype: np.dtype[np.void]) -> str:
+    """The :mod:`struct` format that packs one record of ``dtype`` byte for byte.
+
+    Raises:
+        ValueError: a field type with no struct equivalent.
+    """
+    codes = []
+    assert dtype.names is not None
+    for name in dtype.names:
+        field = dtype.fields[name][0] if dtype.fields is not None else None
+        if field is None:
+            raise ValueError(f"{name}: not a field")
+        if field.kind == "S":
+            codes.append(f"{field.itemsize}s")
+            continue
+        code = _STRUCT_CODES.get(field.str)
+        if code is None:
+            raise ValueError(f"{name}: type {field.str} cannot go in a ring record")
+        codes.append(code)
+    fmt = "<" + "".join(codes)
+    if struct.calcsize(fmt) != dtype.itemsize:
+        raise ValueError(f"struct {fmt} is not {dtype.itemsize} bytes")
+    return fmt
+
+
+class _Ring:
+    """The shared block and numpy views of its header and slots."""
+
+    def __init__(self, shm: SharedMemory, dtype: np.dtype[np.void], capacity: int) -> None:
+        self.shm = shm
+        self.dtype = dtype
+        self.capacity = capacity
+        self.header: npt.NDArray[np.int64] = np.ndarray(
+            (HEADER_BYTES // 8,), dtype="<i8", buffer=shm.buf
+        )
+        self.slots: npt.NDArray[np.void] = np.ndarray(
+            (capacity,), dtype=dtype, buffer=shm.buf, offset=HEADER_BYTES
+        )
+
+    @property
+    def name(self) -> str:
+        """The shared-memory block's name (what the other process attaches to)."""
+        return self.shm.name
+
+    @property
+    def written(self) -> int:
+        """Records the producer published so far."""
+        return int(self.header[_WRITTEN])
+
+    @property
+    def read(self) -> int:
+        """Records the consumer took so far."""
+        return int(self.header[_READ])
+
+    @property
+    def lost(self) -> int:
+        """Records the consumer found overwritten before it read them."""
+        return int(self.header[_LOST])
+
+    def _release(self) -> None:
+        # the views hold exported pointers into the buffer: drop them before closing it
+        del self.header, self.slots
+        self.shm.close()
+
+
+class RingWriter(_Ring):
+    """The producer's end: creates the block (and unlinks it on :meth:`close`).
+
+    Args:
+        dtype: The record dtype (:func:`record_dtype`).
+        capacity: Record slots.
+    """
+
+    def __init__(self, dtype: np.dtype[np.void], capacity: int) -> None:
+        if capacity < 2:
+            raise ValueError(f"capacity must be >= 2, got {capacity}")
+        shm = SharedMemory(create=True, size=HEADER_BYTES + capacity * dtype.itemsize)
+        super().__init__(shm, dtype, capacity)
+        self.header[:] = 0
+        self.header[_CAPACITY] = capacity
+        self.header[_ITEMSIZE] = dtype.itemsize
+        packer = struct.Struct(struct_format(dtype))
+        self._pack = packer.pack_into
+        self._size = packer.size
+        self._buf = shm.buf
+        self._publish = struct.Struct("<q").pack_into
+        self._seq = 0
+        self._closed = False
+
+    def write(self, values: tuple[object, ...]) -> None:
+        """Publish one record (``values``: the fields after ``seq``, in dtype order).
+
+        Real-time: one ``pack_into`` of the record, one of the header word; never blocks.
+        """
+        seq = self._seq
+        self._pack(self._buf, HEADER_BYTES + (seq % self.capacity) * self._size, seq, *values)
+        self._seq = seq + 1
+        self._publish(self._buf, 0, seq + 1)
+
+    @property
+    def next_seq(self) -> int:
+        """Records published so far by this writer (the next record's ``seq``)."""
+        return self._seq
+
+    @property
+    def unread(self) -> int:
+        """Records published but not yet taken by the consumer (its lag)."""
+        return self._seq - int(self.header[_READ])
+
+    def close(self) -> None:
+        """Unmap and unlink the block; safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        del self._buf
+        self._release()
+        self.shm.unlink()
+
+
+class RingReader(_Ring):
+    """The consumer's end, attached by name in another process.
+
+    Args:
+        name: The block's name (:attr:`RingWriter.name`).
+        dtype: The record dtype it was created with.
+        other_process: The writer is in another process (False: in this one, as in tests).
+
+    Raises:
+        ValueError: the block's header does not match ``dtype``.
+    """
+
+    def __init__(self, name: str, dtype: np.dtype[np.void], other_process: bool = True) -> None:
+        shm = SharedMemory(name=name)
+        if other_process:
+            # Python < 3.13 registers every attached block with this process's resource
+            # tracker, which would unlink it when this process exits: the producer owns it.
+            resource_tracker.unregister(shm._name, "shared_memory")  # type: ignore[attr-defined]
+        head = np.ndarray((HEADER_BYTES // 8,), dtype="<i8", buffer=shm.buf)
+        capacity, itemsize = int(head[_CAPACITY]), int(head[_ITEMSIZE])
+        del head
+        if itemsize != dtype.itemsize:
+            shm.close()
+            raise ValueError(f"ring {name}: records of {itemsize} B, expected {dtype.itemsize} B")
+        super().__init__(shm, dtype, capacity)
+        self._next = 0
+        self._closed = False
+
+    def take(self, limit: int) -> tuple[npt.NDArray[np.void], int]:
+        """Copy up to ``limit`` records from this reader's position, oldest first.
+
+        Returns:
+            The records (a copy, in sequence order) and how many records before them were
+            lost (overwritten before they could be read).
+        """
+        written = self.written
+        start = self._next
+        lost = 0
+        if written - start > self.capacity:
+            lost = written - self.capacity - start
+            start = written - self.capacity
+        end = min(written, start + limit)
+        records = self.slots[np.arange(start, end) % self.capacity]
+        # the producer may have overwritten slots while they were copied: keep what is safe
+        safe_from = self.written - self.capacity + 1
+        expected = np.arange(start, end)
+        good = (expected >= safe_from) & (records["seq"] == expected)
+        if not good.all():
+            lost += int(np.count_nonzero(~good))
+            records = records[good]
+        self._next = end
+        self.header[_READ] = end
+        if lost:
+            self.header[_LOST] += lost
+        return records, lost
+
+    def close(self) -> None:
+        """Unmap the block (the producer unlinks it); safe to call twice."""
+        if not self._closed:
+            self._closed = True
+            self._release()

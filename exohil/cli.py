@@ -108,20 +108,22 @@ def _record_sim(sinks: Sequence[SinkSpec], trace: SimTrace, name: str) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from exohil.daemon.runner import run_daemon  # noqa: PLC0415 - keeps `exohil sim` light
     from exohil.telemetry.live import TelemetryOptions  # noqa: PLC0415
+    from exohil.telemetry.pipeline import settings_from  # noqa: PLC0415
 
     if args.no_telemetry and (args.rerun or args.can_log is not None):
         sys.stderr.write("exohil: --no-telemetry cannot be combined with --rerun or --can-log\n")
         return EXIT_BAD_INPUT
+    from exohil.app import check_config  # noqa: PLC0415
+
+    cfg = load_config(args.config)
     options = TelemetryOptions(
         enabled=not args.no_telemetry,
         sinks=tuple(args.rerun),
         rrd=not args.no_rrd,
         can_log=args.can_log,
         write_can_log=not args.no_can_log,
+        settings=settings_from(cfg.telemetry),
     )
-    from exohil.app import check_config  # noqa: PLC0415
-
-    cfg = load_config(args.config)
     # the verdict of `exohil check`, before anything is opened
     for applied in check_config(cfg, args.config.parent).safety.applied:
         log.warning("%s", applied)

@@ -23,6 +23,7 @@ from exohil.errors import ConfigError
 from exohil.plant import PlantParams, true_arm
 from exohil.references import ReferenceParams
 from exohil.safety import SafetyParams
+from exohil.telemetry.params import TelemetryParams
 from exohil.yaml_source import read_yaml
 
 Pair = tuple[float, float]
@@ -97,6 +98,7 @@ class ExohilConfig:
             (``sim_bus.config.parse_emulator``), called by the composition root.
         daemon: How ``exohil run`` runs.
         safety: Limits and thresholds of the safety supervisor.
+        telemetry: How ``exohil run`` records (segments, buffer, batch rate).
     """
 
     description: str = ""
@@ -111,6 +113,7 @@ class ExohilConfig:
     emulator: Mapping[str, object] = field(default_factory=dict)
     daemon: DaemonParams = field(default_factory=DaemonParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
+    telemetry: TelemetryParams = field(default_factory=TelemetryParams)
 
     def __post_init__(self) -> None:
         try:

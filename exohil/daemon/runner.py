@@ -35,6 +35,7 @@ from exohil.jsonline import JsonLineServer
 from exohil.metrics import StreamingMetrics
 from exohil.report import format_fault, format_loop_stats, format_metrics
 from exohil.telemetry.live import TelemetryOptions, attach
+from exohil.telemetry.pipeline import settings_from
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +60,8 @@ def run_daemon(
     try:
         folder.mkdir(parents=True, exist_ok=True)
         (folder / "config.json").write_text(json.dumps(resolved, indent=2, default=str) + "\n")
-        live = attach(daemon, folder, telemetry or TelemetryOptions())
+        options = telemetry or TelemetryOptions(settings=settings_from(cfg.telemetry))
+        live = attach(daemon, folder, options)
     except BaseException:
         daemon.close()
         raise

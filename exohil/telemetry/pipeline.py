@@ -26,6 +26,7 @@ import can
 
 from exohil.daemon.core import DaemonCore, FaultRecord, ModeChange
 from exohil.daemon.loop import ControlLoop
+from exohil.telemetry.params import TelemetryParams
 from exohil.telemetry.layout import (
     EVENT_DTYPE,
     FRAME_DTYPE,
@@ -73,6 +74,16 @@ class TelemetrySettings:
     start_timeout_s: float = 60.0
     check_s: float = 1.0
     segment_s: float | None = 600.0
+
+
+def settings_from(params: TelemetryParams) -> TelemetrySettings:
+    """The settings of a run from its config's ``telemetry:`` section."""
+    minutes = params.segment_minutes
+    return TelemetrySettings(
+        batch_rate_hz=params.batch_rate_hz,
+        buffer_s=params.buffer_s,
+        segment_s=None if minutes is None else 60.0 * minutes,
+    )
 
 
 @dataclass

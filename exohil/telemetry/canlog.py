@@ -162,34 +162,20 @@ class CanLogWriter:
         self._closed = False
 
     def write(self, items: Sequence[TappedFrame | TickMark]) -> None:
-        """Append frames and tick ends (in the order the daemon saw them)."""
+        """Append frames and tick ends (in the order the daemon saw them).
+
+        Each frame's message is written as it is: its ``timestamp`` the log time (the
+        daemon's clock plus :attr:`wall_offset_s`), its ``channel`` and direction set
+        (:func:`exohil.telemetry.layout.frames_from` builds them so).
+        """
         writer = self._writer
-        offset = self.wall_offset_s
-        channel = self.channel
         for item in items:
             if isinstance(item, TickMark):
                 sent = "" if item.sent_s is None else repr(item.sent_s)
                 self._ticks.write(f"{item.tick},{item.t_s!r},{self.frames},{sent}\n")
                 continue
-            t_s, m, rx = item
             self.frames += 1
-            writer.on_message_received(
-                can.Message(
-                    timestamp=t_s + offset,
-                    arbitration_id=m.arbitration_id,
-                    is_extended_id=m.is_extended_id,
-                    is_remote_frame=m.is_remote_frame,
-                    is_error_frame=m.is_error_frame,
-                    channel=channel,
-                    dlc=m.dlc,
-                    data=m.data,
-                    is_fd=m.is_fd,
-                    is_rx=rx,
-                    bitrate_switch=m.bitrate_switch,
-                    error_state_indicator=m.error_state_indicator,
-                    check=False,
-                )
-            )
+            writer.on_message_received(item.message)
 
     def flush(self) -> None:
         """Push what was written to the operating system (the telemetry process does after

@@ -24,7 +24,7 @@ arrive as fault events).
 """
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Final
 
 import can
@@ -286,23 +286,50 @@ def events_from(records: npt.NDArray[np.void]) -> list[ModeChange | FaultRecord]
     return events
 
 
-def _feedback(r: dict[str, Any], j: int) -> JointFeedback:
-    temperature = float(r[f"temperature{j}_c"])
-    return JointFeedback(
-        float(r[f"q{j}_rad"]),
-        float(r[f"qdot{j}_rad_s"]),
-        float(r[f"torque{j}_nm"]),
-        FeedbackFlag(int(r[f"flags{j}"])),
-        int(r[f"fault_code{j}"]),
-        None if math.isnan(temperature) else temperature,
-        bool(r[f"fresh{j}"]),
-    )
-
-
 _JOINTS: Final = ((), (1,), (2,), (1, 2))
 
 
 _NAMES: Final = TICK_DTYPE.names or ()
+_AT: Final = {name: i for i, name in enumerate(_NAMES)}
+
+
+def _joint_reader(j: int) -> Callable[[Sequence[Any]], JointFeedback]:
+    q, v, tau, flags, code, temp, fresh = (
+        _AT[f"q{j}_rad"],
+        _AT[f"qdot{j}_rad_s"],
+        _AT[f"torque{j}_nm"],
+        _AT[f"flags{j}"],
+        _AT[f"fault_code{j}"],
+        _AT[f"temperature{j}_c"],
+        _AT[f"fresh{j}"],
+    )
+
+    def read(r: Sequence[Any]) -> JointFeedback:
+        t = r[temp]
+        return JointFeedback(
+            r[q], r[v], r[tau], FeedbackFlag(r[flags]), r[code], None if t != t else t, r[fresh]
+        )
+
+    return read
+
+
+_JOINT_READERS: Final = (_joint_reader(1), _joint_reader(2))
+
+
+def _span(first: str, count: int) -> slice:
+    return slice(_AT[first], _AT[first] + count)
+
+
+_TICK, _T, _MODE, _LATE, _COMPUTE = (_AT[n] for n in ("tick", "t_s", "mode", "lateness_us", "compute_us"))
+_HAS_RECORD, _HAS_REF, _HAS_OUT, _HAS_D = (
+    _AT[n] for n in ("has_record", "has_reference", "has_control", "has_d_hat")
+)
+_REF = _span("q_d1_rad", 6)
+_BUS = _span("tx", 7)
+_OUT = tuple(_span(n, 2) for n in ("requested1_nm", "surface1", "equivalent1_nm", "switching1_nm"))
+_D = _span("d_hat0", 3)
+_COMMANDED = _span("commanded1_nm", 2)
+_CLAMPED, _SOFT = _AT["clamped"], _AT["soft_limited"]
 
 
 def samples_from(
@@ -318,43 +345,23 @@ def samples_from(
         dropped: Ticks lost so far (the samples' ``dropped``).
     """
     samples: list[TickSample] = []
-    for row in records.tolist():
-        r: dict[str, Any] = dict(zip(_NAMES, row, strict=True))
-        feedback = (_feedback(r, 1), _feedback(r, 2))
-        mode = MODES[r["mode"]]
-        tick = int(r["tick"])
-        t_s = float(r["t_s"])
+    read1, read2 = _JOINT_READERS
+    for r in records.tolist():
+        feedback = (read1(r), read2(r))
+        mode = MODES[r[_MODE]]
+        tick, t_s = r[_TICK], r[_T]
         record = None
-        if r["has_record"]:
-            reference = None
-            if r["has_reference"]:
-                reference = RefSample(
-                    r["q_d1_rad"],
-                    r["q_d2_rad"],
-                    r["qdot_d1_rad_s"],
-                    r["qdot_d2_rad_s"],
-                    r["qddot_d1_rad_s2"],
-                    r["qddot_d2_rad_s2"],
-                )
+        if r[_HAS_RECORD]:
+            reference = RefSample(*r[_REF]) if r[_HAS_REF] else None
             control = None
-            if r["has_control"]:
-                d_hat = (r["d_hat0"], r["d_hat1"], r["d_hat2"]) if r["has_d_hat"] else None
-                control = ControlOutput(
-                    (r["requested1_nm"], r["requested2_nm"]),
-                    (r["surface1"], r["surface2"]),
-                    (r["equivalent1_nm"], r["equivalent2_nm"]),
-                    (r["switching1_nm"], r["switching2_nm"]),
-                    d_hat,
-                )
+            if r[_HAS_OUT]:
+                torque, surface, equivalent, switching = (tuple(r[s]) for s in _OUT)
+                d_hat = tuple(r[_D]) if r[_HAS_D] else None
+                control = ControlOutput(torque, surface, equivalent, switching, d_hat)
             decision = Decision(
-                (r["commanded1_nm"], r["commanded2_nm"]),
-                (),
-                _JOINTS[r["clamped"]],
-                _JOINTS[r["soft_limited"]],
+                tuple(r[_COMMANDED]), (), _JOINTS[r[_CLAMPED]], _JOINTS[r[_SOFT]]
             )
             record = TickRecord(tick, t_s, mode, feedback, reference, control, decision, ())
-        bus = (r["tx"], r["rx"], r["foreign"], r["error_frames"], r["send_errors"])
-        bus += (r["receive_errors"], r["decode_errors"])
         samples.append(
             TickSample(
                 tick,
@@ -362,9 +369,9 @@ def samples_from(
                 mode,
                 feedback,
                 record,
-                r["lateness_us"],
-                r["compute_us"],
-                bus,
+                r[_LATE],
+                r[_COMPUTE],
+                tuple(r[_BUS]),
                 tuple(events) if not samples else (),
                 dropped,
             )
@@ -372,24 +379,30 @@ def samples_from(
     return samples
 
 
-def frames_from(records: npt.NDArray[np.void]) -> list[TappedFrame | TickMark]:
-    """Frame records back as :class:`TappedFrame` and :class:`TickMark` (the CAN log's input)."""
+def frames_from(
+    records: npt.NDArray[np.void], wall_offset_s: float, channel: str
+) -> list[TappedFrame | TickMark]:
+    """Frame records back as :class:`TappedFrame` and :class:`TickMark` (the CAN log's input):
+    each message stamped with its log time (``t_s + wall_offset_s``), ``channel`` and its
+    direction."""
     items: list[TappedFrame | TickMark] = []
     for _, t_s, arbitration_id, flags, dlc, length, data, tick, sent_s in records.tolist():
         if flags & MARK:
             items.append(TickMark(tick, t_s, None if math.isnan(sent_s) else sent_s))
             continue
         message = can.Message(
+            timestamp=t_s + wall_offset_s,
             arbitration_id=arbitration_id,
             is_extended_id=bool(flags & EXTENDED),
             is_remote_frame=bool(flags & REMOTE),
             is_error_frame=bool(flags & ERROR),
-            is_fd=bool(flags & FD),
-            bitrate_switch=bool(flags & BRS),
-            error_state_indicator=bool(flags & ESI),
+            channel=channel,
             dlc=dlc,
             data=data[:length].ljust(length, b"\0"),
+            is_fd=bool(flags & FD),
             is_rx=bool(flags & RX),
+            bitrate_switch=bool(flags & BRS),
+            error_state_indicator=bool(flags & ESI),
             check=False,
         )
         items.append(TappedFrame(t_s, message, bool(flags & RX)))

@@ -377,7 +377,7 @@ class Recorder:
         while True:
             records, _ = self._frames.take(_FRAMES_PER_TAKE)
             if len(records):
-                self._write(frames_from(records))
+                self._write(frames_from(records, self.spec.wall_offset_s, self.spec.channel))
             if len(records) < _FRAMES_PER_TAKE:
                 break
         self._log.flush()

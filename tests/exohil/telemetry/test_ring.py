@@ -189,9 +189,10 @@ def test_frames_and_tick_marks_come_back_for_the_can_log() -> None:
         mark_values(6, 1.001, None),
     ]
     records = np.array([(i, *r) for i, r in enumerate(rows)], dtype=FRAME_DTYPE)
-    a, b, c, m5, m6 = frames_from(records)
+    a, b, c, m5, m6 = frames_from(records, 100.0, "can7")
     assert isinstance(a, TappedFrame) and not a.rx and a.t_s == 1.0
-    assert a.message.equals(sent, timestamp_delta=None)
+    assert a.message.timestamp == 101.0 and a.message.channel == "can7"
+    assert a.message.equals(sent, timestamp_delta=None, check_channel=False)
     assert isinstance(b, TappedFrame) and b.rx and b.message.is_extended_id
     assert bytes(b.message.data) == b"\x00\x01\x00"  # trailing zero bytes kept
     assert isinstance(c, TappedFrame) and c.message.is_error_frame

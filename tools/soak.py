@@ -168,7 +168,7 @@ def _watch(
         trss = _rss_mb(tpid) if tpid is not None else None
         fresh = _status(socket)
         if rss is None or fresh is None:
-            if proc.poll() is not None or t > 120.0 and fresh is None and status is not None:
+            if proc.poll() is not None or (t > 120.0 and fresh is None and status is not None):
                 break
             continue
         status = fresh
@@ -183,7 +183,9 @@ def _watch(
             loop = status["loop"]
             tel = status.get("telemetry", {})
             sizes = _sizes(folder)
-            files = ", ".join(f"{k} {v:.1f} MB ({v / (t / 60.0):.2f}/min)" for k, v in sizes.items())
+            files = ", ".join(
+                f"{k} {v:.1f} MB ({v / (t / 60.0):.2f}/min)" for k, v in sizes.items()
+            )
             cpu, tcpu = _cpu_s(proc.pid), _cpu_s(tpid)
             out(
                 f"{t / 60.0:5.1f} min  RSS daemon {rss:6.1f} MB, telemetry "

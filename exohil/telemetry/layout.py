@@ -307,7 +307,7 @@ def _joint_reader(j: int) -> Callable[[Sequence[Any]], JointFeedback]:
     def read(r: Sequence[Any]) -> JointFeedback:
         t = r[temp]
         return JointFeedback(
-            r[q], r[v], r[tau], FeedbackFlag(r[flags]), r[code], None if t != t else t, r[fresh]
+            r[q], r[v], r[tau], FeedbackFlag(r[flags]), r[code], None if math.isnan(t) else t, r[fresh]
         )
 
     return read
@@ -320,7 +320,9 @@ def _span(first: str, count: int) -> slice:
     return slice(_AT[first], _AT[first] + count)
 
 
-_TICK, _T, _MODE, _LATE, _COMPUTE = (_AT[n] for n in ("tick", "t_s", "mode", "lateness_us", "compute_us"))
+_TICK, _T, _MODE, _LATE, _COMPUTE = (
+    _AT[n] for n in ("tick", "t_s", "mode", "lateness_us", "compute_us")
+)
 _HAS_RECORD, _HAS_REF, _HAS_OUT, _HAS_D = (
     _AT[n] for n in ("has_record", "has_reference", "has_control", "has_d_hat")
 )

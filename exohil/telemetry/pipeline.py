@@ -26,7 +26,6 @@ import can
 
 from exohil.daemon.core import DaemonCore, FaultRecord, ModeChange
 from exohil.daemon.loop import ControlLoop
-from exohil.telemetry.params import TelemetryParams
 from exohil.telemetry.layout import (
     EVENT_DTYPE,
     FRAME_DTYPE,
@@ -36,6 +35,7 @@ from exohil.telemetry.layout import (
     mark_values,
     tick_values,
 )
+from exohil.telemetry.params import TelemetryParams
 from exohil.telemetry.process import ChildSummary, ProcessSpec, TelemetryChild
 from exohil.telemetry.ring import RingWriter
 
@@ -186,7 +186,9 @@ class Telemetry:
         capacity = max(2, round(settings.buffer_s * rate_hz))
         self.ticks = RingWriter(TICK_DTYPE, capacity)
         self.events = RingWriter(EVENT_DTYPE, settings.events)
-        self.frames = RingWriter(FRAME_DTYPE, capacity * settings.frames_per_tick) if frames else None
+        self.frames = (
+            RingWriter(FRAME_DTYPE, capacity * settings.frames_per_tick) if frames else None
+        )
         self.wall_offset_s = time.time() - clock() if wall_offset_s is None else wall_offset_s
         self._origin_s: float | None = None
         self._seen_changes = 0

@@ -25,6 +25,7 @@ child drains what the rings hold, closes its files and exits. SIGINT is ignored 
 the terminal reaches the whole process group: the daemon decides when telemetry ends).
 """
 
+import contextlib
 import json
 import logging
 import select
@@ -519,10 +520,8 @@ class TelemetryChild:
         if self.poll() is None:
             self._send("exit")
             if self._process.stdin is not None:
-                try:
+                with contextlib.suppress(OSError):
                     self._process.stdin.close()
-                except OSError:
-                    pass
             try:
                 self._process.wait(timeout_s)
             except subprocess.TimeoutExpired:
@@ -531,10 +530,8 @@ class TelemetryChild:
                 self._process.wait(timeout_s)
         for pipe in (self._process.stdin, self._process.stdout):
             if pipe is not None and not pipe.closed:
-                try:
+                with contextlib.suppress(OSError):
                     pipe.close()
-                except OSError:
-                    pass
 
 
 # -- the child process -----------------------------------------------------------------------

@@ -1,133 +1,317 @@
-"""Benchmark: the daemon's 1 kHz loop against a bare sleep-to-deadline loop (numbers, not tests).
+"""Benchmark: ``exohil run`` as an operator runs it, against a bare loop, interleaved (numbers).
 
-Runs, in one process and one after the other:
+Each measurement is a separate process, ``--seconds`` long, at 1 kHz and at 2 kHz:
 
-1. a bare loop that only sleeps to absolute deadlines at the same rate, with the same sleep
-   function and clock as the daemon — the floor this machine gives a Python loop;
-2. the daemon with the in-process emulator (``config/emulated.yaml`` by default) for the same
-   time, armed and tracking.
+* ``bare`` — a loop that only sleeps to absolute deadlines at the same rate with the daemon's
+  own sleep function and clock (the floor this machine gives a Python loop);
+* ``no-telemetry`` — ``exohil run --no-telemetry``;
+* ``default`` — ``exohil run`` with its default telemetry (``recording.rrd`` and ``can.log``);
+* ``serve`` — ``exohil run --rerun serve`` (the live web viewer as well).
 
-Prints both lateness distributions (median, p99, p99.9, max), the ratio of the daemon's p99 to
-the bare loop's, the daemon's tick compute time (transport + codecs + controller + supervisor,
-without the sleep and without the emulator, which is reported apart), overruns and missed
-ticks. Targets: compute ≤ 100 µs median; daemon p99 lateness within 1.5× the bare loop's.
-Timing on shared machines is noisy: compare the two within one run.
+The daemon runs ``config/emulated.yaml`` (the in-process emulator; at 2 kHz with
+``daemon.rate_hz`` and ``emulator.physics_rate_hz`` 2000, ``--tolerant``: tracking-error
+limit 0.5 rad, so that a starved loop does not end the run), with no control socket. Missed
+ticks and lateness percentiles are the daemon's own loop line (``summary.json``); command gaps
+(the time between two consecutive command batches, what the drives' watchdog sees) are
+timed in the daemon's process by a wrapper around ``Transport.send_batch``; the bare loop
+counts missed periods and gaps between its wake-ups the same way. With telemetry on, the
+wrapper also times the loop-side telemetry per tick (``Telemetry.on_tick`` plus the bus
+tap's calls during the tick).
 
-3. where the compute goes: the same daemon in lockstep (simulated clock, no sleep, so caches
-   stay warm), timing the transport's send and drain and the core's tick separately.
+Variants run interleaved in rounds (``--rounds``), so that a machine whose speed drifts
+affects them alike; every daemon variant is compared with the bare loop of the same round
+(``p99 / missed vs bare``). ``--baseline DIR`` also runs every daemon variant from another
+checkout of exohil (``PYTHONPATH=DIR``, e.g. main), as "before".
 
-Usage: python tools/bench_loop.py [--seconds 30] [--config config/emulated.yaml]
+Usage: python tools/bench_loop.py [--seconds 20] [--rounds 3] [--rates 1000,2000]
+       [--variants bare,no-telemetry,default,serve] [--baseline /tmp/exohil-main]
 """
 
 import argparse
-import gc
+import itertools
+import json
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import threading
 import time
-from collections.abc import Callable
+from array import array
 from pathlib import Path
 from typing import Any
 
-from exohil.app import build_daemon
-from exohil.config import ExohilConfig, load_config
-from exohil.daemon.loop import sleep_until
 from exohil.histogram import LogHistogram
+from exohil.telemetry.viewer import free_port
+
+REPO = Path(__file__).resolve().parents[1]
+VARIANTS = ("bare", "no-telemetry", "default", "serve")
+GAPS_MS = (2.0, 5.0, 20.0)
 
 
-def _pcts(data: LogHistogram) -> str:
-    return (
-        f"median {data.median():7.1f}  p99 {data.percentile(0.99):7.1f}  "
-        f"p99.9 {data.percentile(0.999):7.1f}  max {data.maximum:7.1f} µs"
-    )
+def _gaps(times: "array[float]", period_s: float) -> dict[str, Any]:
+    """Counts of intervals between consecutive times longer than each of GAPS_MS, the
+    longest, and the count of periods they skipped."""
+    counts = dict.fromkeys(GAPS_MS, 0)
+    longest = 0.0
+    for a, b in itertools.pairwise(times):
+        gap = b - a
+        longest = max(longest, gap)
+        for limit in GAPS_MS:
+            if gap > limit * 1e-3:
+                counts[limit] += 1
+    return {"gaps": [counts[g] for g in GAPS_MS], "gap_max_ms": longest * 1e3}
 
 
-def bare_loop(seconds: float, rate_hz: float) -> LogHistogram:
-    """Lateness (µs) of a loop that only sleeps to absolute deadlines (the daemon's
-    histogram)."""
+def child_bare(seconds: float, rate_hz: float, result: Path) -> int:
+    """The bare loop: sleep to each deadline, count missed periods as the daemon does."""
+    from exohil.daemon.loop import sleep_until  # noqa: PLC0415
+
     period = 1.0 / rate_hz
     stop = threading.Event()
     clock = time.monotonic
-    t0 = clock() + period
     lateness = LogHistogram()
-    for k in range(round(seconds * rate_hz)):
+    woke: array[float] = array("d")
+    t0 = clock() + period
+    k = missed = ticks = 0
+    end = t0 + seconds
+    while True:
         deadline = t0 + k * period
+        if deadline >= end:
+            break
         sleep_until(deadline, clock, stop)
-        lateness.add((clock() - deadline) * 1e6)
-    return lateness
+        now = clock()
+        late = now - deadline
+        skipped = int(late / period) if late >= period else 0
+        missed += skipped
+        k += skipped + 1
+        ticks += 1
+        lateness.add(late * 1e6)
+        woke.append(now)
+    result.write_text(
+        json.dumps(
+            {
+                "ticks": ticks,
+                "missed": missed,
+                "p99_us": lateness.percentile(0.99),
+                "median_us": lateness.median(),
+                "max_us": lateness.maximum,
+                **_gaps(woke, period),
+            }
+        )
+    )
+    return 0
 
 
-def breakdown(cfg: ExohilConfig, config_dir: Path, ticks: int) -> dict[str, list[float]]:
-    """µs per tick of send, drain and core tick, in lockstep (no sleep: warm caches)."""
-    now = [0.0]
+def child_daemon(argv: list[str], result: Path, period_s: float) -> int:
+    """``exohil <argv>`` in this process, its command sends and loop-side telemetry timed."""
+    from exohil.cli import main as exohil_main  # noqa: PLC0415
+    from exohil.transport import Transport  # noqa: PLC0415
 
-    def wait(deadline: float, clock: object, stop: object) -> None:
-        now[0] = deadline
+    sent: array[float] = array("d")
+    clock = time.monotonic
+    send_batch = Transport.send_batch
 
-    daemon = build_daemon(cfg, config_dir, None, lambda: now[0], wait)
-    times: dict[str, list[float]] = {"send": [], "drain": [], "core tick": []}
+    def timed_send(self: Transport, frames: Any) -> Any:
+        sent.append(clock())
+        return send_batch(self, frames)
 
-    def timed(fn: Callable[..., Any], into: list[float]) -> Callable[..., Any]:
-        def call(*args: Any) -> Any:
-            start = time.perf_counter()
-            result = fn(*args)
-            into.append((time.perf_counter() - start) * 1e6)
-            return result
-
-        return call
-
-    transport, core = daemon.loop.transport, daemon.core
-    transport.send_batch = timed(transport.send_batch, times["send"])  # type: ignore[method-assign]
-    transport.drain = timed(transport.drain, times["drain"])  # type: ignore[method-assign]
-    core.tick = timed(core.tick, times["core tick"])  # type: ignore[method-assign]
-    daemon.start_drives()
+    Transport.send_batch = timed_send  # type: ignore[method-assign]
+    hook = LogHistogram(low=0.01)
+    in_tick = [0.0]
     try:
-        daemon.loop.run(max_ticks=ticks)
-    finally:
-        daemon.close()
-    return {name: data[len(data) // 10 :] for name, data in times.items()}  # after start-up
+        from exohil.telemetry.pipeline import Telemetry  # noqa: PLC0415
+    except ImportError:  # pragma: no cover - a checkout without telemetry
+        Telemetry = None  # type: ignore[assignment,misc]
+    if Telemetry is not None:
+        on_tick, tap = Telemetry.on_tick, Telemetry.tap
+        perf = time.perf_counter
+
+        def timed_tap(self: Any, *args: Any) -> None:
+            started = perf()
+            tap(self, *args)
+            in_tick[0] += perf() - started
+
+        def timed_tick(self: Any, loop: Any) -> None:
+            started = perf()
+            on_tick(self, loop)
+            hook.add((perf() - started + in_tick[0]) * 1e6)
+            in_tick[0] = 0.0
+
+        Telemetry.tap = timed_tap  # type: ignore[method-assign]
+        Telemetry.on_tick = timed_tick  # type: ignore[method-assign]
+    code = exohil_main(argv)
+    data: dict[str, Any] = {"exit": code, **_gaps(sent, period_s)}
+    if hook.count:
+        data["hook_us"] = {
+            "median": hook.median(),
+            "p99": hook.percentile(0.99),
+            "max": hook.maximum,
+            "count": hook.count,
+        }
+    result.write_text(json.dumps(data))
+    return 0
+
+
+def _config(tmp: Path, rate_hz: float) -> Path:
+    path = tmp / f"bench_{rate_hz:g}.yaml"
+    path.write_text(
+        f"extends: {json.dumps(str(REPO / 'config' / 'emulated.yaml'))}\n"
+        f"daemon:\n  rate_hz: {rate_hz:g}\n  control_socket: null\n"
+        f"emulator:\n  physics_rate_hz: {rate_hz:g}\n"
+        "safety:\n  tracking_error_rad: 0.5\n"
+    )
+    return path
+
+
+def _measure(
+    variant: str,
+    rate_hz: float,
+    seconds: float,
+    tmp: Path,
+    pythonpath: Path | None,
+) -> dict[str, Any]:
+    result = tmp / "result.json"
+    result.unlink(missing_ok=True)
+    env = dict(os.environ)
+    if pythonpath is not None:
+        env["PYTHONPATH"] = str(pythonpath)
+    if variant == "bare":
+        cmd = [sys.executable, __file__, "--child-bare", str(result), f"{seconds}", f"{rate_hz}"]
+    else:
+        runs = tmp / "runs"
+        serve = f"serve={free_port()}:{free_port()}"  # ports no earlier run still holds
+        extra = {"no-telemetry": ["--no-telemetry"], "default": [], "serve": ["--rerun", serve]}
+        argv = ["run", "--config", str(_config(tmp, rate_hz)), "--duration", f"{seconds:g}"]
+        argv += ["--out", str(runs), *extra[variant]]
+        cmd = [sys.executable, __file__, "--child-daemon", str(result), f"{1 / rate_hz}", *argv]
+    process = subprocess.Popen(
+        cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp
+    )
+    output = ""
+    deadline = time.monotonic() + seconds + 180.0
+    assert process.stdout is not None
+    for line in process.stdout:  # a served viewer lingers after the run: Ctrl-C ends it
+        output += line
+        if "Ctrl-C" in line:
+            time.sleep(1.0)  # the handler goes in just after that line is printed
+            process.send_signal(2)
+        if time.monotonic() > deadline:
+            process.kill()
+    process.wait()
+    runs = tmp / "runs"
+    folders = sorted(runs.iterdir()) if runs.exists() else []
+    if not result.exists() or (variant != "bare" and not (folders[-1] / "summary.json").exists()):
+        raise RuntimeError(f"{variant} at {rate_hz:g} Hz failed:\n{output}")
+    data: dict[str, Any] = json.loads(result.read_text())
+    if variant != "bare":
+        folder = folders[-1]
+        summary = json.loads((folder / "summary.json").read_text())
+        loop = summary["loop"]
+        data.update(
+            ticks=loop["ticks"],
+            missed=loop["missed_ticks"],
+            p99_us=loop["lateness_us_p99"],
+            median_us=loop["lateness_us_median"],
+            max_us=loop["lateness_us_max"],
+            faults=[f["kind"] for f in summary["faults"]],
+            dropped=(summary.get("telemetry") or {}).get("samples_dropped"),
+        )
+        for old in (tmp / "runs").iterdir():
+            for f in old.iterdir():
+                f.unlink()
+            old.rmdir()
+    return data
+
+
+def _row(label: str, results: list[dict[str, Any]], bares: list[dict[str, Any]]) -> str:
+    missed = [r["missed"] for r in results]
+    expected = [r["ticks"] + r["missed"] for r in results]
+    p99 = [r["p99_us"] for r in results]
+    gaps = [r["gaps"] for r in results]
+    ratio_p99 = [r["p99_us"] / max(b["p99_us"], 1e-9) for r, b in zip(results, bares, strict=True)]
+    ratio_missed = [r["missed"] / max(b["missed"], 1) for r, b in zip(results, bares, strict=True)]
+    per = statistics.median(e for e in expected)
+    gap_text = " / ".join(str(int(statistics.median(g[i] for g in gaps))) for i in range(3))
+    hook = [r["hook_us"] for r in results if "hook_us" in r]
+    hook_text = (
+        f"{statistics.median(h['median'] for h in hook):.1f} / "
+        f"{statistics.median(h['p99'] for h in hook):.1f}"
+        if hook
+        else "–"
+    )
+    faults = sorted({f for r in results for f in r.get("faults", [])})
+    dropped = [r.get("dropped") for r in results if r.get("dropped") is not None]
+    return (
+        f"| {label} | {statistics.median(missed):.0f} ({min(missed)}-{max(missed)}) / "
+        f"{per:.0f} | {statistics.median(p99):.0f} µs ({min(p99):.0f}-{max(p99):.0f}) | "
+        f"{gap_text} (max {max(r['gap_max_ms'] for r in results):.1f} ms) | "
+        f"{statistics.median(ratio_p99):.2f} / {statistics.median(ratio_missed):.2f} | "
+        f"{hook_text} | {sum(dropped) if dropped else '–'} | {', '.join(faults) or '–'} |"
+    )
 
 
 def main() -> int:
-    """Run both loops and print the comparison."""
+    """Run the rounds and print the table."""
+    if sys.argv[1:2] == ["--child-bare"]:
+        return child_bare(float(sys.argv[3]), float(sys.argv[4]), Path(sys.argv[2]))
+    if sys.argv[1:2] == ["--child-daemon"]:
+        return child_daemon(sys.argv[4:], Path(sys.argv[2]), float(sys.argv[3]))
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=30.0)
-    parser.add_argument("--config", type=Path, default=Path("config/emulated.yaml"))
-    parser.add_argument("--breakdown-ticks", type=int, default=5000)
+    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--rates", default="1000,2000")
+    parser.add_argument("--variants", default=",".join(VARIANTS))
+    parser.add_argument("--baseline", type=Path, default=None, help="a checkout to run as before")
     args = parser.parse_args()
-    cfg = load_config(args.config)
-    rate = cfg.daemon.rate_hz
+    rates = [float(r) for r in args.rates.split(",")]
+    variants = args.variants.split(",")
+    versions: list[tuple[str, Path | None]] = [("after", None)]
+    if args.baseline is not None:
+        versions.insert(0, ("before", args.baseline.resolve()))
     out = sys.stdout.write
-
-    bare = bare_loop(args.seconds, rate)
-    gc.collect()
-    daemon = build_daemon(cfg, args.config.parent, args.seconds)
-    daemon.start_drives()
-    try:
-        stats = daemon.loop.run()
-    finally:
-        daemon.close()
-    core = daemon.core
-    lateness = stats.lateness_us
-
-    out(f"config {args.config}, {rate:g} Hz, {args.seconds:g} s each\n")
-    out(f"bare loop lateness   {_pcts(bare)}  ({bare.count} ticks)\n")
-    out(f"daemon loop lateness {_pcts(lateness)}  ({stats.ticks} ticks)\n")
-    bare_p99 = bare.percentile(0.99)
-    daemon_p99 = lateness.percentile(0.99)
-    out(f"p99 lateness ratio daemon / bare = {daemon_p99 / bare_p99:.2f} (target <= 1.5)\n")
-    out(f"daemon tick compute  {_pcts(stats.compute_us)}  (target median <= 100 µs)\n")
-    if stats.emulator_us.count:
-        out(f"in-process emulator  {_pcts(stats.emulator_us)}  (not part of the compute)\n")
-    out(f"overruns {stats.overruns}, missed ticks {stats.missed_ticks}\n")
-    faults = ", ".join(f"{f.kind.value} at tick {f.tick}" for f in core.faults) or "none"
-    out(f"final mode {core.mode.value}; faults: {faults}\n")
-    parts = breakdown(cfg, args.config.parent, args.breakdown_ticks)
-    out(f"where the compute goes, lockstep ({args.breakdown_ticks} ticks, warm caches), median:\n")
-    for name, data in parts.items():
-        out(f"  {name:10s} {statistics.median(data):7.1f} µs\n")
-    total = sum(statistics.median(data) for data in parts.values())
-    out(f"  sum        {total:7.1f} µs (the real-time compute above includes cold caches)\n")
+    results: dict[tuple[float, str, str], list[dict[str, Any]]] = {}
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        for round_ in range(args.rounds):
+            for rate in rates:
+                for version, path in versions:
+                    for variant in variants:
+                        if variant == "bare" and version != versions[-1][0]:
+                            continue  # one bare loop per round and rate serves both
+                        data = _measure(variant, rate, args.seconds, tmp, path)
+                        key = (rate, "" if variant == "bare" else version, variant)
+                        results.setdefault(key, []).append(data)
+                        out(
+                            f"round {round_ + 1} {rate:g} Hz {version:6s} {variant:12s} "
+                            f"missed {data['missed']:6d} p99 {data['p99_us']:7.0f} µs gaps "
+                            f"{data['gaps']} max {data['gap_max_ms']:.1f} ms"
+                            + (f" hook {data['hook_us']}" if "hook_us" in data else "")
+                            + (f" faults {data['faults']}" if data.get("faults") else "")
+                            + "\n"
+                        )
+                        sys.stdout.flush()
+    out(
+        f"\n{args.rounds} rounds of {args.seconds:g} s, interleaved; medians (range) over the "
+        "rounds; ratios against the bare loop of the same round, then their median\n"
+    )
+    for rate in rates:
+        bares = results.get((rate, "", "bare"), [])
+        out(f"\n{rate:g} Hz\n\n")
+        out(
+            "| loop | missed ticks / expected | lateness p99 | command gaps > 2 / 5 / 20 ms "
+            "| p99 / missed vs bare | telemetry on the loop µs/tick median / p99 "
+            "| ticks dropped | faults |\n|---|---|---|---|---|---|---|---|\n"
+        )
+        if bares:
+            out(_row("bare sleep-to-deadline loop", bares, bares) + "\n")
+        for version, _ in versions:
+            for variant in variants:
+                found = results.get((rate, version, variant))
+                if variant == "bare" or not found:
+                    continue
+                label = f"{version}: daemon, {variant}"
+                out(_row(label, found, bares if bares else found) + "\n")
     return 0
 
 

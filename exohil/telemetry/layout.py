@@ -6,8 +6,9 @@ telemetry process:
 * **ticks** — one record per tick (:data:`TICK_FIELDS`): the tick's index and deadline, mode,
   timing, bus counters, the freshest feedback of both joints (temperature included), the
   reference, the controller's output and the supervisor's decision;
-* **frames** — every frame the daemon sent or received, and a mark at the end of each tick
-  (:data:`FRAME_FIELDS`: the CAN log and its tick index);
+* **frames** — every frame the daemon sent or received (:func:`write_frame`,
+  :data:`FRAME_FIELDS`); a tick record's ``frames_seq`` says where the tick's frames end, which
+  gives the CAN log its tick index (:func:`marks_from`);
 * **events** — mode changes and faults with their text (:data:`EVENT_FIELDS`).
 
 Adding a tick field is one line in :data:`TICK_FIELDS` and its value in
@@ -37,7 +38,7 @@ from exohil.daemon.core import FaultRecord, ModeChange, TickRecord
 from exohil.modes import Mode
 from exohil.references import RefSample
 from exohil.safety import Decision, FaultKind
-from exohil.telemetry.ring import record_dtype
+from exohil.telemetry.ring import RingWriter, record_dtype
 from exohil.telemetry.sample import TappedFrame, TickMark, TickSample
 
 I8, F8, U1, B1 = "<i8", "<f8", "|u1", "|b1"
@@ -107,20 +108,22 @@ TICK_FIELDS: Final[tuple[tuple[str, str], ...]] = (
     ("soft_limited", U1),  # bit j-1: joint j shaped by a soft limit
 )
 
-#: Frame flags (``FRAME_FIELDS`` ``flags``).
-EXTENDED, REMOTE, ERROR, FD, RX, BRS, ESI, MARK = (1 << i for i in range(8))
 FRAME_DATA_BYTES: Final = 64
 
-#: One frame, or a tick's end (``flags & MARK``: ``tick``, ``t_s`` its deadline, ``sent_s``).
+#: One frame the daemon sent or received.
 FRAME_FIELDS: Final[tuple[tuple[str, str], ...]] = (
     ("t_s", F8),
     ("arbitration_id", "<u4"),
-    ("flags", U1),
+    ("extended", B1),
+    ("remote", B1),
+    ("error", B1),
+    ("fd", B1),
+    ("rx", B1),
+    ("bitrate_switch", B1),
+    ("error_state", B1),
     ("dlc", U1),
     ("length", U1),
     ("data", f"|S{FRAME_DATA_BYTES}"),
-    ("tick", I8),
-    ("sent_s", F8),
 )
 
 EVENT_TEXT_BYTES: Final = 400
@@ -219,27 +222,27 @@ def tick_values(
     )
 
 
-def frame_values(t_s: float, msg: can.Message, rx: bool) -> tuple[object, ...]:
-    """The values of one frame record, in :data:`FRAME_FIELDS` order.
+def write_frame(ring: RingWriter, t_s: float, msg: can.Message, rx: bool) -> None:
+    """Stage one frame in the frame ring (:data:`FRAME_FIELDS` order); the tick's end
+    publishes it.
 
-    Real-time: attribute reads and one tuple.
+    Real-time: attribute reads and one record packed; no intermediate tuple.
     """
-    flags = (
-        (EXTENDED if msg.is_extended_id else 0)
-        | (REMOTE if msg.is_remote_frame else 0)
-        | (ERROR if msg.is_error_frame else 0)
-        | (FD if msg.is_fd else 0)
-        | (RX if rx else 0)
-        | (BRS if msg.bitrate_switch else 0)
-        | (ESI if msg.error_state_indicator else 0)
+    data = msg.data
+    ring.stage(
+        t_s,
+        msg.arbitration_id,
+        msg.is_extended_id,
+        msg.is_remote_frame,
+        msg.is_error_frame,
+        msg.is_fd,
+        rx,
+        msg.bitrate_switch,
+        msg.error_state_indicator,
+        msg.dlc,
+        len(data),
+        data,
     )
-    data = bytes(msg.data)
-    return (t_s, msg.arbitration_id, flags, msg.dlc, len(data), data, -1, _NAN)
-
-
-def mark_values(tick: int, t_s: float, sent_s: float | None) -> tuple[object, ...]:
-    """The values of a tick's end in the frame ring."""
-    return (t_s, 0, MARK, 0, 0, b"", tick, _NAN if sent_s is None else sent_s)
 
 
 def event_values(event: ModeChange | FaultRecord) -> tuple[object, ...]:
@@ -307,7 +310,13 @@ def _joint_reader(j: int) -> Callable[[Sequence[Any]], JointFeedback]:
     def read(r: Sequence[Any]) -> JointFeedback:
         t = r[temp]
         return JointFeedback(
-            r[q], r[v], r[tau], FeedbackFlag(r[flags]), r[code], None if math.isnan(t) else t, r[fresh]
+            r[q],
+            r[v],
+            r[tau],
+            FeedbackFlag(r[flags]),
+            r[code],
+            None if math.isnan(t) else t,
+            r[fresh],
         )
 
     return read
@@ -360,9 +369,7 @@ def samples_from(
                 torque, surface, equivalent, switching = (tuple(r[s]) for s in _OUT)
                 d_hat = tuple(r[_D]) if r[_HAS_D] else None
                 control = ControlOutput(torque, surface, equivalent, switching, d_hat)
-            decision = Decision(
-                tuple(r[_COMMANDED]), (), _JOINTS[r[_CLAMPED]], _JOINTS[r[_SOFT]]
-            )
+            decision = Decision(tuple(r[_COMMANDED]), (), _JOINTS[r[_CLAMPED]], _JOINTS[r[_SOFT]])
             record = TickRecord(tick, t_s, mode, feedback, reference, control, decision, ())
         samples.append(
             TickSample(
@@ -383,29 +390,42 @@ def samples_from(
 
 def frames_from(
     records: npt.NDArray[np.void], wall_offset_s: float, channel: str
-) -> list[TappedFrame | TickMark]:
-    """Frame records back as :class:`TappedFrame` and :class:`TickMark` (the CAN log's input):
-    each message stamped with its log time (``t_s + wall_offset_s``), ``channel`` and its
-    direction."""
-    items: list[TappedFrame | TickMark] = []
-    for _, t_s, arbitration_id, flags, dlc, length, data, tick, sent_s in records.tolist():
-        if flags & MARK:
-            items.append(TickMark(tick, t_s, None if math.isnan(sent_s) else sent_s))
-            continue
+) -> list[TappedFrame]:
+    """Frame records back as :class:`TappedFrame` (the CAN log's input): each message stamped
+    with its log time (``t_s + wall_offset_s``), ``channel`` and its direction."""
+    items: list[TappedFrame] = []
+    for row in records.tolist():
+        _, t_s, arbitration_id, ext, remote, error, fd, rx, brs, esi, dlc, length, data = row
         message = can.Message(
             timestamp=t_s + wall_offset_s,
             arbitration_id=arbitration_id,
-            is_extended_id=bool(flags & EXTENDED),
-            is_remote_frame=bool(flags & REMOTE),
-            is_error_frame=bool(flags & ERROR),
+            is_extended_id=ext,
+            is_remote_frame=remote,
+            is_error_frame=error,
             channel=channel,
             dlc=dlc,
             data=data[:length].ljust(length, b"\0"),
-            is_fd=bool(flags & FD),
-            is_rx=bool(flags & RX),
-            bitrate_switch=bool(flags & BRS),
-            error_state_indicator=bool(flags & ESI),
+            is_fd=fd,
+            is_rx=rx,
+            bitrate_switch=brs,
+            error_state_indicator=esi,
             check=False,
         )
-        items.append(TappedFrame(t_s, message, bool(flags & RX)))
+        items.append(TappedFrame(t_s, message, rx))
     return items
+
+
+def marks_from(records: npt.NDArray[np.void]) -> list[tuple[int, TickMark]]:
+    """Tick records as the CAN log's tick ends: (frames published up to the end of the tick,
+    its :class:`TickMark`)."""
+    sent = records["sent_s"].tolist()
+    return [
+        (end, TickMark(tick, t_s, None if math.isnan(s) else s))
+        for end, tick, t_s, s in zip(
+            records["frames_seq"].tolist(),
+            records["tick"].tolist(),
+            records["t_s"].tolist(),
+            sent,
+            strict=True,
+        )
+    ]

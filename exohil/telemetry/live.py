@@ -87,12 +87,12 @@ class LiveTelemetry:
         if not (self._serves and self.telemetry.serving):
             self.stop()
             return
-        for line in self.lines:
-            if line.startswith("web viewer:"):
-                out(f"{line}; serving until Ctrl-C")
         done = threading.Event()
         previous = signal.signal(signal.SIGINT, lambda signum, frame: done.set())
         try:
+            for line in self.lines:
+                if line.startswith("web viewer:"):
+                    out(f"{line}; serving until Ctrl-C")
             while not done.wait(0.5) and self.telemetry.serving:
                 pass
         finally:
@@ -145,7 +145,7 @@ def attach(daemon: Daemon, folder: Path, options: TelemetryOptions) -> LiveTelem
     except BaseException:
         telemetry.stop()
         raise
-    if can_log is not None:
+    if telemetry.tap is not None:
         transport = loop.transport
         transport.bus = TappedBus(transport.bus, telemetry.tap, loop.clock)
     serves = any(s.kind is SinkKind.SERVE for s in specs)

@@ -20,6 +20,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 
 import can
@@ -31,9 +32,8 @@ from exohil.telemetry.layout import (
     FRAME_DTYPE,
     TICK_DTYPE,
     event_values,
-    frame_values,
-    mark_values,
     tick_values,
+    write_frame,
 )
 from exohil.telemetry.params import TelemetryParams
 from exohil.telemetry.process import ChildSummary, ProcessSpec, TelemetryChild
@@ -189,11 +189,15 @@ class Telemetry:
         self.frames = (
             RingWriter(FRAME_DTYPE, capacity * settings.frames_per_tick) if frames else None
         )
+        #: The bus tap's callback (a frame's time, the message, received?): stages the frame
+        #: in the frame ring, published at the tick's end (real-time: one record packed).
+        self.tap: Callable[[float, can.Message, bool], None] | None = (
+            None if self.frames is None else partial(write_frame, self.frames)
+        )
         self.wall_offset_s = time.time() - clock() if wall_offset_s is None else wall_offset_s
         self._origin_s: float | None = None
         self._seen_changes = 0
         self._seen_faults = 0
-        self._marks = 0
         self._check_every = max(1, round(settings.check_s * rate_hz))
         self._countdown = self._check_every
         self._child: TelemetryChild | None = None
@@ -240,14 +244,6 @@ class Telemetry:
 
     # -- loop thread --------------------------------------------------------------------
 
-    def tap(self, t_s: float, message: can.Message, rx: bool) -> None:
-        """Write one frame the daemon sent or received (the bus tap's callback).
-
-        Real-time: one record packed into shared memory; never blocks.
-        """
-        if self.frames is not None:
-            self.frames.write(frame_values(t_s, message, rx))
-
     def on_tick(self, loop: ControlLoop) -> None:
         """Write this tick's record (the loop's ``on_tick`` hook).
 
@@ -272,11 +268,10 @@ class Telemetry:
         frames = self.frames
         frames_seq = 0
         if frames is not None:
-            self._marks += 1
-            frames.write(mark_values(tick, t_s, sent_s))
+            frames.publish()
             frames_seq = frames.next_seq
         self.ticks.write(
-            tick_values(
+            *tick_values(
                 tick,
                 t_s,
                 core.mode,
@@ -309,7 +304,7 @@ class Telemetry:
         if len(faults) < self._seen_faults:  # an operator reset cleared them
             self._seen_faults = 0
         for event in (*changes[self._seen_changes :], *faults[self._seen_faults :]):
-            self.events.write(event_values(event))
+            self.events.write(*event_values(event))
         self._seen_changes = len(changes)
         self._seen_faults = len(faults)
 
@@ -349,6 +344,8 @@ class Telemetry:
         if self._summary is not None:
             return self._summary
         child = self._child
+        if self.frames is not None:
+            self.frames.publish()  # the frames after the last tick (disable frames)
         if child is not None and self._died_at_tick is None and child.poll() is not None:
             self._died_at_tick = self._last_tick
         answer: ChildSummary | None = None
@@ -356,7 +353,7 @@ class Telemetry:
             answer = child.finish(self._settings.close_timeout_s)
         s = TelemetrySummary(
             samples_offered=self.ticks.next_seq,
-            frames_offered=0 if self.frames is None else self.frames.next_seq - self._marks,
+            frames_offered=0 if self.frames is None else self.frames.next_seq,
             wall_offset_s=self.wall_offset_s,
             pid=None if child is None else child.pid,
             died=self._died_at_tick is not None,
@@ -377,7 +374,7 @@ class Telemetry:
         else:  # what it had taken when it died or stalled (its last batch may be unsent)
             s.samples_sent = self.ticks.read - self.ticks.lost
             if self.frames is not None:
-                s.frames_logged = max(0, self.frames.read - self.frames.lost - self._marks_read())
+                s.frames_logged = self.frames.read - self.frames.lost
         if self._origin_s is not None and s.tick0_wall_s is None:
             s.tick0_wall_s = self._origin_s + self._dt_s + self.wall_offset_s
         s.samples_dropped = s.samples_offered - s.samples_sent
@@ -387,10 +384,6 @@ class Telemetry:
             s.exit_code = child.returncode
         self._summary = s
         return s
-
-    def _marks_read(self) -> int:
-        """Tick marks among the frame records the process took (about one per tick read)."""
-        return min(self._marks, self.ticks.read)
 
     @property
     def serving(self) -> bool:

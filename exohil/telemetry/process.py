@@ -49,6 +49,7 @@ from exohil.telemetry.layout import (
     TICK_DTYPE,
     events_from,
     frames_from,
+    marks_from,
     samples_from,
 )
 from exohil.telemetry.ring import RingReader
@@ -58,6 +59,7 @@ from exohil.telemetry.sinks import SinkKind, SinkSpec, TelemetryError
 log = logging.getLogger(__name__)
 
 _FRAMES_PER_TAKE = 20_000
+_TICKS_PER_TAKE = 5_000
 
 
 class BatchSink(Protocol):
@@ -248,9 +250,15 @@ class Recorder:
         self._open_can_log = can_log
         self._ticks = RingReader(spec.ticks, TICK_DTYPE, other_process)
         self._events = RingReader(spec.events, EVENT_DTYPE, other_process)
-        self._frames = (
-            RingReader(spec.frames, FRAME_DTYPE, other_process) if spec.frames else None
+        self._frames = RingReader(spec.frames, FRAME_DTYPE, other_process) if spec.frames else None
+        # the CAN log's own reader of the tick ring: where each tick's frames end
+        self._marks = (
+            RingReader(spec.ticks, TICK_DTYPE, other_process, publish=False)
+            if spec.frames
+            else None
         )
+        self._unmarked: list[tuple[int, TappedFrame]] = []
+        self._finishing = False
         self._dt_s = 1.0 / spec.rate_hz
         self._columns: SampleColumns | None = None
         self._pending: list[ModeChange | FaultRecord] = []
@@ -318,9 +326,7 @@ class Recorder:
             self._origin_s = changes[0].t_s if changes else first_t
             first_tick = int(records["tick"][0])
             # tick k's deadline is origin + (k + 1) period (the loop starts one period later)
-            self.summary.tick0_wall_s = (
-                first_t - first_tick * self._dt_s + self.spec.wall_offset_s
-            )
+            self.summary.tick0_wall_s = first_t - first_tick * self._dt_s + self.spec.wall_offset_s
         if self._columns is None:
             self._columns = SampleColumns(self._origin_s, self.spec.wall_offset_s)
         segment = self._segment(float(records["t_s"][0]))
@@ -373,36 +379,48 @@ class Recorder:
     # -- CAN-log worker -----------------------------------------------------------------
 
     def _drain_frames(self) -> None:
-        if self._frames is None or self._log is None:
+        if self._frames is None or self._marks is None or self._log is None:
             return
         while True:
+            # ticks first: every frame a tick record counts was published before it
+            marks, _ = self._marks.take(_TICKS_PER_TAKE)
             records, _ = self._frames.take(_FRAMES_PER_TAKE)
             if len(records):
-                self._write(frames_from(records, self.spec.wall_offset_s, self.spec.channel))
-            if len(records) < _FRAMES_PER_TAKE:
+                seqs = records["seq"].tolist()
+                frames = frames_from(records, self.spec.wall_offset_s, self.spec.channel)
+                self._unmarked += zip(seqs, frames, strict=True)
+            self._write(marks_from(marks))
+            if len(marks) < _TICKS_PER_TAKE and len(records) < _FRAMES_PER_TAKE:
                 break
+        if self._finishing:  # the frames after the last tick (the loop's disable frames)
+            self._log.write([frame for _, frame in self._unmarked])
+            self._unmarked = []
         self._log.flush()
         self.summary.frames_logged = self._frames_closed + self._log.frames
         self.summary.frames_lost = self._frames.lost
 
-    def _write(self, items: Sequence[TappedFrame | TickMark]) -> None:
-        """Write frames, starting a new segment after the tick mark that ends one."""
-        start = 0
-        for i, item in enumerate(items):
-            if isinstance(item, TickMark):
-                segment = self._segment(item.t_s + self._dt_s)
-                if segment != self._log_segment:
-                    assert self._log is not None
-                    self._log.write(items[start : i + 1])
-                    start = i + 1
-                    self._segment_log(segment)
-        assert self._log is not None
-        self._log.write(items[start:])
+    def _write(self, marks: Sequence[tuple[int, TickMark]]) -> None:
+        """Write the frames of each tick, then its mark; a new segment starts after the mark
+        that ends one. Frames of ticks not read yet wait for their mark."""
+        pending = self._unmarked
+        taken = 0
+        for end, mark in marks:
+            upto = taken
+            while upto < len(pending) and pending[upto][0] < end:
+                upto += 1
+            assert self._log is not None
+            self._log.write([frame for _, frame in pending[taken:upto]] + [mark])
+            taken = upto
+            segment = self._segment(mark.t_s + self._dt_s)
+            if segment != self._log_segment:
+                self._segment_log(segment)
+        self._unmarked = pending[taken:]
 
     # -- end ----------------------------------------------------------------------------
 
     def finish(self, timeout_s: float) -> ChildSummary:
         """Drain the rings a last time, close the files and sinks; the summary."""
+        self._finishing = True
         dashboard_done = self._dashboard.stop(timeout_s)
         canlog_done = self._canlog.stop(timeout_s)
         if canlog_done and self._log is not None:
@@ -428,6 +446,8 @@ class Recorder:
         self._events.close()
         if self._frames is not None:
             self._frames.close()
+        if self._marks is not None:
+            self._marks.close()
 
 
 # -- the parent's handle ---------------------------------------------------------------------

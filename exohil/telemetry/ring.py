@@ -18,7 +18,8 @@ word   what
 
 The producer (:class:`RingWriter`) packs a record into its slot with one
 :meth:`struct.Struct.pack_into` (the format derived from the dtype), then stores the new
-``written``: no lock, no system call, no allocation beyond the argument tuple. It never waits:
+``written`` (or, for records staged one by one, once for several): no lock, no system call,
+no allocation beyond the argument tuple. It never waits:
 when the consumer is ``capacity`` records behind, the oldest unread slots are overwritten.
 
 The consumer (:class:`RingReader`) reads ``written``, copies the slots from its position up to
@@ -140,7 +141,7 @@ class RingWriter(_Ring):
         self._seq = 0
         self._closed = False
 
-    def write(self, values: tuple[object, ...]) -> None:
+    def write(self, *values: object) -> None:
         """Publish one record (``values``: the fields after ``seq``, in dtype order).
 
         Real-time: one ``pack_into`` of the record, one of the header word; never blocks.
@@ -149,6 +150,20 @@ class RingWriter(_Ring):
         self._pack(self._buf, HEADER_BYTES + (seq % self.capacity) * self._size, seq, *values)
         self._seq = seq + 1
         self._publish(self._buf, 0, seq + 1)
+
+    def stage(self, *values: object) -> None:
+        """Write one record without publishing it yet (:meth:`publish` makes every staged
+        record visible at once).
+
+        Real-time: one ``pack_into``; never blocks.
+        """
+        seq = self._seq
+        self._pack(self._buf, HEADER_BYTES + (seq % self.capacity) * self._size, seq, *values)
+        self._seq = seq + 1
+
+    def publish(self) -> None:
+        """Make the records staged so far visible to the reader."""
+        self._publish(self._buf, 0, self._seq)
 
     @property
     def next_seq(self) -> int:
@@ -177,12 +192,21 @@ class RingReader(_Ring):
         name: The block's name (:attr:`RingWriter.name`).
         dtype: The record dtype it was created with.
         other_process: The writer is in another process (False: in this one, as in tests).
+        publish: Write this reader's position and losses into the header (the ring's one
+            consumer does; a second reader of the same ring keeps them to itself,
+            :attr:`missed` counts its losses).
 
     Raises:
         ValueError: the block's header does not match ``dtype``.
     """
 
-    def __init__(self, name: str, dtype: np.dtype[np.void], other_process: bool = True) -> None:
+    def __init__(
+        self,
+        name: str,
+        dtype: np.dtype[np.void],
+        other_process: bool = True,
+        publish: bool = True,
+    ) -> None:
         shm = SharedMemory(name=name)
         if other_process:
             # Python < 3.13 registers every attached block with this process's resource
@@ -196,6 +220,8 @@ class RingReader(_Ring):
             raise ValueError(f"ring {name}: records of {itemsize} B, expected {dtype.itemsize} B")
         super().__init__(shm, dtype, capacity)
         self._next = 0
+        self._publish = publish
+        self.missed = 0
         self._closed = False
 
     def take(self, limit: int) -> tuple[npt.NDArray[np.void], int]:
@@ -221,9 +247,11 @@ class RingReader(_Ring):
             lost += int(np.count_nonzero(~good))
             records = records[good]
         self._next = end
-        self.header[_READ] = end
-        if lost:
-            self.header[_LOST] += lost
+        self.missed += lost
+        if self._publish:
+            self.header[_READ] = end
+            if lost:
+                self.header[_LOST] += lost
         return records, lost
 
     def close(self) -> None:

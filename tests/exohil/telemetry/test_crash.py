@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 from rerun.error_utils import RerunWarning
+from exohil_support import skip_if_the_machine_stalled_the_loop
 from telemetry_support import make_config, read_rrd
 
 from exohil.telemetry.canlog import read_can_log, read_tick_index, tick_index_path
@@ -35,11 +36,23 @@ def _telemetry_child(pid: int, timeout_s: float = 30.0) -> int:
 
 
 def _start(tmp_path: Path, duration_s: float) -> tuple["subprocess.Popen[str]", Path]:
-    _, config = make_config(tmp_path, {"safety": {"tracking_error_rad": 0.5}})
+    # what a loaded machine's stalls trip on, relaxed: these tests judge the recordings
+    relaxed = {"tracking_error_rad": 0.5, "overrun_streak_s": 2.0}
+    _, config = make_config(tmp_path, {"safety": relaxed})
     out = tmp_path / "runs"
     process = subprocess.Popen(
-        [sys.executable, "-m", "exohil", "run", "--config", str(config), "--out", str(out)]
-        + ["--duration", str(duration_s)],
+        [
+            sys.executable,
+            "-m",
+            "exohil",
+            "run",
+            "--config",
+            str(config),
+            "--out",
+            str(out),
+            "--duration",
+            str(duration_s),
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -88,7 +101,13 @@ def test_a_killed_telemetry_process_costs_the_run_its_recording_from_then_on_onl
     try:
         child = _telemetry_child(process.pid)
         _armed_for(process, 2.0)
-        os.kill(child, signal.SIGKILL)
+        try:
+            os.kill(child, signal.SIGKILL)
+        except ProcessLookupError:  # the run ended already: on a fault, say which
+            process.communicate(timeout=120)
+            faults = json.loads((_folder(out) / "summary.json").read_text())["faults"]
+            skip_if_the_machine_stalled_the_loop(faults, "before the kill")
+            raise
         killed_s = time.time()
         output, _ = process.communicate(timeout=120)
     finally:

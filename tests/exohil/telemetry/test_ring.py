@@ -22,14 +22,13 @@ from exohil.telemetry.layout import (
     TICK_FIELDS,
     event_values,
     events_from,
-    frame_values,
     frames_from,
-    mark_values,
     samples_from,
     tick_values,
+    write_frame,
 )
 from exohil.telemetry.ring import RingReader, RingWriter, record_dtype, struct_format
-from exohil.telemetry.sample import TappedFrame, TickMark
+from exohil.telemetry.sample import TappedFrame
 
 SMALL = record_dtype((("value", "<i8"), ("x", "<f8")))
 
@@ -55,7 +54,7 @@ def test_a_reader_gets_every_record_in_order_or_counts_it_lost(
         lost = 0
         for writes, limit in steps:
             for _ in range(writes):
-                writer.write((written, written * 0.5))
+                writer.write(written, written * 0.5)
                 written += 1
             records, lost_now = reader.take(limit)
             lost += lost_now
@@ -76,10 +75,10 @@ def test_a_reader_behind_by_more_than_the_ring_resumes_with_the_newest() -> None
     writer, reader = _pair(4)
     try:
         for i in range(10):
-            writer.write((i, 0.0))
+            writer.write(i, 0.0)
         records, lost = reader.take(100)
         assert records["value"].tolist() == [7, 8, 9] and lost == 7
-        writer.write((10, 0.0))
+        writer.write(10, 0.0)
         records, lost = reader.take(100)
         assert records["value"].tolist() == [10] and lost == 0
     finally:
@@ -125,7 +124,7 @@ def _round_trip(record: TickRecord | None, mode: Mode) -> object:
     reader = RingReader(writer.name, TICK_DTYPE, other_process=False)
     try:
         counts = (3, 4, 100, 99, 1, 2, 3, 4, 5)
-        writer.write(tick_values(42, 12.5, mode, 17.0, 88.0, 12.4995, 7, counts, FEEDBACK, record))
+        writer.write(*tick_values(42, 12.5, mode, 17.0, 88.0, 12.4995, 7, counts, FEEDBACK, record))
         records, _ = reader.take(10)
         assert records["frames_seq"].tolist() == [7]
         assert records["missed_ticks"].tolist() == [3] and records["overruns"].tolist() == [4]
@@ -175,25 +174,27 @@ def test_events_come_back_with_their_text() -> None:
     assert events[2].detail.startswith(third.detail) and len(third.detail.encode()) <= 400
 
 
-def test_frames_and_tick_marks_come_back_for_the_can_log() -> None:
+def test_frames_come_back_for_the_can_log() -> None:
     sent = can.Message(
         arbitration_id=0x01, is_extended_id=False, is_rx=False, data=bytes([0x7F, 0xFF] + [0] * 6)
     )
     received = can.Message(arbitration_id=0x1ABCDE, is_extended_id=True, data=b"\x00\x01\x00")
     error = can.Message(is_error_frame=True, dlc=0)
-    rows = [
-        frame_values(1.0, sent, False),
-        frame_values(1.0001, received, True),
-        frame_values(1.0002, error, True),
-        mark_values(5, 1.0, 0.9999),
-        mark_values(6, 1.001, None),
-    ]
-    records = np.array([(i, *r) for i, r in enumerate(rows)], dtype=FRAME_DTYPE)
-    a, b, c, m5, m6 = frames_from(records, 100.0, "can7")
+    writer = RingWriter(FRAME_DTYPE, 8)
+    reader = RingReader(writer.name, FRAME_DTYPE, other_process=False)
+    try:
+        write_frame(writer, 1.0, sent, False)
+        write_frame(writer, 1.0001, received, True)
+        write_frame(writer, 1.0002, error, True)
+        writer.publish()
+        records, _ = reader.take(10)
+    finally:
+        reader.close()
+        writer.close()
+    a, b, c = frames_from(records, 100.0, "can7")
     assert isinstance(a, TappedFrame) and not a.rx and a.t_s == 1.0
     assert a.message.timestamp == 101.0 and a.message.channel == "can7"
     assert a.message.equals(sent, timestamp_delta=None, check_channel=False)
     assert isinstance(b, TappedFrame) and b.rx and b.message.is_extended_id
     assert bytes(b.message.data) == b"\x00\x01\x00"  # trailing zero bytes kept
     assert isinstance(c, TappedFrame) and c.message.is_error_frame
-    assert m5 == TickMark(5, 1.0, 0.9999) and m6 == TickMark(6, 1.001, None)

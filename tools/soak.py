@@ -35,6 +35,23 @@ from bench_memory import _rss_mb, _slope_mb_per_min
 from exohil.jsonline import request
 from exohil.telemetry.viewer import free_port
 
+#: ``--tolerant``: on a machine too loaded to hold a 1 kHz loop, the run should not end on
+#: the faults a starved loop trips (tracking lost, a long late streak, a stall beyond the
+#: emulated drives' watchdog): this is a memory and telemetry soak. The drives' watchdog goes to
+#: 200 ms (emulated and declared), the stall limit to 150 ms, the late streak to 1 s.
+TOLERANT = """drives:
+  mit:
+    command_timeout_s: 0.2
+emulator:
+  drive:
+    command_timeout_s: 0.2
+safety:
+  tracking_error_rad: 0.5
+  overrun_streak_s: 1.0
+  max_stall_s: 0.15
+  overrides: [long_overrun_streak, drive_watchdog_above_100ms]
+"""
+
 
 def _children(pid: int) -> list[int]:
     """Child processes of ``pid``."""
@@ -90,7 +107,9 @@ def main() -> int:
     parser.add_argument("--every-min", type=float, default=3.0)
     parser.add_argument("--sample-s", type=float, default=5.0)
     parser.add_argument("--config", type=Path, default=Path("config/emulated.yaml"))
-    parser.add_argument("--tolerant", action="store_true", help="tracking_error_rad: 0.5")
+    parser.add_argument(
+        "--tolerant", action="store_true", help="relax the loop-timing faults (see TOLERANT)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="runs folder (default: temp)")
     args, extra = parser.parse_known_args()
     extra = [a for a in extra if a != "--"]
@@ -99,7 +118,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         runs = args.out or Path(tmp) / "runs"
         socket = Path(tmp) / "exohil.sock"
-        safety = "safety:\n  tracking_error_rad: 0.5\n" if args.tolerant else ""
+        safety = TOLERANT if args.tolerant else ""
         config = Path(tmp) / "soak.yaml"
         config.write_text(
             f"extends: {json.dumps(str(args.config.resolve()))}\n"
@@ -123,7 +142,7 @@ def main() -> int:
         ]
         out(
             f"soak: exohil run --config {args.config}"
-            f"{' (safety.tracking_error_rad: 0.5)' if args.tolerant else ''} "
+            f"{' (tolerant: ' + ' '.join(TOLERANT.split()) + ')' if args.tolerant else ''} "
             f"--duration {seconds:g} --rerun {serve} {' '.join(extra)}\n"
         )
         sys.stdout.flush()

@@ -346,8 +346,7 @@ class Telemetry:
         child = self._child
         if self.frames is not None:
             self.frames.publish()  # the frames after the last tick (disable frames)
-        if child is not None and self._died_at_tick is None and child.poll() is not None:
-            self._died_at_tick = self._last_tick
+        self._check_alive(self._last_tick)
         answer: ChildSummary | None = None
         if child is not None and self._died_at_tick is None:
             answer = child.finish(self._settings.close_timeout_s)

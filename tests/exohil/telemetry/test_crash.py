@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 
 import pytest
-from rerun.error_utils import RerunWarning
 from exohil_support import skip_if_the_machine_stalled_the_loop
+from rerun.error_utils import RerunWarning
 from telemetry_support import make_config, read_rrd
 
 from exohil.telemetry.canlog import read_can_log, read_tick_index, tick_index_path
@@ -37,7 +37,7 @@ def _telemetry_child(pid: int, timeout_s: float = 30.0) -> int:
 
 def _start(tmp_path: Path, duration_s: float) -> tuple["subprocess.Popen[str]", Path]:
     # what a loaded machine's stalls trip on, relaxed: these tests judge the recordings
-    relaxed = {"tracking_error_rad": 0.5, "overrun_streak_s": 2.0}
+    relaxed = {"tracking_error_rad": 0.5, "overrun_streak_s": 0.1, "max_stall_s": 0.045}
     _, config = make_config(tmp_path, {"safety": relaxed})
     out = tmp_path / "runs"
     process = subprocess.Popen(
@@ -112,8 +112,9 @@ def test_a_killed_telemetry_process_costs_the_run_its_recording_from_then_on_onl
         output, _ = process.communicate(timeout=120)
     finally:
         process.kill()
-    assert "the telemetry process ended (exit -9)" in output, output
     summary = json.loads((_folder(out) / "summary.json").read_text())
+    skip_if_the_machine_stalled_the_loop(summary["faults"], "after the kill")
+    assert "the telemetry process ended (exit -9)" in output, output
     telemetry = summary["telemetry"]
     assert telemetry["died"] and telemetry["exit_code"] == -9, telemetry
     assert telemetry["samples_dropped"] >= 2500  # the 3 s after the kill at least

@@ -119,27 +119,35 @@ def child_daemon(argv: list[str], result: Path, period_s: float) -> int:
     Transport.send_batch = timed_send  # type: ignore[method-assign]
     hook = LogHistogram(low=0.01)
     in_tick = [0.0]
-    try:
-        from exohil.telemetry.pipeline import Telemetry  # noqa: PLC0415
-    except ImportError:  # pragma: no cover - a checkout without telemetry
-        Telemetry = None  # type: ignore[assignment,misc]
-    if Telemetry is not None:
-        on_tick, tap = Telemetry.on_tick, Telemetry.tap
-        perf = time.perf_counter
+    perf = time.perf_counter
 
-        def timed_tap(self: Any, *args: Any) -> None:
+    def timed(fn: Any) -> Any:
+        def tap(*args: Any) -> None:
             started = perf()
-            tap(self, *args)
+            fn(*args)
             in_tick[0] += perf() - started
 
-        def timed_tick(self: Any, loop: Any) -> None:
-            started = perf()
-            on_tick(self, loop)
-            hook.add((perf() - started + in_tick[0]) * 1e6)
-            in_tick[0] = 0.0
+        return tap
 
-        Telemetry.tap = timed_tap  # type: ignore[method-assign]
-        Telemetry.on_tick = timed_tick  # type: ignore[method-assign]
+    try:  # this tree: the bus tap is layout.write_frame (bound before pipeline imports it)
+        from exohil.telemetry import layout  # noqa: PLC0415
+
+        layout.write_frame = timed(layout.write_frame)
+    except ImportError:  # an older tree: the tap is Telemetry.tap
+        layout = None  # type: ignore[assignment]
+    from exohil.telemetry.pipeline import Telemetry  # noqa: PLC0415
+
+    if layout is None:
+        Telemetry.tap = timed(Telemetry.tap)
+    on_tick = Telemetry.on_tick
+
+    def timed_tick(self: Any, loop: Any) -> None:
+        started = perf()
+        on_tick(self, loop)
+        hook.add((perf() - started + in_tick[0]) * 1e6)
+        in_tick[0] = 0.0
+
+    Telemetry.on_tick = timed_tick  # type: ignore[method-assign]
     code = exohil_main(argv)
     data: dict[str, Any] = {"exit": code, **_gaps(sent, period_s)}
     if hook.count:
@@ -241,7 +249,7 @@ def _row(label: str, results: list[dict[str, Any]], bares: list[dict[str, Any]])
         else "–"
     )
     faults = sorted({f for r in results for f in r.get("faults", [])})
-    dropped = [r.get("dropped") for r in results if r.get("dropped") is not None]
+    dropped = [int(r["dropped"]) for r in results if r.get("dropped") is not None]
     return (
         f"| {label} | {statistics.median(missed):.0f} ({min(missed)}-{max(missed)}) / "
         f"{per:.0f} | {statistics.median(p99):.0f} µs ({min(p99):.0f}-{max(p99):.0f}) | "

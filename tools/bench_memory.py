@@ -1,10 +1,11 @@
 """Benchmark: resident memory and garbage-collection pauses of ``exohil run`` (numbers, not tests).
 
 Runs ``exohil run`` (``config/emulated.yaml`` by default, with its default telemetry: the
-``.rrd`` recording and the CAN log) for ``--minutes`` in a child process, reads the child's
-resident memory (``VmRSS`` in ``/proc/<pid>/status``) every ``--sample-s`` seconds, and prints
-it each minute and, at the end, the slope of a least-squares line through the samples after the
-first minute (MB/min) and the growth over that span (MB). The child installs a
+``.rrd`` recording and the CAN log) for ``--minutes`` in a child process, reads the resident
+memory (``VmRSS`` in ``/proc/<pid>/status``) of the daemon and of its telemetry process every
+``--sample-s`` seconds, and prints both each minute and, at the end, the slope of a
+least-squares line through the samples after the first minute (MB/min) and the growth over
+that span (MB). The child installs a
 ``gc.callbacks`` hook before the daemon starts, so the benchmark also prints how many
 collections ran per generation and the longest pause each generation caused (ms), whoever
 triggered it (the automatic collector or the daemon's own policy), apart for start-up (before
@@ -40,6 +41,18 @@ def _rss_mb(pid: int) -> float | None:
     for line in text.splitlines():
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024.0
+    return None
+
+
+def _telemetry_pid(pid: int) -> int | None:
+    """The telemetry process among ``pid``'s children (None: none, or telemetry is off)."""
+    try:
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            for child in (task / "children").read_text().split():
+                if b"exohil.telemetry.process" in Path(f"/proc/{child}/cmdline").read_bytes():
+                    return int(child)
+    except OSError:
+        return None
     return None
 
 
@@ -145,6 +158,7 @@ def main() -> int:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         t0 = time.monotonic()
         samples: list[tuple[float, float]] = []
+        child_samples: list[tuple[float, float]] = []
         next_minute = 60.0
         while proc.poll() is None:
             time.sleep(args.sample_s)
@@ -153,21 +167,28 @@ def main() -> int:
             if rss is None or proc.poll() is not None:
                 break
             samples.append((t, rss))
+            telemetry = _telemetry_pid(proc.pid)
+            child_rss = _rss_mb(telemetry) if telemetry is not None else None
+            if child_rss is not None:
+                child_samples.append((t, child_rss))
             if t >= next_minute:
-                out(f"  {t / 60.0:5.1f} min  resident {rss:8.1f} MB\n")
+                also = "" if child_rss is None else f", telemetry process {child_rss:8.1f} MB"
+                out(f"  {t / 60.0:5.1f} min  resident {rss:8.1f} MB{also}\n")
                 sys.stdout.flush()
                 next_minute += 60.0
         output, _ = proc.communicate()
         lines = output.splitlines()
         out("".join(f"  | {line}\n" for line in lines if " INFO " not in line))
-        after = [(t, m) for t, m in samples if t >= 60.0]
-        if after:
-            growth = after[-1][1] - after[0][1]
-            out(
-                f"resident after the first minute: {after[0][1]:.1f} -> {after[-1][1]:.1f} MB, "
-                f"growth {growth:+.1f} MB over {(after[-1][0] - after[0][0]) / 60.0:.1f} min, "
-                f"slope {_slope_mb_per_min(after):+.2f} MB/min\n"
-            )
+        for name, series in (("daemon", samples), ("telemetry process", child_samples)):
+            after = [(t, m) for t, m in series if t >= 60.0]
+            if after:
+                growth = after[-1][1] - after[0][1]
+                out(
+                    f"{name} resident after the first minute: {after[0][1]:.1f} -> "
+                    f"{after[-1][1]:.1f} MB, growth {growth:+.1f} MB over "
+                    f"{(after[-1][0] - after[0][0]) / 60.0:.1f} min, "
+                    f"slope {_slope_mb_per_min(after):+.2f} MB/min\n"
+                )
         if gc_json.exists():
             pauses = json.loads(gc_json.read_text())
             for phase in ("start-up", "loop"):

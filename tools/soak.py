@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench_memory import _rss_mb, _slope_mb_per_min
+from bench_memory import _rss_mb, _slope_mb_per_min, _telemetry_pid
 
 from exohil.jsonline import request
 from exohil.telemetry.viewer import free_port
@@ -51,27 +51,6 @@ safety:
   max_stall_s: 0.15
   overrides: [long_overrun_streak, drive_watchdog_above_100ms]
 """
-
-
-def _children(pid: int) -> list[int]:
-    """Child processes of ``pid``."""
-    found: list[int] = []
-    try:
-        for task in Path(f"/proc/{pid}/task").iterdir():
-            found += [int(c) for c in (task / "children").read_text().split()]
-    except OSError:
-        pass
-    return found
-
-
-def _telemetry_pid(pid: int) -> int | None:
-    for child in _children(pid):
-        try:
-            if b"exohil.telemetry.process" in Path(f"/proc/{child}/cmdline").read_bytes():
-                return child
-        except OSError:
-            continue
-    return None
 
 
 def _cpu_s(pid: int | None) -> float:

@@ -303,7 +303,9 @@ class Telemetry:
     def _offer_events(self, changes: Sequence[ModeChange], faults: Sequence[FaultRecord]) -> None:
         if len(faults) < self._seen_faults:  # an operator reset cleared them
             self._seen_faults = 0
-        for event in (*changes[self._seen_changes :], *faults[self._seen_faults :]):
+        fresh: list[ModeChange | FaultRecord] = [*changes[self._seen_changes :]]
+        fresh += faults[self._seen_faults :]
+        for event in fresh:
             self.events.write(*event_values(event))
         self._seen_changes = len(changes)
         self._seen_faults = len(faults)

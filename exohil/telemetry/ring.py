@@ -35,6 +35,7 @@ import struct
 from collections.abc import Sequence
 from multiprocessing import resource_tracker
 from multiprocessing.shared_memory import SharedMemory
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -136,7 +137,7 @@ class RingWriter(_Ring):
         packer = struct.Struct(struct_format(dtype))
         self._pack = packer.pack_into
         self._size = packer.size
-        self._buf = shm.buf
+        self._buf = cast(memoryview, shm.buf)
         self._publish = struct.Struct("<q").pack_into
         self._seq = 0
         self._closed = False

@@ -37,18 +37,19 @@ from exohil.telemetry.viewer import free_port
 
 #: ``--tolerant``: on a machine too loaded to hold a 1 kHz loop, the run should not end on
 #: the faults a starved loop trips (tracking lost, a long late streak, a stall beyond the
-#: emulated drives' watchdog): this is a memory and telemetry soak. The drives' watchdog goes to
-#: 200 ms (emulated and declared), the stall limit to 150 ms, the late streak to 1 s.
+#: emulated drives' watchdog): this is a memory and telemetry soak, not a safety test. The
+#: drives' watchdog goes to 3 s (emulated and declared), the stall limit to 2.5 s, the late
+#: streak to 30 s, the tracking-error limit to 0.5 rad.
 TOLERANT = """drives:
   mit:
-    command_timeout_s: 0.2
+    command_timeout_s: 3.0
 emulator:
   drive:
-    command_timeout_s: 0.2
+    command_timeout_s: 3.0
 safety:
   tracking_error_rad: 0.5
-  overrun_streak_s: 1.0
-  max_stall_s: 0.15
+  overrun_streak_s: 30.0
+  max_stall_s: 2.5
   overrides: [long_overrun_streak, drive_watchdog_above_100ms]
 """
 

@@ -70,7 +70,7 @@ class TelemetrySettings:
     frames_per_tick: int = 8
     events: int = 4096
     max_batch: int = 1000
-    close_timeout_s: float = 10.0
+    close_timeout_s: float = 30.0
     start_timeout_s: float = 60.0
     check_s: float = 1.0
     segment_s: float | None = 600.0

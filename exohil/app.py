@@ -21,7 +21,8 @@ from exohil.arm_model import compile_arm
 from exohil.config import ExohilConfig
 from exohil.controllers.factory import build_controller
 from exohil.daemon.core import DaemonCore
-from exohil.daemon.loop import ControlLoop, sleep_until
+from exohil.daemon.loop import ControlLoop, a_core_is_free, sleep_until, spin_waiter
+from exohil.daemon.params import DaemonParams
 from exohil.errors import ConfigError
 from exohil.jsonline import JsonLineServer
 from exohil.limits_check import SafetyVerdict, check_safety, drive_watchdog_s
@@ -146,14 +147,30 @@ def check_config(cfg: ExohilConfig, config_dir: Path) -> CheckedConfig:
     return CheckedConfig(resolved_config(cfg), verdict)
 
 
+def loop_wait(
+    params: DaemonParams,
+) -> Callable[[float, Callable[[], float], threading.Event], None]:
+    """How the loop waits for its deadlines (``daemon.spin``; ``auto`` decided now, logged)."""
+    spin = params.spin == "on" or (params.spin == "auto" and a_core_is_free())
+    log.info(
+        "loop wait: %s (daemon.spin %s)",
+        f"sleep, then spin the last {params.spin_s * 1e6:g} µs" if spin else "sleep",
+        params.spin,
+    )
+    return spin_waiter(params.spin_s) if spin else sleep_until
+
+
 def build_daemon(
     cfg: ExohilConfig,
     config_dir: Path,
     run_duration_s: float | None,
     clock: Callable[[], float] = time.monotonic,
-    wait: Callable[[float, Callable[[], float], threading.Event], None] = sleep_until,
+    wait: Callable[[float, Callable[[], float], threading.Event], None] | None = None,
 ) -> Daemon:
     """Wire the daemon for ``cfg`` (opens the bus; with ``in_process_emulator`` also the emulator).
+
+    ``wait`` sleeps the loop until a deadline (tests pass a simulated one); None: as
+    ``daemon.spin`` says (:func:`exohil.daemon.loop.sleep_until`, or sleep then spin).
 
     Raises:
         ConfigError: an inconsistent config (e.g. the in-process emulator on a real bus).
@@ -176,6 +193,8 @@ def build_daemon(
         runner = BusRunner(drives.emulator(cfg), emulator_bus)
     bus = open_bus(cfg.bus, drives.daemon_ids)
     transport = Transport(bus, drives.codec.feedback_ids, clock)
+    if wait is None:
+        wait = loop_wait(cfg.daemon)
     loop = ControlLoop(core, transport, runner, clock, wait)
     return Daemon(cfg, drives, core, loop, runner, closers)
 

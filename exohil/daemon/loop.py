@@ -30,6 +30,7 @@ down either way.
 """
 
 import logging
+import os
 import threading
 import time
 from collections import deque
@@ -134,6 +135,31 @@ def sleep_until(deadline_s: float, clock: Callable[[], float], stop: threading.E
     remaining = deadline_s - clock()
     if remaining > 0.0:
         stop.wait(remaining)
+
+
+def spin_waiter(spin_s: float) -> Callable[[float, Callable[[], float], threading.Event], None]:
+    """A wait that sleeps until ``spin_s`` before the deadline, then spins on the clock until
+    it (``daemon.spin``): the OS's wake-up lateness is absorbed by the spin."""
+
+    def spin_until(deadline_s: float, clock: Callable[[], float], stop: threading.Event) -> None:
+        remaining = deadline_s - spin_s - clock()
+        if remaining > 0.0:
+            stop.wait(remaining)
+        while clock() < deadline_s:
+            pass
+
+    return spin_until
+
+
+def a_core_is_free() -> bool:
+    """A core is free now: at least two CPUs this process may run on, and the 1-minute load
+    average plus one spinning loop at most their number."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return False
+    return cpus >= 2 and load + 1.0 <= cpus
 
 
 @dataclass

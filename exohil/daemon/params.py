@@ -60,6 +60,12 @@ class DaemonParams:
         control_socket: Unix socket for ``exohil ctl`` (mode 0600); None disables it.
         in_process_emulator: Run the plant emulator in this process on the same virtual bus,
             advanced in lockstep with the loop (``config/emulated.yaml``).
+        spin: How the loop waits for a deadline: ``off`` sleeps to it (the OS wakes the loop
+            late by its timer slack and scheduling); ``on`` sleeps to ``spin_s`` before it and
+            then spins on the clock (tighter, at the cost of up to ``spin_s`` of CPU per
+            period); ``auto`` spins when a core is free at start-up (the 1-minute load average
+            plus one at most the CPUs this process may use), else sleeps.
+        spin_s: How long before a deadline the loop stops sleeping and spins, s.
         realtime: Optional real-time settings.
     """
 
@@ -76,6 +82,8 @@ class DaemonParams:
     fault_damping_s: float = 0.5
     control_socket: str | None = "runs/exohil.sock"
     in_process_emulator: bool = False
+    spin: Literal["auto", "on", "off"] = "auto"
+    spin_s: float = 0.0002
     realtime: RealtimeParams = field(default_factory=RealtimeParams)
 
     def __post_init__(self) -> None:
@@ -91,3 +99,8 @@ class DaemonParams:
         check_positive("approach_acceleration_rad_s2", self.approach_acceleration_rad_s2)
         check_non_negative("stop_ramp_s", self.stop_ramp_s)
         check_non_negative("fault_damping_s", self.fault_damping_s)
+        if not 0.0 < self.spin_s < 1.0 / self.rate_hz:
+            raise ConfigError(
+                "spin_s",
+                f"must be in (0, one period = {1.0 / self.rate_hz:g} s), got {self.spin_s}",
+            )

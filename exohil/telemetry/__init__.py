@@ -1,16 +1,18 @@
 """Telemetry: the live Rerun dashboard, recordings, CAN logs and replay.
 
-The control loop never talks to Rerun. Each tick, :class:`~exohil.telemetry.pipeline.Telemetry`
-(the loop's ``on_tick`` hook) offers a :class:`~exohil.telemetry.sample.TickSample` — references
-and floats, a few µs — to a bounded buffer, and the bus tap
-(:class:`~exohil.telemetry.canlog.TappedBus`) offers every frame the daemon sends or receives to
-another. A worker thread drains both a few tens of times per second: the samples become columns
+The control loop's process never talks to Rerun. Each tick,
+:class:`~exohil.telemetry.pipeline.Telemetry` (the loop's ``on_tick`` hook) packs one
+fixed-size record into a ring in shared memory (:mod:`~exohil.telemetry.ring`, records defined
+in :mod:`~exohil.telemetry.layout`), and the bus tap
+(:class:`~exohil.telemetry.canlog.TappedBus`) packs every frame the daemon sends or receives
+into another. A separate telemetry process (:mod:`~exohil.telemetry.process`) drains them twice
+a second: the records become :class:`~exohil.telemetry.sample.TickSample` and column batches
 (:mod:`exohil.telemetry.columns`, plain numpy) sent with ``send_columns``, the frames go to a
-python-can logger. When a sink stalls the buffers fill, further samples are dropped and counted,
-and the count is shown on the dashboard and in the run summary.
+python-can logger. When it falls behind, the oldest records are overwritten, never waited for;
+what was lost is counted and shown on the dashboard and in the run summary.
 
 Modules that import ``rerun`` (:mod:`~exohil.telemetry.dashboard`,
-:mod:`~exohil.telemetry.recording`) are imported only when a recording is opened, so
-``exohil sim`` without ``--rerun`` and the pure core never load it; this package's ``__init__``
-imports nothing.
+:mod:`~exohil.telemetry.recording`) are imported only when a recording is opened (in the
+telemetry process, or by ``sim``/``paper``/``replay``), so the loop's process and the pure core
+never load it; this package's ``__init__`` imports nothing.
 """

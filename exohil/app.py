@@ -151,7 +151,7 @@ def loop_wait(
     params: DaemonParams,
 ) -> Callable[[float, Callable[[], float], threading.Event], None]:
     """How the loop waits for its deadlines (``daemon.spin``; ``auto`` decided now, logged)."""
-    spin = params.spin == "on" or (params.spin == "auto" and a_core_is_free())
+    spin = params.spin == "always" or (params.spin == "auto" and a_core_is_free())
     log.info(
         "loop wait: %s (daemon.spin %s)",
         f"sleep, then spin the last {params.spin_s * 1e6:g} µs" if spin else "sleep",

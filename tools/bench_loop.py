@@ -6,7 +6,12 @@ Each measurement is a separate process, ``--seconds`` long, at 1 kHz and at 2 kH
   own sleep function and clock (the floor this machine gives a Python loop);
 * ``no-telemetry`` — ``exohil run --no-telemetry``;
 * ``default`` — ``exohil run`` with its default telemetry (``recording.rrd`` and ``can.log``);
-* ``serve`` — ``exohil run --rerun serve`` (the live web viewer as well).
+* ``serve`` — ``exohil run --rerun serve`` (the live web viewer as well);
+* ``spin`` — the default with ``daemon.spin: always`` (sleep to 200 µs before each deadline, then
+  spin), and ``bare-spin`` the bare loop waiting the same way.
+
+Each process's CPU time (user + system, ``os.times``) over its wall time is printed as its
+share of one core (the daemon's own process: not its telemetry process).
 
 The daemon runs ``config/emulated.yaml`` (the in-process emulator; at 2 kHz with
 ``daemon.rate_hz`` and ``emulator.physics_rate_hz`` 2000, ``--tolerant``: tracking-error
@@ -45,7 +50,9 @@ from exohil.histogram import LogHistogram
 from exohil.telemetry.viewer import free_port
 
 REPO = Path(__file__).resolve().parents[1]
-VARIANTS = ("bare", "no-telemetry", "default", "serve")
+VARIANTS = ("bare", "bare-spin", "no-telemetry", "default", "serve", "spin")
+#: Variants this tree has and an older checkout may not (``daemon.spin``).
+NEW = ("spin",)
 GAPS_MS = (2.0, 5.0, 20.0)
 
 
@@ -63,10 +70,19 @@ def _gaps(times: "array[float]", period_s: float) -> dict[str, Any]:
     return {"gaps": [counts[g] for g in GAPS_MS], "gap_max_ms": longest * 1e3}
 
 
-def child_bare(seconds: float, rate_hz: float, result: Path) -> int:
-    """The bare loop: sleep to each deadline, count missed periods as the daemon does."""
-    from exohil.daemon.loop import sleep_until  # noqa: PLC0415
+def _cpu_share(started_s: float) -> float:
+    """This process's CPU time since it started, as a share of one core over ``started_s``."""
+    times = os.times()
+    return (times.user + times.system) / max(time.monotonic() - started_s, 1e-9)
 
+
+def child_bare(seconds: float, rate_hz: float, result: Path, spin: bool) -> int:
+    """The bare loop: sleep to each deadline (``spin``: sleep, then spin the last 200 µs, as
+    ``daemon.spin: always``), count missed periods as the daemon does."""
+    from exohil.daemon.loop import sleep_until, spin_waiter  # noqa: PLC0415
+
+    wait = spin_waiter(200e-6) if spin else sleep_until
+    started = time.monotonic()
     period = 1.0 / rate_hz
     stop = threading.Event()
     clock = time.monotonic
@@ -79,7 +95,7 @@ def child_bare(seconds: float, rate_hz: float, result: Path) -> int:
         deadline = t0 + k * period
         if deadline >= end:
             break
-        sleep_until(deadline, clock, stop)
+        wait(deadline, clock, stop)
         now = clock()
         late = now - deadline
         skipped = int(late / period) if late >= period else 0
@@ -96,6 +112,7 @@ def child_bare(seconds: float, rate_hz: float, result: Path) -> int:
                 "p99_us": lateness.percentile(0.99),
                 "median_us": lateness.median(),
                 "max_us": lateness.maximum,
+                "cpu_share": _cpu_share(started),
                 **_gaps(woke, period),
             }
         )
@@ -108,6 +125,7 @@ def child_daemon(argv: list[str], result: Path, period_s: float) -> int:
     from exohil.cli import main as exohil_main  # noqa: PLC0415
     from exohil.transport import Transport  # noqa: PLC0415
 
+    started = time.monotonic()
     sent: array[float] = array("d")
     clock = time.monotonic
     send_batch = Transport.send_batch
@@ -149,7 +167,7 @@ def child_daemon(argv: list[str], result: Path, period_s: float) -> int:
 
     Telemetry.on_tick = timed_tick  # type: ignore[method-assign]
     code = exohil_main(argv)
-    data: dict[str, Any] = {"exit": code, **_gaps(sent, period_s)}
+    data: dict[str, Any] = {"exit": code, "cpu_share": _cpu_share(started), **_gaps(sent, period_s)}
     if hook.count:
         data["hook_us"] = {
             "median": hook.median(),
@@ -161,12 +179,13 @@ def child_daemon(argv: list[str], result: Path, period_s: float) -> int:
     return 0
 
 
-def _config(tmp: Path, rate_hz: float) -> Path:
-    path = tmp / f"bench_{rate_hz:g}.yaml"
+def _config(tmp: Path, rate_hz: float, spin: bool) -> Path:
+    path = tmp / f"bench_{rate_hz:g}{'_spin' if spin else ''}.yaml"
     path.write_text(
         f"extends: {json.dumps(str(REPO / 'config' / 'emulated.yaml'))}\n"
         f"daemon:\n  rate_hz: {rate_hz:g}\n  control_socket: null\n"
-        f"emulator:\n  physics_rate_hz: {rate_hz:g}\n"
+        + ("  spin: always\n" if spin else "")
+        + f"emulator:\n  physics_rate_hz: {rate_hz:g}\n"
         "safety:\n  tracking_error_rad: 0.5\n"
     )
     return path
@@ -184,13 +203,21 @@ def _measure(
     env = dict(os.environ)
     if pythonpath is not None:
         env["PYTHONPATH"] = str(pythonpath)
-    if variant == "bare":
+    if variant.startswith("bare"):
+        spin = "spin" if variant == "bare-spin" else "sleep"
         cmd = [sys.executable, __file__, "--child-bare", str(result), f"{seconds}", f"{rate_hz}"]
+        cmd.append(spin)
     else:
         runs = tmp / "runs"
         serve = f"serve={free_port()}:{free_port()}"  # ports no earlier run still holds
-        extra = {"no-telemetry": ["--no-telemetry"], "default": [], "serve": ["--rerun", serve]}
-        argv = ["run", "--config", str(_config(tmp, rate_hz)), "--duration", f"{seconds:g}"]
+        extra = {
+            "no-telemetry": ["--no-telemetry"],
+            "default": [],
+            "serve": ["--rerun", serve],
+            "spin": [],
+        }
+        config = _config(tmp, rate_hz, spin=variant == "spin")
+        argv = ["run", "--config", str(config), "--duration", f"{seconds:g}"]
         argv += ["--out", str(runs), *extra[variant]]
         cmd = [sys.executable, __file__, "--child-daemon", str(result), f"{1 / rate_hz}", *argv]
     process = subprocess.Popen(
@@ -209,10 +236,11 @@ def _measure(
     process.wait()
     runs = tmp / "runs"
     folders = sorted(runs.iterdir()) if runs.exists() else []
-    if not result.exists() or (variant != "bare" and not (folders[-1] / "summary.json").exists()):
+    daemon = not variant.startswith("bare")
+    if not result.exists() or (daemon and not (folders[-1] / "summary.json").exists()):
         raise RuntimeError(f"{variant} at {rate_hz:g} Hz failed:\n{output}")
     data: dict[str, Any] = json.loads(result.read_text())
-    if variant != "bare":
+    if daemon:
         folder = folders[-1]
         summary = json.loads((folder / "summary.json").read_text())
         loop = summary["loop"]
@@ -249,20 +277,23 @@ def _row(label: str, results: list[dict[str, Any]], bares: list[dict[str, Any]])
         else "–"
     )
     faults = sorted({f for r in results for f in r.get("faults", [])})
+    cpu = statistics.median(r["cpu_share"] for r in results)
     dropped = [int(r["dropped"]) for r in results if r.get("dropped") is not None]
     return (
         f"| {label} | {statistics.median(missed):.0f} ({min(missed)}-{max(missed)}) / "
         f"{per:.0f} | {statistics.median(p99):.0f} µs ({min(p99):.0f}-{max(p99):.0f}) | "
         f"{gap_text} (max {max(r['gap_max_ms'] for r in results):.1f} ms) | "
         f"{statistics.median(ratio_p99):.2f} / {statistics.median(ratio_missed):.2f} | "
-        f"{hook_text} | {sum(dropped) if dropped else '–'} | {', '.join(faults) or '–'} |"
+        f"{hook_text} | {sum(dropped) if dropped else '–'} | {100 * cpu:.0f} % | "
+        f"{', '.join(faults) or '–'} |"
     )
 
 
 def main() -> int:
     """Run the rounds and print the table."""
     if sys.argv[1:2] == ["--child-bare"]:
-        return child_bare(float(sys.argv[3]), float(sys.argv[4]), Path(sys.argv[2]))
+        spin = sys.argv[5] == "spin"
+        return child_bare(float(sys.argv[3]), float(sys.argv[4]), Path(sys.argv[2]), spin)
     if sys.argv[1:2] == ["--child-daemon"]:
         return child_daemon(sys.argv[4:], Path(sys.argv[2]), float(sys.argv[3]))
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -285,10 +316,13 @@ def main() -> int:
             for rate in rates:
                 for version, path in versions:
                     for variant in variants:
-                        if variant == "bare" and version != versions[-1][0]:
+                        bare = variant.startswith("bare")
+                        if bare and version != versions[-1][0]:
                             continue  # one bare loop per round and rate serves both
+                        if variant in NEW and version == "before":
+                            continue
                         data = _measure(variant, rate, args.seconds, tmp, path)
-                        key = (rate, "" if variant == "bare" else version, variant)
+                        key = (rate, "" if bare else version, variant)
                         results.setdefault(key, []).append(data)
                         out(
                             f"round {round_ + 1} {rate:g} Hz {version:6s} {variant:12s} "
@@ -309,14 +343,18 @@ def main() -> int:
         out(
             "| loop | missed ticks / expected | lateness p99 | command gaps > 2 / 5 / 20 ms "
             "| p99 / missed vs bare | telemetry on the loop µs/tick median / p99 "
-            "| ticks dropped | faults |\n|---|---|---|---|---|---|---|---|\n"
+            "| ticks dropped | CPU of the loop's process | faults |\n"
+            "|---|---|---|---|---|---|---|---|---|\n"
         )
         if bares:
             out(_row("bare sleep-to-deadline loop", bares, bares) + "\n")
+        spun = results.get((rate, "", "bare-spin"))
+        if spun and bares:
+            out(_row("bare loop, sleep then spin 200 µs", spun, bares) + "\n")
         for version, _ in versions:
             for variant in variants:
                 found = results.get((rate, version, variant))
-                if variant == "bare" or not found:
+                if variant.startswith("bare") or not found:
                     continue
                 label = f"{version}: daemon, {variant}"
                 out(_row(label, found, bares if bares else found) + "\n")

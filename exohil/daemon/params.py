@@ -60,8 +60,8 @@ class DaemonParams:
         control_socket: Unix socket for ``exohil ctl`` (mode 0600); None disables it.
         in_process_emulator: Run the plant emulator in this process on the same virtual bus,
             advanced in lockstep with the loop (``config/emulated.yaml``).
-        spin: How the loop waits for a deadline: ``off`` sleeps to it (the OS wakes the loop
-            late by its timer slack and scheduling); ``on`` sleeps to ``spin_s`` before it and
+        spin: How the loop waits for a deadline: ``never`` sleeps to it (the OS wakes the loop
+            late by its timer slack and scheduling); ``always`` sleeps to ``spin_s`` before it and
             then spins on the clock (tighter, at the cost of up to ``spin_s`` of CPU per
             period); ``auto`` spins when a core is free at start-up (the 1-minute load average
             plus one at most the CPUs this process may use), else sleeps.
@@ -82,7 +82,7 @@ class DaemonParams:
     fault_damping_s: float = 0.5
     control_socket: str | None = "runs/exohil.sock"
     in_process_emulator: bool = False
-    spin: Literal["auto", "on", "off"] = "auto"
+    spin: Literal["auto", "always", "never"] = "auto"
     spin_s: float = 0.0002
     realtime: RealtimeParams = field(default_factory=RealtimeParams)
 

@@ -64,15 +64,15 @@ def test_past_the_deadline_neither_sleeps() -> None:
     assert clock.slept == [] and clock.reads == 2
 
 
-def test_on_and_off_choose_the_wait() -> None:
-    assert loop_wait(DaemonParams(spin="off")) is sleep_until
-    assert loop_wait(DaemonParams(spin="on")) is not sleep_until
+def test_always_and_never_choose_the_wait() -> None:
+    assert loop_wait(DaemonParams(spin="never")) is sleep_until
+    assert loop_wait(DaemonParams(spin="always")) is not sleep_until
 
 
 @pytest.mark.parametrize(
     ("daemon", "message"),
     [
-        ({"spin": "fast"}, "daemon.spin: must be one of 'auto', 'on', 'off'"),
+        ({"spin": "fast"}, "daemon.spin: must be one of 'auto', 'always', 'never'"),
         ({"spin_s": 0.002}, "daemon.spin_s: must be in \\(0, one period = 0.001 s\\)"),
         ({"spin_s": 0.0}, "daemon.spin_s"),
     ],

@@ -2,7 +2,9 @@
 
 Runs ``exohil run`` on ``config/emulated.yaml`` (its default telemetry: ``recording.rrd`` and
 ``can.log`` in the run folder) with ``--rerun serve`` (gRPC and web viewer on 127.0.0.1, on
-free ports) in a child process, with the control socket in a temporary folder. Every
+free ports) in a child process, with the control socket in a temporary folder, and stops it
+with SIGINT (a controlled stop) after ``--minutes``; ``--rearm`` resets and re-arms it after
+a fault (``exohil ctl reset --acknowledge``, ``arm``), counted. Every
 ``--every-min`` minutes it prints, from ``/proc`` and ``exohil ctl status``:
 
 * resident memory of the daemon (the loop's process) and of its telemetry process, MB;
@@ -17,12 +19,13 @@ At the end: the memory slope of both processes after the first minute (least squ
 and the growth over that span, the run's own summary lines, the counts and the exit code.
 
 Usage: python tools/soak.py --minutes 30 [--every-min 3] [--config config/emulated.yaml]
-       [--tolerant] [-- extra exohil run arguments]
+       [--tolerant] [--rearm] [-- extra exohil run arguments]
 """
 
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -91,10 +94,12 @@ def main() -> int:
         "--tolerant", action="store_true", help="relax the loop-timing faults (see TOLERANT)"
     )
     parser.add_argument("--out", type=Path, default=None, help="runs folder (default: temp)")
+    parser.add_argument(
+        "--rearm", action="store_true", help="after a fault: ctl reset (acknowledged) and arm"
+    )
     args, extra = parser.parse_known_args()
     extra = [a for a in extra if a != "--"]
     out = sys.stdout.write
-    seconds = args.minutes * 60.0
     with tempfile.TemporaryDirectory() as tmp:
         runs = args.out or Path(tmp) / "runs"
         socket = Path(tmp) / "exohil.sock"
@@ -112,8 +117,6 @@ def main() -> int:
             "run",
             "--config",
             str(config),
-            "--duration",
-            f"{seconds:g}",
             "--out",
             str(runs),
             "--rerun",
@@ -123,18 +126,20 @@ def main() -> int:
         out(
             f"soak: exohil run --config {args.config}"
             f"{' (tolerant: ' + ' '.join(TOLERANT.split()) + ')' if args.tolerant else ''} "
-            f"--duration {seconds:g} --rerun {serve} {' '.join(extra)}\n"
+            f"--rerun {serve} {' '.join(extra)}, SIGINT after {args.minutes:g} min\n"
         )
         sys.stdout.flush()
         log_path = Path(tmp) / "daemon.log"
         with log_path.open("w") as log_file:
             proc = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT, text=True)
             report = _watch(proc, socket, runs, args, out)
+            proc.send_signal(signal.SIGINT)  # a controlled stop
             # the served viewer keeps serving after the run until Ctrl-C: SIGINT ends it
-            deadline = time.monotonic() + seconds + 600.0
+            deadline = time.monotonic() + 600.0
             while proc.poll() is None and time.monotonic() < deadline:
-                if "run folder:" in log_path.read_text():
-                    proc.send_signal(2)
+                if "serving until Ctrl-C" in log_path.read_text():
+                    time.sleep(1.0)
+                    proc.send_signal(signal.SIGINT)
                     proc.wait(60)
                     break
                 time.sleep(1.0)
@@ -159,9 +164,12 @@ def _watch(
     last: dict[str, Any] = {"missed": 0, "overruns": 0, "ticks": 0}
     status: dict[str, Any] | None = None
     folder: Path | None = None
+    rearmed = 0
     while proc.poll() is None:
         time.sleep(args.sample_s)
         t = time.monotonic() - t0
+        if t >= args.minutes * 60.0:
+            break
         rss = _rss_mb(proc.pid)
         tpid = _telemetry_pid(proc.pid)
         trss = _rss_mb(tpid) if tpid is not None else None
@@ -171,6 +179,14 @@ def _watch(
                 break
             continue
         status = fresh
+        if args.rearm and status["mode"] in ("fault", "ready"):
+            # a starved loop trips timing checks: note it, reset and re-arm (counted)
+            if status["mode"] == "fault":
+                kinds = [f["kind"] for f in status["faults"]]
+                out(f"{t / 60.0:5.1f} min  fault {kinds}: reset and re-arm\n")
+                request(socket, {"cmd": "reset", "acknowledge": True}, timeout_s=5.0)
+            if request(socket, {"cmd": "arm"}, timeout_s=5.0).get("ok"):
+                rearmed += 1
         daemon_mem.append((t, rss))
         if trss is not None:
             telemetry_mem.append((t, trss))
@@ -207,7 +223,13 @@ def _watch(
                 "overruns": loop["overruns"],
                 "ticks": loop["ticks"],
             }
-    return {"daemon": daemon_mem, "telemetry": telemetry_mem, "status": status, "folder": folder}
+    return {
+        "daemon": daemon_mem,
+        "telemetry": telemetry_mem,
+        "status": status,
+        "folder": folder,
+        "rearmed": rearmed,
+    }
 
 
 def _final(report: dict[str, Any], out: Any) -> None:
@@ -230,7 +252,7 @@ def _final(report: dict[str, Any], out: Any) -> None:
             f"{loop['overruns']}, lateness p99 {loop['lateness_us_p99']:.0f} µs, max "
             f"{loop['lateness_us_max']:.0f} µs; telemetry lost {tel.get('ticks_lost')} ticks, "
             f"{tel.get('frames_lost')} frames; faults "
-            f"{[f['kind'] for f in status['faults']]}\n"
+            f"{[f['kind'] for f in status['faults']]}; re-armed {report['rearmed']} times\n"
         )
     folder = report["folder"]
     if folder is not None:

@@ -42,7 +42,7 @@ from typing import IO, Any, Protocol
 from exohil.daemon.core import FaultRecord, ModeChange
 from exohil.telemetry.analytics import analytics_environment
 from exohil.telemetry.canlog import CanLogWriter
-from exohil.telemetry.columns import Batch, Note, SampleColumns
+from exohil.telemetry.columns import INFO, Batch, Note, SampleColumns
 from exohil.telemetry.layout import (
     EVENT_DTYPE,
     FRAME_DTYPE,
@@ -285,10 +285,12 @@ class Recorder:
         self._dashboard.start()
         self._canlog.start()
 
-    def _segment(self, t_s: float) -> int:
-        if self.spec.segment_s is None or self._origin_s is None:
+    def _segment(self, tick: int) -> int:
+        """The segment tick ``tick`` belongs to (by tick index: skipped ticks count, so a
+        segment is ``segment_s`` of the loop's time however late it ran)."""
+        if self.spec.segment_s is None:
             return 0
-        return max(0, int((t_s - self._origin_s) / self.spec.segment_s))
+        return max(0, tick) // max(1, round(self.spec.segment_s * self.spec.rate_hz))
 
     def _segment_sinks(self, index: int) -> None:
         for sink in self._sinks:
@@ -315,7 +317,12 @@ class Recorder:
             self._pending += events_from(events)
             if not len(records):
                 return
-            self._send(records)
+            segments = [self._segment(t) for t in records["tick"].tolist()]
+            start = 0
+            for i in range(1, len(segments) + 1):  # a batch never straddles a segment's start
+                if i == len(segments) or segments[i] != segments[start]:
+                    self._send(records[start:i])
+                    start = i
             if len(records) < self.spec.max_batch:
                 return
 
@@ -329,12 +336,12 @@ class Recorder:
             self.summary.tick0_wall_s = first_t - first_tick * self._dt_s + self.spec.wall_offset_s
         if self._columns is None:
             self._columns = SampleColumns(self._origin_s, self.spec.wall_offset_s)
-        segment = self._segment(float(records["t_s"][0]))
+        segment = self._segment(int(records["tick"][0]))
         if segment != self._sink_segment:
             self._segment_sinks(segment)
-            self._columns.extra.append(
-                Note(float(records["t_s"][0]), int(records["tick"][0]), f"segment {segment}")
-            )
+            tick = int(records["tick"][0])
+            text = f"telemetry: segment {segment} of the recording starts at tick {tick}"
+            self._columns.extra.append(Note(float(records["t_s"][0]), tick, text, INFO))
         last_tick = int(records["tick"][-1])
         now = [e for e in self._pending if e.tick <= last_tick]
         self._pending = [e for e in self._pending if e.tick > last_tick]
@@ -411,7 +418,7 @@ class Recorder:
             assert self._log is not None
             self._log.write([frame for _, frame in pending[taken:upto]] + [mark])
             taken = upto
-            segment = self._segment(mark.t_s + self._dt_s)
+            segment = self._segment(mark.tick + 1)
             if segment != self._log_segment:
                 self._segment_log(segment)
         self._unmarked = pending[taken:]

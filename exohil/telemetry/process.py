@@ -21,8 +21,9 @@ Protocol on the pipes (one JSON object per line): the child answers the spec wit
 ``{"cmd": "finish"}`` at the end of the run (the child drains the rings, closes its files and
 answers ``{"summary": {…}}``) and ``{"cmd": "exit"}`` (or closes the pipe) to end it, which
 also stops a served web viewer. If the parent dies, standard input reaches end-of-file: the
-child drains what the rings hold, closes its files and exits. SIGINT is ignored (a Ctrl-C at
-the terminal reaches the whole process group: the daemon decides when telemetry ends).
+child drains what the rings hold, closes its files and exits. SIGINT and SIGTERM are ignored
+(a Ctrl-C at the terminal, or a service manager's stop, reaches the whole process group: the
+daemon decides when telemetry ends, after its controlled stop).
 """
 
 import contextlib
@@ -656,7 +657,8 @@ def _reply(out: IO[str], data: dict[str, Any]) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The telemetry process: read the spec, record until told to finish (or orphaned)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for signum in (signal.SIGINT, signal.SIGTERM):  # the daemon decides when telemetry ends
+        signal.signal(signum, signal.SIG_IGN)
     logging.basicConfig(level=logging.WARNING, format="telemetry: %(levelname)s %(message)s")
     stdin, stdout = sys.stdin, sys.stdout
     spec = ProcessSpec.from_json(stdin.readline())

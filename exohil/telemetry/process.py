@@ -226,14 +226,33 @@ class _Worker:
         return not self._thread.is_alive()
 
 
+#: Opens the batch sinks of segment ``index`` (0, 1, …): the sinks, and the files they write.
+SinkFactory = Callable[[int], tuple[list[BatchSink], list[Path]]]
+
+
+def all_of(*factories: SinkFactory) -> SinkFactory:
+    """One factory opening the sinks of every one of ``factories`` (in this order)."""
+
+    def open_segment(index: int) -> tuple[list[BatchSink], list[Path]]:
+        sinks: list[BatchSink] = []
+        paths: list[Path] = []
+        for factory in factories:
+            more, written = factory(index)
+            sinks += more
+            paths += written
+        return sinks, paths
+
+    return open_segment
+
+
 class Recorder:
     """The two workers and their sinks (the body of the telemetry process; also usable in
     one process, as tests do).
 
     Args:
         spec: What to record.
-        sinks: Opens the batch sinks of one segment (0, 1, …); returns them and the ``.rrd``
-            files they write.
+        sinks: Opens the batch sinks of one segment (0, 1, …); returns them and the files
+            they write (:data:`SinkFactory`, :func:`all_of`).
         can_log: Opens the CAN log of one segment (None: no CAN log).
         other_process: The rings' writer is another process.
     """
@@ -241,7 +260,7 @@ class Recorder:
     def __init__(
         self,
         spec: ProcessSpec,
-        sinks: Callable[[int], tuple[list[BatchSink], list[Path]]],
+        sinks: "SinkFactory",
         can_log: Callable[[int], CanLogWriter] | None,
         other_process: bool = True,
     ) -> None:
@@ -663,7 +682,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     stdin, stdout = sys.stdin, sys.stdout
     spec = ProcessSpec.from_json(stdin.readline())
     lines: list[str] = []
-    open_sinks = RerunSegments(spec, lines)
+    rerun = RerunSegments(spec, lines)
+    # every BatchSink of a segment (another one, e.g. a per-tick table, is one more factory)
+    open_sinks = all_of(rerun)
     can_log_factory: Callable[[int], CanLogWriter] | None = None
     if spec.can_log is not None:
         base = Path(spec.can_log)
@@ -691,7 +712,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             break
     if not finished:  # orphaned: the daemon died
         recorder.finish(timeout_s=10.0)
-    open_sinks.close_live()
+    rerun.close_live()
     recorder.release()
     return 0
 

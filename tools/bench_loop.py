@@ -224,15 +224,16 @@ def _measure(
         cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp
     )
     output = ""
-    deadline = time.monotonic() + seconds + 180.0
+    # a run that does not end (a hung daemon) is killed, so the rounds go on
+    watchdog = threading.Timer(seconds + 180.0, process.kill)
+    watchdog.start()
     assert process.stdout is not None
     for line in process.stdout:  # a served viewer lingers after the run: Ctrl-C ends it
         output += line
         if "Ctrl-C" in line:
             time.sleep(1.0)  # the handler goes in just after that line is printed
             process.send_signal(2)
-        if time.monotonic() > deadline:
-            process.kill()
+    watchdog.cancel()
     process.wait()
     runs = tmp / "runs"
     folders = sorted(runs.iterdir()) if runs.exists() else []

@@ -72,6 +72,12 @@ class DaemonParams:
             the same folder.
         in_process_emulator: Run the plant emulator in this process on the same virtual bus,
             advanced in lockstep with the loop (``config/emulated.yaml``).
+        spin: How the loop waits for a deadline: ``never`` sleeps to it (the OS wakes the loop
+            late by its timer slack and scheduling); ``always`` sleeps to ``spin_s`` before it and
+            then spins on the clock (tighter, at the cost of up to ``spin_s`` of CPU per
+            period); ``auto`` spins when a core is free at start-up (the 1-minute load average
+            plus one at most the CPUs this process may use), else sleeps.
+        spin_s: How long before a deadline the loop stops sleeping and spins, s.
         realtime: Optional real-time settings.
         velocity_estimate: What the controller gets as joint velocity: the drive's reading,
             or an estimate (:mod:`exohil.controllers.velocity`; the supervisor checks the
@@ -92,6 +98,8 @@ class DaemonParams:
     control_socket: str | None = "runs/exohil.sock"
     lock_dir: str | None = None
     in_process_emulator: bool = False
+    spin: Literal["auto", "always", "never"] = "auto"
+    spin_s: float = 0.0002
     realtime: RealtimeParams = field(default_factory=RealtimeParams)
     velocity_estimate: VelocityEstimateParams = field(default_factory=VelocityEstimateParams)
 
@@ -108,3 +116,8 @@ class DaemonParams:
         check_positive("approach_acceleration_rad_s2", self.approach_acceleration_rad_s2)
         check_non_negative("stop_ramp_s", self.stop_ramp_s)
         check_non_negative("fault_damping_s", self.fault_damping_s)
+        if not 0.0 < self.spin_s < 1.0 / self.rate_hz:
+            raise ConfigError(
+                "spin_s",
+                f"must be in (0, one period = {1.0 / self.rate_hz:g} s), got {self.spin_s}",
+            )

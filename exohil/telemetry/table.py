@@ -1,6 +1,6 @@
 """The per-tick table of a run: Parquet files in the run folder, one row per tick.
 
-:class:`TickTableSink` is a :class:`~exohil.telemetry.pipeline.BatchSink`: it takes the
+:class:`TickTableSink` is a :class:`~exohil.telemetry.process.BatchSink`: it takes the
 analysis table every dashboard batch carries (:attr:`~exohil.telemetry.columns.Batch.table`,
 columns :data:`~exohil.telemetry.columns.TABLE_COLUMNS`, units in their names, plus ``run``,
 the run folder's name) and writes it with pyarrow, on the telemetry worker, never on the loop.
@@ -149,6 +149,9 @@ class TickTableSink:
         self._merged.append(merged)
         for part in parts:
             part.unlink()
+
+    def flush(self) -> None:
+        """Nothing to do: every batch is a complete file once :meth:`send` returns."""
 
     def close(self) -> None:
         """Merge everything into ``ticks/ticks.parquet``; safe to call twice."""

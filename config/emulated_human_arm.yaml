@@ -30,16 +30,15 @@ daemon:
   approach_acceleration_rad_s2: 2.0
   rearm_adaptation: reset             # re-arm: d̂ back to d_hat_initial (keep: continue)
   control_socket: runs/exohil.sock
-  # MIT's 12-bit velocity and 16-bit position: the Kalman filter of config/vcan.yaml (10 s
-  # lockstep: torque total variation 48.9 / 49.8 → 4.5 / 3.1 N·m/s, CiA 402 6.5 / 6.3; IAE
-  # +2.3 % / −0.7 %). docs/daemon.md, "Velocity estimation".
+  # MIT's 12-bit velocity makes the sliding-mode torque chatter, and the Kalman filter of
+  # config/vcan.yaml removes it here too (10 s lockstep: torque total variation 48.9 / 49.8 →
+  # 4.5 / 3.1 N·m/s; docs/daemon.md, "Velocity estimation"). But on this light arm the filter
+  # slows the stuck-encoder check: a frozen reading is followed by the filter's model
+  # prediction, the controller pushes less against it, and the fault campaign's stuck
+  # encoder took up to 74-134 ticks instead of 11-25 (docs/safety.md). Until the two are
+  # reconciled the human arm feeds the drive's velocity to the controller: safety first.
   velocity_estimate:
-    kind: kalman
-    position_noise_rad: 1.1e-4
-    velocity_noise_rad_s: 7.0e-3
-    acceleration_noise_rad_s2: 0.05
-    bias_rate_rad_s3: 0.05
-    filter_position: true
+    kind: drive
 safety:
   overrun_streak_s: 0.02   # as in config/emulated.yaml: the emulator shares the loop's 1 ms
   stale_feedback_s: 0.005

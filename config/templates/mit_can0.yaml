@@ -43,16 +43,13 @@ daemon:
   fault_damping_s: 0.5
   control_socket: runs/exohil.sock
   # MIT's 12-bit velocity makes the sliding-mode torque chatter (docs/daemon.md, "Velocity
-  # estimation"): the Kalman filter of the emulated configs. CHECK on the rig: the model error
-  # (tools/model_residual.py) sets acceleration_noise_rad_s2; a filter that trusts a wrong
-  # model lags. kind: drive feeds the drive's reading to the controller as it is.
+  # estimation"). The Kalman filter of config/vcan.yaml removes it, but on the human arm it
+  # slows the stuck-encoder check (config/emulated_human_arm.yaml, docs/safety.md): this
+  # template feeds the drive's reading to the controller as it is. To try the filter on the
+  # rig: kind: kalman with the noise values of config/vcan.yaml, the model error
+  # (tools/model_residual.py) as acceleration_noise_rad_s2, and the fault campaign rerun.
   velocity_estimate:
-    kind: kalman
-    position_noise_rad: 1.1e-4         # 0.38 mrad / √12 (16 bits over ±12.5 rad)
-    velocity_noise_rad_s: 7.0e-3       # 24.4 mrad/s / √12 (12 bits over ±50 rad/s)
-    acceleration_noise_rad_s2: 0.05
-    bias_rate_rad_s3: 0.05
-    filter_position: true
+    kind: drive
   realtime:
     sched_fifo_priority: 80     # needs CAP_SYS_NICE or an rtprio limit (docs/daemon.md)
     lock_memory: true           # needs CAP_IPC_LOCK or a memlock limit

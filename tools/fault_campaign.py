@@ -6,7 +6,7 @@ random time after arming and runs until the safe stop has settled (or ``HORIZON_
 undetected).
 
 Fault classes: drive faults (drive-reported, silent, reboot), link faults (lost replies or
-commands, late and corrupt frames, babble, error frames), stuck encoder (mid-motion), encoder
+commands, late and corrupt frames, babble, error frames), stuck encoder (mid-motion at 0.1 rad/s or more, and slow: 0.02-0.1 rad/s), encoder
 jump, encoder creep (sub-threshold steps to 0.3 rad), a lost MIT enter-motor-mode frame, loop
 stall (the daemon not ticking for 20-400 ms, beyond the config's stall limit) and overrun
 streak (``overrun_streak_s`` + 2 periods of late ticks), limit violations (the hard limit
@@ -79,6 +79,9 @@ HORIZON_S = 1.5
 SETTLE_S = 0.1
 #: The position and velocity limit classes wait for the joint to move at least this fast.
 MOVING_RAD_S = 0.1
+#: The slow stuck encoder waits for the joint to move at least this fast but slower than
+#: ``MOVING_RAD_S``, rad/s.
+SLOW_RAD_S = 0.02
 
 
 @dataclass
@@ -204,6 +207,17 @@ def _stuck(t: Trial) -> float | None:
         return None  # mid-motion
     t.rig.emulator.set_stuck_encoder(t.joint)
     return 0.0
+
+
+def _stuck_slow(t: Trial) -> float | None:
+    """A freeze while the joint moves at ``SLOW_RAD_S`` to ``MOVING_RAD_S`` (amplitude: its
+    true velocity, rad/s)."""
+    state = t.rig.emulator.state
+    w = (state.w1_rad_s, state.w2_rad_s)[t.joint]
+    if not SLOW_RAD_S <= abs(w) < MOVING_RAD_S:
+        return None
+    t.rig.emulator.set_stuck_encoder(t.joint)
+    return w
 
 
 def _jump_threshold_rad(t: Trial) -> float:
@@ -354,6 +368,12 @@ CLASSES: tuple[FaultClass, ...] = (
     FaultClass("babble", _babble, "garbage frames per s", system=True),
     FaultClass("error_frames", _error_frames, "error frames per s", system=True),
     FaultClass("stuck_encoder", _stuck, "- (injected mid-motion)", over_period=True),
+    FaultClass(
+        "stuck_encoder_slow",
+        _stuck_slow,
+        "true velocity at the freeze, rad/s (0.02-0.1)",
+        over_period=True,
+    ),
     FaultClass("encoder_jump", _jump, "jump, rad"),
     FaultClass("encoder_creep", _creep, "step, rad (to 0.3 rad)", visible=_hidden_beyond_bound),
     FaultClass(

@@ -6,7 +6,8 @@ random time after arming and runs until the safe stop has settled (or ``HORIZON_
 undetected).
 
 Fault classes: drive faults (drive-reported, silent, reboot), link faults (lost replies or
-commands, late and corrupt frames, babble, error frames), stuck encoder (mid-motion at 0.1 rad/s or more, and slow: 0.02-0.1 rad/s), encoder
+commands, late and corrupt frames, babble, error frames), stuck encoder (mid-motion at
+0.1 rad/s or more; ``stuck_encoder_slow``: at a drawn speed of 0.02-0.1 rad/s), encoder
 jump, encoder creep (sub-threshold steps to 0.3 rad), a lost MIT enter-motor-mode frame, loop
 stall (the daemon not ticking for 20-400 ms, beyond the config's stall limit) and overrun
 streak (``overrun_streak_s`` + 2 periods of late ticks), limit violations (the hard limit
@@ -82,6 +83,9 @@ MOVING_RAD_S = 0.1
 #: The slow stuck encoder waits for the joint to move at least this fast but slower than
 #: ``MOVING_RAD_S``, rad/s.
 SLOW_RAD_S = 0.02
+#: It injects once the true speed is this close to the trial's drawn speed, rad/s (more than
+#: one period's change of speed at the arms' accelerations, so no passage skips it).
+SLOW_MATCH_RAD_S = 0.005
 
 
 @dataclass
@@ -93,6 +97,8 @@ class Trial:
     rng: random.Random
     joint: int
     controller: PoisonedController
+    #: The slow stuck encoder's freeze speed, rad/s (drawn at its first try; NaN before).
+    freeze_speed_rad_s: float = math.nan
 
 
 #: An injector tries to inject now; returns the amplitude once injected, None to wait a tick.
@@ -210,11 +216,14 @@ def _stuck(t: Trial) -> float | None:
 
 
 def _stuck_slow(t: Trial) -> float | None:
-    """A freeze while the joint moves at ``SLOW_RAD_S`` to ``MOVING_RAD_S`` (amplitude: its
-    true velocity, rad/s)."""
+    """A freeze while the joint moves slower than ``MOVING_RAD_S``: at a speed drawn uniform in
+    [``SLOW_RAD_S``, ``MOVING_RAD_S``), once the true |q̇| is within ``SLOW_MATCH_RAD_S`` of it
+    (accelerating or braking; amplitude: the true velocity then, rad/s)."""
+    if math.isnan(t.freeze_speed_rad_s):
+        t.freeze_speed_rad_s = t.rng.uniform(SLOW_RAD_S, MOVING_RAD_S)
     state = t.rig.emulator.state
     w = (state.w1_rad_s, state.w2_rad_s)[t.joint]
-    if not SLOW_RAD_S <= abs(w) < MOVING_RAD_S:
+    if abs(abs(w) - t.freeze_speed_rad_s) > SLOW_MATCH_RAD_S:
         return None
     t.rig.emulator.set_stuck_encoder(t.joint)
     return w
@@ -371,7 +380,7 @@ CLASSES: tuple[FaultClass, ...] = (
     FaultClass(
         "stuck_encoder_slow",
         _stuck_slow,
-        "true velocity at the freeze, rad/s (0.02-0.1)",
+        "true velocity at the freeze, rad/s (|q̇| 0.02-0.1)",
         over_period=True,
     ),
     FaultClass("encoder_jump", _jump, "jump, rad"),

@@ -15,6 +15,7 @@ itself applies no torque.
 
 from pathlib import Path
 
+import fault_campaign
 import pytest
 from campaign_rig import CONFIG_DIR, build_rig, scratch_folder
 from daemon_support import TARGETS
@@ -161,3 +162,22 @@ def test_the_cia402_start_up_runs_in_lockstep_with_its_frames() -> None:
     initial = load_config(CONFIG_DIR / "emulated_human_arm_cia402.yaml").scenario
     assert abs(x0.q1_rad - initial.initial_position_rad[0]) < 0.05, x0
     assert abs(x0.q2_rad - initial.initial_position_rad[1]) < 0.05, x0
+
+
+@pytest.mark.slow
+def test_the_slow_stuck_encoder_freezes_a_joint_moving_slower_than_0_1_rad_s() -> None:
+    """The campaign's slow freeze (stuck_encoder_slow) injects while the true joint moves at
+    0.02-0.1 rad/s (± the match tolerance), on random drawn speeds, and the paper's arm
+    catches it as stuck_encoder with under 0.1 rad hidden, inside its hard limits (its
+    detection time: docs/safety.md, not the 60-tick target)."""
+    results = run_campaign(["stuck_encoder_slow"], ["emulated.yaml"], TRIALS, SEED)
+    assert len(results) == TRIALS
+    lo, hi = fault_campaign.SLOW_RAD_S, fault_campaign.MOVING_RAD_S
+    tolerance = fault_campaign.SLOW_MATCH_RAD_S
+    for r in results:
+        where = f"trial {r.trial} (joint {r.joint}, {r.amplitude:+.4f} rad/s)"
+        assert lo - tolerance <= abs(r.amplitude) <= hi + tolerance, where
+        assert not r.false_trip and r.fault_kind == FaultKind.STUCK_ENCODER.value, where
+        assert r.hidden_rad < HIDDEN_MAX_RAD, (where, r.hidden_rad)
+        assert r.margin_rad >= 0.0, (where, r.margin_rad)
+    assert len({r.amplitude for r in results}) == TRIALS, "the freeze speeds are drawn"

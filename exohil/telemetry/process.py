@@ -296,7 +296,6 @@ class Recorder:
             else None
         )
         self._unmarked: list[tuple[int, TappedFrame]] = []
-        self._finishing = False
         self._dt_s = 1.0 / spec.rate_hz
         self._columns: SampleColumns | None = None
         self._pending: list[Event] = []
@@ -439,9 +438,6 @@ class Recorder:
             self._write(marks_from(marks))
             if len(marks) < _TICKS_PER_TAKE and len(records) < _FRAMES_PER_TAKE:
                 break
-        if self._finishing:  # the frames after the last tick (the loop's disable frames)
-            self._log.write([frame for _, frame in self._unmarked])
-            self._unmarked = []
         self._log.flush()
         self.summary.frames_logged = self._frames_closed + self._log.frames
         self.summary.frames_lost = self._frames.lost
@@ -467,10 +463,15 @@ class Recorder:
 
     def finish(self, timeout_s: float) -> ChildSummary:
         """Drain the rings a last time, close the files and sinks; the summary."""
-        self._finishing = True
         dashboard_done = self._dashboard.stop(timeout_s)
         canlog_done = self._canlog.stop(timeout_s)
         if canlog_done and self._log is not None:
+            # the worker has ended after its last drain, which took every tick's mark: what is
+            # left came after the last tick (the loop's disable frames). Written here, not by
+            # a drain that saw the finish request: a periodic drain in progress then may not
+            # have taken the marks of the frames it holds yet.
+            self._log.write([frame for _, frame in self._unmarked])
+            self._unmarked = []
             self._log.close()
         if dashboard_done:
             for sink in self._sinks:

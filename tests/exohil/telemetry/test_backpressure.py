@@ -45,13 +45,19 @@ class RecordingSink:
 
 
 SETTINGS = TelemetrySettings(batch_rate_hz=100.0, buffer_s=0.2, max_batch=1000)
+#: The free sink's run: a ring that holds every tick of the run, so that no loss can come from
+#: the lockstep loop outrunning the consumer's 10 ms period on a loaded machine (the test is
+#: about a stalled sink, not about the consumer's speed).
+FREE_SETTINGS = TelemetrySettings(batch_rate_hz=100.0, buffer_s=5.0, max_batch=1000)
 
 
-def _attach(run: Run, sink: RecordingSink) -> tuple[Telemetry, Recorder]:
+def _attach(
+    run: Run, sink: RecordingSink, settings: TelemetrySettings
+) -> tuple[Telemetry, Recorder]:
     """The loop side as ``exohil run`` has it, and the telemetry process's recorder in this
     process (the same code, with ``sink`` as its only sink)."""
     core = run.daemon.core
-    telemetry = Telemetry(core, core.daemon.rate_hz, run.loop.clock, SETTINGS, frames=False)
+    telemetry = Telemetry(core, core.daemon.rate_hz, run.loop.clock, settings, frames=False)
     spec = telemetry.spec(run.folder, "test", [], None, "")
     sinks: list[BatchSink] = [sink]
     recorder = Recorder(spec, lambda index: (sinks, []), None, other_process=False)
@@ -62,10 +68,10 @@ def _attach(run: Run, sink: RecordingSink) -> tuple[Telemetry, Recorder]:
 
 
 def _run_with(
-    run_factory: Callable[..., Run], sink: RecordingSink
+    run_factory: Callable[..., Run], sink: RecordingSink, settings: TelemetrySettings = SETTINGS
 ) -> tuple[Run, Telemetry, Recorder]:
     run = run_factory(TelemetryOptions(enabled=False), duration_s=1.0)
-    telemetry, recorder = _attach(run, sink)
+    telemetry, recorder = _attach(run, sink, settings)
     if not sink.gate.is_set():  # let the worker take its first batch and block on it
         run.run(max_ticks=20, close=False)
         assert sink.entered.wait(5.0)
@@ -87,7 +93,7 @@ def test_a_stalled_sink_costs_the_loop_nothing_and_its_losses_are_counted(
     (well under 10 µs median); the ticks overwritten while it was blocked are counted, and the
     count reaches the dashboard (per tick and as a notice) once the sink recovers."""
     free_sink = RecordingSink(blocked=False)
-    free, free_telemetry, free_recorder = _run_with(run_factory, free_sink)
+    free, free_telemetry, free_recorder = _run_with(run_factory, free_sink, FREE_SETTINGS)
     free_summary = _finish(free_recorder)
     assert free_summary.samples_lost == 0
     assert free_summary.samples_sent == free_telemetry.ticks.next_seq == len(free.ticks)

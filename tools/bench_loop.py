@@ -36,6 +36,7 @@ import argparse
 import itertools
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -255,9 +256,7 @@ def _measure(
             dropped=(summary.get("telemetry") or {}).get("samples_dropped"),
         )
         for old in (tmp / "runs").iterdir():
-            for f in old.iterdir():
-                f.unlink()
-            old.rmdir()
+            shutil.rmtree(old)
     return data
 
 

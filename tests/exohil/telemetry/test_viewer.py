@@ -23,8 +23,15 @@ def _fake_viewer(tmp_path: Path, saved: Path, pid: Path) -> Path:
     with the arguments exohil passes, saving what it receives to ``saved`` instead of
     drawing it (``--save``)."""
     script = tmp_path / "rerun"
+    # Python, not sh: a shell started in the background ignores SIGINT for good, and the
+    # test ends the viewer with SIGINT (which makes it finish the file)
     script.write_text(
-        f'#!/bin/sh\necho $$ > "{pid}"\nexec "{rerun_executable()}" "$@" --save "{saved}"\n',
+        f"#!{sys.executable}\n"
+        "import os, signal, sys\n"
+        f"open({str(pid)!r}, 'w').write(str(os.getpid()))\n"
+        "signal.signal(signal.SIGINT, signal.SIG_DFL)\n"
+        f"exe = {str(rerun_executable())!r}\n"
+        f"os.execv(exe, [exe, *sys.argv[1:], '--save', {str(saved)!r}])\n",
         encoding="utf-8",
     )
     script.chmod(0o755)
@@ -60,6 +67,8 @@ def test_spawn_starts_a_viewer_on_loopback_that_receives_the_run(
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline and _alive(pid):
             time.sleep(0.1)
+        if _alive(pid):  # never hang the suite on a viewer that did not stop
+            os.kill(pid, signal.SIGKILL)
         with contextlib.suppress(ChildProcessError):
             os.waitpid(pid, 0)
     rrd = read_rrd(saved)

@@ -1,6 +1,11 @@
 """Real-time settings (``exohil/daemon/realtime.py``): a refusal names its fix; with
 ``daemon.realtime.require`` the daemon refuses to run without them."""
 
+import ctypes
+import ctypes.util
+import os
+from collections.abc import Iterator
+
 import pytest
 
 from exohil.daemon.params import RealtimeParams
@@ -17,6 +22,19 @@ _REFUSED_FIFO = RealtimeOutcome(
 )
 
 
+@pytest.fixture
+def restored_scheduling() -> Iterator[None]:
+    """Undo what the test is granted: a pytest worker left in SCHED_FIFO with its memory
+    locked would run every later test of the suite that way (as root, both are granted)."""
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    yield
+    os.sched_setscheduler(0, policy, param)
+    libc_name = ctypes.util.find_library("c")
+    if libc_name:
+        ctypes.CDLL(libc_name).munlockall()
+
+
+@pytest.mark.usefixtures("restored_scheduling")
 def test_every_refusal_says_how_to_get_it() -> None:
     """Whatever this machine grants, each refused setting carries its fix."""
     outcomes = apply_realtime(RealtimeParams(sched_fifo_priority=1, lock_memory=True))

@@ -48,6 +48,9 @@ from exohil.telemetry.viewer import serve_web  # noqa: E402
 
 log = logging.getLogger("dashboard_snapshot")
 
+#: After ``--wait``, a blank screenshot is taken again every 5 s for up to this long, s.
+RENDER_RETRY_S = 60.0
+
 CHROMIUM_FLAGS = (
     "--headless",
     "--no-sandbox",
@@ -468,13 +471,19 @@ def _snapshot(args: argparse.Namespace, executable: str, work: Path, rrd: Path, 
             "viewer canvas up after %.1f s; waiting %.0f s", time.monotonic() - started, args.wait
         )
         time.sleep(args.wait)
-        png = browser.screenshot()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        # a loaded machine can take longer to draw: look again, up to RENDER_RETRY_S more
+        retry_until = time.monotonic() + RENDER_RETRY_S
+        while True:
+            out.write_bytes(browser.screenshot())
+            ok, how = looks_rendered(out)
+            if ok or time.monotonic() > retry_until:
+                break
+            log.info("the screenshot looks blank so far (%s); looking again in 5 s", how)
+            time.sleep(5.0)
     finally:
         browser.close()
         served.close()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_bytes(png)
-    ok, how = looks_rendered(out)
     sys.stdout.write(f"dashboard_snapshot: {out} ({how}) from {rrd}\n")
     outside = external(browser.failed)
     sys.stdout.write(

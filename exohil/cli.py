@@ -348,8 +348,11 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     requests = requests_by_tick(folder.events) if folder.events is not None else None
     core = build_core(cfg, config_dir, duration)
     result = replay_can_log(log_path, core, folder.tick0_s, requests)
+    later = [p.name for p in result.segments[1:]]
     _out(
-        f"replay of {log_path}: {result.frames} frames, {result.ticks} ticks "
+        f"replay of {log_path}"
+        + (f" and its later segments {', '.join(later)}" if later else "")
+        + f": {result.frames} frames, {result.ticks} ticks "
         f"({result.skipped_frames} start-up frames skipped), "
         + (
             f"{result.requests} operator requests re-delivered from {folder.events.name}"

@@ -28,7 +28,7 @@ import json
 import logging
 import math
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import can
@@ -50,6 +50,7 @@ from exohil.telemetry.canlog import (
 )
 from exohil.telemetry.columns import Batch, Event, SampleColumns
 from exohil.telemetry.sample import TickSample
+from exohil.telemetry.segments import first_segment, segment_paths
 from exohil.telemetry.sinks import TelemetryError
 from exohil.transport import from_message
 
@@ -217,6 +218,7 @@ class ReplayResult:
         divergence: Where and how the replay parted from the log (None: it did not); the
             replay stopped there.
         requests: Operator requests re-delivered.
+        segments: The log's files read, in order (the log and its later segments).
     """
 
     core: DaemonCore
@@ -232,6 +234,7 @@ class ReplayResult:
     shutdown_matched: bool
     divergence: str | None = None
     requests: int = 0
+    segments: tuple[Path, ...] = ()
 
     def trace(self) -> SimTrace | None:
         """The armed ticks as a trace (None if the replay never armed)."""
@@ -304,8 +307,13 @@ def replay_can_log(
 ) -> ReplayResult:
     """Replay the CAN log at ``path`` through ``core``.
 
+    A segmented log (``can.log``, ``can.001.log`` …, :mod:`exohil.telemetry.segments`) is
+    read whole, segment after segment: each segment's tick index counts the frames of its own
+    file, so its counts are shifted by the frames of the segments before it.
+
     Args:
-        path: The CAN log (``.log``, ``.asc``, ``.blf``, ``.csv``).
+        path: The CAN log (``.log``, ``.asc``, ``.blf``, ``.csv``); of a segmented log, the
+            first segment.
         core: A fresh core, as ``exohil run`` built it for the run's configuration and
             duration (:func:`exohil.app.build_core`).
         tick0_s: Log time of the loop's first deadline (the run summary's
@@ -314,18 +322,31 @@ def replay_can_log(
             re-delivered at its tick; None: the run had none recorded.
 
     Raises:
-        TelemetryError: the log cannot be read, or holds no start of the configured daemon.
+        TelemetryError: the log cannot be read, holds no start of the configured daemon, or
+            is a later segment (its core's state at the segment's start is in the ones
+            before).
     """
     path = Path(path)
+    first_path = first_segment(path)
+    if first_path is not None:
+        raise TelemetryError(
+            f"{path} is a later segment of a run's CAN log: replay its first segment, "
+            f"{first_path}, which reads every segment in order"
+        )
     codec = core.session.codec
     dt = core.dt_s
-    frames = list(read_can_log(path))
+    paths = segment_paths(path)
+    frames: list[LoggedFrame] = []
+    starts: list[int] = []  # where each segment's frames start
+    for segment in paths:
+        starts.append(len(frames))
+        frames += read_can_log(segment)
     direction = _Direction(path.suffix.lower() in _DIRECTIONAL, codec.feedback_ids)
     # the loop's first deadline: from the tick index (the daemon's own clock, exactly), else
     # as on a clock that starts at 0 (lockstep's)
     t0 = dt
     start_frames = core.session.write(DriveAction.POLL).frames
-    index_path = tick_index_path(path)
+    indexed = all(tick_index_path(p).is_file() for p in paths)
     ticks: list[LogTick] = []
     indices: list[int] = []
     grid_s = 0.0
@@ -334,8 +355,8 @@ def replay_can_log(
     deadlines: list[float] | None = None
     sent: list[float | None] | None = None
     told: list[tuple[float | None, float | None]] | None = None
-    if index_path.is_file():
-        offset, entries = read_tick_index(index_path)
+    if indexed:
+        offset, entries = _read_tick_indexes(paths, starts)
         ticks, tail, first = _ticks_from_index(frames, entries, direction, start_frames)
         if ticks:
             indices = [e.tick for e in entries]
@@ -455,7 +476,28 @@ def replay_can_log(
         shutdown_matched,
         divergence,
         delivered,
+        tuple(paths),
     )
+
+
+def _read_tick_indexes(
+    paths: Sequence[Path], starts: Sequence[int]
+) -> tuple[float, list[TickEntry]]:
+    """The tick indexes of a log's segments as one: the offset to log time (the first
+    segment's; the telemetry process writes the same into every segment) and the entries,
+    each one's frame count shifted by ``starts`` (the frames of the segments before its own).
+
+    Raises:
+        TelemetryError: an index cannot be read.
+    """
+    offset = 0.0
+    entries: list[TickEntry] = []
+    for i, (path, start) in enumerate(zip(paths, starts, strict=True)):
+        segment_offset, segment_entries = read_tick_index(tick_index_path(path))
+        if i == 0:
+            offset = segment_offset
+        entries += [replace(e, frames=e.frames + start) for e in segment_entries]
+    return offset, entries
 
 
 @dataclass(frozen=True)

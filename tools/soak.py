@@ -7,7 +7,8 @@ with SIGINT (a controlled stop) after ``--minutes``; ``--rearm`` resets and re-a
 a fault (``exohil ctl reset --acknowledge``, ``arm``), counted. Every
 ``--every-min`` minutes it prints, from ``/proc`` and ``exohil ctl status``:
 
-* resident memory of the daemon (the loop's process) and of its telemetry process, MB;
+* resident memory of the daemon (the loop's process), of its telemetry process and of the
+  served web viewer's server (``rerun --serve-web``, the telemetry process's child), MB;
 * the loop's ticks, missed ticks and overruns (in total and since the last line), and its
   lateness percentiles over the whole run so far (median, p99, p99.9, max, µs);
 * telemetry: ticks and frames written but not yet recorded (lag), lost so far, and whether
@@ -15,7 +16,7 @@ a fault (``exohil ctl reset --acknowledge``, ``arm``), counted. Every
 * the size of every file in the run folder, MB, and MB per minute;
 * the CPU time each process used so far, as a share of one core.
 
-At the end: the memory slope of both processes after the first minute (least squares, MB/min)
+At the end: the memory slope of each process after the first minute (least squares, MB/min)
 and the growth over that span, the run's own summary lines, the counts and the exit code.
 
 Usage: python tools/soak.py --minutes 30 [--every-min 3] [--config config/emulated.yaml]
@@ -66,6 +67,20 @@ def _cpu_s(pid: int | None) -> float:
     except OSError:
         return float("nan")
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
+def _served_pid(telemetry_pid: int | None) -> int | None:
+    """The ``rerun --serve-web`` child of the telemetry process (None: none, or gone)."""
+    if telemetry_pid is None:
+        return None
+    try:
+        for task in Path(f"/proc/{telemetry_pid}/task").iterdir():
+            for child in (task / "children").read_text().split():
+                if b"--serve-web" in Path(f"/proc/{child}/cmdline").read_bytes():
+                    return int(child)
+    except OSError:
+        return None
+    return None
 
 
 def _status(socket: Path) -> dict[str, Any] | None:
@@ -160,6 +175,7 @@ def _watch(
     t0 = time.monotonic()
     daemon_mem: list[tuple[float, float]] = []
     telemetry_mem: list[tuple[float, float]] = []
+    served_mem: list[tuple[float, float]] = []
     next_line = args.every_min * 60.0
     last: dict[str, Any] = {"missed": 0, "overruns": 0, "ticks": 0}
     status: dict[str, Any] | None = None
@@ -173,6 +189,8 @@ def _watch(
         rss = _rss_mb(proc.pid)
         tpid = _telemetry_pid(proc.pid)
         trss = _rss_mb(tpid) if tpid is not None else None
+        spid = _served_pid(tpid)
+        srss = _rss_mb(spid) if spid is not None else None
         fresh = _status(socket)
         if rss is None or fresh is None:
             if proc.poll() is not None or (t > 120.0 and fresh is None and status is not None):
@@ -190,6 +208,8 @@ def _watch(
         daemon_mem.append((t, rss))
         if trss is not None:
             telemetry_mem.append((t, trss))
+        if srss is not None:
+            served_mem.append((t, srss))
         if folder is None and runs.exists():
             folders = sorted(runs.iterdir())
             folder = folders[-1] if folders else None
@@ -204,7 +224,8 @@ def _watch(
             cpu, tcpu = _cpu_s(proc.pid), _cpu_s(tpid)
             out(
                 f"{t / 60.0:5.1f} min  RSS daemon {rss:6.1f} MB, telemetry "
-                f"{trss if trss is not None else float('nan'):6.1f} MB | CPU daemon "
+                f"{trss if trss is not None else float('nan'):6.1f} MB, served viewer "
+                f"{srss if srss is not None else float('nan'):6.1f} MB | CPU daemon "
                 f"{100 * cpu / t:.0f} %, telemetry {100 * tcpu / t:.0f} % of a core | "
                 f"ticks {loop['ticks']} "
                 f"(+{loop['ticks'] - last['ticks']}), missed {loop['missed_ticks']} "
@@ -226,6 +247,7 @@ def _watch(
     return {
         "daemon": daemon_mem,
         "telemetry": telemetry_mem,
+        "served viewer": served_mem,
         "status": status,
         "folder": folder,
         "rearmed": rearmed,
@@ -233,7 +255,7 @@ def _watch(
 
 
 def _final(report: dict[str, Any], out: Any) -> None:
-    for name in ("daemon", "telemetry"):
+    for name in ("daemon", "telemetry", "served viewer"):
         samples = report[name]
         after = [(t, m) for t, m in samples if t >= 60.0]
         if len(after) >= 2:

@@ -7,8 +7,6 @@ process (:mod:`exohil.telemetry.process`): the loop's process does not even impo
 """
 
 import logging
-import signal
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +18,7 @@ from exohil.telemetry.canlog import CAN_LOG_FORMATS, TappedBus
 from exohil.telemetry.pipeline import Telemetry, TelemetrySettings, TelemetrySummary
 from exohil.telemetry.process import sink_to_json
 from exohil.telemetry.sinks import SinkKind, SinkSpec, TelemetryError
+from exohil.telemetry.viewer import wait_for_sigint
 
 log = logging.getLogger(__name__)
 
@@ -89,16 +88,12 @@ class LiveTelemetry:
         if not (self._serves and self.telemetry.serving):
             self.stop()
             return
-        done = threading.Event()
-        previous = signal.signal(signal.SIGINT, lambda signum, frame: done.set())
         try:
             for line in self.lines:
                 if line.startswith("web viewer:"):
                     out(f"{line}; serving until Ctrl-C")
-            while not done.wait(0.5) and self.telemetry.serving:
-                pass
+            wait_for_sigint(lambda: self.telemetry.serving)
         finally:
-            signal.signal(signal.SIGINT, previous)
             self.stop()
 
 

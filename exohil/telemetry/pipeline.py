@@ -39,7 +39,7 @@ from exohil.telemetry.layout import (
     tick_values,
     write_frame,
 )
-from exohil.telemetry.params import TelemetryParams
+from exohil.telemetry.params import DEFAULT_SERVER_MEMORY_LIMIT, TelemetryParams
 from exohil.telemetry.process import ChildSummary, ProcessSpec, TelemetryChild
 from exohil.telemetry.ring import RingWriter
 
@@ -67,6 +67,8 @@ class TelemetrySettings:
         check_s: How often the loop checks that the telemetry process is alive, s.
         segment_s: Daemon time after which the recording and the CAN log start a new file,
             s (None: one file each).
+        server_memory_limit: What a served web viewer's gRPC server keeps for late browsers
+            (:attr:`~exohil.telemetry.params.TelemetryParams.server_memory_limit`).
     """
 
     batch_rate_hz: float = 2.0
@@ -78,6 +80,7 @@ class TelemetrySettings:
     start_timeout_s: float = 60.0
     check_s: float = 1.0
     segment_s: float | None = 600.0
+    server_memory_limit: str = DEFAULT_SERVER_MEMORY_LIMIT
 
 
 def settings_from(params: TelemetryParams) -> TelemetrySettings:
@@ -87,6 +90,7 @@ def settings_from(params: TelemetryParams) -> TelemetrySettings:
         batch_rate_hz=params.batch_rate_hz,
         buffer_s=params.buffer_s,
         segment_s=None if minutes is None else 60.0 * minutes,
+        server_memory_limit=params.server_memory_limit,
     )
 
 
@@ -237,6 +241,7 @@ class Telemetry:
             batch_rate_hz=s.batch_rate_hz,
             max_batch=s.max_batch,
             segment_s=s.segment_s,
+            server_memory_limit=s.server_memory_limit,
             table=table,
             limits=tuple(asdict(j) for j in self._core.safety.joints),
         )

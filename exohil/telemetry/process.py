@@ -23,12 +23,14 @@ answers ``{"summary": {…}}``) and ``{"cmd": "exit"}`` (or closes the pipe) to 
 also stops a served web viewer. If the parent dies, standard input reaches end-of-file: the
 child drains what the rings hold, closes its files and exits. SIGINT and SIGTERM are ignored
 (a Ctrl-C at the terminal, or a service manager's stop, reaches the whole process group: the
-daemon decides when telemetry ends, after its controlled stop).
+daemon decides when telemetry ends, after its controlled stop); the served web viewer's
+server ignores SIGINT too but ends on SIGTERM.
 """
 
 import contextlib
 import json
 import logging
+import queue
 import select
 import signal
 import subprocess
@@ -55,10 +57,13 @@ from exohil.telemetry.layout import (
     marks_from,
     samples_from,
 )
+from exohil.telemetry.params import DEFAULT_SERVER_MEMORY_LIMIT
 from exohil.telemetry.ring import RingReader
 from exohil.telemetry.sample import TappedFrame, TickMark
+from exohil.telemetry.segments import segment_path
 from exohil.telemetry.sinks import SinkKind, SinkSpec, TelemetryError
 from exohil.telemetry.table import TickTableSink
+from exohil.telemetry.viewer import optimize_rrd
 
 log = logging.getLogger(__name__)
 
@@ -101,6 +106,8 @@ class ProcessSpec:
         batch_rate_hz: How often the workers drain the rings, Hz.
         max_batch: Ticks in one dashboard batch at most.
         segment_s: Daemon time after which the files start a new segment, s (None: never).
+        server_memory_limit: What a served web viewer's gRPC server keeps for late browsers
+            (Rerun's ``--server-memory-limit``).
         table: Write the per-tick table into ``folder`` (:mod:`exohil.telemetry.table`; one
             for the whole run, not segmented: it is a folder of files already).
         limits: The joints' safety limits (``JointLimits`` fields), drawn on the dashboard.
@@ -119,6 +126,7 @@ class ProcessSpec:
     batch_rate_hz: float = 2.0
     max_batch: int = 1000
     segment_s: float | None = None
+    server_memory_limit: str = DEFAULT_SERVER_MEMORY_LIMIT
     table: bool = False
     limits: tuple[dict[str, Any], ...] = ()
 
@@ -165,11 +173,6 @@ def sink_from_json(data: dict[str, Any]) -> SinkSpec:
         int(data["grpc_port"]),
         int(data["web_port"]),
     )
-
-
-def segment_path(path: Path, index: int) -> Path:
-    """The ``index``-th segment of a file: the file itself for 0, else ``stem.NNN.suffix``."""
-    return path if index == 0 else path.with_name(f"{path.stem}.{index:03d}{path.suffix}")
 
 
 @dataclass
@@ -515,13 +518,16 @@ class TelemetryChild:
         Raises:
             TelemetryError: the child reported an error or did not start within ``timeout_s``.
         """
+        env = analytics_environment()
+        # Rerun warns about every footerless file the run writes (on purpose: RerunSegments)
+        env.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
         process = subprocess.Popen(
             [sys.executable, "-m", "exohil.telemetry.process"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             text=True,
             encoding="utf-8",
-            env=analytics_environment(),
+            env=env,
         )
         child = TelemetryChild(process)
         assert process.stdin is not None
@@ -606,10 +612,17 @@ class TelemetryChild:
 
 
 class _RecordingSink:
-    """A Rerun recording as a :class:`BatchSink` (flushes to its files after each batch)."""
+    """A Rerun recording as a :class:`BatchSink` (flushes to its files after each batch).
 
-    def __init__(self, recording: Any) -> None:
+    Args:
+        recording: The recording.
+        compact: Takes the saved ``.rrd`` files when the recording has closed (None: the
+            recording compacts them itself as it closes).
+    """
+
+    def __init__(self, recording: Any, compact: "Callable[[list[Path]], None] | None" = None):
         self.recording = recording
+        self._compact = compact
 
     def send(self, batch: Batch) -> None:
         self.recording.send(batch)
@@ -618,7 +631,43 @@ class _RecordingSink:
         self.recording.flush()
 
     def close(self) -> None:
-        self.recording.close()
+        if self._compact is None:
+            self.recording.close()
+            return
+        self.recording.close(optimize=False)
+        saved = [s.path for s in self.recording.sinks if s.kind is SinkKind.SAVE and s.path]
+        self._compact(saved)
+
+
+class _Compactor:
+    """Compacts closed ``.rrd`` files (:func:`~exohil.telemetry.viewer.optimize_rrd`, which
+    also writes the footer the live files lack) one after the other, on a thread of its own:
+    at a segment's end the dashboard worker goes on while the segment's file is compacted."""
+
+    def __init__(self) -> None:
+        self._queue: queue.Queue[Path | None] = queue.Queue()
+        self._ending = False
+        self._thread = threading.Thread(target=self._run, name="telemetry-compactor", daemon=True)
+        self._thread.start()
+
+    def submit(self, paths: list[Path]) -> None:
+        """Compact ``paths`` after the files submitted before."""
+        for path in paths:
+            self._queue.put(path)
+
+    def _run(self) -> None:
+        while (path := self._queue.get()) is not None:
+            if path.is_file():
+                optimize_rrd(path)
+
+    def finish(self, timeout_s: float) -> bool:
+        """Compact what was submitted, then end; False if still compacting after
+        ``timeout_s`` (call again to wait more)."""
+        if not self._ending:
+            self._ending = True
+            self._queue.put(None)
+        self._thread.join(timeout_s)
+        return not self._thread.is_alive()
 
 
 class RerunSegments:
@@ -636,9 +685,11 @@ class RerunSegments:
         self._files = [s.path for s in specs if s.kind is SinkKind.SAVE and s.path is not None]
         self._live = [s for s in specs if s.kind is not SinkKind.SAVE]
         self._name = spec.name
+        self._server_memory_limit = spec.server_memory_limit
         self._lines = lines
         self._id: str | None = None
         self.live: _LiveSink | None = None
+        self._compactor: _Compactor | None = None
 
     def __call__(self, index: int) -> tuple[list[BatchSink], list[Path]]:
         """The sinks of segment ``index`` and the ``.rrd`` files it writes."""
@@ -657,19 +708,38 @@ class RerunSegments:
         paths = [segment_path(p, index) for p in self._files]
         if paths:
             specs = [SinkSpec(SinkKind.SAVE, path=p) for p in paths]
-            recording = open_recording(specs, blueprint, self._name, styles, self._id)
+            # no footer while the run writes (memory per chunk); compacted with one at close
+            recording = open_recording(
+                specs, blueprint, self._name, styles, self._id, write_footer=False
+            )
             self._id = recording.stream.get_recording_id()
-            sinks.append(_RecordingSink(recording))
+            if self._compactor is None:
+                self._compactor = _Compactor()
+            sinks.append(_RecordingSink(recording, self._compactor.submit))
             if index == 0:
                 self._lines += recording.describe()
         if self._live and self.live is None:
-            recording = open_recording(self._live, blueprint, self._name, styles, self._id)
+            recording = open_recording(
+                self._live,
+                blueprint,
+                self._name,
+                styles,
+                self._id,
+                server_memory_limit=self._server_memory_limit,
+            )
             self._id = recording.stream.get_recording_id()
             self.live = _LiveSink(recording)
             self._lines += recording.describe()
         if self.live is not None:
             sinks.append(self.live)
         return sinks, paths
+
+    def wait_compacted(self, timeout_s: float) -> None:
+        """Wait until the closed segments' files are compacted, at most ``timeout_s`` (a
+        file whose compaction the end of this process interrupts stays as written: footerless
+        and readable)."""
+        if self._compactor is not None and not self._compactor.finish(timeout_s):
+            log.warning("telemetry: .rrd compaction still running after %g s", timeout_s)
 
     def close_live(self) -> None:
         """Close the live recording and stop a served web viewer."""
@@ -740,10 +810,27 @@ def _reply(out: IO[str], data: dict[str, Any]) -> None:
     out.flush()
 
 
+def _ignore(signum: int, frame: object) -> None:
+    """A signal handler that does nothing."""
+
+
+def ignore_stop_signals() -> None:
+    """Let SIGINT and SIGTERM not end this process: the daemon decides when telemetry ends.
+
+    SIGINT is ignored outright, and so stays ignored in the served web viewer's server (an
+    ignored signal stays ignored across ``exec``: a Ctrl-C at the terminal must not end the
+    viewer the daemon lingers with). SIGTERM is caught and dropped instead: a caught signal is
+    reset to its default across ``exec``, so that server still ends on the SIGTERM that
+    :meth:`~exohil.telemetry.viewer.ServedViewer.close` sends it (ignored, it cost every
+    served run the 5 s wait before the SIGKILL).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _ignore)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The telemetry process: read the spec, record until told to finish (or orphaned)."""
-    for signum in (signal.SIGINT, signal.SIGTERM):  # the daemon decides when telemetry ends
-        signal.signal(signum, signal.SIG_IGN)
+    ignore_stop_signals()
     logging.basicConfig(level=logging.WARNING, format="telemetry: %(levelname)s %(message)s")
     stdin, stdout = sys.stdin, sys.stdout
     spec = ProcessSpec.from_json(stdin.readline())
@@ -774,6 +861,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if command == "finish" and not finished:
             finished = True
             summary = recorder.finish(timeout_s=10.0)
+            rerun.wait_compacted(timeout_s=15.0)
             if table is not None:
                 table.close_table()
             _reply(stdout, {"summary": asdict(summary)})
@@ -781,9 +869,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             break
     if not finished:  # orphaned: the daemon died
         recorder.finish(timeout_s=10.0)
+        rerun.wait_compacted(timeout_s=60.0)
         if table is not None:
             table.close_table()
     rerun.close_live()
+    rerun.wait_compacted(timeout_s=8.0)  # the daemon kills this process 10 s after "exit"
     recorder.release()
     return 0
 

@@ -7,8 +7,6 @@ spawned native viewer (:class:`rerun.GrpcSink`), and a ``rerun --serve-web`` chi
 """
 
 import logging
-import signal
-import threading
 import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,6 +20,7 @@ import rerun.blueprint as rrb
 from exohil.sim import FloatArray
 from exohil.telemetry.analytics import disable_rerun_analytics
 from exohil.telemetry.columns import TICK, WALL_TIME, Batch, Rows
+from exohil.telemetry.params import DEFAULT_SERVER_MEMORY_LIMIT
 from exohil.telemetry.sinks import SinkKind, SinkSpec, TelemetryError
 from exohil.telemetry.viewer import (
     ServedViewer,
@@ -29,6 +28,7 @@ from exohil.telemetry.viewer import (
     optimize_rrd,
     serve_web,
     spawn_viewer,
+    wait_for_sigint,
 )
 
 log = logging.getLogger(__name__)
@@ -164,13 +164,9 @@ class Recording:
             return
         for served in self.served:
             out(f"web viewer serving at {served.web_url}; Ctrl-C to stop")
-        done = threading.Event()
-        previous = signal.signal(signal.SIGINT, lambda signum, frame: done.set())
         try:
-            while not done.wait(0.5):
-                pass
+            wait_for_sigint(lambda: True)
         finally:
-            signal.signal(signal.SIGINT, previous)
             self.stop_serving()
 
 
@@ -185,6 +181,8 @@ def open_recording(
     name: str,
     styles: Mapping[str, rr.AsComponents] | None = None,
     recording_id: str | None = None,
+    server_memory_limit: str = DEFAULT_SERVER_MEMORY_LIMIT,
+    write_footer: bool = True,
 ) -> Recording:
     """Open a recording streaming to ``sinks``, send its blueprint and series styles.
 
@@ -194,6 +192,13 @@ def open_recording(
         name: The recording's name in the viewer.
         styles: Legend names and colours per entity path (logged static).
         recording_id: Rerun recording id (default: a new UUID).
+        server_memory_limit: What a served web viewer's gRPC server (``serve`` sinks) keeps
+            for browsers that connect later (Rerun's ``--server-memory-limit``).
+        write_footer: Saved files get Rerun's footer (a manifest of every chunk) when they
+            close. False for a live run's files: the file sink keeps that manifest in memory
+            until the file closes, about 0.5 kB per chunk, i.e. megabytes per minute of
+            dashboard (``tools/soak.py``, docs/telemetry.md); :meth:`Recording.close` then
+            has ``rerun rrd optimize`` write the compacted file with its footer.
 
     Raises:
         TelemetryError: a sink could not be opened (a viewer did not start, a bad path).
@@ -208,7 +213,7 @@ def open_recording(
     rerun_sinks: list[Any] = []
     try:
         for spec in sinks:
-            rerun_sinks.append(_open_sink(spec, recording))
+            rerun_sinks.append(_open_sink(spec, recording, server_memory_limit, write_footer))
         stream.set_sinks(*rerun_sinks)
     except TelemetryError:
         recording.close()
@@ -225,19 +230,21 @@ def open_recording(
     return recording
 
 
-def _open_sink(spec: SinkSpec, recording: Recording) -> Any:
+def _open_sink(
+    spec: SinkSpec, recording: Recording, server_memory_limit: str, write_footer: bool
+) -> Any:
     if spec.kind is SinkKind.SAVE:
         if spec.path is None:
             raise TelemetryError("a save sink needs a path")
         spec.path.parent.mkdir(parents=True, exist_ok=True)
-        return rr.FileSink(spec.path)
+        return rr.FileSink(spec.path, write_footer=write_footer)
     if spec.kind is SinkKind.CONNECT:
         return rr.GrpcSink(spec.url)
     if spec.kind is SinkKind.SPAWN:
         viewer = spawn_viewer(spec.grpc_port)
         recording.spawned.append(viewer)
         return rr.GrpcSink(viewer.grpc_url)
-    served = serve_web(spec.grpc_port, spec.web_port)
+    served = serve_web(spec.grpc_port, spec.web_port, server_memory_limit=server_memory_limit)
     recording.served.append(served)
     return rr.GrpcSink(served.grpc_url)
 

@@ -27,11 +27,12 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from exohil.telemetry.analytics import analytics_environment
+from exohil.telemetry.params import DEFAULT_SERVER_MEMORY_LIMIT
 from exohil.telemetry.sinks import LOOPBACK, TelemetryError, grpc_url, web_viewer_url
 
 log = logging.getLogger(__name__)
@@ -176,12 +177,32 @@ class ServedViewer:
             self.process.wait(timeout_s)
 
 
+def wait_for_sigint(serving: Callable[[], bool], poll_s: float = 0.2) -> None:
+    """Wait on the main thread until SIGINT (Ctrl-C) arrives or ``serving()`` turns false.
+
+    The handler only appends to a list: a handler that sets a ``threading.Event`` can
+    deadlock the thread it interrupts, when the signal lands while that thread holds the
+    event's lock inside ``Event.wait`` (the handler then waits for a lock its own thread
+    holds: seen as a process hung in a futex wait after ``exohil run --rerun serve`` wrote its
+    summary; reproduced with a 0.5 ms wait loop, py-spy showing ``Event.set`` blocked in
+    ``Condition.__enter__`` under ``Condition._acquire_restore``).
+    """
+    received: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    try:
+        while not received and serving():
+            time.sleep(poll_s)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def serve_web(
     grpc_port: int,
     web_port: int,
     recordings: Sequence[Path] = (),
     log_path: Path | None = None,
     timeout_s: float = 20.0,
+    server_memory_limit: str = DEFAULT_SERVER_MEMORY_LIMIT,
 ) -> ServedViewer:
     """Start ``rerun --serve-web`` on 127.0.0.1 and wait until both ports accept connections.
 
@@ -191,6 +212,9 @@ def serve_web(
         recordings: ``.rrd`` files the server serves (empty: it relays what SDKs send it).
         log_path: Where the child's output goes (None: discarded).
         timeout_s: How long to wait for the ports.
+        server_memory_limit: How much the gRPC server keeps for viewers that connect later
+            (``--server-memory-limit``: ``"256MiB"``, ``"2GB"``, ``"5%"``); past it the oldest
+            data is dropped.
 
     Raises:
         TelemetryError: the executable is missing, or the server did not come up in time.
@@ -205,6 +229,8 @@ def serve_web(
         str(grpc_port),
         "--web-viewer-port",
         str(inner_port),
+        "--server-memory-limit",
+        server_memory_limit,
         *(str(p) for p in recordings),
     ]
     output = log_path.open("wb") if log_path is not None else subprocess.DEVNULL

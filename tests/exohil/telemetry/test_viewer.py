@@ -1,11 +1,14 @@
-"""Viewers: ``--rerun spawn`` starts one that receives the run; a closed reader or browser is a
-log line, not a traceback."""
+"""Viewers: ``--rerun spawn`` starts one that receives the run; the served viewer's server is
+bounded and ends when told to; waiting for Ctrl-C; a closed reader or browser is a log line, not
+a traceback."""
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -13,7 +16,9 @@ import pytest
 from telemetry_support import read_rrd
 
 from exohil.cli import main
+from exohil.errors import ConfigError
 from exohil.telemetry import viewer
+from exohil.telemetry.params import TelemetryParams
 from exohil.telemetry.sinks import TelemetryError
 from exohil.telemetry.viewer import free_port, rerun_executable
 
@@ -146,3 +151,74 @@ def test_a_browser_that_disconnects_is_a_log_line(caplog: pytest.LogCaptureFixtu
         upstream.shutdown()
         upstream.server_close()
     assert "the browser disconnected during /big" in caplog.text
+
+
+#: Serves a web viewer from a process whose signals are set as the telemetry process's, and
+#: reports how the server was started and how it ended.
+_SERVE_AS_TELEMETRY = """
+import json, time
+from pathlib import Path
+from exohil.telemetry.process import ignore_stop_signals
+from exohil.telemetry.viewer import free_port, serve_web
+ignore_stop_signals()
+served = serve_web(free_port(), free_port(), server_memory_limit="64MiB")
+pid = served.process.pid
+argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\\0")
+status = Path(f"/proc/{pid}/status").read_text().splitlines()
+ignored = int(next(x for x in status if x.startswith("SigIgn:")).split()[1], 16)
+started = time.monotonic()
+served.close(timeout_s=5.0)
+print(json.dumps({
+    "limit": argv[argv.index(b"--server-memory-limit") + 1].decode(),
+    "sigint_ignored": bool(ignored >> 1 & 1),
+    "sigterm_ignored": bool(ignored >> 14 & 1),
+    "close_s": time.monotonic() - started,
+    "returncode": served.process.returncode,
+}))
+"""
+
+
+@pytest.mark.slow
+def test_the_served_viewer_is_bounded_and_ends_on_sigterm_from_the_telemetry_process() -> None:
+    """Started by the telemetry process, ``rerun --serve-web`` gets the memory limit, keeps
+    ignoring SIGINT (a Ctrl-C at the terminal does not end the viewer the daemon lingers
+    with) but ends on the SIGTERM of ``ServedViewer.close``, not on the SIGKILL after it."""
+    done = subprocess.run(
+        [sys.executable, "-c", _SERVE_AS_TELEMETRY],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report["limit"] == "64MiB"
+    assert report["sigint_ignored"] and not report["sigterm_ignored"]
+    assert report["returncode"] == -signal.SIGTERM
+    assert report["close_s"] < 5.0
+
+
+def test_the_served_viewer_memory_limit_is_a_size_rerun_reads() -> None:
+    """``telemetry.server_memory_limit`` takes what ``--server-memory-limit`` takes."""
+    for good in ("256MiB", "2GB", "5%", "1.5GiB"):
+        assert TelemetryParams(server_memory_limit=good).server_memory_limit == good
+    for bad in ("", "lots", "256", "-1GB", "1 GB"):
+        with pytest.raises(ConfigError, match="server_memory_limit"):
+            TelemetryParams(server_memory_limit=bad)
+
+
+def test_waiting_for_ctrl_c_ends_on_sigint_and_restores_the_handler() -> None:
+    """The linger's wait returns on SIGINT, with the previous handler back in place."""
+    previous = signal.getsignal(signal.SIGINT)
+    timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        viewer.wait_for_sigint(lambda: True, poll_s=0.02)
+    finally:
+        timer.cancel()
+    assert signal.getsignal(signal.SIGINT) is previous
+
+
+def test_waiting_for_ctrl_c_ends_when_the_viewer_stops_serving() -> None:
+    """No SIGINT needed once ``serving()`` turns false."""
+    answers = iter([True, True, False])
+    viewer.wait_for_sigint(lambda: next(answers), poll_s=0.001)

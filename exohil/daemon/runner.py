@@ -26,6 +26,7 @@ import logging.handlers
 import math
 import queue
 import signal
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -224,15 +225,28 @@ def _run_locked(
 
         server = JsonLineServer(Path(cfg.daemon.control_socket), answer, "exohil-ctl")
     signals = {"count": 0}
+    # The second signal's stop is set by a thread of its own, which the handler wakes by
+    # releasing a lock (never blocks): an Event.set() in the handler can deadlock the loop
+    # thread it interrupts, when that thread holds the event's lock inside the Event.wait of
+    # its sleep to the deadline (viewer.wait_for_sigint says how that was seen).
+    stop_now = threading.Lock()
+    stop_now.acquire()
+
+    def stop_when_told() -> None:
+        stop_now.acquire()
+        daemon.loop.stop.set()
+
+    stopper = threading.Thread(target=stop_when_told, name="exohil-stop-now", daemon=True)
+    stopper.start()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         signals["count"] += 1
         if signals["count"] == 1:
             log.info("signal %d: controlled stop", signum)
             daemon.core.request_exit()
-        else:
+        elif signals["count"] == 2:
             log.warning("second signal %d: stopping now (safe stop)", signum)
-            daemon.loop.stop.set()
+            stop_now.release()
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     where = "in-process emulator" if cfg.daemon.in_process_emulator else "external drives"
@@ -259,6 +273,9 @@ def _run_locked(
         collector.stop()
         for s, handler in previous.items():
             signal.signal(s, handler)
+        if signals["count"] < 2:
+            stop_now.release()  # the loop has ended: the stopper's stop changes nothing
+        stopper.join()
         if server is not None:
             server.close()
         try:

@@ -117,7 +117,10 @@ def test_a_killed_telemetry_process_costs_the_run_its_recording_from_then_on_onl
     assert "the telemetry process ended (exit -9)" in output, output
     telemetry = summary["telemetry"]
     assert telemetry["died"] and telemetry["exit_code"] == -9, telemetry
-    assert telemetry["samples_dropped"] >= 2500  # the 3 s after the kill at least
+    # every tick from the one that noticed the death on is lost (at least: the ring held
+    # some unread ticks when it died); counted in ticks run, which a loaded machine thins
+    assert telemetry["died_at_tick"] is not None
+    assert telemetry["samples_dropped"] >= summary["loop"]["ticks"] - telemetry["died_at_tick"]
     assert telemetry["samples_sent"] + telemetry["samples_dropped"] == summary["loop"]["ticks"]
     assert "the telemetry process died (exit -9)" in output
     last_tick_s, last_frame_s = _last_wall_s(_folder(out), killed=True)

@@ -99,19 +99,30 @@ safety:
   d_hat_max: 30.0
   surface_max: 2.0
   # Stuck encoder (docs/safety.md): a reading frozen while the nominal model, ± b per joint,
-  # says the joint must have moved more than d. b from 60 s lockstep of every controller
-  # (tools/model_residual.py, emulated_human_arm.yaml): |q̈_true − q̈_model| peaks at 3.69 rad/s²
-  # (shoulder, RNTSMC) and 5.62 (elbow, gravity compensation): friction, the 10 % mass mismatch
-  # and the disturbance through the light arm's M⁻¹. A joint whose reading froze at v0 is
-  # caught once v0² > 2·(b − a)·d (a: the controller's push, ~2-3 rad/s² on a frozen joint), so
-  # with a b this wide d is what catches a slow freeze: d = 1 mrad, 2.6 LSB of the AK presets'
-  # 16-bit position over ±12.5 rad (0.38 mrad); the check's closest approach in normal running
-  # is 0.72 mrad (60 s per controller; the 1 h soak: 0.7). With 2 mrad, a freeze at 0.1 rad/s
-  # as the reference starts was caught only by the error-growth rule, after 75-77 ticks.
+  # says the joint must have moved more than d. b = min(B, b0 + ε·|M⁻¹τ| + |M⁻¹|·T): the
+  # constant B from 60 s lockstep of every controller (tools/model_residual.py,
+  # emulated_human_arm.yaml: |q̈_true − q̈_model| peaks at 3.69 rad/s², shoulder, RNTSMC, and
+  # 5.62, elbow, gravity compensation: friction, the 10 % mass mismatch and the disturbance
+  # through the light arm's M⁻¹), capping a structured allowance that is small while the
+  # torque is: ε = 0.15 (a mass mismatch acts through the torque, δ/(1 + δ)·M⁻¹τ; the emulated
+  # plant's 10 % gives 0.091), T = Coulomb friction + disturbance amplitude per joint (the
+  # emulated plant's 0.3 + 0.3 and 0.2 + 0.15 N·m: measure them on a real rig), b0 = 1 rad/s²
+  # margin (20 s per controller on both human configs: no excess at all beyond the
+  # structured terms without b0). It narrows b where the torque on the bus is small (the
+  # elbow near q2 = 1.6 rad: about 4 rad/s² instead of 8) and catches a controller pushing a
+  # frozen elbow by 1.5 N·m (docs/safety.md, "Slow freezes"). A joint whose reading froze at
+  # v0 is caught once v0² > 2·(b − a)·d (a: the controller's push), so with a wide b d is
+  # what catches a slow freeze: d = 1 mrad, 2.6 LSB of the AK presets' 16-bit position over
+  # ±12.5 rad (0.38 mrad); the check's closest approach in normal running is 0.72 mrad (60 s
+  # per controller; the 1 h soak: 0.7). With 2 mrad, a freeze at 0.1 rad/s as the reference
+  # starts was caught only by the error-growth rule, after 75-77 ticks.
   # The error-growth rule stays as a second line: |q − q_d| grown 10 mrad with the reading
   # frozen; normal running grows |e| by up to 5.9 mrad while a reading repeats (30 s, CTC;
   # stick-slip of a 100x too soft CTC: 5.1), so 5 mrad would trip a joint that is really still.
   model_acceleration_error_rad_s2: [5.0, 8.0]
+  model_mass_error: 0.15
+  model_torque_error_nm: [0.6, 0.35]
+  model_acceleration_margin_rad_s2: [1.0, 1.0]
   stuck_stop_distance_rad: 0.001
   stuck_error_growth_rad: 0.01
   # Tracking lost: |q_d − q| above 0.1 rad (5.7°) for more than 0.5 s while armed. Normal

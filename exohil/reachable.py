@@ -6,8 +6,21 @@ Pure (time is the tick index times the period, passed in); the safety supervisor
 
 While the drives apply torque commands, the true joint obeys the arm's dynamics (eq. 42),
 ``q̈ = M(q)⁻¹ (τ − C(q, q̇) q̇ − G(q))`` (eq. 42-44 with the controller's nominal arm), up to
-an acceleration error ``|q̈_true − q̈_model| ≤ b`` per joint (unmodelled friction, the
-parameter mismatch, disturbances; sized per arm from normal running, docs/safety.md). From a
+an acceleration error ``|q̈_true − q̈_model| ≤ b_j`` per joint (unmodelled friction, the
+parameter mismatch, disturbances). b_j is a constant, sized per arm from normal running
+(docs/safety.md), or, with structured terms configured, the smaller of that constant and a
+**structured** allowance (:func:`allowance`)::
+
+    b_j = min(B_j, b0_j + ε·|(M⁻¹ τ)_j| + Σ_k |(M⁻¹)_jk|·T_k)
+
+If the true arm's inertia, Coriolis and gravity terms are the nominal ones scaled by
+``1 + δ``, ``q̈_true − q̈_model = −δ/(1 + δ)·M⁻¹τ − M_true⁻¹(τ_f + τ_dist)`` exactly: the
+mismatch acts through the torque (ε ≥ |δ|/(1 − |δ|)), friction and disturbances, at most
+``T_k`` N·m per joint, through the inverse inertia; b0 is a margin for the rest (a mismatch
+that does not scale every term alike, viscous friction, the drive's current loop). The
+constant B must cover the mismatch at the largest torque of normal running (the light human
+arm's elbow: 8 rad/s²); the structured allowance is as small as the torque on the bus
+allows, and both are bounds, so the smaller one is. From a
 joint's latest reading that changed (the *anchor*: position y, velocity in
 ``[w − h, w + h]``, h the velocity reading's tolerance) the check integrates, period by
 period, the interval of velocities and displacements the joint can have reached::
@@ -16,8 +29,9 @@ period, the interval of velocities and displacements the joint can have reached:
 
 with ``[a_lo, a_hi]`` the model's acceleration for every torque between the last two commands
 (the drive's current loop moves the applied torque from the one to the other during the
-period), evaluated at the believed state (the readings: what b is measured against; the
-intervals of a joint frozen for long grow without bound and stand for no state). A fresh
+period) and b its largest allowance over them, both evaluated at the believed state (the
+readings: what b is measured against; the intervals of a joint frozen for long grow without
+bound and stand for no state). A fresh
 reading that still equals the anchor while ``[d_lo, d_hi]`` lies outside ``[−d, d]`` (d a few
 position LSBs: the anchor's own rounding) cannot be true: the joint must have moved more than
 d. With the model's
@@ -95,11 +109,17 @@ class Limits(NamedTuple):
     """The check's settings (from ``safety:``; see :class:`exohil.safety.SafetyParams`).
 
     Attributes:
-        acceleration_error_rad_s2: b per joint, rad/s².
+        acceleration_error_rad_s2: B per joint, rad/s²: the constant allowance (and the
+            structured one's cap).
         velocity_tolerance_rad_s: h, rad/s.
         stop_distance_rad: d, rad.
         min_ticks: A reading must have been frozen for at least this many fresh ticks.
         error_growth_rad: The error-growth rule's bound, rad (inf: the rule is off).
+        mass_error: ε, the structured allowance's share of |M⁻¹τ| (dimensionless).
+        torque_error_nm: T per joint, N·m: friction and disturbance torques the model lacks,
+            allowed through |M⁻¹|.
+        margin_rad_s2: b0 per joint, rad/s²: the structured allowance's constant part.
+            With ε, T and b0 all 0 (the default) the allowance is B alone.
     """
 
     acceleration_error_rad_s2: Pair
@@ -107,6 +127,9 @@ class Limits(NamedTuple):
     stop_distance_rad: float
     min_ticks: int
     error_growth_rad: float = math.inf
+    mass_error: float = 0.0
+    torque_error_nm: Pair = (0.0, 0.0)
+    margin_rad_s2: Pair = (0.0, 0.0)
 
 
 class Finding(NamedTuple):
@@ -114,6 +137,24 @@ class Finding(NamedTuple):
 
     joint: int
     detail: str
+
+
+def _inverse_mass(arm: ArmCoefficients, q2: float) -> tuple[float, float, float]:
+    """M(q)⁻¹ as ``(i11, i12, i22)``, kg⁻¹·m⁻² (eq. 44)."""
+    m11, m12, m22 = mass_matrix(arm, q2)
+    det = m11 * m22 - m12 * m12
+    return m22 / det, -m12 / det, m11 / det
+
+
+def _box(inv: tuple[float, float, float], r: Pair, s: Pair) -> tuple[float, float, float, float]:
+    """M⁻¹ over the box ``r ± s`` (N·m): its centre and half-width per joint, rad/s²."""
+    i11, i12, i22 = inv
+    return (
+        i11 * r[0] + i12 * r[1],
+        i12 * r[0] + i22 * r[1],
+        abs(i11) * s[0] + abs(i12) * s[1],
+        abs(i12) * s[0] + abs(i22) * s[1],
+    )
 
 
 def model_acceleration_range(
@@ -134,19 +175,93 @@ def model_acceleration_range(
     """
     if arm is None:
         return (0.0, 0.0), (0.0, 0.0)
-    m11, m12, m22 = mass_matrix(arm, q[1])
     h1, h2 = coriolis_vector(arm, q[1], w[0], w[1])
     g1, g2 = gravity_vector(arm, q[0], q[1])
-    det = m11 * m22 - m12 * m12
-    i11, i12, i22 = m22 / det, -m12 / det, m11 / det
-    r1 = 0.5 * (torque_nm[0] + torque_before_nm[0]) - h1 - g1
-    r2 = 0.5 * (torque_nm[1] + torque_before_nm[1]) - h2 - g2
-    s1 = 0.5 * abs(torque_nm[0] - torque_before_nm[0])
-    s2 = 0.5 * abs(torque_nm[1] - torque_before_nm[1])
-    a1, a2 = i11 * r1 + i12 * r2, i12 * r1 + i22 * r2
-    spread1 = abs(i11) * s1 + abs(i12) * s2
-    spread2 = abs(i12) * s1 + abs(i22) * s2
+    mid, half = _torque_box(torque_nm, torque_before_nm)
+    a1, a2, spread1, spread2 = _box(
+        _inverse_mass(arm, q[1]), (mid[0] - h1 - g1, mid[1] - h2 - g2), half
+    )
     return (a1 - spread1, a1 + spread1), (a2 - spread2, a2 + spread2)
+
+
+def allowance(
+    lim: Limits, arm: ArmCoefficients | None, q: Pair, torque_nm: Pair, torque_before_nm: Pair
+) -> Pair:
+    """The acceleration error b_j the check allows, per joint (module docstring), rad/s².
+
+    ``min(B_j, b0_j + ε·max |(M⁻¹τ)_j| + Σ_k |(M⁻¹)_jk|·T_k)``, the maximum over the box of
+    torques between the two commands, M at the believed q (no model, or no structured terms:
+    B).
+
+    Real-time: plain floats, one 2x2 inverse.
+    """
+    if arm is None or not _structured(lim):
+        return lim.acceleration_error_rad_s2
+    mid, half = _torque_box(torque_nm, torque_before_nm)
+    return _allowance(lim, _inverse_mass(arm, q[1]), mid, half)
+
+
+def _structured(lim: Limits) -> bool:
+    return (
+        lim.mass_error != 0.0
+        or lim.torque_error_nm != (0.0, 0.0)
+        or lim.margin_rad_s2
+        != (
+            0.0,
+            0.0,
+        )
+    )
+
+
+def _allowance(lim: Limits, inv: tuple[float, float, float], mid: Pair, half: Pair) -> Pair:
+    cap = lim.acceleration_error_rad_s2
+    if not _structured(lim):
+        return cap
+    b0 = lim.margin_rad_s2
+    eps = lim.mass_error
+    t1, t2 = lim.torque_error_nm
+    p1, p2, spread1, spread2 = _box(inv, mid, half)
+    i11, i12, i22 = inv
+    return (
+        min(cap[0], b0[0] + eps * (abs(p1) + spread1) + abs(i11) * t1 + abs(i12) * t2),
+        min(cap[1], b0[1] + eps * (abs(p2) + spread2) + abs(i12) * t1 + abs(i22) * t2),
+    )
+
+
+def acceleration_bounds(
+    lim: Limits,
+    arm: ArmCoefficients | None,
+    q: Pair,
+    w: Pair,
+    torque_nm: Pair,
+    torque_before_nm: Pair,
+) -> tuple[Pair, Pair]:
+    """The accelerations the check lets a joint have over the period, rad/s²: the model's range
+    (:func:`model_acceleration_range`) widened by the allowance (:func:`allowance`).
+
+    Real-time: plain floats, one 2x2 inverse.
+    """
+    if arm is None:
+        b1, b2 = lim.acceleration_error_rad_s2
+        return (-b1, b1), (-b2, b2)
+    h1, h2 = coriolis_vector(arm, q[1], w[0], w[1])
+    g1, g2 = gravity_vector(arm, q[0], q[1])
+    mid, half = _torque_box(torque_nm, torque_before_nm)
+    inv = _inverse_mass(arm, q[1])
+    a1, a2, spread1, spread2 = _box(inv, (mid[0] - h1 - g1, mid[1] - h2 - g2), half)
+    b1, b2 = _allowance(lim, inv, mid, half)
+    return (a1 - spread1 - b1, a1 + spread1 + b1), (a2 - spread2 - b2, a2 + spread2 + b2)
+
+
+def _torque_box(torque_nm: Pair, torque_before_nm: Pair) -> tuple[Pair, Pair]:
+    """The box of torques between two commands: centre and half-width per joint, N·m."""
+    return (
+        (0.5 * (torque_nm[0] + torque_before_nm[0]), 0.5 * (torque_nm[1] + torque_before_nm[1])),
+        (
+            0.5 * abs(torque_nm[0] - torque_before_nm[0]),
+            0.5 * abs(torque_nm[1] - torque_before_nm[1]),
+        ),
+    )
 
 
 def _anchor(lim: Limits, js: JointReach, q: float, w: float) -> JointReach:
@@ -161,6 +276,17 @@ def _anchor(lim: Limits, js: JointReach, q: float, w: float) -> JointReach:
     return JointReach(q, 0, lo, hi, 0.0, 0.0)
 
 
+def _allowance_text(lim: Limits, j: int) -> str:
+    """The allowance's terms for a trip's detail."""
+    cap = f"{lim.acceleration_error_rad_s2[j]} rad/s²"
+    if not _structured(lim):
+        return cap
+    return (
+        f"min({cap}, {lim.margin_rad_s2[j]} rad/s² + {lim.mass_error}·|M⁻¹τ| + "
+        f"|M⁻¹|·{list(lim.torque_error_nm)} N·m)"
+    )
+
+
 def _frozen(
     lim: Limits, js: JointReach, j: int, q: float, ref: Pair | None
 ) -> tuple[JointReach, Finding | None]:
@@ -172,7 +298,7 @@ def _frozen(
         finding = Finding(
             j + 1,
             f"position frozen {js.frozen_ticks + 1} ticks at {q:.4f} rad, but the nominal model "
-            f"(±{lim.acceleration_error_rad_s2[j]} rad/s²) puts the joint "
+            f"(±{_allowance_text(lim, j)}) puts the joint "
             f"[{js.d_lo_rad:+.4f}, {js.d_hi_rad:+.4f}] rad from there, moving at "
             f"[{js.v_lo_rad_s:+.3f}, {js.v_hi_rad_s:+.3f}] rad/s (|d| ≤ {d} rad expected)",
         )
@@ -252,14 +378,12 @@ def check(
             findings.append(finding)
     believed = (*position_rad, *velocity_rad_s, *torque_nm, *s.torque_before_nm)
     if all(map(math.isfinite, believed)):
-        ranges = model_acceleration_range(
-            arm, position_rad, velocity_rad_s, torque_nm, s.torque_before_nm
+        bounds = acceleration_bounds(
+            lim, arm, position_rad, velocity_rad_s, torque_nm, s.torque_before_nm
         )
         for j in range(2):
             if not math.isnan(joints[j].anchor_rad):
-                b = lim.acceleration_error_rad_s2[j]
-                lo, hi = ranges[j]
-                joints[j] = _propagate(joints[j], lo - b, hi + b, dt_s)
+                joints[j] = _propagate(joints[j], *bounds[j], dt_s)
     else:  # non-finite state or torque: the non-finite check reports it; start afresh
         joints = [_IDLE, _IDLE]
     return s._replace(joints=(joints[0], joints[1]), last_tick=tick), tuple(findings)

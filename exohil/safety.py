@@ -138,11 +138,21 @@ class SafetyParams:
             second line, for an arm whose model is too uncertain to show a slow freeze).
         stuck_error_growth_rad: See ``stuck_encoder_ticks`` (friction makes a real arm stick
             for tens of ms while the torque builds up: 20 mrad by default).
-        model_acceleration_error_rad_s2: b per joint: the largest |q̈_true − q̈_model| the check
+        model_acceleration_error_rad_s2: B per joint: the largest |q̈_true − q̈_model| the check
             allows (the nominal model of eq. 42-44 at the believed state, for the torque on the
             bus): unmodelled friction, the parameter mismatch, disturbances. Size it above the
             worst of normal running on the arm (docs/safety.md). With a zero model acceleration
-            the check is v0² > 2·b·d: a moving arm cannot stop dead within a few counts.
+            the check is v0² > 2·b·d: a moving arm cannot stop dead within a few counts. With
+            structured terms (the next three keys, all 0 by default) the allowance is
+            ``min(B_j, b0_j + model_mass_error·|(M⁻¹τ)_j| + Σ_k |(M⁻¹)_jk|·T_k)``
+            (:func:`exohil.reachable.allowance`): small while the torque on the bus is.
+        model_mass_error: ε: the structured allowance's share of |M⁻¹τ| (a mass mismatch acts
+            through the torque: a true arm whose M, C and G are the nominal ones × (1 + δ)
+            accelerates by δ/(1 + δ)·M⁻¹τ less than the model; ε ≥ |δ|/(1 − |δ|)), 0 ≤ ε < 1.
+        model_torque_error_nm: T per joint, N·m: friction and disturbance torques the model
+            lacks, allowed through |M⁻¹| (structured allowance).
+        model_acceleration_margin_rad_s2: b0 per joint, rad/s²: the structured allowance's
+            constant part (what ε and T do not cover).
         stuck_stop_distance_rad: d: a frozen reading is impossible once the joint must have
             moved more than this (a few position LSBs: the reading's own rounding).
         jump_margin: A position change per tick above ``velocity_max · dt · jump_margin`` is an
@@ -191,6 +201,9 @@ class SafetyParams:
     stuck_encoder_ticks: int = 10
     stuck_error_growth_rad: float = 0.02
     model_acceleration_error_rad_s2: Pair = (50.0, 50.0)
+    model_mass_error: float = 0.0
+    model_torque_error_nm: Pair = (0.0, 0.0)
+    model_acceleration_margin_rad_s2: Pair = (0.0, 0.0)
     stuck_stop_distance_rad: float = 0.002
     jump_margin: float = 3.0
     d_hat_max: float = 1000.0
@@ -217,6 +230,12 @@ class SafetyParams:
         check_positive("stuck_error_growth_rad", self.stuck_error_growth_rad)
         check_positive("jump_margin", self.jump_margin)
         check_all_positive("model_acceleration_error_rad_s2", self.model_acceleration_error_rad_s2)
+        if not 0.0 <= self.model_mass_error < 1.0:
+            raise ConfigError("model_mass_error", "must be >= 0 and < 1")
+        for name in ("model_torque_error_nm", "model_acceleration_margin_rad_s2"):
+            for j, value in enumerate(getattr(self, name)):
+                if not (math.isfinite(value) and value >= 0.0):
+                    raise ConfigError(f"{name}[{j}]", f"must be finite and >= 0, got {value!r}")
         check_positive("stuck_stop_distance_rad", self.stuck_stop_distance_rad)
         check_positive("d_hat_max", self.d_hat_max)
         check_positive("surface_max", self.surface_max)
@@ -513,6 +532,9 @@ def _reach(p: SafetyParams, s: SupervisorState, t: TickInput) -> tuple[ReachStat
         p.stuck_stop_distance_rad,
         p.stuck_encoder_ticks,
         p.stuck_error_growth_rad,
+        p.model_mass_error,
+        p.model_torque_error_nm,
+        p.model_acceleration_margin_rad_s2,
     )
     age0, age1 = t.feedback_age_s
     state, findings = reachable.check(

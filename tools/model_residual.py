@@ -3,9 +3,12 @@
 Runs a shipped emulated config in lockstep (the daemon and its in-process emulator,
 ``tools/campaign_rig.py``) with each controller and, every tick whose torque on the bus is a
 torque command, compares the emulator's true acceleration over the period (Δq̇_true / Δt) with
-the interval the stuck-encoder check allows before its margin b
-(:func:`exohil.reachable.model_acceleration_range`: the nominal model at the believed state for
-every torque between the last two commands). It prints the worst excess per joint (rad/s²),
+the interval the stuck-encoder check allows before its constant margin
+(:func:`exohil.reachable.acceleration_bounds`: the nominal model at the believed state for
+every torque between the last two commands, widened by the structured allowance's terms
+``model_mass_error·|M⁻¹τ| + |M⁻¹|·model_torque_error_nm`` without its margin b0; with both
+0, the model alone). It prints the worst excess per joint (rad/s²: what b, or b0, must
+cover),
 the tick and mode where it happened, and the check's own closest approach to a trip (the
 largest frozen-reading displacement bound against ``stuck_stop_distance_rad``). The check is
 kept from tripping while measuring (b = 10⁶ rad/s²) unless ``--check`` is given.
@@ -26,7 +29,7 @@ from campaign_rig import Rig, build_rig, scratch_folder
 
 from exohil.modes import ENABLED_MODES, Event, Mode
 from exohil.plant import PlantState
-from exohil.reachable import model_acceleration_range
+from exohil.reachable import Limits, acceleration_bounds
 from exohil.safety import FEEDBACK_FAULTS
 
 CONFIGS = (
@@ -66,12 +69,25 @@ def _watch(rig: Rig, out: Residual) -> None:
     dt = core.dt_s
     previous: list[_Period] = []
 
+    safety = core.safety
+    terms = safety.model_mass_error != 0.0 or safety.model_torque_error_nm != (0.0, 0.0)
+    structured = Limits(
+        (math.inf, math.inf) if terms else (0.0, 0.0),  # the terms uncapped, or the model
+        safety.feedback_velocity_tolerance_rad_s,
+        safety.stuck_stop_distance_rad,
+        safety.stuck_encoder_ticks,
+        mass_error=safety.model_mass_error,
+        torque_error_nm=safety.model_torque_error_nm,
+        margin_rad_s2=(0.0, 0.0),
+    )
+
     def on_tick(r: Rig) -> None:
         state = r.emulator.state
         fb0, fb1 = core.feedback
         last = previous[-1] if previous else None
         if last is not None and last.commanding and fb0.fresh and fb1.fresh and core.arm:
-            ranges = model_acceleration_range(
+            ranges = acceleration_bounds(
+                structured,
                 core.arm,
                 (fb0.position_rad, fb1.position_rad),
                 (fb0.velocity_rad_s, fb1.velocity_rad_s),

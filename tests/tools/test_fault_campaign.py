@@ -181,3 +181,35 @@ def test_the_slow_stuck_encoder_freezes_a_joint_moving_slower_than_0_1_rad_s() -
         assert r.hidden_rad < HIDDEN_MAX_RAD, (where, r.hidden_rad)
         assert r.margin_rad >= 0.0, (where, r.margin_rad)
     assert len({r.amplitude for r in results}) == TRIALS, "the freeze speeds are drawn"
+
+
+#: Slow-freeze trials on the human arms (config, trial of seed 1) that hid 0.10-0.29 rad with
+#: the constant b alone: the controller pushed the frozen elbow by 0.7-1.5 N·m within a tick
+#: (docs/safety.md, "Slow freezes"); the structured allowance catches them within 30 ticks.
+HUMAN_SLOW_TRIALS = [
+    pytest.param("emulated_human_arm.yaml", 16, id="mit-16"),
+    pytest.param("emulated_human_arm.yaml", 6, id="mit-6"),
+    pytest.param("emulated_human_arm_cia402.yaml", 6, id="cia402-6"),
+    # Open (issue 10, outcome 1): the elbow at q2 ≈ 0.6 rad, where M⁻¹ is largest, the
+    # structured allowance stays at its 8 rad/s² cap against a push of about 5 rad/s².
+    pytest.param(
+        "emulated_human_arm_cia402.yaml",
+        4,
+        id="cia402-4-open",
+        marks=pytest.mark.xfail(strict=True, reason="slow freeze at q2 ≈ 0.6 hides 0.2 rad"),
+    ),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("config", "trial"), HUMAN_SLOW_TRIALS)
+def test_a_slow_freeze_on_the_human_arm_is_caught_before_it_hides_0_1_rad(
+    config: str, trial: int
+) -> None:
+    """A freeze while the joint moves at 0.02-0.1 rad/s (stuck_encoder_slow) on either human
+    arm, in closed loop with the emulator: caught as stuck_encoder before the true joint is
+    0.1 rad from the frozen reading."""
+    r = fault_campaign.run_trial("stuck_encoder_slow", config, trial, SEED)
+    where = f"trial {r.trial} (joint {r.joint}, {r.amplitude:+.4f} rad/s)"
+    assert not r.false_trip and r.fault_kind == FaultKind.STUCK_ENCODER.value, where
+    assert r.hidden_rad < HIDDEN_MAX_RAD, (where, r.hidden_rad)

@@ -58,7 +58,7 @@ still under a torque the model says it cannot resist trips too: an external torq
 """
 
 import math
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from exohil.arm_model import ArmCoefficients, coriolis_vector, gravity_vector, mass_matrix
 
@@ -201,19 +201,16 @@ def allowance(
     return _allowance(lim, _inverse_mass(arm, q[1]), mid, half)
 
 
+_NONE: Final = (0.0, 0.0)
+
+
 def _structured(lim: Limits) -> bool:
-    return (
-        lim.mass_error != 0.0
-        or lim.torque_error_nm != (0.0, 0.0)
-        or lim.margin_rad_s2
-        != (
-            0.0,
-            0.0,
-        )
-    )
+    """Whether structured terms are configured (else the allowance is the constant B)."""
+    return lim.mass_error != 0.0 or lim.torque_error_nm != _NONE or lim.margin_rad_s2 != _NONE
 
 
 def _allowance(lim: Limits, inv: tuple[float, float, float], mid: Pair, half: Pair) -> Pair:
+    """:func:`allowance` from M⁻¹ and the torque box (centre, half-width)."""
     cap = lim.acceleration_error_rad_s2
     if not _structured(lim):
         return cap

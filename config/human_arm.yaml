@@ -135,8 +135,19 @@ safety:
   # lost, velocity limit, controller NaN...) hold the last trusted pose with gravity
   # compensation until an operator reset (hold_s: null). After faults of the feedback, drives
   # or bus (stuck, jumping or stale encoder, drive fault, bus errors...) support: the joint in
-  # doubt gets the open-loop gravity torque of its last trusted pose plus the drive's damping
+  # doubt gets an open-loop constant torque plus the drive's damping
   # (fault_damping_nm_s_per_rad), no position feedback; a joint the fault does not name is held.
+  # The constant torque is the gravity torque of the last trusted pose only where that is a
+  # stable equilibrium: every link the joint moves at least 0.05 rad below the horizontal over
+  # the pose ± 0.1 rad (the hidden-motion target), with an equilibrium for masses ±15 % off the
+  # nominal (the emulated wearer is 10 % heavier). Elsewhere, e.g. a forearm above the
+  # horizontal, it is capped below what the lightest arm needs anywhere in that band: the
+  # forearm descends instead of being pushed over the top into the flexion end (plain gravity
+  # support did that, to 5.7-6.9 rad past the 2.5 rad limit in the campaign). The descent is
+  # bounded only by damping: after a stuck encoder the drive's Kd acts on a frozen (zero)
+  # velocity, and the swing below the horizontal passes the elbow's extension limit; no torque
+  # law without the elbow's position prevents that (docs/safety.md, "Why support is safe").
+  # Measured against `untrusted: damp` (the arm falls): tools/fault_campaign.py.
   # Kp/Kd: a stiff but well-damped hold of the nominal inertias (J 0.12, 0.06).
   safe_stop:
     trusted: hold
@@ -145,5 +156,8 @@ safety:
     hold_kd_nm_s_per_rad: [4.0, 2.0]
     hold_s: null
     hold_ramp_s: 1.0
+    support_hidden_rad: [0.1, 0.1]
+    support_mass_mismatch: 0.15
+    support_margin_rad: 0.05
 metrics:
   converge_threshold_rad: 0.01

@@ -8,12 +8,16 @@
 - ``hold`` (trusted): the drives stay enabled and the daemon holds the last trusted pose with a
   gravity-compensated PD, τ = g(q) + Kp (q_hold − q) − Kd q̇ (g of eq. 44, the nominal model).
 - ``support`` (untrusted): the drives stay enabled; each joint whose feedback the faults put in
-  doubt (:func:`untrusted_joints`) gets the open-loop gravity torque of the last trusted pose,
-  τ = g(q*), with no feedback of its own and drive-side damping where the protocol has it (MIT
-  Kd); a joint the faults do not name is held as in ``hold``, and g is evaluated with its
-  measured angle. Below the horizontal a constant gravity torque makes the trusted pose a
-  stable equilibrium of the true arm (a mass mismatch shifts it); a drive that cannot apply
-  torque (faulted, silent, bus down) ignores it.
+  doubt (:func:`untrusted_joints`) gets an open-loop constant torque computed from the last
+  trusted pose q*, with no feedback of its own and drive-side damping where the protocol has
+  it (MIT Kd); a joint the faults do not name is held as in ``hold``, and g is evaluated with
+  its measured angle. The constant torque (:func:`support_torque`) is the gravity torque
+  g(q*) only where that is a stable equilibrium of the true arm with margin (every link that
+  moves hangs below the horizontal over the pose band q* ± the hidden-motion bound, and an
+  equilibrium exists for every mass within the mismatch bound); elsewhere it is capped below
+  what the link needs at the lightest mass and the worst pose of the band, so the link
+  descends to a stable pose below the horizontal instead of being pushed over the top. A
+  drive that cannot apply torque (faulted, silent, bus down) ignores it.
 
 Both hold and support go through the supervisor's soft-limit, slew and torque limits, last
 ``hold_s`` (None: until an operator reset or the daemon exits), then ramp to zero over
@@ -28,14 +32,16 @@ until someone argues otherwise. The table in docs/safety.md states the classific
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Final, Literal
+from typing import Final, Literal, NamedTuple
 
+from exohil.arm_model import ArmCoefficients
 from exohil.config_loader import (
     check_all_non_negative,
     check_all_positive,
     check_non_negative,
     check_positive,
 )
+from exohil.errors import ConfigError
 
 Pair = tuple[float, float]
 Flags = tuple[bool, bool]
@@ -85,6 +91,13 @@ class SafeStopParams:
             disabled).
         hold_ramp_s: The torque ramps linearly to zero over this long, then the drives
             disable (s; 0: disable at once).
+        support_hidden_rad: Bound on how far a joint in doubt may really be from its last
+            trusted angle when the support starts, per joint (rad): the pose band the support
+            law must be safe over (:func:`support_torque`).
+        support_mass_mismatch: Bound m on the true link masses' relative error against the
+            nominal arm: true gravity torque = s · g(q), s in [1 − m, 1 + m].
+        support_margin_rad: How far below the horizontal (and above the downward vertical
+            beyond it) every pose of a link's band must be for constant gravity support (rad).
     """
 
     trusted: TrustedPolicy = "damp"
@@ -93,6 +106,9 @@ class SafeStopParams:
     hold_kd_nm_s_per_rad: Pair = (4.0, 2.0)
     hold_s: float | None = None
     hold_ramp_s: float = 1.0
+    support_hidden_rad: Pair = (0.1, 0.1)
+    support_mass_mismatch: float = 0.15
+    support_margin_rad: float = 0.05
 
     def __post_init__(self) -> None:
         check_all_non_negative("hold_kp_nm_per_rad", self.hold_kp_nm_per_rad)
@@ -100,6 +116,20 @@ class SafeStopParams:
         if self.hold_s is not None:
             check_positive("hold_s", self.hold_s)
         check_non_negative("hold_ramp_s", self.hold_ramp_s)
+        check_all_non_negative("support_hidden_rad", self.support_hidden_rad)
+        check_non_negative("support_mass_mismatch", self.support_mass_mismatch)
+        check_non_negative("support_margin_rad", self.support_margin_rad)
+        if not self.support_mass_mismatch < 1.0:
+            raise ConfigError(
+                "support_mass_mismatch",
+                f"must be < 1 (no weight left to support), got {self.support_mass_mismatch!r}",
+            )
+        if not self.support_margin_rad < 0.5 * math.pi:
+            raise ConfigError(
+                "support_margin_rad",
+                f"must be < π/2 (no pose is further below the horizontal), "
+                f"got {self.support_margin_rad!r}",
+            )
         # a hold with no stiffness would let the arm drift off (support holds the joints the
         # faults do not name the same way)
         if self.trusted == "hold" or self.untrusted == "support":
@@ -181,3 +211,129 @@ def hold_torque(
     if not (math.isfinite(tau0) and math.isfinite(tau1)):
         return None
     return (tau0, tau1)
+
+
+class SupportTorque(NamedTuple):
+    """The support law's torque and, per joint, whether it is plain gravity support.
+
+    Attributes:
+        torque_nm: Per joint, the torque to apply, N·m: g_j(q*) of eq. 44 on a joint not in
+            doubt (its hold adds the PD) and on a joint in doubt where that is stable, the
+            capped descent torque (:func:`link_support_nm`) where it is not.
+        stable: Per joint, True unless the joint is in doubt and its constant gravity support
+            is not a stable equilibrium with margin (then ``torque_nm`` is the capped one).
+    """
+
+    torque_nm: Pair
+    stable: Flags
+
+
+def _cos_zero_between(lo_rad: float, hi_rad: float) -> bool:
+    """Whether cos vanishes somewhere in [lo, hi] (a vertical pose inside the band)."""
+    return math.floor((lo_rad - 0.5 * math.pi) / math.pi) != math.floor(
+        (hi_rad - 0.5 * math.pi) / math.pi
+    )
+
+
+def link_support_nm(
+    params: SafeStopParams, gravity_nm: float, stiffness_nm_per_rad: float, band_rad: float
+) -> tuple[float, bool]:
+    """Constant torque for one link (or rigid chain of links) that turns about one joint in
+    doubt, and whether it is plain gravity support.
+
+    The link's nominal gravity torque about the joint is g(x) = A cos ψ with ψ = x + φ its
+    angle from the horizontal (eq. 44: the forearm's ``g2 cos(q1 + q2)``; the upper arm's
+    ``g1 cos q1``; the straight-or-bent arm turning as one about the shoulder, the sum), so
+    from the torque and its slope at the believed pose, g = A cos ψ* and ∂g/∂x = −A sin ψ*:
+    A = hypot(g, ∂g/∂x), ψ* = atan2(−∂g/∂x, g). The true arm's gravity torque is s·A cos ψ with
+    s in [1 − m, 1 + m] (``support_mass_mismatch``). Under a constant torque τ the link obeys
+    J ψ̈ = τ − s A cos ψ − (friction, drive damping); an equilibrium ψ_e (s A cos ψ_e = τ) is
+    stable iff the restoring slope s·∂g/∂x = −s A sin ψ_e is positive, i.e. the link hangs below
+    the horizontal (ψ_e in (−π, 0)). Constant gravity support τ = g(ψ*) is used iff, with
+    h = ``band_rad`` and ε = ``support_margin_rad``,
+
+    1. ψ* − h ≥ −π + ε and ψ* + h ≤ −ε: the slope is restoring, −A sin ψ ≥ A sin ε > 0, at every
+       pose the true link may be in (the band ψ* ± h); and
+    2. |cos ψ*| ≤ (1 − m) cos ε: the true link has an equilibrium s A cos ψ_e = τ at least ε
+       below the horizontal for every s ≥ 1 − m (a lighter arm is not lifted over the top);
+       for s ≥ 1 the true equilibrium ψ_e is at least as far below the horizontal as ψ* (a
+       heavier arm sags), for s < 1 nearer to it.
+
+    Where condition 1 holds but not 2 (the band below the horizontal, near it), the torque is
+    capped at what the lightest arm can balance ε below the horizontal,
+    |τ| = (1 − m) cos ε · A, with g's sign: the well around the stable equilibrium then reaches
+    up to the unstable one above the horizontal, so a link starting anywhere in the band at
+    rest is never lifted over the top (a heavier arm sags further). Where condition 1 fails
+    (the band reaches the horizontal or lies above it) the torque is capped below what the
+    link needs anywhere in the band at the lightest mass: |τ| = min(|g(ψ*)|, (1 − m)·A·min over
+    the band of |cos ψ|), same sign as g(ψ*) (0 if the band reaches a vertical pose). Then at
+    every pose of the band and everywhere between it and the horizontal the net torque points
+    down: the link descends to the stable equilibrium below the horizontal where
+    s A cos ψ_e = |τ|, swinging past it by as much as the damping (drive Kd with a real
+    velocity, friction) allows, and never rises above where it started. A link that really is
+    beyond the band (hidden motion larger than ``support_hidden_rad``) may still run over the
+    top if the capped torque exceeds its need there.
+
+    Args:
+        params: ``safety.safe_stop``.
+        gravity_nm: g at the believed pose, N·m.
+        stiffness_nm_per_rad: ∂g/∂x there, N·m/rad.
+        band_rad: Bound on the link angle's distance from the believed one, rad.
+
+    Returns:
+        (τ in N·m, True if it is plain gravity support).
+
+    Real-time: plain floats.
+    """
+    amplitude = math.hypot(gravity_nm, stiffness_nm_per_rad)
+    if amplitude == 0.0:
+        return 0.0, True
+    psi = math.atan2(-stiffness_nm_per_rad, gravity_nm)
+    keep = 1.0 - params.support_mass_mismatch
+    eps = params.support_margin_rad
+    lo, hi = psi - band_rad, psi + band_rad
+    if lo >= -math.pi + eps and hi <= -eps:  # condition 1: restoring over the band
+        lightest = keep * math.cos(eps) * amplitude
+        if abs(gravity_nm) <= lightest:  # condition 2
+            return gravity_nm, True
+        return math.copysign(lightest, gravity_nm), False
+    need = 0.0 if _cos_zero_between(lo, hi) else min(abs(math.cos(lo)), abs(math.cos(hi)))
+    return math.copysign(min(abs(gravity_nm), keep * amplitude * need), gravity_nm), False
+
+
+def support_torque(
+    params: SafeStopParams, arm: ArmCoefficients, believed_rad: Pair, untrusted: Flags
+) -> SupportTorque:
+    """The gravity part of the support (and hold) torque at the believed pose (rad;
+    :func:`support_position`), per joint, N·m.
+
+    A joint not in doubt gets g_j (its hold adds the PD). The joints in doubt are split into
+    the links that move with them, each a pendulum for :func:`link_support_nm`; a held joint is
+    taken as rigid (its PD is far stiffer than gravity):
+
+    - elbow in doubt, shoulder held: the forearm, ψ = q1 + q2, band h2 (q1 is measured);
+    - shoulder in doubt, elbow held: the whole arm about the shoulder, g_1(q1; q2), band h1;
+    - both in doubt: the upper arm (g1 cos q1, band h1) and the forearm (g2 cos(q1 + q2), band
+      h1 + h2) each on its own, τ2 = u_forearm, τ1 = u_upper + u_forearm (eq. 44's G: the
+      equilibria of the two links decouple, s g1 cos q1 = τ1 − τ2, s g2 cos(q1 + q2) = τ2;
+      both stable iff ∂G/∂q = [[a + b, b], [b, b]] is positive definite, i.e. a > 0 and b > 0
+      with a, b the two links' slopes).
+
+    Real-time: plain floats.
+    """
+    q1, q2 = believed_rad
+    h1, h2 = params.support_hidden_rad
+    theta = q1 + q2
+    fore, fore_slope = arm.g2 * math.cos(theta), -arm.g2 * math.sin(theta)
+    upper, upper_slope = arm.g1 * math.cos(q1), -arm.g1 * math.sin(q1)
+    if untrusted[0] and untrusted[1]:
+        u_upper, upper_ok = link_support_nm(params, upper, upper_slope, h1)
+        u_fore, fore_ok = link_support_nm(params, fore, fore_slope, h1 + h2)
+        return SupportTorque((u_upper + u_fore, u_fore), (upper_ok, fore_ok))
+    if untrusted[1]:
+        u_fore, fore_ok = link_support_nm(params, fore, fore_slope, h2)
+        return SupportTorque((upper + fore, u_fore), (True, fore_ok))
+    if untrusted[0]:
+        u_arm, arm_ok = link_support_nm(params, upper + fore, upper_slope + fore_slope, h1)
+        return SupportTorque((u_arm, fore), (arm_ok, True))
+    return SupportTorque((upper + fore, fore), (True, True))

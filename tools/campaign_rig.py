@@ -98,6 +98,7 @@ class TickSample:
         believed_q_rad: The daemon's feedback positions in the tick.
         faulted: The daemon had latched a fault by the end of the tick.
         commanded_nm: The torque the supervisor decided in the tick (sent at the next).
+        true_w_rad_s: The emulator's true joint velocities after the tick.
     """
 
     tick: int
@@ -106,6 +107,7 @@ class TickSample:
     believed_q_rad: tuple[float, float]
     faulted: bool
     commanded_nm: tuple[float, float] = (0.0, 0.0)
+    true_w_rad_s: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass
@@ -157,6 +159,7 @@ class Rig:
                 (fb0.position_rad, fb1.position_rad),
                 bool(loop.core.faults),
                 (0.0, 0.0) if last is None else last.decision.torque_nm,
+                (state.w1_rad_s, state.w2_rad_s),
             )
         )
         if self.on_tick is not None:
@@ -262,6 +265,8 @@ class TrialResult:
             tick before the latch (to the end when undetected).
         margin_rad: min over the joints and the ticks after injection of the true joint's
             distance inside its hard limits (negative: past a limit).
+        speed_after_rad_s: max over the joints and the ticks from the latch on of the true
+            |q̇| (rad/s; NaN when undetected): how fast the safe stop lets the arm move.
         false_trip: A fault latched before the injection (the trial measured nothing).
         rate_hz: The control rate (ticks → ms).
     """
@@ -278,6 +283,7 @@ class TrialResult:
     safe_tick: int | None
     hidden_rad: float
     margin_rad: float
+    speed_after_rad_s: float
     false_trip: bool
     rate_hz: float
 
@@ -302,12 +308,14 @@ def measure(
     inject_tick: int,
     latch_tick: int | None,
     limits: Sequence[JointLimits],
-) -> tuple[int | None, float, float]:
+) -> tuple[int | None, float, float, float]:
     """From the per-tick samples: the first safe tick after the injection, the hidden motion
-    (rad, until the latch) and the worst hard-limit margin (rad, after the injection)."""
+    (rad, until the latch), the worst hard-limit margin (rad, after the injection) and the
+    peak true speed from the latch on (rad/s; NaN without a latch)."""
     safe_tick = next((s.tick for s in samples if s.tick > inject_tick and s.safe), None)
     hidden = 0.0
     margin = math.inf
+    speed = math.nan if latch_tick is None else 0.0
     for s in samples:
         if s.tick < inject_tick:
             continue
@@ -315,10 +323,12 @@ def measure(
             for q, b in zip(s.true_q_rad, s.believed_q_rad, strict=True):
                 if math.isfinite(b):
                     hidden = max(hidden, abs(q - b))
+        else:
+            speed = max(speed, abs(s.true_w_rad_s[0]), abs(s.true_w_rad_s[1]))
         for q, lim in zip(s.true_q_rad, limits, strict=True):
             lo, hi = lim.position_hard_rad
             margin = min(margin, q - lo, hi - q)
-    return safe_tick, hidden, margin
+    return safe_tick, hidden, margin, speed
 
 
 @dataclass(frozen=True, slots=True)
@@ -339,6 +349,7 @@ class ClassSummary:
     hidden_median_rad: float
     hidden_max_rad: float
     margin_min_rad: float
+    speed_after_max_rad_s: float
     rate_hz: float
 
 
@@ -373,6 +384,7 @@ def summarise(results: Sequence[TrialResult]) -> list[ClassSummary]:
                 statistics.median(hidden),
                 max(hidden),
                 min((r.margin_rad for r in valid), default=math.inf),
+                max((r.speed_after_rad_s for r in valid if r.detected), default=math.nan),
                 trials[0].rate_hz,
             )
         )

@@ -27,10 +27,17 @@ Per class and config it prints:
 * hidden motion: max |q_true − q_believed| until detection (true: the emulator's plant;
   believed: the daemon's feedback), rad;
 * worst margin: the least distance of the true joint inside its hard limits after the
-  injection, rad (negative: past a limit).
+  injection, rad (negative: past a limit);
+* speed after: the peak true joint speed from the latch on, rad/s (a safe stop that lets the
+  arm run away or fall shows here).
+
+A trial watches the stop for ``daemon.fault_damping_s`` + ``SETTLE_S`` after the latch, or
+``--after-s`` seconds (a hold or support lasts until reset: a slow runaway or descent shows
+only over seconds).
 
 Usage: python tools/fault_campaign.py [--classes a,b] [--configs emulated.yaml,...]
-[--trials 20] [--trials-of stuck_encoder=40,...] [--seed 1] [--jobs 2] [--json out.json]
+[--trials 20] [--trials-of stuck_encoder=40,...] [--seed 1] [--jobs 2] [--after-s 3]
+[--json out.json]
 """
 
 import argparse
@@ -405,21 +412,30 @@ CLASSES: tuple[FaultClass, ...] = (
 BY_NAME = {c.name: c for c in CLASSES}
 
 
-def run_trial(fault_class: str, config: str, trial: int, seed: int) -> TrialResult:
-    """Run one trial (its random draws from ``seed``, ``trial``, class and config)."""
+def run_trial(
+    fault_class: str, config: str, trial: int, seed: int, after_s: float | None = None
+) -> TrialResult:
+    """Run one trial (its random draws from ``seed``, ``trial``, class and config), watching
+    ``after_s`` after the latch (None: the damping window and ``SETTLE_S``)."""
     cls = BY_NAME[fault_class]
     rng = random.Random(f"{seed}:{fault_class}:{config}:{trial}")
     joint = rng.randrange(2)
     with scratch_folder() as folder:
         rig = build_rig(config, dict(cls.overrides), Path(folder))
         try:
-            return _run(rig, cls, config, trial, rng, joint)
+            return _run(rig, cls, config, trial, rng, joint, after_s)
         finally:
             rig.close()
 
 
 def _run(
-    rig: Rig, cls: FaultClass, config: str, trial: int, rng: random.Random, joint: int
+    rig: Rig,
+    cls: FaultClass,
+    config: str,
+    trial: int,
+    rng: random.Random,
+    joint: int,
+    after_s: float | None,
 ) -> TrialResult:
     daemon = rig.daemon
     core = daemon.core
@@ -450,8 +466,10 @@ def _run(
 
     rig.on_tick = on_tick
     horizon = round(HORIZON_S * rate)
-    damping = round(daemon.cfg.daemon.fault_damping_s * rate)
-    settle = round(SETTLE_S * rate)
+    if after_s is None:
+        after = round((daemon.cfg.daemon.fault_damping_s + SETTLE_S) * rate)
+    else:
+        after = round(after_s * rate)
     deadline = None
     while deadline is None or rig.tick < deadline:
         rig.run(50)
@@ -460,14 +478,14 @@ def _run(
         if injected and deadline is None:
             deadline = injected[0][0] + horizon
         if injected and core.faults and core.faults[0].tick >= injected[0][0]:
-            deadline = min(deadline or 0, core.faults[0].tick + damping + settle)
+            deadline = min(deadline or 0, core.faults[0].tick + after)
         if not injected and rig.tick > 20 * rate:
             raise RuntimeError(f"{cls.name} on {config}: never injected")
     inject_tick, amplitude = injected[0] if injected else (rig.tick, math.nan)
     first = core.faults[0] if core.faults else None
     false_trip = first is not None and not injected
     latch = first.tick if first is not None and not false_trip else None
-    safe, hidden, margin = measure(rig.samples, inject_tick, latch, limits[0])
+    safe, hidden, margin, speed = measure(rig.samples, inject_tick, latch, limits[0])
     visible = cls.visible(Injected(rig.samples, inject_tick, joint, core.safety, 1.0 / rate))
     return TrialResult(
         cls.name,
@@ -482,12 +500,13 @@ def _run(
         safe if latch is not None else None,
         hidden,
         margin,
+        speed,
         false_trip,
         rate,
     )
 
 
-def _trial_args(args: tuple[str, str, int, int]) -> TrialResult:
+def _trial_args(args: tuple[str, str, int, int, float | None]) -> TrialResult:
     return run_trial(*args)
 
 
@@ -498,13 +517,14 @@ def run_campaign(
     seed: int,
     jobs: int = 1,
     trials_of: Mapping[str, int] | None = None,
+    after_s: float | None = None,
 ) -> list[TrialResult]:
     """Every (class, config, trial), in that order (``jobs`` processes); ``trials`` per class
-    and config, or ``trials_of[class]``."""
+    and config, or ``trials_of[class]``; each watched ``after_s`` after its latch."""
     protocol = {cfg: load_config(CONFIG_DIR / cfg).drives.protocol for cfg in configs}
     counts = trials_of or {}
     work = [
-        (c, cfg, n, seed)
+        (c, cfg, n, seed, after_s)
         for c in classes
         for cfg in configs
         if BY_NAME[c].protocols is None or protocol[cfg] in (BY_NAME[c].protocols or ())
@@ -528,7 +548,7 @@ def format_table(rows: Sequence[ClassSummary]) -> str:
     head = (
         f"{'class':22} {'config':30} {'detected':>9} {'caught as':30} "
         f"{'detection med/max ticks':>26} {'stop (bus) med/max ticks':>26} "
-        f"{'hidden med/max rad':>19} {'margin rad':>10}"
+        f"{'hidden med/max rad':>19} {'margin rad':>10} {'speed after':>11}"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
@@ -538,7 +558,8 @@ def format_table(rows: Sequence[ClassSummary]) -> str:
             f"{r.fault_class:22} {r.config:30} {detected:>9} {kinds[:30]:30} "
             f"{_ticks_ms(r.detection_median_ticks, r.detection_max_ticks, r.rate_hz):>26} "
             f"{_ticks_ms(r.stop_median_ticks, r.stop_max_ticks, r.rate_hz):>26} "
-            f"{r.hidden_median_rad:8.3f}/{r.hidden_max_rad:<8.3f}  {r.margin_min_rad:+10.3f}"
+            f"{r.hidden_median_rad:8.3f}/{r.hidden_max_rad:<8.3f}  {r.margin_min_rad:+10.3f} "
+            f"{r.speed_after_max_rad_s:11.2f}"
         )
         if r.false_trip_kinds:
             lines.append(
@@ -579,17 +600,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument(
+        "--after-s",
+        type=float,
+        default=None,
+        help="watch each trial this long after its latch, s (default: the damping window + 0.1)",
+    )
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
     classes = _names(args.classes, list(BY_NAME), "classes")
     configs = _names(args.configs, list(CONFIGS), "configs")
     trials_of = _counts(args.trials_of)
     started = time.monotonic()
-    results = run_campaign(classes, configs, args.trials, args.seed, args.jobs, trials_of)
+    results = run_campaign(
+        classes, configs, args.trials, args.seed, args.jobs, trials_of, args.after_s
+    )
     elapsed = time.monotonic() - started
     rows = summarise(results)
     sys.stdout.write(format_table(rows))
-    sys.stdout.write(f"{len(results)} trials in {elapsed:.0f} s (seed {args.seed})\n")
+    watch = "" if args.after_s is None else f", watched {args.after_s:g} s after the latch"
+    sys.stdout.write(f"{len(results)} trials in {elapsed:.0f} s (seed {args.seed}{watch})\n")
     if args.json is not None:
         data = {
             "seed": args.seed,

@@ -22,9 +22,10 @@ the CiA 402 master heartbeat, so a loop that stops falls silent), record the tic
 into FAULT ends in a safe stop (``exohil.safe_stop``): the session's safe frames (damp); after a
 fault whose feedback is trusted and with ``safety.safe_stop.trusted: hold``, a
 gravity-compensated hold of the last trusted pose; after any other fault and with
-``safety.safe_stop.untrusted: support``, the open-loop gravity torque of the last trusted pose
-on the joints in doubt (the others held) with drive-side damping; hold and support through the
-supervisor's limits; then disable.
+``safety.safe_stop.untrusted: support``, an open-loop constant torque on the joints in doubt
+(the gravity torque of the last trusted pose where that is stable, a capped descent torque
+where it is not; ``exohil.safe_stop.support_torque``), the others held, with drive-side
+damping; hold and support through the supervisor's limits; then disable.
 """
 
 import math
@@ -34,7 +35,7 @@ from typing import Literal, NamedTuple
 
 from drives.codec import JointFeedback
 from drives.frame import CanFrame
-from exohil.arm_model import ArmCoefficients, gravity_vector
+from exohil.arm_model import ArmCoefficients
 from exohil.controllers.base import Controller, ControllerState, ControlOutput
 from exohil.controllers.live import GainRefusedError, SetGain
 from exohil.daemon.params import DaemonParams
@@ -53,6 +54,7 @@ from exohil.safe_stop import (
     hold_torque,
     stop_policy,
     support_position,
+    support_torque,
     untrusted_joints,
 )
 from exohil.safety import (
@@ -492,8 +494,9 @@ class DaemonCore:
         feedback: Feedback,
     ) -> Decision:
         """A safe-stop hold's or support's torque: τ = g(q) + Kp (q_hold − q) − Kd q̇ on the
-        joints whose feedback is trusted, τ = g(q) alone on those in doubt (g at the believed
-        pose: their last trusted angle, the others' measured one), scaled by the ramp, shaped
+        joints whose feedback is trusted, the support law's constant torque alone on those in
+        doubt (g or its capped descent torque, ``support_torque``; at the believed pose: their
+        last trusted angle, the others' measured one), scaled by the ramp, shaped
         by the supervisor's limits from the last commanded torque (even while a fault still
         trips; a joint in doubt is shaped at its target clamped into the soft limits, so its
         reading adds no soft-limit spring); non-finite feedback in use switches to damp."""
@@ -506,7 +509,8 @@ class DaemonCore:
             return self._send_held(decision, _ZERO2)
         w = (fb0.velocity_rad_s, fb1.velocity_rad_s)
         stop = self.safety.safe_stop
-        tau = hold_torque(stop, gravity_vector(arm, *q), target, q, w, untrusted)
+        gravity = support_torque(stop, arm, q, untrusted).torque_nm
+        tau = hold_torque(stop, gravity, target, q, w, untrusted)
         if tau is None:
             self._damp_now(t_s, tick, "non-finite feedback")
             return self._send_held(decision, _ZERO2)
@@ -566,9 +570,14 @@ class DaemonCore:
     def _describe_stop(self) -> str:
         target, untrusted = self._hold_rad, self._untrusted
         text = f"q = ({target[0]:.3f}, {target[1]:.3f}) rad"
-        doubt = [str(j + 1) for j in range(2) if untrusted[j]]
-        if doubt:
-            text += f", joint {' and '.join(doubt)} open-loop g(q)"
+        arm = self.arm
+        if arm is None or not any(untrusted):
+            return text
+        law = support_torque(self.safety.safe_stop, arm, target, untrusted)
+        for j in range(2):
+            if untrusted[j]:
+                kind = "g(q*)" if law.stable[j] else "capped descent (g(q*) unstable)"
+                text += f", joint {j + 1} open-loop {law.torque_nm[j]:.2f} N·m {kind}"
         return text
 
     def _escalate(self, fresh: Sequence[Trip], tick: int, t_s: float) -> None:

@@ -23,13 +23,13 @@ from drives.errors import DecodeError
 from drives.frame import CanFrame
 from drives.mit import KD_BITS, MitCodec, MitSpecial, recognise_special
 from exohil.app import Daemon, build_daemon
-from exohil.arm_model import compile_arm, gravity_vector
+from exohil.arm_model import compile_arm
 from exohil.config import ExohilConfig, load_config
 from exohil.daemon.core import FaultRecord, TickRecord
 from exohil.daemon.loop import ControlLoop
 from exohil.daemon.recorder import TraceRecorder
 from exohil.modes import Event, Mode, TransitionError
-from exohil.safe_stop import ALWAYS_DAMP, TRUSTED_FEEDBACK
+from exohil.safe_stop import ALWAYS_DAMP, TRUSTED_FEEDBACK, support_torque
 from exohil.safety import FaultKind
 from exohil.transport import from_message
 
@@ -509,9 +509,10 @@ def assert_supports(rig: Rig, fault: FaultRecord, until: int | None = None) -> N
     """From the bus, from the tick after the latch of ``fault`` (the first of the damp class)
     to ``until`` (None: the end of the run): a command to both drives every tick, Kd = the
     fault damping, no special frame (the drives stay in motor mode), the daemon in FAULT,
-    torque- and slew-limited; once slewed, each joint in doubt carries g_j of the nominal arm
-    at the believed pose (its last trusted angle, the other joint's reading in the tick the
-    command was computed) within one torque LSB."""
+    torque- and slew-limited; once slewed, each joint in doubt carries the support law's torque
+    (``support_torque``: g_j of the nominal arm where that is stable, else its capped descent
+    torque) at the believed pose (its last trusted angle, the other joint's reading in the tick
+    the command was computed) within one torque LSB."""
     cfg = rig.daemon.cfg
     arm = compile_arm(cfg.arm)
     kd = cfg.safety.fault_damping_nm_s_per_rad
@@ -539,7 +540,13 @@ def assert_supports(rig: Rig, fault: FaultRecord, until: int | None = None) -> N
             doubt[j][1] if j in doubt and doubt[j][0] < rec.tick else computed[j].position_rad
             for j in range(2)
         ]
-        gravity = gravity_vector(arm, believed[0], believed[1])
+        flags = (
+            0 in doubt and doubt[0][0] < rec.tick,
+            1 in doubt and doubt[1][0] < rec.tick,
+        )
+        support = support_torque(
+            cfg.safety.safe_stop, arm, (believed[0], believed[1]), flags
+        ).torque_nm
         for j, (tau, d) in rec.commands.items():
             assert abs(d - kd) <= kd_lsb, f"tick {rec.tick}: joint {j + 1} Kd {d}, not {kd}"
             limits = cfg.safety.joints[j]
@@ -548,8 +555,8 @@ def assert_supports(rig: Rig, fault: FaultRecord, until: int | None = None) -> N
                 f"tick {rec.tick}: joint {j + 1} {previous[j][0]:.3f} → {tau:.3f} N·m"
             )
             if j in doubt and rec.tick > doubt[j][0] + SLEWED:
-                assert abs(tau - gravity[j]) <= lsb, (
-                    f"tick {rec.tick}: joint {j + 1} τ {tau:.3f} N·m, g(q*) {gravity[j]:.3f}"
+                assert abs(tau - support[j]) <= lsb, (
+                    f"tick {rec.tick}: joint {j + 1} τ {tau:.3f} N·m, support {support[j]:.3f}"
                 )
         previous = rec.commands
 

@@ -6,10 +6,12 @@ PD (``safety.safe_stop.trusted: hold``): for several such faults at seeded rando
 joint of the emulator's TRUE state passes a hard limit, the held torque is torque- and
 slew-limited on the bus, and the drives never leave motor mode. Faults of the feedback, the
 drives or the bus support (``untrusted: support``): the joint in doubt gets the open-loop
-gravity torque of its last trusted pose with the drive's Kd, the other is held, the drives stay
-in motor mode and the true arm inside its hard limits; a feedback fault during a hold turns it
-into support. With ``untrusted: damp`` they damp (zero torque + Kd, then exit motor mode) and
-the arm falls. On the paper arm (brakes) the hold ends in a ramp-down and disable, and the
+support torque of its last trusted pose (its gravity torque where that is stable, a capped
+descent torque where it is not) with the drive's Kd, the other is held, the drives stay in
+motor mode and, below the horizontal, the true arm inside its hard limits; above it a frozen
+elbow descends instead of running away; a feedback fault during a hold turns it into
+support. With ``untrusted: damp`` they damp (zero torque + Kd, then exit motor mode) and the
+arm falls. On the paper arm (brakes) the hold ends in a ramp-down and disable, and the
 brakes hold.
 """
 
@@ -334,9 +336,9 @@ def test_damp_class_faults_support_the_human_arm_inside_its_hard_limits(
     rig_factory: Callable[..., Rig], name: str
 ) -> None:
     """Each damp-class fault at 2 seeded random times (the first tick from there with the
-    forearm below the horizontal): support frames on the bus (g(q*) on the joints in doubt, Kd,
-    motor mode kept) from the tick after the latch, and every true joint inside its hard
-    limits for ``AFTER`` ticks (``untrusted: damp``: 0.1-0.5 rad past)."""
+    forearm below the horizontal): support frames on the bus (the support law's torque on the
+    joints in doubt, Kd, motor mode kept) from the tick after the latch, and every true joint
+    inside its hard limits for ``AFTER`` ticks (``untrusted: damp``: 0.1-0.5 rad past)."""
     inject, kind = UNTRUSTED[name]
     for fault_at in _random_ticks(10 + sorted(UNTRUSTED).index(name), 2):
         rig = rig_factory(_human())
@@ -353,16 +355,71 @@ def test_damp_class_faults_support_the_human_arm_inside_its_hard_limits(
         assert assert_within_hard_limits(rig, fault.tick) > 0.2
 
 
+#: Hidden motion of the frozen elbow: the true elbow this far beyond its frozen reading (rad),
+#: inside ``safety.safe_stop.support_hidden_rad`` (0.1): 0.08 beyond the reading before the
+#: check trips, and as much again as the check takes.
+HIDDEN_RAD = 0.08
+
+
+def _freeze_above_horizontal(rig: Rig) -> None:
+    """At the first tick from now on with the true forearm at least 0.85 rad above the
+    horizontal (q1 + q2 ≥ 0.85, near the top of the human arm's flexion, where plain gravity
+    support was an unstable equilibrium 0.06-0.12 rad away), the elbow encoder freezes and
+    the true elbow is moved ``HIDDEN_RAD`` further into flexion than the frozen reading
+    (the motion a slow freeze hides before the check trips)."""
+    state = rig.emulator.state
+    if state.q1_rad + state.q2_rad >= 0.85:
+        rig.emulator.set_stuck_encoder(1)
+        rig.emulator.state = state._replace(q2_rad=state.q2_rad + HIDDEN_RAD)
+    else:
+        rig.actions[rig.loop.tick_index + 1] = _freeze_above_horizontal
+
+
+def test_an_elbow_frozen_above_the_horizontal_descends_instead_of_running_away(
+    rig_factory: Callable[..., Rig],
+) -> None:
+    """Fault: the elbow encoder freezes with the forearm above the horizontal and the true
+    elbow 0.08 rad further flexed than its reading (hidden motion). The support must not drive
+    it over the top into the flexion end (plain g(q*) does: here the true elbow reaches 20 rad
+    within 3 s): the capped torque goes out, the true elbow turns back within 0.5 s no more
+    than 0.1 rad beyond where it was at the latch, far inside its 2.5 rad hard limit, and
+    descends. Not asserted, because no torque law without the elbow's position can give it:
+    the extension limit (the swing below the horizontal is undamped but for friction, the
+    drive's Kd acting on the frozen encoder's zero velocity; docs/safety.md)."""
+    rig = rig_factory(_human())
+    rig.actions[EARLIEST] = _freeze_above_horizontal
+    rig.run(LATEST + 3000)
+    faults = rig.daemon.core.faults
+    assert faults and faults[0].kind is FaultKind.STUCK_ENCODER, faults[:1]
+    fault = faults[0]
+    reasons = [c.reason for c in rig.daemon.core.changes if c.tick == fault.tick]
+    assert any("joint 2 open-loop" in r and "capped descent" in r for r in reasons), reasons
+    at_latch = rig.true_q_rad[fault.tick][1]
+    after = [q[1] for t, q in rig.true_q_rad.items() if fault.tick <= t <= fault.tick + 3000]
+    assert len(after) > 2900
+    peak = max(range(len(after)), key=after.__getitem__)
+    # the elbow's momentum at the latch carries it on for a while (measured: 0.05 rad, 0.2 s)
+    assert after[peak] <= at_latch + 0.1 and peak <= 500, (at_latch, after[peak], peak)
+    assert after[peak] < rig.daemon.cfg.safety.joints[1].position_hard_rad[1] - 0.5
+    assert min(after) < at_latch - 0.5  # it descends
+    speed = max(abs(b - a) for a, b in itertools.pairwise(after)) * rig.daemon.cfg.daemon.rate_hz
+    assert speed < 8.0  # measured: 4.9 rad/s at the bottom of the swing (plain g(q*): 14-18)
+
+
 def test_a_feedback_fault_during_a_hold_turns_it_into_support(
     rig_factory: Callable[..., Rig],
 ) -> None:
-    """Estop (hold), then an elbow encoder jump: the hold becomes support with the elbow in
-    doubt (its reading before the jump), within the jump's reaction target; the arm stays
-    inside its hard limits."""
+    """Estop (hold, with the forearm below the horizontal), then an elbow encoder jump 0.4 s
+    later: the hold becomes support with the elbow in doubt (its reading before the jump),
+    within the jump's reaction target; the arm stays inside its hard limits."""
+
+    def estop_then_jump(rig: Rig) -> None:
+        _estop(rig)
+        rig.actions[rig.loop.tick_index + 400] = _jump(1, 0.3)
+
     rig = rig_factory(_human())
-    rig.actions[3000] = _estop
-    rig.actions[3400] = _jump(1, 0.3)
-    rig.run(3400 + AFTER)
+    rig.actions[3000] = _below_horizontal(estop_then_jump)
+    rig.run(7000 + AFTER)
     faults = rig.daemon.core.faults
     assert [f.kind for f in faults[:2]] == [FaultKind.OPERATOR_ESTOP, FaultKind.POSITION_JUMP]
     jump = faults[1]

@@ -143,11 +143,12 @@ safety:
   # nominal (the emulated wearer is 10 % heavier). Elsewhere, e.g. a forearm above the
   # horizontal, it is capped below what the lightest arm needs anywhere in that band: the
   # forearm descends instead of being pushed over the top into the flexion end (plain gravity
-  # support did that, to 5.7-6.9 rad past the 2.5 rad limit in the campaign). The descent is
+  # support did that: 5.2-6.9 rad past the 2.5 rad limit, campaign watched 3 s). The descent is
   # bounded only by damping: after a stuck encoder the drive's Kd acts on a frozen (zero)
-  # velocity, and the swing below the horizontal passes the elbow's extension limit; no torque
-  # law without the elbow's position prevents that (docs/safety.md, "Why support is safe").
-  # Measured against `untrusted: damp` (the arm falls): tools/fault_campaign.py.
+  # velocity, and the swing below the horizontal passes the elbow's extension limit; no
+  # constant torque without the elbow's position prevents that (docs/safety.md, "Why support is
+  # safe"). `untrusted: damp` is no better there (the same swing at up to 9.2 rad/s against
+  # 4.9) and worse everywhere else: it drops arms that support keeps below the horizontal.
   # Kp/Kd: a stiff but well-damped hold of the nominal inertias (J 0.12, 0.06).
   safe_stop:
     trusted: hold

@@ -235,6 +235,22 @@ def _cos_zero_between(lo_rad: float, hi_rad: float) -> bool:
     )
 
 
+#: Bisection steps for the largest torque that lifts no link of the band over the top (2⁻²⁰).
+_BISECTIONS: Final = 20
+
+
+def _lifted_over(tau_nm: float, lightest_nm: float, lowest_rad: float) -> bool:
+    """Whether a forward link of gravity amplitude ``lightest_nm`` (cos ψ > 0 side), at rest at
+    ``lowest_rad`` under the constant ``tau_nm`` ≥ 0, has the energy to pass its balance point
+    above the horizontal, ψ_u = arccos(τ / A): with f(ψ) = sin ψ − (τ / A) ψ (its potential over
+    A), iff f(ψ0) ≥ f(ψ_u), undamped."""
+    c = tau_nm / lightest_nm
+    if c >= 1.0:
+        return True
+    top = math.acos(c)
+    return math.sin(lowest_rad) - c * lowest_rad >= math.sqrt(1.0 - c * c) - c * top
+
+
 def link_support_nm(
     params: SafeStopParams, gravity_nm: float, stiffness_nm_per_rad: float, band_rad: float
 ) -> tuple[float, bool]:
@@ -255,15 +271,19 @@ def link_support_nm(
     1. ψ* − h ≥ −π + ε and ψ* + h ≤ −ε: the slope is restoring, −A sin ψ ≥ A sin ε > 0, at every
        pose the true link may be in (the band ψ* ± h); and
     2. |cos ψ*| ≤ (1 − m) cos ε: the true link has an equilibrium s A cos ψ_e = τ at least ε
-       below the horizontal for every s ≥ 1 − m (a lighter arm is not lifted over the top);
-       for s ≥ 1 the true equilibrium ψ_e is at least as far below the horizontal as ψ* (a
-       heavier arm sags), for s < 1 nearer to it.
+       below the horizontal for every s ≥ 1 − m; for s ≥ 1 the true equilibrium ψ_e is at
+       least as far below the horizontal as ψ* (a heavier arm sags), for s < 1 nearer to it;
+    3. the lightest arm (s = 1 − m, the worst: its balance point above the horizontal,
+       ψ_u = arccos(τ / sA), is the lowest), at rest at the lowest pose of the band, has less
+       energy than at ψ_u: sin ψ0 − c ψ0 < sin ψ_u − c ψ_u, c = τ / sA (undamped: a stuck
+       encoder leaves no damping). A link starting below its equilibrium rises through it and
+       would otherwise swing over the top.
 
-    Where condition 1 holds but not 2 (the band below the horizontal, near it), the torque is
-    capped at what the lightest arm can balance ε below the horizontal,
-    |τ| = (1 − m) cos ε · A, with g's sign: the well around the stable equilibrium then reaches
-    up to the unstable one above the horizontal, so a link starting anywhere in the band at
-    rest is never lifted over the top (a heavier arm sags further). Where condition 1 fails
+    Where condition 1 holds but not 2 or 3 (the band below the horizontal, near it, or wide),
+    the torque is capped at what the lightest arm can balance ε below the horizontal,
+    |τ| ≤ (1 − m) cos ε · A, and then lowered (bisection) to the largest torque that meets 3,
+    with g's sign: a link starting anywhere in the band at rest is never lifted over the top (a
+    heavier arm sags further). Where condition 1 fails
     (the band reaches the horizontal or lies above it) the torque is capped below what the
     link needs anywhere in the band at the lightest mass: |τ| = min(|g(ψ*)|, (1 − m)·A·min over
     the band of |cos ψ|), same sign as g(ψ*) (0 if the band reaches a vertical pose). Then at
@@ -293,10 +313,20 @@ def link_support_nm(
     eps = params.support_margin_rad
     lo, hi = psi - band_rad, psi + band_rad
     if lo >= -math.pi + eps and hi <= -eps:  # condition 1: restoring over the band
-        lightest = keep * math.cos(eps) * amplitude
-        if abs(gravity_nm) <= lightest:  # condition 2
+        # the lowest pose of the band, seen as a forward link (a backward one mirrored)
+        lowest = lo if gravity_nm >= 0.0 else -math.pi - hi
+        tau = min(abs(gravity_nm), keep * math.cos(eps) * amplitude)  # condition 2
+        if _lifted_over(tau, keep * amplitude, lowest):  # condition 3: bisect down to it
+            low_nm, high_nm = 0.0, tau
+            for _ in range(_BISECTIONS):
+                mid = 0.5 * (low_nm + high_nm)
+                low_nm, high_nm = (
+                    (low_nm, mid) if _lifted_over(mid, keep * amplitude, lowest) else (mid, high_nm)
+                )
+            tau = low_nm
+        if tau == abs(gravity_nm):
             return gravity_nm, True
-        return math.copysign(lightest, gravity_nm), False
+        return math.copysign(tau, gravity_nm), False
     need = 0.0 if _cos_zero_between(lo, hi) else min(abs(math.cos(lo)), abs(math.cos(hi)))
     return math.copysign(min(abs(gravity_nm), keep * amplitude * need), gravity_nm), False
 

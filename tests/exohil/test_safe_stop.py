@@ -234,15 +234,16 @@ def test_constant_support_never_drives_a_link_over_the_top(
     true_amplitude = mass_scale * amplitude_nm
     psi0 = psi_rad + offset * band_rad
     # the angle measured towards the link's own "up": a forward link (cos > 0) rises as ψ
-    # grows, a backward one as it falls
-    up = 1.0 if math.cos(psi_rad) >= 0.0 else -1.0
+    # grows, a backward one as it falls (a band across the vertical gets no torque: each
+    # start falls to its own side)
+    up = 1.0 if math.cos(psi0) >= 0.0 else -1.0
     path = _swing(tau, true_amplitude, psi0, damping, 2.0)
     low = psi_rad - band_rad >= -math.pi + eps and psi_rad + band_rad <= -eps
     if stable:
         assert low and tau == gravity
     if low:
         if not stable:
-            assert tau == pytest.approx(math.copysign(keep * math.cos(eps) * amplitude_nm, gravity))
+            assert abs(tau) <= keep * math.cos(eps) * amplitude_nm + 1e-12
             assert abs(tau) < abs(gravity)
         # the true arm's balance points above the horizontal, forward and backward
         unstable = math.acos(tau / true_amplitude)
@@ -280,11 +281,11 @@ def test_support_is_gravity_exactly_where_every_moving_link_hangs_low(
     fore_low = -math.pi + eps + fore_h <= theta <= -eps - fore_h
     fore_ok = fore_low and abs(math.cos(theta)) <= keep * math.cos(eps)
     if doubt[1]:
-        assert law.stable[1] is fore_ok
-        if fore_ok:
+        assert law.stable[1] <= fore_ok  # condition 3 may cap it further
+        if law.stable[1]:
             assert law.torque_nm[1] == pytest.approx(g[1])
-        elif fore_low:  # near the horizontal: what the lightest arm balances ε below it
-            assert abs(law.torque_nm[1]) == pytest.approx(keep * math.cos(eps) * HUMAN_ARM.g2)
+        elif fore_low:  # near the horizontal: at most what the lightest arm balances ε below it
+            assert abs(law.torque_nm[1]) <= keep * math.cos(eps) * HUMAN_ARM.g2 + 1e-12
         else:
             worst = min(abs(math.cos(theta - fore_h)), abs(math.cos(theta + fore_h)))
             if abs(math.cos(theta)) > math.cos(fore_h):  # no vertical pose inside the band
@@ -298,8 +299,8 @@ def test_support_is_gravity_exactly_where_every_moving_link_hangs_low(
     if doubt == (True, True):
         upper_ok = -math.pi + eps + h1 <= q1_rad <= -eps - h1
         upper_ok = upper_ok and abs(math.cos(q1_rad)) <= keep * math.cos(eps)
-        assert law.stable[0] is upper_ok
-        if upper_ok and fore_ok:
+        assert law.stable[0] <= upper_ok
+        if law.stable == (True, True):
             assert law.torque_nm == pytest.approx(g)
 
 

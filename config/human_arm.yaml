@@ -140,8 +140,9 @@ safety:
   # The constant torque is the gravity torque of the last trusted pose only where that is a
   # stable equilibrium: every link the joint moves at least 0.05 rad below the horizontal over
   # the pose ± 0.1 rad (the hidden-motion target), with an equilibrium for masses ±15 % off the
-  # nominal (the emulated wearer is 10 % heavier). Elsewhere, e.g. a forearm above the
-  # horizontal, it is capped below what the lightest arm needs anywhere in that band: the
+  # nominal (the emulated wearer is 10 % heavier) that even the lightest arm, undamped, cannot
+  # swing out of (else the torque is lowered until it cannot). Elsewhere, e.g. a forearm above
+  # the horizontal, it is capped below what the lightest arm needs anywhere in that band: the
   # forearm descends instead of being pushed over the top into the flexion end (plain gravity
   # support did that: 5.2-6.9 rad past the 2.5 rad limit, campaign watched 3 s). The descent is
   # bounded only by damping: after a stuck encoder the drive's Kd acts on a frozen (zero)

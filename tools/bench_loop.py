@@ -147,10 +147,15 @@ def child_daemon(argv: list[str], result: Path, period_s: float) -> int:
 
         return tap
 
-    try:  # this tree: the bus tap is layout.write_frame (bound before pipeline imports it)
+    try:  # a layout module: the bus tap is made by frame_tap (or is write_frame, bound by
+        # the pipeline at import): wrapped before the pipeline imports it
         from exohil.telemetry import layout  # noqa: PLC0415
 
-        layout.write_frame = timed(layout.write_frame)
+        if hasattr(layout, "frame_tap"):
+            make_tap = layout.frame_tap
+            layout.frame_tap = lambda ring: timed(make_tap(ring))
+        else:
+            layout.write_frame = timed(layout.write_frame)  # type: ignore[attr-defined]
     except ImportError:  # an older tree: the tap is Telemetry.tap
         layout = None  # type: ignore[assignment]
     from exohil.telemetry.pipeline import Telemetry  # noqa: PLC0415

@@ -6,17 +6,17 @@ telemetry process:
 * **ticks** — one record per tick (:data:`TICK_FIELDS`): the tick's index and deadline, mode,
   timing, bus counters, the freshest feedback of both joints (temperature included), the
   reference, the controller's output and the supervisor's decision;
-* **frames** — every frame the daemon sent or received (:func:`write_frame`,
+* **frames** — every frame the daemon sent or received (:func:`frame_tap`,
   :data:`FRAME_FIELDS`); a tick record's ``frames_seq`` says where the tick's frames end, which
   gives the CAN log its tick index (:func:`marks_from`);
 * **events** — mode changes, faults and the operator requests the core took, with their text
   (:data:`EVENT_FIELDS`).
 
 Adding a tick field is one line in :data:`TICK_FIELDS` and its value in
-:func:`tick_values` (the same position); the dtype, the struct format and the numpy view
-follow from the table. On the telemetry side :func:`samples_from` turns records back into the
-:class:`~exohil.telemetry.sample.TickSample` the dashboard's columns are built from, so every
-column sink works on the same objects whether the run was live or replayed. Absent values
+:func:`write_tick`'s ``pack_into`` call (the same position); the dtype, the struct format
+and the numpy view follow from the table. On the telemetry side :func:`samples_from` turns
+records back into the :class:`~exohil.telemetry.sample.TickSample` the dashboard's columns
+are built from, so every column sink works on the same objects whether the run was live or replayed. Absent values
 travel as NaN (a reference before arming, a temperature the protocol does not report) or as a
 ``has_…`` flag.
 
@@ -38,6 +38,7 @@ import numpy.typing as npt
 from drives.codec import FeedbackFlag, JointFeedback
 from exohil.controllers.base import ControlOutput
 from exohil.daemon.core import FaultRecord, ModeChange, TickRecord
+from exohil.daemon.loop import LoopStats
 from exohil.daemon.requests import (
     DeliveredRequest,
     RequestRecordError,
@@ -47,8 +48,9 @@ from exohil.daemon.requests import (
 from exohil.modes import Mode
 from exohil.references import RefSample
 from exohil.safety import Decision, FaultKind, Trip
-from exohil.telemetry.ring import RingWriter, record_dtype
+from exohil.telemetry.ring import HEADER_BYTES, RingWriter, record_dtype
 from exohil.telemetry.sample import TappedFrame, TickMark, TickSample
+from exohil.transport import TransportStats
 
 log = logging.getLogger(__name__)
 
@@ -75,7 +77,7 @@ def _joint(j: int) -> list[tuple[str, str]]:
     ]
 
 
-#: One tick record, after ``seq``; :func:`tick_values` gives the values in this order.
+#: One tick record, after ``seq``; :func:`write_tick` packs the values in this order.
 TICK_FIELDS: Final[tuple[tuple[str, str], ...]] = (
     ("tick", I8),
     ("t_s", F8),  # the tick's deadline, daemon clock
@@ -169,84 +171,113 @@ FRAME_DTYPE: Final = record_dtype(FRAME_FIELDS)
 EVENT_DTYPE: Final = record_dtype(EVENT_FIELDS)
 
 _NAN = math.nan
-_NO_REFERENCE: Final = (False, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN)
-_NO_OUTPUT: Final = (False, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN)
-_NO_D_HAT: Final = (False, _NAN, _NAN, _NAN)
-_NO_DECISION: Final = Decision((_NAN, _NAN))
+_NAN2: Final = (_NAN, _NAN)
+#: What a tick without a record, reference, controller output or estimates packs instead.
+_NO_REFERENCE: Final = RefSample(_NAN, _NAN, _NAN, _NAN, _NAN, _NAN)
+_NO_OUTPUT: Final = ControlOutput(_NAN2, _NAN2, _NAN2, _NAN2, None)
+_NO_D_HAT: Final = (_NAN, _NAN, _NAN)
+_NO_DECISION: Final = Decision(_NAN2)
 #: Joint tuples (1-based, as ``Decision.clamped``) → bit masks (bit j-1: joint j).
 _MASKS: Final = {(): 0, (1,): 1, (2,): 2, (1, 2): 3, (2, 1): 3}
+#: A mode's index into MODES (``tuple.index`` compares identity first: no ``Enum.__hash__``).
+_MODE_INDEX: Final = MODES.index
 
 
-def tick_values(
+def write_tick(
+    ring: RingWriter,
     tick: int,
     t_s: float,
     mode: Mode,
-    lateness_us: float,
-    compute_us: float,
+    stats: LoopStats,
     sent_s: float | None,
     overrun_s: float,
     stall_s: float,
     frames_seq: int,
-    counts: tuple[int, ...],
+    bus: TransportStats,
+    decode_errors: int,
     feedback: tuple[JointFeedback, JointFeedback],
     record: TickRecord | None,
-) -> tuple[object, ...]:
-    """The values of one tick record, in :data:`TICK_FIELDS` order.
+) -> None:
+    """Publish one tick record (:data:`TICK_FIELDS`, in that order) in the tick ring.
 
     Args:
-        counts: missed ticks, overruns, then the bus counters (``BUS_COUNTERS`` order).
+        stats: The loop's statistics (the last lateness and compute time, the missed ticks
+            and overruns so far).
+        bus: The transport's counters.
+        decode_errors: Frames the session could not decode so far.
 
-    Real-time: attribute reads and one tuple; no allocation that stays.
+    Real-time: attribute reads and one ``pack_into`` with every field passed straight from
+    the loop's objects (no intermediate tuple, list or dict), then the ring's publish.
     """
     a, b = feedback
     ta, tb = a.temperature_c, b.temperature_c
     if record is None:
-        ref = out = None
-        decision = _NO_DECISION
-        has_record = False
+        has_record = has_reference = has_control = False
+        reference, control, decision = _NO_REFERENCE, _NO_OUTPUT, _NO_DECISION
     else:
-        ref, out, decision = record.reference, record.control, record.decision
         has_record = True
-    d_hat = None if out is None else out.d_hat
-    return (
+        ref, out, decision = record.reference, record.control, record.decision
+        has_reference, has_control = ref is not None, out is not None
+        reference = _NO_REFERENCE if ref is None else ref
+        control = _NO_OUTPUT if out is None else out
+    torque, surface, equivalent, switching, d_hat = control
+    commanded, trips, clamped, soft_limited, scale = decision
+    seq = ring.next_seq
+    # more than 30 arguments: the call is compiled as a list, which the tuples extend whole
+    ring.pack_into(
+        ring.buf,
+        HEADER_BYTES + seq % ring.capacity * ring.itemsize,  # RingWriter.slot(seq)
+        seq,
         tick,
         t_s,
-        MODE_CODE[mode],
-        lateness_us,
-        compute_us,
+        _MODE_INDEX(mode),
+        stats.lateness_us.last,
+        stats.compute_us.last,
         _NAN if sent_s is None else sent_s,
         overrun_s,
         stall_s,
         frames_seq,
-        *counts,
+        stats.missed_ticks,
+        stats.overruns,
+        bus.tx,
+        bus.rx,
+        bus.unknown_id + bus.malformed,
+        bus.error_frames,
+        bus.send_errors,
+        bus.receive_errors,
+        decode_errors,
         a.position_rad,
         a.velocity_rad_s,
         a.torque_nm,
-        int(a.flags),
+        a.flags,
         a.fault_code,
         _NAN if ta is None else ta,
         a.fresh,
         b.position_rad,
         b.velocity_rad_s,
         b.torque_nm,
-        int(b.flags),
+        b.flags,
         b.fault_code,
         _NAN if tb is None else tb,
         b.fresh,
         has_record,
-        *(_NO_REFERENCE if ref is None else (True, *ref)),
-        *(
-            _NO_OUTPUT
-            if out is None
-            else (True, *out.torque_nm, *out.surface, *out.equivalent_nm, *out.switching_nm)
-        ),
-        *(_NO_D_HAT if d_hat is None else (True, *d_hat)),
-        *decision.torque_nm,
-        _MASKS[decision.clamped],
-        _MASKS[decision.soft_limited],
-        *decision.torque_scale,
-        _trip_mask(decision.trips) if decision.trips else 0,
+        has_reference,
+        *reference,
+        has_control,
+        *torque,
+        *surface,
+        *equivalent,
+        *switching,
+        d_hat is not None,
+        *(_NO_D_HAT if d_hat is None else d_hat),
+        *commanded,
+        _MASKS[clamped],
+        _MASKS[soft_limited],
+        *scale,
+        _trip_mask(trips) if trips else 0,
     )
+    ring.next_seq = seq + 1
+    ring.publish()
 
 
 def _trip_mask(trips: Sequence[Trip]) -> int:
@@ -262,27 +293,40 @@ def _trips(mask: int) -> tuple[Trip, ...]:
     return tuple(Trip(kind, None, "") for i, kind in enumerate(FAULT_KINDS) if mask >> i & 1)
 
 
-def write_frame(ring: RingWriter, t_s: float, msg: can.Message, rx: bool) -> None:
-    """Stage one frame in the frame ring (:data:`FRAME_FIELDS` order); the tick's end
+def frame_tap(ring: RingWriter) -> Callable[[float, can.Message, bool], None]:
+    """The bus tap of a frame ring: ``tap(t_s, msg, rx)`` stages one frame the daemon sent
+    (``rx`` False) or received at ``t_s``, in :data:`FRAME_FIELDS` order; the tick's end
     publishes it.
 
-    Real-time: attribute reads and one record packed; no intermediate tuple.
+    Real-time: attribute reads and one ``pack_into`` with the fields passed straight from the
+    message (no intermediate tuple). A plain function, so that the bus's call to it is a
+    Python-to-Python call (through :func:`functools.partial` it would cost as much again).
     """
-    data = msg.data
-    ring.stage(
-        t_s,
-        msg.arbitration_id,
-        msg.is_extended_id,
-        msg.is_remote_frame,
-        msg.is_error_frame,
-        msg.is_fd,
-        rx,
-        msg.bitrate_switch,
-        msg.error_state_indicator,
-        msg.dlc,
-        len(data),
-        data,
-    )
+    pack_into, buf, capacity, itemsize = ring.pack_into, ring.buf, ring.capacity, ring.itemsize
+
+    def tap(t_s: float, msg: can.Message, rx: bool) -> None:
+        data = msg.data
+        seq = ring.next_seq
+        pack_into(
+            buf,
+            HEADER_BYTES + seq % capacity * itemsize,  # RingWriter.slot(seq)
+            seq,
+            t_s,
+            msg.arbitration_id,
+            msg.is_extended_id,
+            msg.is_remote_frame,
+            msg.is_error_frame,
+            msg.is_fd,
+            rx,
+            msg.bitrate_switch,
+            msg.error_state_indicator,
+            msg.dlc,
+            len(data),
+            data,
+        )
+        ring.next_seq = seq + 1
+
+    return tap
 
 
 def event_values(event: ModeChange | FaultRecord | DeliveredRequest) -> tuple[object, ...]:

@@ -1,11 +1,11 @@
 """Live telemetry of a daemon run: the loop writes shared-memory rings, another process records.
 
-On the loop thread :meth:`Telemetry.on_tick` packs one fixed-size record per tick into the
-tick ring and, at the end of the tick, a mark into the frame ring; :meth:`Telemetry.tap` (fed
-by :class:`~exohil.telemetry.canlog.TappedBus`) packs each frame the daemon sent or received;
-mode changes, faults and the operator requests the core took go into the event ring when
-there are new ones
-(:mod:`exohil.telemetry.layout` defines the records, :mod:`exohil.telemetry.ring` the rings).
+On the loop thread :attr:`Telemetry.tap` (fed by
+:class:`~exohil.telemetry.canlog.TappedBus`) packs each frame the daemon sent or received into
+the frame ring; :meth:`Telemetry.on_tick` publishes them and packs one fixed-size record per
+tick into the tick ring; mode changes, faults and the operator requests the core took go into
+the event ring when there are new ones (:mod:`exohil.telemetry.layout` defines the records,
+:mod:`exohil.telemetry.ring` the rings).
 None of it blocks, calls Rerun, formats text or makes a system call.
 
 Everything else happens in the telemetry process (:mod:`exohil.telemetry.process`): the
@@ -22,7 +22,6 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from functools import partial
 from pathlib import Path
 
 import can
@@ -36,8 +35,8 @@ from exohil.telemetry.layout import (
     TICK_DTYPE,
     Event,
     event_values,
-    tick_values,
-    write_frame,
+    frame_tap,
+    write_tick,
 )
 from exohil.telemetry.params import TelemetryParams
 from exohil.telemetry.process import ChildSummary, ProcessSpec, TelemetryChild
@@ -196,7 +195,7 @@ class Telemetry:
         #: The bus tap's callback (a frame's time, the message, received?): stages the frame
         #: in the frame ring, published at the tick's end (real-time: one record packed).
         self.tap: Callable[[float, can.Message, bool], None] | None = (
-            None if self.frames is None else partial(write_frame, self.frames)
+            None if self.frames is None else frame_tap(self.frames)
         )
         self.wall_offset_s = time.time() - clock() if wall_offset_s is None else wall_offset_s
         self._origin_s: float | None = None
@@ -275,40 +274,26 @@ class Telemetry:
             or len(delivered) != self._seen_requests
         ):
             self._offer_events(changes, faults, delivered)
-        stats = loop.stats
-        bus = loop.transport.stats
         t_s = record.t_s if record is not None else self._origin_s + (tick + 1) * self._dt_s
-        sent_s = loop.sent_s
         frames = self.frames
         frames_seq = 0
         if frames is not None:
-            frames.publish()
+            frames.publish()  # before the tick's record: its frames_seq counts them
             frames_seq = frames.next_seq
-        self.ticks.write(
-            *tick_values(
-                tick,
-                t_s,
-                core.mode,
-                stats.lateness_us.last,
-                stats.compute_us.last,
-                sent_s,
-                loop.overrun_s,
-                loop.stall_s,
-                frames_seq,
-                (
-                    stats.missed_ticks,
-                    stats.overruns,
-                    bus.tx,
-                    bus.rx,
-                    bus.unknown_id + bus.malformed,
-                    bus.error_frames,
-                    bus.send_errors,
-                    bus.receive_errors,
-                    core.counters.decode_errors,
-                ),
-                core.feedback if record is None else record.feedback,
-                record,
-            )
+        write_tick(
+            self.ticks,
+            tick,
+            t_s,
+            core.mode,
+            loop.stats,
+            loop.sent_s,
+            loop.overrun_s,
+            loop.stall_s,
+            frames_seq,
+            loop.transport.stats,
+            core.counters.decode_errors,
+            core.feedback if record is None else record.feedback,
+            record,
         )
         self._last_tick = tick
         self._countdown -= 1

@@ -5,7 +5,7 @@ The control loop's process writes; the telemetry process reads. One
 record slots of one numpy structured dtype (:func:`record_dtype`); record ``seq`` (0, 1, 2, …)
 goes into slot ``seq % capacity``, and its first field is ``seq`` itself.
 
-Header (little-endian int64 words):
+Header (int64 words in the machine's byte order, each stored whole):
 
 =====  =====================================================================================
 word   what
@@ -16,22 +16,31 @@ word   what
 3      ``capacity``, 4 ``itemsize``: what the block was created with (checked on attach)
 =====  =====================================================================================
 
-The producer (:class:`RingWriter`) packs a record into its slot with one
-:meth:`struct.Struct.pack_into` (the format derived from the dtype), then stores the new
-``written`` (or, for records staged one by one, once for several): no lock, no system call,
-no allocation beyond the argument tuple. It never waits:
-when the consumer is ``capacity`` records behind, the oldest unread slots are overwritten.
+The protocol is a seqlock whose sequence is ``written``, made safe on any memory model:
 
-The consumer (:class:`RingReader`) reads ``written``, copies the slots from its position up to
-it, then reads ``written`` again: slots the producer may have reached meanwhile (sequence at or
-below the second ``written − capacity``) and slots whose ``seq`` is not the one expected are
-discarded and counted as lost (a seqlock check, per record). Stores are taken to become
-visible in program order, as they do on x86-64 (TSO); numpy offers no memory barrier, so on a
-weaker memory model a record could be seen before its last bytes, which the ``seq`` check
-catches only in part.
+* The producer (:class:`RingWriter`) packs each record into its slot with one
+  :meth:`struct.Struct.pack_into`, then publishes: a memory fence, then
+  the new ``written`` in one aligned 8-byte store. A reader that sees that ``written`` sees
+  every record below it complete, whatever order the processor makes stores visible in
+  (x86-64 keeps program order; ARM and POWER do not). No lock is shared with the reader, no
+  system call, no allocation; it never waits: when the consumer is ``capacity`` records
+  behind, the oldest unread slots are overwritten.
+* The consumer (:class:`RingReader`) reads ``written``, fences, copies the slots from its
+  position up to it, fences, and reads ``written`` again. A record the producer may have
+  started to overwrite during the copy (sequence at or below the second ``written −
+  capacity``) or whose ``seq`` field is not the one expected is discarded and counted as
+  lost: a reader never returns a torn or an unpublished record.
+
+Python has no memory-barrier primitive; the fence is a lock's release followed by its acquire
+(:func:`held_lock`). CPython's locks are POSIX semaphores or mutexes (3.13 on: atomic
+operations), so that pair is a release then an acquire operation, which every processor
+orders: accesses before the release become visible before accesses after the acquire (ARMv8's
+release-acquire is sequentially consistent; POWER's lwsync/isync; x86-64's locked
+instructions are full barriers).
 """
 
 import struct
+import threading
 from collections.abc import Sequence
 from multiprocessing import resource_tracker
 from multiprocessing.shared_memory import SharedMemory
@@ -42,6 +51,9 @@ import numpy.typing as npt
 
 HEADER_BYTES = 64
 _WRITTEN, _READ, _LOST, _CAPACITY, _ITEMSIZE = range(5)
+#: A header word: int64 in the machine's byte order (``struct``'s native ``q`` stores it with
+#: one 8-byte copy, which an aligned word is read and written whole by).
+_WORD = "=i8"
 
 #: numpy type codes a ring field may have, and their :mod:`struct` codes.
 _STRUCT_CODES = {"<i8": "q", "<f8": "d", "|u1": "B", "|b1": "?", "<u4": "I", "<i4": "i"}
@@ -78,6 +90,18 @@ def struct_format(dtype: np.dtype[np.void]) -> str:
     return fmt
 
 
+def held_lock() -> threading.Lock:
+    """A lock, acquired: ``release()`` then ``acquire()`` on it is this thread's memory fence
+    (every load and store before it is visible to other processors before any after it).
+
+    Uncontended (only its holder uses it), the pair makes no system call: a release operation
+    followed by an acquire operation (module docstring).
+    """
+    lock = threading.Lock()
+    lock.acquire()
+    return lock
+
+
 class _Ring:
     """The shared block and numpy views of its header and slots."""
 
@@ -85,8 +109,9 @@ class _Ring:
         self.shm = shm
         self.dtype = dtype
         self.capacity = capacity
+        self.itemsize = dtype.itemsize
         self.header: npt.NDArray[np.int64] = np.ndarray(
-            (HEADER_BYTES // 8,), dtype="<i8", buffer=shm.buf
+            (HEADER_BYTES // 8,), dtype=_WORD, buffer=shm.buf
         )
         self.slots: npt.NDArray[np.void] = np.ndarray(
             (capacity,), dtype=dtype, buffer=shm.buf, offset=HEADER_BYTES
@@ -121,9 +146,20 @@ class _Ring:
 class RingWriter(_Ring):
     """The producer's end: creates the block (and unlinks it on :meth:`close`).
 
+    A record is written with :meth:`write` (published at once) or :meth:`stage` (published
+    by the next :meth:`publish`). A packer that passes a record's fields straight from its
+    objects (:mod:`exohil.telemetry.layout`, real-time) does what :meth:`stage` does itself:
+    ``pack_into(buf, slot(next_seq), next_seq, *fields)``, then ``next_seq += 1``.
+
     Args:
         dtype: The record dtype (:func:`record_dtype`).
         capacity: Record slots.
+
+    Attributes:
+        buf: The shared block.
+        pack_into: Packs one record (``seq`` first) at a byte offset of ``buf``
+            (:meth:`struct.Struct.pack_into`).
+        next_seq: The next record's ``seq`` (records written so far, published or staged).
     """
 
     def __init__(self, dtype: np.dtype[np.void], capacity: int) -> None:
@@ -134,23 +170,25 @@ class RingWriter(_Ring):
         self.header[:] = 0
         self.header[_CAPACITY] = capacity
         self.header[_ITEMSIZE] = dtype.itemsize
-        packer = struct.Struct(struct_format(dtype))
-        self._pack = packer.pack_into
-        self._size = packer.size
-        self._buf = cast(memoryview, shm.buf)
-        self._publish = struct.Struct("<q").pack_into
-        self._seq = 0
+        self.pack_into = struct.Struct(struct_format(dtype)).pack_into
+        self.buf = cast(memoryview, shm.buf)
+        self._store = struct.Struct("q").pack_into  # native: one 8-byte copy
+        self._fence = held_lock()
+        self.next_seq = 0
         self._closed = False
+
+    def slot(self, seq: int) -> int:
+        """The byte offset in :attr:`buf` of record ``seq``'s slot."""
+        return HEADER_BYTES + seq % self.capacity * self.itemsize
 
     def write(self, *values: object) -> None:
         """Publish one record (``values``: the fields after ``seq``, in dtype order).
 
-        Real-time: one ``pack_into`` of the record, one of the header word; never blocks.
+        Real-time: one ``pack_into`` of the record, a fence, one store of the header word;
+        never blocks.
         """
-        seq = self._seq
-        self._pack(self._buf, HEADER_BYTES + (seq % self.capacity) * self._size, seq, *values)
-        self._seq = seq + 1
-        self._publish(self._buf, 0, seq + 1)
+        self.stage(*values)
+        self.publish()
 
     def stage(self, *values: object) -> None:
         """Write one record without publishing it yet (:meth:`publish` makes every staged
@@ -158,30 +196,30 @@ class RingWriter(_Ring):
 
         Real-time: one ``pack_into``; never blocks.
         """
-        seq = self._seq
-        self._pack(self._buf, HEADER_BYTES + (seq % self.capacity) * self._size, seq, *values)
-        self._seq = seq + 1
+        seq = self.next_seq
+        self.pack_into(self.buf, HEADER_BYTES + seq % self.capacity * self.itemsize, seq, *values)
+        self.next_seq = seq + 1
 
     def publish(self) -> None:
-        """Make the records staged so far visible to the reader."""
-        self._publish(self._buf, 0, self._seq)
+        """Make the records written so far visible to the reader: a fence, then ``written``.
 
-    @property
-    def next_seq(self) -> int:
-        """Records published so far by this writer (the next record's ``seq``)."""
-        return self._seq
+        Real-time: a lock released and acquired (uncontended) and one 8-byte store.
+        """
+        self._fence.release()
+        self._fence.acquire()
+        self._store(self.buf, 0, self.next_seq)
 
     @property
     def unread(self) -> int:
         """Records published but not yet taken by the consumer (its lag)."""
-        return self._seq - int(self.header[_READ])
+        return self.next_seq - int(self.header[_READ])
 
     def close(self) -> None:
         """Unmap and unlink the block; safe to call twice."""
         if self._closed:
             return
         self._closed = True
-        del self._buf
+        del self.buf
         self._release()
         self.shm.unlink()
 
@@ -213,7 +251,7 @@ class RingReader(_Ring):
             # Python < 3.13 registers every attached block with this process's resource
             # tracker, which would unlink it when this process exits: the producer owns it.
             resource_tracker.unregister(shm._name, "shared_memory")  # type: ignore[attr-defined]
-        head = np.ndarray((HEADER_BYTES // 8,), dtype="<i8", buffer=shm.buf)
+        head = np.ndarray((HEADER_BYTES // 8,), dtype=_WORD, buffer=shm.buf)
         capacity, itemsize = int(head[_CAPACITY]), int(head[_ITEMSIZE])
         del head
         if itemsize != dtype.itemsize:
@@ -222,6 +260,7 @@ class RingReader(_Ring):
         super().__init__(shm, dtype, capacity)
         self._next = 0
         self._publish = publish
+        self._fence = held_lock()
         self.missed = 0
         self._closed = False
 
@@ -229,10 +268,12 @@ class RingReader(_Ring):
         """Copy up to ``limit`` records from this reader's position, oldest first.
 
         Returns:
-            The records (a copy, in sequence order) and how many records before them were
-            lost (overwritten before they could be read).
+            The records (a copy, in sequence order) and how many records before or among them
+            were lost (overwritten before or while they were copied).
         """
         written = self.written
+        self._fence.release()  # the slots below ``written`` are read after it
+        self._fence.acquire()
         start = self._next
         lost = 0
         if written - start > self.capacity:
@@ -240,6 +281,8 @@ class RingReader(_Ring):
             start = written - self.capacity
         end = min(written, start + limit)
         records = self.slots[np.arange(start, end) % self.capacity]
+        self._fence.release()  # the copy is complete before ``written`` is read again
+        self._fence.acquire()
         # the producer may have overwritten slots while they were copied: keep what is safe
         safe_from = self.written - self.capacity + 1
         expected = np.arange(start, end)

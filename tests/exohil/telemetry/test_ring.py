@@ -13,6 +13,7 @@ from drives.codec import FeedbackFlag, JointFeedback
 from exohil.controllers.base import ControlOutput
 from exohil.controllers.live import SetGain
 from exohil.daemon.core import FaultRecord, ModeChange, TickRecord
+from exohil.daemon.loop import LoopStats
 from exohil.daemon.requests import DeliveredRequest
 from exohil.modes import Event, Mode
 from exohil.references import RefSample
@@ -21,17 +22,17 @@ from exohil.telemetry.layout import (
     EVENT_DTYPE,
     FRAME_DTYPE,
     TICK_DTYPE,
-    TICK_FIELDS,
     event_values,
     events_from,
+    frame_tap,
     frames_from,
     marks_from,
     samples_from,
-    tick_values,
-    write_frame,
+    write_tick,
 )
 from exohil.telemetry.ring import RingReader, RingWriter, record_dtype, struct_format
 from exohil.telemetry.sample import TappedFrame
+from exohil.transport import TransportStats
 
 SMALL = record_dtype((("value", "<i8"), ("x", "<f8")))
 
@@ -124,15 +125,22 @@ RECORD = TickRecord(
 )
 
 
+def _stats() -> tuple[LoopStats, TransportStats]:
+    stats = LoopStats(overruns=4, missed_ticks=3)
+    stats.lateness_us.add(17.0)
+    stats.compute_us.add(88.0)
+    return stats, TransportStats(
+        tx=100, rx=99, unknown_id=1, error_frames=2, send_errors=3, receive_errors=4
+    )
+
+
 def _round_trip(record: TickRecord | None, mode: Mode) -> object:
     writer = RingWriter(TICK_DTYPE, 4)
     reader = RingReader(writer.name, TICK_DTYPE, other_process=False)
     try:
-        counts = (3, 4, 100, 99, 1, 2, 3, 4, 5)
-        writer.write(
-            *tick_values(
-                42, 12.5, mode, 17.0, 88.0, 12.4995, 0.003, 0.0015, 7, counts, FEEDBACK, record
-            )
+        stats, bus = _stats()
+        write_tick(
+            writer, 42, 12.5, mode, stats, 12.4995, 0.003, 0.0015, 7, bus, 5, FEEDBACK, record
         )
         records, _ = reader.take(10)
         assert records["frames_seq"].tolist() == [7]
@@ -149,9 +157,6 @@ def _round_trip(record: TickRecord | None, mode: Mode) -> object:
 def test_a_tick_record_comes_back_as_the_sample_the_loop_saw() -> None:
     """Every field of the core's record, the feedback (temperature included: None stays None),
     the loop's timing and the bus counters survive the ring exactly (float64 throughout)."""
-    assert len(
-        tick_values(0, 0.0, Mode.READY, 0, 0, None, 0.0, 0.0, 0, (0,) * 9, FEEDBACK, RECORD)
-    ) == len(TICK_FIELDS)
     sample = _round_trip(RECORD, Mode.ARMED)
     assert sample.tick == 42 and sample.t_s == 12.5 and sample.mode is Mode.ARMED
     assert sample.feedback == FEEDBACK
@@ -211,9 +216,11 @@ def test_frames_come_back_for_the_can_log() -> None:
     writer = RingWriter(FRAME_DTYPE, 8)
     reader = RingReader(writer.name, FRAME_DTYPE, other_process=False)
     try:
-        write_frame(writer, 1.0, sent, False)
-        write_frame(writer, 1.0001, received, True)
-        write_frame(writer, 1.0002, error, True)
+        tap = frame_tap(writer)
+        tap(1.0, sent, False)
+        tap(1.0001, received, True)
+        tap(1.0002, error, True)
+        assert reader.take(10)[0].size == 0  # staged, not published yet
         writer.publish()
         records, _ = reader.take(10)
     finally:

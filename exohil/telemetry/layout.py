@@ -12,11 +12,11 @@ telemetry process:
 * **events** — mode changes, faults and the operator requests the core took, with their text
   (:data:`EVENT_FIELDS`).
 
-Adding a tick field is one line in :data:`TICK_FIELDS` and its value in
-:func:`write_tick`'s ``pack_into`` call (the same position); the dtype, the struct format
-and the numpy view follow from the table. On the telemetry side :func:`samples_from` turns
-records back into the :class:`~exohil.telemetry.sample.TickSample` the dashboard's columns
-are built from, so every column sink works on the same objects whether the run was live or replayed. Absent values
+Adding a tick field is one line in :data:`TICK_FIELDS` and its value in :func:`write_tick`'s
+``pack_into`` call (the same position); the dtype, the struct format and the numpy view follow
+from the table. On the telemetry side :func:`samples_from` turns records back into the
+:class:`~exohil.telemetry.sample.TickSample` the dashboard's columns are built from, so every
+column sink works on the same objects whether the run was live or replayed. Absent values
 travel as NaN (a reference before arming, a temperature the protocol does not report) or as a
 ``has_…`` flag.
 

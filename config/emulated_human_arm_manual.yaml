@@ -19,3 +19,11 @@ emulator:
     release_s: 0.1
 daemon:
   auto_arm: false
+safety:
+  # A person's hands on the arm are a torque the nominal model does not know (up to the
+  # torque_limit_nm above while they hold it, as the drive takes over at arming): the stuck
+  # check's structured allowance (model_torque_error_nm: friction and disturbance only) does not
+  # hold, so this config keeps the constant allowance model_acceleration_error_rad_s2 alone.
+  model_mass_error: 0.0
+  model_torque_error_nm: [0.0, 0.0]
+  model_acceleration_margin_rad_s2: [0.0, 0.0]
